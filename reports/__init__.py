@@ -1,0 +1,1 @@
+"""Results out to files people open (CSV, Parquet, JSON, HTML with figures)."""

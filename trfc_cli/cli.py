@@ -1,0 +1,187 @@
+"""The `trfc` command: a thin typer layer over the library functions.
+
+Each command parses its options, calls library functions, and turns a `TrfcError` into one
+line on stderr and a non-zero exit code. Nothing here computes anything itself.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from collections.abc import Iterator
+from enum import StrEnum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from trfc_cli import __version__
+from trfc_cli.errors import TrfcError, UsageError
+
+app = typer.Typer(
+    name="trfc",
+    help="Tire-road friction coefficient from the natural frequencies of the steering and "
+    "in-wheel-motor drive systems, estimated offline from drive logs.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+@contextlib.contextmanager
+def user_errors() -> Iterator[None]:
+    """Turn a `TrfcError` into ``trfc: error: <message>`` on stderr and its exit code."""
+    try:
+        yield
+    except TrfcError as err:
+        typer.echo(f"trfc: error: {err}", err=True)
+        raise typer.Exit(err.exit_code) from None
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"trfc {__version__}")
+        raise typer.Exit
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_version, is_eager=True, help="Print the version and exit."
+        ),
+    ] = False,
+) -> None:
+    """Tire-road friction from steering and in-wheel-motor natural frequencies."""
+
+
+class ScenarioName(StrEnum):
+    """Built-in scenarios (see `trfc_cli.simulation.scenarios`)."""
+
+    paper = "paper"
+    snow = "snow"
+    cement = "cement"
+    three_step = "three-step"
+
+
+class EncodingName(StrEnum):
+    """MCAP message encodings the simulator writes."""
+
+    json = "json"
+    ros2 = "ros2"
+
+
+@app.command()
+def simulate(
+    out: Annotated[Path, typer.Argument(help="Output log: .mcap or .csv (by extension).")],
+    scenario: Annotated[
+        ScenarioName | None,
+        typer.Option(
+            help="Named drive: paper (μ 0.8 → 0.2 at 9 s, 18 s), snow (μ 0.2), cement (μ 0.8), "
+            "three-step (0.9 → 0.15 → 0.4). Explicit options override its values."
+        ),
+    ] = None,
+    mu: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="Friction step MU or MU@START_S, repeatable: --mu 0.8 --mu 0.2@9. "
+            "Replaces the scenario's profile."
+        ),
+    ] = None,
+    duration: Annotated[
+        float | None, typer.Option(help="Drive length [s] (scenario's, else 20).")
+    ] = None,
+    speed: Annotated[
+        float | None, typer.Option(help="Vehicle speed vx [m/s] (scenario's, else 15).")
+    ] = None,
+    vehicle: Annotated[
+        str,
+        typer.Option(help="Vehicle parameters: preset 'paper' or 'light-damping', or a .toml file."),
+    ] = "paper",
+    seed: Annotated[int, typer.Option(help="Seed of every random draw.")] = 0,
+    noise: Annotated[
+        float,
+        typer.Option(help="Speed-sensor noise, std relative to the noise-free signal's [1]."),
+    ] = 0.02,
+    current_noise: Annotated[
+        float, typer.Option(help="Current-sensor noise, std relative to the current's [1].")
+    ] = 0.01,
+    steer_rate: Annotated[
+        float, typer.Option(help="Steering sensor rate (current, column speed) [Hz].")
+    ] = 250.0,
+    wheel_rate: Annotated[
+        float, typer.Option(help="Wheel sensor rate (current, wheel speed) [Hz].")
+    ] = 1000.0,
+    jitter: Annotated[
+        float, typer.Option(help="Timestamp jitter, std in sample periods [1].")
+    ] = 0.05,
+    csv_rate: Annotated[
+        float | None,
+        typer.Option(help="CSV only: the one clock all columns share [Hz] (default: wheel rate)."),
+    ] = None,
+    encoding: Annotated[
+        EncodingName,
+        typer.Option(help="MCAP message encoding: json, or ros2 (CDR, std_msgs/msg/Float64)."),
+    ] = EncodingName.json,
+    force: Annotated[bool, typer.Option("--force", help="Replace OUT if it exists.")] = False,
+) -> None:
+    """Simulate a drive log with known friction from the paper's steering and wheel models."""
+    from trfc_cli.simulation.scenarios import SCENARIOS, parse_mu_profile  # noqa: PLC0415
+    from trfc_cli.simulation.simulate import (  # noqa: PLC0415
+        SensorSettings,
+        SimulationSettings,
+        simulate_drive,
+    )
+    from trfc_cli.simulation.vehicle import load_vehicle  # noqa: PLC0415
+    from trfc_cli.simulation.writers import write_drive  # noqa: PLC0415
+
+    with user_errors():
+        base = SCENARIOS[scenario.value] if scenario else None
+        if mu:
+            profile = parse_mu_profile(mu)
+        elif base:
+            profile = base.profile
+        else:
+            raise UsageError("give a friction profile: --scenario NAME or --mu MU [--mu MU@T]")
+        sensors = SensorSettings(
+            steer_rate_hz=steer_rate,
+            wheel_rate_hz=wheel_rate,
+            jitter=jitter,
+            output_noise=noise,
+            current_noise=current_noise,
+            common_clock_hz=(csv_rate or wheel_rate) if out.suffix.lower() == ".csv" else None,
+        )
+        settings = SimulationSettings(
+            profile=profile,
+            duration_s=duration if duration is not None else (base.duration_s if base else 20.0),
+            speed_mps=speed if speed is not None else (base.speed_mps if base else 15.0),
+            seed=seed,
+            sensors=sensors,
+        )
+        drive = simulate_drive(load_vehicle(vehicle), settings)
+        written = write_drive(
+            drive,
+            out,
+            encoding=encoding.value,
+            scenario=scenario.value if scenario else None,
+            force=force,
+        )
+    typer.echo(f"wrote {', '.join(str(p) for p in written)}")
+    n = sum(s.values.size for s in drive.signals.values())
+    typer.echo(
+        f"  {settings.duration_s:g} s at {settings.speed_mps:g} m/s, vehicle {drive.vehicle.name}, "
+        f"seed {seed}, {n} samples in {len(drive.signals)} signals"
+    )
+    typer.echo("  segment          μ   f0 steer [Hz]  ζ steer  f0 wheel [Hz]  ζ wheel")
+    for seg in drive.segments:
+        typer.echo(
+            f"  {seg.start_s:5.1f}-{seg.end_s:5.1f} s  {seg.mu:5.2f}  {seg.f0_steer_hz:13.3f}  "
+            f"{seg.zeta_steer:7.3f}  {seg.f0_wheel_hz:13.3f}  {seg.zeta_wheel:7.3f}"
+        )
+
+
+def main() -> None:
+    """Entry point of the `trfc` console script."""
+    app(prog_name="trfc")
+    sys.exit(0)  # pragma: no cover - typer exits itself

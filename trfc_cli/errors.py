@@ -1,0 +1,47 @@
+"""The one family of exceptions trfc raises on purpose.
+
+Every error a user can cause (a missing file, a malformed log, an unstable parameter set)
+is a `TrfcError`; the CLI turns it into one line on stderr and a non-zero exit code. The
+subclasses also derive from the matching builtin so that library callers can catch them
+the way they would catch the builtin.
+
+This module imports nothing from the project, so every layer (parsers included) may use it.
+"""
+
+from __future__ import annotations
+
+
+class TrfcError(Exception):
+    """Base of all errors raised by trfc on bad input or impossible requests."""
+
+    exit_code = 1
+
+
+class UsageError(TrfcError, ValueError):
+    """An option or argument has a value that cannot be used."""
+
+    exit_code = 2
+
+
+class InputFileError(TrfcError, OSError):
+    """An input file is missing or cannot be read."""
+
+
+class OutputExistsError(TrfcError, FileExistsError):
+    """An output would overwrite an existing file; pass --force to replace it."""
+
+
+class LogFormatError(TrfcError, ValueError):
+    """A log file is malformed, truncated or of an unsupported kind."""
+
+
+class ChannelError(TrfcError, KeyError):
+    """A signal, topic, field or column that was asked for is not in the log."""
+
+    def __str__(self) -> str:
+        """Return the message without the quotes KeyError would add."""
+        return str(self.args[0]) if self.args else ""
+
+
+class ParameterError(TrfcError, ValueError):
+    """A vehicle parameter set is malformed or describes an unstable model."""

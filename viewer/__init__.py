@@ -1,0 +1,1 @@
+"""Results into the viser dashboard in a browser."""
