@@ -75,6 +75,7 @@ class EncodingName(StrEnum):
 @app.command()
 def simulate(
     out: Annotated[Path, typer.Argument(help="Output log: .mcap or .csv (by extension).")],
+    *,
     scenario: Annotated[
         ScenarioName | None,
         typer.Option(
@@ -97,7 +98,9 @@ def simulate(
     ] = None,
     vehicle: Annotated[
         str,
-        typer.Option(help="Vehicle parameters: preset 'paper' or 'light-damping', or a .toml file."),
+        typer.Option(
+            help="Vehicle parameters: preset 'paper' or 'light-damping', or a .toml file."
+        ),
     ] = "paper",
     seed: Annotated[int, typer.Option(help="Seed of every random draw.")] = 0,
     noise: Annotated[

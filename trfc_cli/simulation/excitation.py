@@ -31,7 +31,7 @@ def band_limited_noise(
     """
     fs = 1.0 / step_s
     sos = signal.butter(4, bandwidth_hz, fs=fs, output="sos")
-    preroll = int(round(_PREROLL_S * fs))
+    preroll = round(_PREROLL_S * fs)
     white = rng.standard_normal(n_steps + preroll)
     shaped = signal.sosfilt(sos, white)[preroll:]
     return np.asarray(shaped * (rms / np.sqrt(np.mean(shaped**2))))

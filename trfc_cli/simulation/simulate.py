@@ -166,7 +166,7 @@ def simulate_drive(vehicle: VehicleParameters, settings: SimulationSettings) -> 
     """
     _check_settings(settings)
     h = 1.0 / settings.grid_rate_hz
-    n_steps = int(round(settings.duration_s * settings.grid_rate_hz))
+    n_steps = round(settings.duration_s * settings.grid_rate_hz)
     rngs = dict(
         zip(
             _STREAMS,
@@ -176,7 +176,7 @@ def simulate_drive(vehicle: VehicleParameters, settings: SimulationSettings) -> 
     )
     vx = settings.speed_mps
     steps = [s for s in settings.profile if s.start_s < settings.duration_s]
-    first_steps = [int(round(s.start_s * settings.grid_rate_hz)) for s in steps]
+    first_steps = [round(s.start_s * settings.grid_rate_hz) for s in steps]
     steer_models = [steering_model(vehicle.steering, mu=s.mu, speed_mps=vx) for s in steps]
     wheel_models = [wheel_model(vehicle.wheel, mu=s.mu, speed_mps=vx) for s in steps]
 
@@ -197,9 +197,7 @@ def simulate_drive(vehicle: VehicleParameters, settings: SimulationSettings) -> 
     )
     clocks = _sensor_clocks(settings, rngs)
 
-    steer_out = _run(
-        steer_models, first_steps, steer_u[:, None], h=h, times=clocks["steer_speed"]
-    )
+    steer_out = _run(steer_models, first_steps, steer_u[:, None], h=h, times=clocks["steer_speed"])
     wheel_inputs = np.column_stack([wheel_u, np.ones(n_steps)])
     wheel_x0 = _equilibrium(wheel_models[0], np.array([exc.wheel_mean_a, 1.0]))
     wheel_out = _run(
@@ -258,7 +256,9 @@ def _run(
     times: FloatArray,
     x0: FloatArray | None = None,
 ) -> FloatArray:
-    segments = [Segment(first_step=k, a=m.a, b=m.b) for m, k in zip(models, first_steps, strict=True)]
+    segments = [
+        Segment(first_step=k, a=m.a, b=m.b) for m, k in zip(models, first_steps, strict=True)
+    ]
     start = np.zeros(models[0].a.shape[0]) if x0 is None else x0
     states, _ = simulate_piecewise(segments, inputs, step_s=h, x0=start, sample_times_s=times)
     return np.asarray(states @ models[0].c[0])
@@ -298,7 +298,7 @@ def _jittered_clock(
     """Nominal instants k / rate with a random phase and Gaussian jitter, kept increasing."""
     period = 1.0 / rate_hz
     phase = rng.uniform(0.0, 0.5) * period
-    n = int(math.floor((duration_s - phase) * rate_hz))
+    n = math.floor((duration_s - phase) * rate_hz)
     offsets = np.clip(jitter * rng.standard_normal(n), -0.45, 0.45) * period
     times = phase + np.arange(n) * period + offsets
     return np.asarray(times[(times >= 0) & (times < duration_s)])
@@ -330,7 +330,10 @@ def _check_settings(settings: SimulationSettings) -> None:
             raise UsageError(f"{label} {rate:g} Hz gives fewer than 2 samples in the drive")
     if not 0 <= sens.jitter <= 0.45:  # noqa: PLR2004 - keeps timestamps increasing
         raise UsageError(f"jitter {sens.jitter!r} must be between 0 and 0.45 sample periods")
-    for label, level in (("output noise", sens.output_noise), ("current noise", sens.current_noise)):
+    for label, level in (
+        ("output noise", sens.output_noise),
+        ("current noise", sens.current_noise),
+    ):
         if not (math.isfinite(level) and level >= 0):
             raise UsageError(f"{label} {level!r} must be zero or positive")
     if settings.profile[0].start_s != 0:

@@ -161,15 +161,13 @@ def _vehicle_from_mapping(raw: dict[str, Any], *, source: str) -> VehicleParamet
     mass = _number(raw.pop("mass_kg", base.mass_kg), source=source, key="mass_kg", sign=1)
     if raw:
         raise ParameterError(
-            f"{source}: unknown key {sorted(raw)[0]!r}; top-level keys are base, mass_kg, "
+            f"{source}: unknown key {min(raw)!r}; top-level keys are base, mass_kg, "
             "[steering], [wheel]"
         )
     return VehicleParameters(name=source, steering=steering, wheel=wheel, mass_kg=mass)
 
 
-def _override(
-    base: _P, table: object, *, source: str, name: str
-) -> _P:
+def _override(base: _P, table: object, *, source: str, name: str) -> _P:
     if not isinstance(table, dict):
         raise ParameterError(f"{source}: [{name}] must be a table of numbers")
     fields = {f.name for f in dataclasses.fields(base)}
@@ -177,7 +175,8 @@ def _override(
     for key, value in table.items():
         if key not in fields:
             raise ParameterError(
-                f"{source}: unknown key {key!r} in [{name}]; known keys: {', '.join(sorted(fields))}"
+                f"{source}: unknown key {key!r} in [{name}]; "
+                f"known keys: {', '.join(sorted(fields))}"
             )
         changes[key] = _number(value, source=source, key=f"{name}.{key}", sign=_SIGN.get(key, 1))
     return dataclasses.replace(base, **changes)

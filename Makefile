@@ -1,0 +1,27 @@
+# The two set-up commands of the README. Each creates the virtual environment it needs
+# (.venv, rebuilt when pyproject.toml changes) and can be run again at any time.
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed-stamp
+
+.PHONY: demo test lint bench
+
+$(STAMP): pyproject.toml
+	python3 -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --upgrade pip
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[test]'
+	touch $(STAMP)
+
+## demo: the main job on the bundled example (writes demo-output/)
+demo: $(STAMP)
+	mkdir -p demo-output
+	$(BIN)/trfc simulate --scenario paper demo-output/paper.mcap --force
+
+## test: lint, type check and the test suite
+test: lint $(STAMP)
+	$(BIN)/pytest
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy
