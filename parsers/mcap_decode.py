@@ -1,0 +1,277 @@
+"""Per-channel decoding plans for MCAP: which signals a channel carries and how to read them.
+
+A plan is made when a channel's first message arrives (its schema and one payload are then
+known). Numeric ROS 2 fields at a fixed CDR offset are read in bulk (`FixedField`); every
+other field goes through the message's own decoder (mcap_ros2, mcap_protobuf or JSON) one
+message at a time.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from mcap.records import Channel, Schema
+from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
+from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
+
+from parsers.channels import ChannelMap, ChannelSpec
+from parsers.fieldpath import FieldPath, extract, field_names, format_field_path
+from parsers.mcap_records import MESSAGE_DATA, ByteArray, IntArray, gather
+from parsers.ros2_layout import NUMERIC, Definitions, FixedField
+from parsers.signals import CANONICAL_SIGNALS
+from parsers.units import factor_to_si
+from trfc_cli.errors import ChannelError, LogFormatError
+
+Decoder = Callable[[bytes], Any]
+DECODABLE = ("json", "cdr", "protobuf")
+"""Message encodings trfc reads."""
+SCALAR_NAMES = ("data", "value")
+"""Field names taken as the value of a topic named after a canonical signal."""
+
+_ROS2 = Ros2DecoderFactory()
+_PROTOBUF = ProtobufDecoderFactory()
+
+
+@dataclass
+class Target:
+    """One canonical signal read from a channel."""
+
+    name: str
+    """Canonical name."""
+    path: FieldPath
+    """Field path in the decoded message."""
+    scale: float
+    """Factor to SI units."""
+    fixed: FixedField | None
+    """Bulk CDR location, when the field has one."""
+    values: list[np.ndarray[Any, np.dtype[np.float64]]] = field(default_factory=list)
+    """Decoded values, in arrival order, one array per chunk."""
+
+    def describe(self, topic: str) -> str:
+        """Source text for the signal."""
+        scale = f" × {self.scale:g}" if self.scale != 1.0 else ""
+        return f"{topic} {format_field_path(self.path)}{scale}"
+
+
+@dataclass
+class ChannelPlan:
+    """What is read from one channel, and what has been read so far."""
+
+    channel: Channel
+    """The channel record."""
+    schema: Schema | None
+    """Its schema, if any."""
+    targets: list[Target]
+    """Signals taken from it (empty for channels only counted)."""
+    decoder: Decoder | None
+    """Generic decoder for targets without a fixed location."""
+    times: list[np.ndarray[Any, np.dtype[np.int64]]] = field(default_factory=list)
+    """Log times [ns], in arrival order, one array per chunk."""
+
+    @property
+    def kind(self) -> str:
+        """Schema and message encoding, for the inventory."""
+        name = self.schema.name if self.schema and self.schema.name else "no schema"
+        return f"{name} ({self.channel.message_encoding or 'no encoding'})"
+
+    def add(self, buf: ByteArray, record_offsets: IntArray, log_times: IntArray, log: str) -> None:
+        """Decode the messages at `record_offsets` in `buf` (a decompressed chunk)."""
+        self.times.append(log_times)
+        data_offsets = record_offsets + MESSAGE_DATA
+        lengths = None
+        for target in self.targets:
+            if target.fixed is not None and _all_little_endian(buf, data_offsets):
+                if lengths is None:
+                    lengths = gather(buf, record_offsets + 1, "<u8").astype(np.int64)
+                    lengths -= MESSAGE_DATA - 9
+                need = target.fixed.offset + np.dtype(target.fixed.dtype).itemsize
+                if np.all(lengths >= need):
+                    raw = gather(buf, data_offsets + target.fixed.offset, "<" + target.fixed.dtype)
+                    target.values.append(raw.astype(np.float64) * target.scale)
+                    continue
+            if lengths is None:
+                lengths = gather(buf, record_offsets + 1, "<u8").astype(np.int64)
+                lengths -= MESSAGE_DATA - 9
+            payloads = [
+                buf[o : o + n].tobytes() for o, n in zip(data_offsets.tolist(), lengths.tolist(), strict=True)
+            ]
+            target.values.append(self._decode(target, payloads, log))
+
+    def add_payloads(self, payloads: list[bytes], log_times: IntArray, log: str) -> None:
+        """Decode messages given one by one (outside chunks)."""
+        self.times.append(log_times)
+        for target in self.targets:
+            target.values.append(self._decode(target, payloads, log))
+
+    def _decode(self, target: Target, payloads: list[bytes], log: str) -> np.ndarray[Any, np.dtype[np.float64]]:
+        decoder = self.decoder
+        if decoder is None:  # pragma: no cover - plans with targets always have one
+            raise LogFormatError(f"{log}: {self.channel.topic} cannot be decoded")
+        out = np.empty(len(payloads))
+        topic = self.channel.topic
+        for k, payload in enumerate(payloads):
+            try:
+                value = extract(decoder(payload), target.path)
+            except (KeyError, IndexError) as err:
+                reason = err.args[0] if err.args else str(err)
+                raise ChannelError(
+                    f"{log}: field {format_field_path(target.path)!r} not in a message of "
+                    f"{topic} ({self.kind}): {reason}"
+                ) from None
+            except Exception as err:  # decoders raise anything on a malformed payload
+                raise LogFormatError(
+                    f"{log}: a message of {topic} cannot be decoded as {self.kind}: {err}"
+                ) from err
+            out[k] = _number(value, topic=topic, path=target.path, log=log)
+        return out * target.scale
+
+
+def make_plan(
+    channel: Channel,
+    schema: Schema | None,
+    first_payload: bytes,
+    *,
+    channel_map: ChannelMap | None,
+    log: str,
+) -> ChannelPlan:
+    """Decide which canonical signals `channel` carries, from its schema and first message.
+
+    Raises:
+        LogFormatError: a mapped topic uses an encoding trfc cannot decode, or its schema is bad.
+        ChannelError: a mapped field is not in the message.
+    """
+    topic = channel.topic
+    specs = [s for s in (channel_map or {}).values() if s.topic == topic]
+    encoding = channel.message_encoding
+    if encoding not in DECODABLE:
+        if specs:
+            raise LogFormatError(
+                f"{log}: {topic} uses message encoding {encoding!r}, which trfc cannot decode "
+                f"(it reads {', '.join(DECODABLE)}); map the signal to another topic"
+            )
+        return ChannelPlan(channel, schema, [], None)
+    try:
+        decoder = _decoder(encoding, schema)
+        sample = decoder(first_payload)
+    except Exception as err:
+        if specs:
+            raise LogFormatError(
+                f"{log}: the first message of {topic} cannot be decoded: {err}"
+            ) from err
+        return ChannelPlan(channel, schema, [], None)  # not needed: only counted
+    definitions = _ros2_definitions(encoding, schema)
+    numeric = _numeric_fields(sample, definitions)
+    if channel_map is not None:
+        wanted = [(s, s.field or _sole_field(s, numeric, topic=topic, log=log)) for s in specs]
+        targets = [_target(s.name, path, s.scale, definitions) for s, path in wanted]
+    else:
+        targets = _discover(topic, numeric, channel.metadata, definitions, log=log)
+    for target in targets:  # fail now, with the reason, rather than on every message
+        try:
+            extract(sample, target.path)
+        except (KeyError, IndexError) as err:
+            raise ChannelError(
+                f"{log}: field {format_field_path(target.path)!r} not in {topic} "
+                f"({schema.name if schema else 'no schema'}): {err.args[0]}"
+            ) from None
+    return ChannelPlan(channel, schema, targets, decoder)
+
+
+def _decoder(encoding: str, schema: Schema | None) -> Decoder:
+    if encoding == "json":
+        return json.loads
+    factory = _ROS2 if encoding == "cdr" else _PROTOBUF
+    decoder = factory.decoder_for(encoding, schema)
+    if decoder is None:
+        expected = "ros2msg" if encoding == "cdr" else "protobuf"
+        found = schema.encoding if schema else "none"
+        msg = f"needs a {expected} schema, found {found!r}"
+        raise ValueError(msg)
+    return decoder
+
+
+def _ros2_definitions(encoding: str, schema: Schema | None) -> Definitions | None:
+    if encoding != "cdr" or schema is None or schema.encoding != "ros2msg":
+        return None
+    try:
+        return Definitions(schema.name, schema.data.decode("utf-8"))
+    except (ValueError, UnicodeDecodeError):
+        return None  # the generic decoder still works
+
+
+def _numeric_fields(sample: object, definitions: Definitions | None) -> list[str]:
+    if definitions is not None:
+        return [f.name for f in definitions.fields() if f.base in NUMERIC and f.array is None]
+    names = field_names(sample)
+    out = []
+    for name in names:
+        try:
+            value = extract(sample, (name,))
+        except (KeyError, IndexError):
+            continue
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            out.append(name)
+    return out
+
+
+def _sole_field(spec: ChannelSpec, numeric: list[str], *, topic: str, log: str) -> FieldPath:
+    for name in SCALAR_NAMES:
+        if name in numeric:
+            return (name,)
+    if len(numeric) == 1:
+        return (numeric[0],)
+    raise ChannelError(
+        f"{log}: {spec.name} maps to {topic} without a field, and its messages have "
+        f"{len(numeric)} numeric fields ({', '.join(numeric) or 'none'}); add field = \"...\""
+    )
+
+
+def _discover(
+    topic: str,
+    numeric: list[str],
+    metadata: dict[str, str],
+    definitions: Definitions | None,
+    *,
+    log: str,
+) -> list[Target]:
+    """Canonical signals by name: a topic ending in the name, or a field with the name."""
+    found: list[Target] = []
+    leaf = topic.rstrip("/").rsplit("/", 1)[-1]
+    for name, signal in CANONICAL_SIGNALS.items():
+        if leaf == name and (set(SCALAR_NAMES) & set(numeric) or len(numeric) == 1):
+            path = next(((n,) for n in SCALAR_NAMES if n in numeric), (numeric[0],))
+            unit = metadata.get("unit")
+            what = f"{log}: {topic}"
+            scale = factor_to_si(unit, signal.unit, what=what)
+            found.append(_target(name, path, scale, definitions))
+        elif name in numeric:
+            found.append(_target(name, (name,), 1.0, definitions))
+    return found
+
+
+def _target(name: str, path: FieldPath, scale: float, definitions: Definitions | None) -> Target:
+    fixed = None
+    if definitions is not None:
+        try:
+            fixed = definitions.fixed_field(path)
+        except KeyError:
+            fixed = None  # the generic check in make_plan reports the missing field
+    return Target(name=name, path=path, scale=scale, fixed=fixed)
+
+
+def _all_little_endian(buf: ByteArray, data_offsets: IntArray) -> bool:
+    """Every payload starts with the plain little-endian CDR header 00 01."""
+    return bool(np.all(buf[data_offsets] == 0) and np.all(buf[data_offsets + 1] == 1))
+
+
+def _number(value: object, *, topic: str, path: FieldPath, log: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.number):
+        raise ChannelError(
+            f"{log}: field {format_field_path(path)!r} of {topic} is {type(value).__name__} "
+            f"{value!r:.40}, not a number"
+        )
+    return float(value)

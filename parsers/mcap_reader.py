@@ -1,0 +1,307 @@
+"""MCAP logs (JSON, ROS 2 CDR, protobuf; zstd, lz4 or no compression) into canonical signals.
+
+One sequential pass with the mcap library's `StreamReader`, so indexed and unindexed files
+read alike and a truncated file keeps everything before the cut. Chunks are decompressed,
+CRC-checked and parsed here in bulk (`mcap_records`); a corrupt chunk is skipped with a
+warning that says what was lost.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import lz4.frame
+import numpy as np
+import zstandard
+from mcap.exceptions import McapError
+from mcap.records import Channel, Chunk, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+
+from parsers.channels import ChannelMap
+from parsers.mcap_decode import ChannelPlan, make_plan
+from parsers.mcap_records import OPCODE_CHANNEL, OPCODE_MESSAGE, OPCODE_SCHEMA, gather, record_offsets
+from parsers.series import LogData, SourceStats, TimeSeries, source_stats
+from parsers.signals import CANONICAL_SIGNALS
+from trfc_cli.errors import ChannelError, InputFileError, LogFormatError
+
+MAGIC = b"\x89MCAP0\r\n"
+
+_STREAM_ERRORS = (McapError, struct.error, EOFError, ValueError, UnicodeDecodeError, OverflowError)
+"""What the mcap library raises on a cut or garbled record stream."""
+
+
+class _CountingReader:
+    """A binary stream that counts the bytes handed out."""
+
+    def __init__(self, stream: IO[bytes]) -> None:
+        self._stream = stream
+        self.count = 0
+
+    def read(self, size: int = -1) -> bytes:
+        data = self._stream.read(size)
+        self.count += len(data)
+        return data
+
+
+@dataclass
+class _State:
+    log: str
+    channel_map: ChannelMap | None
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    plans: dict[int, ChannelPlan] = field(default_factory=dict)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    skipped_messages: int = 0
+
+
+class McapReader:
+    """Reader for ``.mcap`` files (see `parsers.registry.LogReader`)."""
+
+    format = "mcap"
+    suffixes = (".mcap",)
+
+    def read(self, path: Path, *, channel_map: ChannelMap | None = None, **_: Any) -> LogData:
+        """Read every canonical signal of `path` (see `read_mcap`)."""
+        return read_mcap(path, channel_map=channel_map)
+
+
+def read_mcap(path: Path, *, channel_map: ChannelMap | None = None) -> LogData:
+    """Read the canonical signals of an MCAP file.
+
+    Without `channel_map`, topics whose last element is a canonical name (``/eps/steer_speed``)
+    and top-level numeric fields with a canonical name are taken. Times are log times.
+
+    Raises:
+        InputFileError: the file is missing or unreadable.
+        LogFormatError: not an MCAP file, nothing readable in it, or a needed topic undecodable.
+        ChannelError: a mapped topic or field is not there, or a signal is found twice.
+    """
+    log = path.name
+    size = _check_file(path)
+    state = _State(log=log, channel_map=channel_map)
+    with path.open("rb") as raw:
+        counting = _CountingReader(raw)
+        reader = StreamReader(counting, emit_chunks=True, validate_crcs=True, record_size_limit=size)
+        good = len(MAGIC)
+        try:
+            for record in reader.records:
+                _dispatch(record, state)
+                good = counting.count
+        except McapError as err:
+            if type(err).__name__ == "CRCValidationError" and "DataEnd" in str(err):
+                state.warnings.append(
+                    f"{log}: the data section fails its CRC check; some bytes are corrupt"
+                )
+            else:
+                state.warnings.append(_truncation_warning(state, good, size, err))
+        except (ChannelError, LogFormatError):
+            raise
+        except _STREAM_ERRORS as err:
+            state.warnings.append(_truncation_warning(state, good, size, err))
+    return _finish(path, state)
+
+
+def _check_file(path: Path) -> int:
+    try:
+        with path.open("rb") as f:
+            head = f.read(len(MAGIC))
+            f.seek(0, 2)
+            size = f.tell()
+    except FileNotFoundError as err:
+        raise InputFileError(f"{path}: no such file") from err
+    except IsADirectoryError as err:
+        raise InputFileError(f"{path}: is a folder, not a log file") from err
+    except OSError as err:
+        raise InputFileError(f"{path}: cannot read: {err.strerror}") from err
+    if size == 0:
+        raise LogFormatError(f"{path.name}: the file is empty (0 bytes); record the drive again")
+    if head != MAGIC:
+        raise LogFormatError(
+            f"{path.name}: not an MCAP file (it does not start with the MCAP magic bytes); "
+            "convert it, e.g. a ROS 2 .db3 bag with 'ros2 bag convert', or use a .csv export"
+        )
+    return size
+
+
+def _dispatch(record: object, state: _State) -> None:
+    if isinstance(record, Schema):
+        state.schemas[record.id] = record
+    elif isinstance(record, Channel):
+        state.channels[record.id] = record
+    elif isinstance(record, Chunk):
+        _chunk(record, state)
+    elif isinstance(record, Message):
+        _message(record, state)
+    elif isinstance(record, Metadata):
+        state.metadata[record.name] = dict(record.metadata)
+
+
+def _plan(channel_id: int, payload: bytes, state: _State) -> ChannelPlan | None:
+    plan = state.plans.get(channel_id)
+    if plan is None:
+        channel = state.channels.get(channel_id)
+        if channel is None:
+            return None  # message before its channel: not valid MCAP, counted as skipped
+        schema = state.schemas.get(channel.schema_id)
+        plan = make_plan(
+            channel, schema, payload, channel_map=state.channel_map, log=state.log
+        )
+        state.plans[channel_id] = plan
+    return plan
+
+
+def _message(message: Message, state: _State) -> None:
+    plan = _plan(message.channel_id, message.data, state)
+    if plan is None:
+        state.skipped_messages += 1
+        return
+    plan.add_payloads([message.data], np.array([message.log_time], dtype=np.int64), state.log)
+
+
+def _chunk(chunk: Chunk, state: _State) -> None:
+    data = _decompress(chunk, state)
+    if data is None:
+        return
+    buf = np.frombuffer(data, dtype=np.uint8)
+    try:
+        offsets, opcodes, lengths = record_offsets(buf)
+    except ValueError as err:
+        _skip_chunk(chunk, state, f"its records are garbled ({err})")
+        return
+    for k in np.flatnonzero(opcodes != OPCODE_MESSAGE).tolist():
+        _inner_record(int(opcodes[k]), data[offsets[k] + 9 : offsets[k] + 9 + lengths[k]], state)
+    messages = offsets[opcodes == OPCODE_MESSAGE]
+    if messages.size == 0:
+        return
+    channel_ids = gather(buf, messages + 9, "<u2").astype(np.int64)
+    log_times = gather(buf, messages + 15, "<u8").astype(np.int64)
+    for cid in np.unique(channel_ids).tolist():
+        mine = channel_ids == cid
+        rec = messages[mine]
+        first = int(rec[0])
+        first_len = int(lengths[np.searchsorted(offsets, first)]) - 22
+        plan = _plan(cid, data[first + 31 : first + 31 + first_len], state)
+        if plan is None:
+            state.skipped_messages += rec.size
+            continue
+        plan.add(buf, rec, log_times[mine], state.log)
+
+
+def _inner_record(opcode: int, content: bytes, state: _State) -> None:
+    from io import BytesIO  # noqa: PLC0415 - rare: schemas and channels inside chunks
+
+    from mcap.data_stream import ReadDataStream  # noqa: PLC0415
+
+    stream = ReadDataStream(BytesIO(content))
+    if opcode == OPCODE_SCHEMA:
+        schema = Schema.read(stream)
+        state.schemas[schema.id] = schema
+    elif opcode == OPCODE_CHANNEL:
+        channel = Channel.read(stream)
+        state.channels[channel.id] = channel
+
+
+def _decompress(chunk: Chunk, state: _State) -> bytes | None:
+    try:
+        if chunk.compression == "zstd":
+            data = zstandard.ZstdDecompressor().decompress(
+                chunk.data, max_output_size=chunk.uncompressed_size
+            )
+        elif chunk.compression == "lz4":
+            data = lz4.frame.decompress(chunk.data)
+        elif chunk.compression == "":
+            data = chunk.data
+        else:
+            _skip_chunk(chunk, state, f"its compression {chunk.compression!r} is unknown")
+            return None
+    except (zstandard.ZstdError, RuntimeError, ValueError) as err:
+        _skip_chunk(chunk, state, f"it does not decompress ({err})")
+        return None
+    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        _skip_chunk(chunk, state, "it fails its CRC check (corrupt bytes)")
+        return None
+    if len(data) != chunk.uncompressed_size:
+        _skip_chunk(chunk, state, "its size differs from its header")
+        return None
+    return bytes(data)
+
+
+def _skip_chunk(chunk: Chunk, state: _State, reason: str) -> None:
+    state.warnings.append(
+        f"{state.log}: skipped a chunk of {chunk.uncompressed_size} bytes with messages logged "
+        f"between {chunk.message_start_time} and {chunk.message_end_time} ns: {reason}"
+    )
+
+
+def _truncation_warning(state: _State, good: int, size: int, err: Exception) -> str:
+    kept = sum(sum(t.size for t in p.times) for p in state.plans.values())
+    what = type(err).__name__
+    return (
+        f"{state.log}: the file is cut off or garbled after byte {good} of {size} ({what}); "
+        f"kept the {kept} messages before it, lost the last {size - good} bytes"
+    )
+
+
+def _finish(path: Path, state: _State) -> LogData:
+    log = state.log
+    plans = list(state.plans.values())
+    all_times = [np.concatenate(p.times) for p in plans if p.times]
+    if not all_times:
+        if state.warnings:
+            raise LogFormatError(f"{log}: no message could be read; {state.warnings[0]}")
+        raise LogFormatError(f"{log}: the file holds no messages")
+    t0 = int(min(int(t.min()) for t in all_times))
+    sources: list[SourceStats] = []
+    found: dict[str, list[TimeSeries]] = {}
+    for plan, times_ns in zip([p for p in plans if p.times], all_times, strict=True):
+        time_s = (times_ns - t0) / 1e9
+        sources.append(source_stats(plan.channel.topic, plan.kind, time_s))
+        order = None if bool(np.all(np.diff(times_ns) >= 0)) else np.argsort(times_ns, kind="stable")
+        for target in plan.targets:
+            values = np.concatenate(target.values)
+            found.setdefault(target.name, []).append(
+                TimeSeries(
+                    name=target.name,
+                    unit=CANONICAL_SIGNALS[target.name].unit,
+                    time_s=time_s if order is None else time_s[order],
+                    values=values if order is None else values[order],
+                    source=target.describe(plan.channel.topic),
+                )
+            )
+    topics = sorted({c.topic for c in state.channels.values()})
+    for spec in (state.channel_map or {}).values():
+        if spec.topic is None:
+            raise ChannelError(
+                f"{log}: {spec.name} maps to CSV column {spec.column!r}; an MCAP needs topic = ..."
+            )
+        if spec.topic not in topics:
+            raise ChannelError(
+                f"{log}: topic {spec.topic!r} ({spec.name}) is not in the file; "
+                f"topics there: {', '.join(topics)}"
+            )
+    signals: dict[str, TimeSeries] = {}
+    for name, candidates in found.items():
+        if len(candidates) > 1:
+            raise ChannelError(
+                f"{log}: {name} found in {len(candidates)} places "
+                f"({'; '.join(c.source for c in candidates)}); choose one with --channels"
+            )
+        signals[name] = candidates[0]
+    if state.skipped_messages:
+        state.warnings.append(
+            f"{log}: skipped {state.skipped_messages} messages of channels never declared"
+        )
+    return LogData(
+        path=path,
+        format="mcap",
+        start_time_ns=t0,
+        signals=signals,
+        sources=tuple(sorted(sources, key=lambda s: s.name)),
+        metadata=state.metadata,
+        warnings=tuple(state.warnings),
+    )

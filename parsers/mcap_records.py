@@ -1,0 +1,93 @@
+"""Bulk access to the records inside a decompressed MCAP chunk, with numpy.
+
+A chunk's records are ``opcode (1 byte) | length (8 bytes LE) | content``. Message content is
+``channel_id u16 | sequence u32 | log_time u64 | publish_time u64 | data``. Walking a chunk
+of equal-length records (one message type per chunk, the usual layout) is a single
+vectorised check; mixed chunks are walked record by record.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+IntArray = NDArray[np.int64]
+ByteArray = NDArray[np.uint8]
+
+OPCODE_SCHEMA = 0x03
+OPCODE_CHANNEL = 0x04
+OPCODE_MESSAGE = 0x05
+RECORD_HEADER = 9
+"""Opcode and length bytes in front of every record's content."""
+MESSAGE_DATA = RECORD_HEADER + 2 + 4 + 8 + 8
+"""Offset of a message's data from its record start."""
+
+
+def record_offsets(buf: ByteArray) -> tuple[IntArray, NDArray[np.uint8], IntArray]:
+    """Start offsets, opcodes and content lengths of all records in `buf`.
+
+    Records are walked one by one until eight in a row have the same length; from there runs
+    of equal-length records are confirmed in growing vectorised blocks.
+
+    Raises:
+        ValueError: a record's length runs past the end of the buffer.
+    """
+    n = buf.size
+    raw = buf.tobytes()
+    pieces: list[IntArray] = []
+    singles: list[int] = []
+    pos, streak, last_length = 0, 0, -1
+    while pos < n:
+        if pos + RECORD_HEADER > n:
+            msg = f"record header at byte {pos} cut off at {n}"
+            raise ValueError(msg)
+        length = int.from_bytes(raw[pos + 1 : pos + RECORD_HEADER], "little")
+        step = RECORD_HEADER + length
+        if pos + step > n:
+            msg = f"record at byte {pos} of length {length} runs past the chunk end {n}"
+            raise ValueError(msg)
+        streak = streak + 1 if length == last_length else 0
+        last_length = length
+        singles.append(pos)
+        pos += step
+        if streak >= _STREAK:
+            pieces.append(np.array(singles, dtype=np.int64))
+            singles = []
+            pos = _equal_run(buf, pos, step, pieces)
+            streak = 0
+    pieces.append(np.array(singles, dtype=np.int64))
+    offsets = np.concatenate(pieces)
+    return offsets, buf[offsets], gather_u64(buf, offsets + 1).astype(np.int64)
+
+
+_STREAK = 8
+"""Equal-length records in a row before a vectorised run is tried."""
+
+
+def _equal_run(buf: ByteArray, pos: int, step: int, pieces: list[IntArray]) -> int:
+    """Append the starts of the records of length `step` from `pos` on; return the next start."""
+    opcode, length, block = buf[pos - step], step - RECORD_HEADER, 256
+    while True:
+        count = min(block, (buf.size - pos) // step)
+        if count == 0:
+            return pos
+        candidates = pos + step * np.arange(count, dtype=np.int64)
+        same = (buf[candidates] == opcode) & (gather_u64(buf, candidates + 1) == length)
+        run = count if bool(same.all()) else int(np.argmin(same))
+        pieces.append(candidates[:run])
+        pos += run * step
+        if run < count:
+            return pos
+        block *= 2
+
+
+def gather(buf: ByteArray, offsets: IntArray, dtype: str) -> NDArray[np.generic]:
+    """Values of `dtype` (with byte order, e.g. ``<f8``) starting at each of `offsets`."""
+    size = np.dtype(dtype).itemsize
+    index = offsets[:, None] + np.arange(size, dtype=np.int64)
+    return np.ascontiguousarray(buf[index]).view(dtype).reshape(offsets.size)
+
+
+def gather_u64(buf: ByteArray, offsets: IntArray) -> NDArray[np.uint64]:
+    """Little-endian uint64 at each of `offsets`."""
+    return np.asarray(gather(buf, offsets, "<u8"), dtype=np.uint64)

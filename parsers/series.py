@@ -1,0 +1,94 @@
+"""What readers deliver: time series in canonical names and SI units, and a log inventory."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class TimeSeries:
+    """One signal as logged: its own timestamps, values in SI units after scaling."""
+
+    name: str
+    """Canonical name (DESIGN.md §5)."""
+    unit: str
+    """SI unit of `values`."""
+    time_s: FloatArray
+    """Timestamps from the start of the log [s], increasing."""
+    values: FloatArray
+    """Values [unit]."""
+    source: str
+    """Where the signal came from, e.g. ``/eps/column velocity[0] × 0.0174533``."""
+
+
+@dataclass(frozen=True)
+class SourceStats:
+    """One topic or column of a log, as `trfc inspect` lists it."""
+
+    name: str
+    """Topic (MCAP) or column (CSV)."""
+    kind: str
+    """Schema and encoding (MCAP) or dtype (CSV)."""
+    count: int
+    """Number of messages or non-empty cells."""
+    start_s: float
+    """First timestamp from the start of the log [s]."""
+    end_s: float
+    """Last timestamp from the start of the log [s]."""
+    rate_hz: float
+    """Median sample rate [Hz] (NaN with fewer than two samples)."""
+    gaps: int
+    """Number of intervals longer than `GAP_PERIODS` median periods."""
+    longest_gap_s: float
+    """Longest interval between samples [s]."""
+
+
+GAP_PERIODS = 3.0
+"""An interval longer than this many median sample periods is a gap."""
+
+
+@dataclass(frozen=True)
+class LogData:
+    """Signals read from one log, with what was noticed on the way."""
+
+    path: Path
+    """The log file."""
+    format: str
+    """``mcap`` or ``csv``."""
+    start_time_ns: int
+    """Absolute time of t = 0 as the log states it [ns] (0 if the log has no epoch)."""
+    signals: dict[str, TimeSeries]
+    """Canonical signals found, by name."""
+    sources: tuple[SourceStats, ...]
+    """Every topic or column of the log."""
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    """Metadata records by name (MCAP) or the sidecar ``.meta.json`` flattened (CSV)."""
+    warnings: tuple[str, ...] = ()
+    """Problems that did not stop the read (salvaged truncation, skipped chunks, ...)."""
+
+    @property
+    def duration_s(self) -> float:
+        """Time from the first to the last sample of any source [s]."""
+        if not self.sources:
+            return 0.0
+        return max(s.end_s for s in self.sources) - min(s.start_s for s in self.sources)
+
+
+def source_stats(name: str, kind: str, time_s: FloatArray) -> SourceStats:
+    """Counts, rate and gaps of one topic or column from its timestamps [s]."""
+    t = np.sort(np.asarray(time_s, dtype=float))
+    if t.size == 0:
+        return SourceStats(name, kind, 0, np.nan, np.nan, np.nan, 0, np.nan)
+    if t.size == 1:
+        return SourceStats(name, kind, 1, float(t[0]), float(t[0]), np.nan, 0, 0.0)
+    dt = np.diff(t)
+    period = float(np.median(dt))
+    gaps = int(np.count_nonzero(dt > GAP_PERIODS * period)) if period > 0 else 0
+    rate = 1.0 / period if period > 0 else np.inf
+    return SourceStats(name, kind, t.size, float(t[0]), float(t[-1]), rate, gaps, float(dt.max()))
