@@ -18,7 +18,7 @@ import lz4.frame
 import numpy as np
 import zstandard
 from mcap.exceptions import McapError
-from mcap.records import Channel, Chunk, Message, Metadata, Schema
+from mcap.records import Channel, Chunk, DataEnd, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
 from parsers.channels import ChannelMap
@@ -57,6 +57,7 @@ class _State:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     skipped_messages: int = 0
+    data_end_seen: bool = False
 
 
 class McapReader:
@@ -139,6 +140,8 @@ def _dispatch(record: object, state: _State) -> None:
         _message(record, state)
     elif isinstance(record, Metadata):
         state.metadata[record.name] = dict(record.metadata)
+    elif isinstance(record, DataEnd):
+        state.data_end_seen = True
 
 
 def _plan(channel_id: int, payload: bytes, state: _State) -> ChannelPlan | None:
@@ -240,7 +243,12 @@ def _skip_chunk(chunk: Chunk, state: _State, reason: str) -> None:
 
 def _truncation_warning(state: _State, good: int, size: int, err: Exception) -> str:
     kept = sum(sum(t.size for t in p.times) for p in state.plans.values())
-    what = type(err).__name__
+    what = "struct.error" if isinstance(err, struct.error) else type(err).__name__
+    if state.data_end_seen:
+        return (
+            f"{state.log}: the summary section is cut off or garbled after byte {good} of {size} "
+            f"({what}); all {kept} messages were read"
+        )
     return (
         f"{state.log}: the file is cut off or garbled after byte {good} of {size} ({what}); "
         f"kept the {kept} messages before it, lost the last {size - good} bytes"

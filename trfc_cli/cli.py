@@ -184,6 +184,35 @@ def simulate(
         )
 
 
+@app.command()
+def inspect(
+    log: Annotated[Path, typer.Argument(help="Drive log: .mcap or .csv.")],
+    *,
+    channels: Annotated[
+        Path | None,
+        typer.Option(help="Channel map (TOML) saying where each canonical signal is."),
+    ] = None,
+    time_column: Annotated[
+        str | None, typer.Option(help="CSV only: the time column (default: found by name).")
+    ] = None,
+    time_unit: Annotated[
+        str | None, typer.Option(help="CSV only: unit of the time column: s, ms, us or ns.")
+    ] = None,
+) -> None:
+    """List a log's topics or columns (counts, rates, gaps) and the canonical signals found."""
+    from parsers.channels import load_channel_map  # noqa: PLC0415
+    from parsers.registry import read_log  # noqa: PLC0415
+    from trfc_cli.inspect import inspect_lines  # noqa: PLC0415
+
+    with user_errors():
+        channel_map = load_channel_map(channels) if channels else None
+        data = read_log(log, channel_map=channel_map, time_column=time_column, time_unit=time_unit)
+    for warning in data.warnings:
+        typer.echo(f"trfc: warning: {warning}", err=True)
+    for line in inspect_lines(data):
+        typer.echo(line)
+
+
 def main() -> None:
     """Entry point of the `trfc` console script."""
     app(prog_name="trfc")

@@ -1,0 +1,291 @@
+"""CSV exports of measurement tools into canonical signals.
+
+Columns are named ``name``, ``name [unit]`` or ``name (unit)``. The time column is found by
+its name (time, t, timestamp, time_s, ...) or given; its unit comes from the option, the
+header, a name suffix (``_ms``), or the values: floats are seconds, large-stepped integers
+nanoseconds. Empty cells mean "no sample here" and are left out of that signal.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from parsers.channels import ChannelMap
+from parsers.series import LogData, SourceStats, TimeSeries, source_stats
+from parsers.signals import CANONICAL_SIGNALS
+from parsers.units import factor_to_si
+from trfc_cli.errors import ChannelError, InputFileError, LogFormatError, UsageError
+
+TIME_NAMES = ("time", "time_s", "t", "timestamp", "times", "stamp", "zeit", "time_ms", "time_us",
+              "time_ns", "timestamp_ns", "timestamp_ms", "seconds", "sec")
+"""Column names taken as the time column, in order of preference (case-insensitive)."""
+
+TIME_UNITS = {"s": 1.0, "sec": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "ns": 1e-9}
+"""Time units and their factor to seconds."""
+
+_UNIT = re.compile(r"^(?P<name>.*?)\s*(?:\[(?P<b>[^\]]*)\]|\((?P<p>[^)]*)\))\s*$")
+_EPOCH_S = 1e8
+"""Times above this many seconds (3 years) are taken as an absolute epoch."""
+_INT_NS_MIN_STEP = 1000
+"""An integer time column without a unit is nanoseconds if its median step is at least this."""
+
+
+class CsvReader:
+    """Reader for ``.csv`` files (see `parsers.registry.LogReader`)."""
+
+    format = "csv"
+    suffixes = (".csv", ".txt", ".tsv")
+
+    def read(
+        self,
+        path: Path,
+        *,
+        channel_map: ChannelMap | None = None,
+        time_column: str | None = None,
+        time_unit: str | None = None,
+        **_: Any,
+    ) -> LogData:
+        """Read every canonical signal of `path` (see `read_csv`)."""
+        return read_csv(path, channel_map=channel_map, time_column=time_column, time_unit=time_unit)
+
+
+def split_unit(header: str) -> tuple[str, str | None]:
+    """``"steer_speed [rad/s]"`` → ``("steer_speed", "rad/s")``; no unit gives None."""
+    match = _UNIT.match(header)
+    if not match:
+        return header.strip(), None
+    unit = match.group("b") if match.group("b") is not None else match.group("p")
+    return match.group("name").strip(), unit.strip()
+
+
+def read_csv(
+    path: Path,
+    *,
+    channel_map: ChannelMap | None = None,
+    time_column: str | None = None,
+    time_unit: str | None = None,
+) -> LogData:
+    """Read the canonical signals of a CSV file.
+
+    Raises:
+        InputFileError: the file is missing or unreadable.
+        LogFormatError: empty, no time column, time not numeric or not increasing.
+        ChannelError: a mapped column is missing, a value is not a number, a unit unknown.
+        UsageError: `time_unit` is not one of `TIME_UNITS`.
+    """
+    log = path.name
+    frame = _load(path)
+    columns = [str(c) for c in frame.columns]
+    tcol = _time_column(columns, time_column, log=log)
+    time_s, start_time_ns = _time_seconds(frame[tcol], tcol, time_unit, log=log)
+    sources: list[SourceStats] = []
+    numeric: dict[str, np.ndarray[Any, np.dtype[np.float64]]] = {}
+    for col in columns:
+        if col == tcol:
+            continue
+        values = pd.to_numeric(frame[col], errors="coerce").to_numpy(dtype=float)
+        numeric[col] = values
+        present = ~np.isnan(values)
+        sources.append(source_stats(col, str(frame[col].dtype), time_s[present]))
+    specs = _specs(columns, tcol, channel_map, log=log)
+    signals: dict[str, TimeSeries] = {}
+    for name, (col, scale) in specs.items():
+        values = numeric[col]
+        bad = _first_non_numeric(frame[col], values)
+        if bad is not None:
+            raise ChannelError(
+                f"{log}: column {col!r} has {frame[col].iloc[bad]!r} in data row {bad + 1}, "
+                "not a number; fix the export or leave the cell empty"
+            )
+        keep = ~np.isnan(values)
+        if not keep.any():
+            raise ChannelError(f"{log}: column {col!r} ({name}) has no values, only empty cells")
+        where = f"{col}" + (f" × {scale:g}" if scale != 1.0 else "")
+        signals[name] = TimeSeries(
+            name=name,
+            unit=CANONICAL_SIGNALS[name].unit,
+            time_s=time_s[keep],
+            values=values[keep] * scale,
+            source=where,
+        )
+    return LogData(
+        path=path,
+        format="csv",
+        start_time_ns=start_time_ns,
+        signals=signals,
+        sources=tuple(sources),
+        metadata=_sidecar(path),
+    )
+
+
+def _load(path: Path) -> pd.DataFrame:
+    try:
+        head = path.read_bytes()[:65536]
+    except FileNotFoundError as err:
+        raise InputFileError(f"{path}: no such file") from err
+    except IsADirectoryError as err:
+        raise InputFileError(f"{path}: is a folder, not a log file") from err
+    except OSError as err:
+        raise InputFileError(f"{path}: cannot read: {err.strerror}") from err
+    if not head.strip():
+        raise LogFormatError(f"{path.name}: the file is empty; export the measurement again")
+    encoding = "utf-8-sig"
+    try:
+        text = head.decode(encoding)
+    except UnicodeDecodeError:
+        encoding = "latin-1"
+        text = head.decode(encoding)
+    try:
+        delimiter = csv.Sniffer().sniff(text.split("\n", 1)[0], delimiters=",;\t|").delimiter
+    except csv.Error:
+        delimiter = ","
+    decimal = "," if delimiter == ";" and re.search(r"\d,\d", text) else "."
+    try:
+        frame = pd.read_csv(
+            path, sep=delimiter, decimal=decimal, encoding=encoding, skipinitialspace=True,
+            comment="#",
+        )
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
+        raise LogFormatError(f"{path.name}: not a readable CSV table: {err}") from err
+    if frame.shape[0] == 0:
+        raise LogFormatError(f"{path.name}: the table has a header but no rows")
+    return frame
+
+
+def _time_column(columns: list[str], given: str | None, *, log: str) -> str:
+    if given is not None:
+        if given in columns:
+            return given
+        raise ChannelError(
+            f"{log}: time column {given!r} not found; columns there: {', '.join(columns)}"
+        )
+    by_name = {split_unit(c)[0].lower(): c for c in columns}
+    for name in TIME_NAMES:
+        if name in by_name:
+            return by_name[name]
+    raise LogFormatError(
+        f"{log}: no time column (looked for {', '.join(TIME_NAMES[:5])}, ...); "
+        f"name it with --time-column (columns there: {', '.join(columns)})"
+    )
+
+
+def _time_seconds(
+    series: pd.Series[Any], col: str, unit: str | None, *, log: str
+) -> tuple[np.ndarray[Any, np.dtype[np.float64]], int]:
+    """Times [s] on the log's own axis, or from row 1 when they are an absolute epoch."""
+    values = pd.to_numeric(series, errors="coerce")
+    bad = _first_non_numeric(series, values.to_numpy(dtype=float), empty_is_bad=True)
+    if bad is not None:
+        raise LogFormatError(
+            f"{log}: time column {col!r} has {series.iloc[bad]!r} in data row {bad + 1}, "
+            "not a number; every row needs a time"
+        )
+    factor = _time_factor(values, col, unit, log=log)
+    raw = values.to_numpy()
+    first = float(raw[0]) * factor
+    relative = (raw - raw[0]).astype(float) * factor  # integer differences stay exact
+    if first > _EPOCH_S:
+        exact = raw.dtype.kind in "iu"
+        start_ns = int(raw[0]) * round(factor * 1e9) if exact else round(first * 1e9)
+        seconds = relative
+    else:
+        seconds, start_ns = relative + first, 0
+    step = np.diff(seconds)
+    if np.any(step < 0):
+        k = int(np.argmax(step < 0)) + 1
+        raise LogFormatError(
+            f"{log}: time column {col!r} goes backwards at data row {k + 1} "
+            f"({seconds[k]:.6g} s after {seconds[k - 1]:.6g} s); sort the rows by time"
+        )
+    return seconds, start_ns
+
+
+def _time_factor(values: pd.Series[Any], col: str, unit: str | None, *, log: str) -> float:
+    if unit is not None:
+        if unit not in TIME_UNITS:
+            raise UsageError(f"--time-unit {unit!r}: use one of {', '.join(TIME_UNITS)}")
+        return TIME_UNITS[unit]
+    name, header_unit = split_unit(col)
+    if header_unit is not None:
+        if header_unit.lower() in TIME_UNITS:
+            return TIME_UNITS[header_unit.lower()]
+        raise LogFormatError(
+            f"{log}: time column {col!r} is in {header_unit!r}; give --time-unit (s, ms, us, ns)"
+        )
+    suffix = name.lower().rsplit("_", 1)[-1] if "_" in name else ""
+    if suffix in TIME_UNITS:
+        return TIME_UNITS[suffix]
+    if values.dtype.kind in "iu" and values.size > 1:
+        if float(np.median(np.diff(values.to_numpy()))) >= _INT_NS_MIN_STEP:
+            return 1e-9
+        raise LogFormatError(
+            f"{log}: time column {col!r} holds small integers; say their unit with "
+            "--time-unit (s, ms, us, ns)"
+        )
+    return 1.0
+
+
+def _first_non_numeric(
+    raw: pd.Series[Any], values: np.ndarray[Any, np.dtype[np.float64]], *, empty_is_bad: bool = False
+) -> int | None:
+    missing = np.isnan(values)
+    if not missing.any():
+        return None
+    blank = raw.isna().to_numpy() | raw.astype(str).str.strip().isin(["", "nan", "NaN"]).to_numpy()
+    bad = missing if empty_is_bad else (missing & ~blank)
+    return int(np.argmax(bad)) if bad.any() else None
+
+
+def _specs(
+    columns: list[str], tcol: str, channel_map: ChannelMap | None, *, log: str
+) -> dict[str, tuple[str, float]]:
+    if channel_map is not None:
+        out: dict[str, tuple[str, float]] = {}
+        for spec in channel_map.values():
+            if spec.column is None:
+                raise ChannelError(
+                    f"{log}: {spec.name} maps to topic {spec.topic!r}; a CSV needs column = ..."
+                )
+            if spec.column not in columns:
+                raise ChannelError(
+                    f"{log}: column {spec.column!r} ({spec.name}) is not in the file; "
+                    f"columns there: {', '.join(c for c in columns if c != tcol)}"
+                )
+            out[spec.name] = (spec.column, spec.scale)
+        return out
+    found: dict[str, tuple[str, float]] = {}
+    for col in columns:
+        name, unit = split_unit(col)
+        key = name.lower()
+        if col == tcol or key not in CANONICAL_SIGNALS:
+            continue
+        if key in found:
+            raise ChannelError(
+                f"{log}: {key} found in two columns ({found[key][0]!r}, {col!r}); "
+                "choose one with --channels"
+            )
+        scale = factor_to_si(unit, CANONICAL_SIGNALS[key].unit, what=f"{log}: column {col!r}")
+        found[key] = (col, scale)
+    return found
+
+
+def _sidecar(path: Path) -> dict[str, dict[str, str]]:
+    """Metadata of a simulated CSV (``<stem>.meta.json``), in the MCAP record's form."""
+    sidecar = path.with_name(f"{path.stem}.meta.json")
+    if not sidecar.is_file():
+        return {}
+    try:
+        raw = json.loads(sidecar.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    if not isinstance(raw, dict):
+        return {}
+    flat = {k: v if isinstance(v, str) else json.dumps(v, sort_keys=True) for k, v in raw.items()}
+    return {"trfc.simulation": flat}

@@ -1,0 +1,61 @@
+"""Readers by file type: one small interface, a registry keyed by suffix.
+
+Adding a format (MDF4, Parquet, ...) is one module with a class that has `format`,
+`suffixes` and `read`, and one line in `READERS`. Tests can register a fake.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Protocol
+
+from parsers.channels import ChannelMap
+from parsers.csv_reader import CsvReader
+from parsers.mcap_reader import McapReader
+from parsers.series import LogData
+from trfc_cli.errors import InputFileError, LogFormatError
+
+
+class LogReader(Protocol):
+    """What every reader offers."""
+
+    format: str
+    """Short name of the format, e.g. ``mcap``."""
+    suffixes: tuple[str, ...]
+    """File-name endings it reads, lower case with the dot."""
+
+    def read(self, path: Path, *, channel_map: ChannelMap | None = None, **options: Any) -> LogData:
+        """Read the canonical signals of `path`."""
+        ...
+
+
+READERS: dict[str, LogReader] = {}
+"""Readers by suffix."""
+
+
+def register(reader: LogReader) -> None:
+    """Make `reader` the reader of its suffixes."""
+    for suffix in reader.suffixes:
+        READERS[suffix] = reader
+
+
+register(McapReader())
+register(CsvReader())
+
+
+def read_log(path: Path, *, channel_map: ChannelMap | None = None, **options: Any) -> LogData:
+    """Read a log with the reader registered for its suffix.
+
+    Options (`time_column`, `time_unit`) go to readers that take them.
+
+    Raises:
+        InputFileError: the file does not exist.
+        LogFormatError: no reader for the suffix; otherwise whatever the reader raises.
+    """
+    if not path.exists():
+        raise InputFileError(f"{path}: no such file")
+    reader = READERS.get(path.suffix.lower())
+    if reader is None:
+        known = ", ".join(sorted(READERS))
+        raise LogFormatError(f"{path.name}: trfc reads {known} logs, not {path.suffix or 'files without a suffix'!r}")
+    return reader.read(path, channel_map=channel_map, **options)

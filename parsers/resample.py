@@ -1,0 +1,146 @@
+"""Put chosen signals on one uniform clock: anti-alias, interpolate, and keep gaps out.
+
+Each signal is split at its gaps (intervals over `GAP_PERIODS` of its median period). A run
+sampled faster than the target is first brought to a uniform clock at its own rate and
+low-passed with a zero-phase Butterworth filter below the target Nyquist frequency (zero
+phase, so input and output keep their relative phase, which the FRF depends on); then every
+run is linearly interpolated at the target instants it covers. Target samples inside a gap
+are NaN and marked invalid: they are never interpolated over.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import signal
+
+from parsers.series import GAP_PERIODS, TimeSeries
+from trfc_cli.errors import LogFormatError, UsageError
+
+FloatArray = NDArray[np.float64]
+
+ANTI_ALIAS_FRACTION = 0.8
+"""Anti-alias cut-off as a fraction of the target Nyquist frequency."""
+ANTI_ALIAS_ORDER = 6
+"""Butterworth order (doubled by the forward-backward pass)."""
+DECIMATION_MARGIN = 1.25
+"""A source faster than this times the target rate is low-passed first."""
+
+
+@dataclass(frozen=True)
+class Gap:
+    """An interval in which a signal has no samples."""
+
+    signal: str
+    """Canonical name."""
+    start_s: float
+    """Last sample before the gap [s]."""
+    end_s: float
+    """First sample after the gap [s]."""
+
+
+@dataclass(frozen=True)
+class UniformSignals:
+    """Signals on one uniform clock."""
+
+    rate_hz: float
+    """Sample rate [Hz]."""
+    start_s: float
+    """Time of sample 0 [s]."""
+    values: dict[str, FloatArray]
+    """Values by canonical name, NaN where not valid."""
+    gaps: tuple[Gap, ...]
+    """Gaps found in the sources, over the whole log."""
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples on the clock."""
+        return next(iter(self.values.values())).size if self.values else 0
+
+    @property
+    def time_s(self) -> FloatArray:
+        """Sample instants [s]."""
+        return self.start_s + np.arange(self.n_samples) / self.rate_hz
+
+    @property
+    def valid(self) -> NDArray[np.bool_]:
+        """True where every signal has a value."""
+        return np.logical_and.reduce([np.isfinite(v) for v in self.values.values()])
+
+
+def to_uniform_clock(
+    series: Sequence[TimeSeries], rate_hz: float, *, max_gap_periods: float = GAP_PERIODS
+) -> UniformSignals:
+    """Resample `series` onto one clock at `rate_hz` over the span they all cover.
+
+    Raises:
+        UsageError: `rate_hz` is not positive.
+        LogFormatError: a signal has fewer than two samples, or the signals do not overlap.
+    """
+    if not (math.isfinite(rate_hz) and rate_hz > 0):
+        raise UsageError(f"resampling rate {rate_hz!r} Hz must be positive")
+    cleaned = [_clean(s) for s in series]
+    start = max(float(t[0]) for t, _ in cleaned)
+    end = min(float(t[-1]) for t, _ in cleaned)
+    if end <= start:
+        names = ", ".join(s.name for s in series)
+        raise LogFormatError(f"the signals {names} do not overlap in time")
+    n = math.floor((end - start) * rate_hz + 1e-9) + 1
+    clock = start + np.arange(n) / rate_hz
+    values: dict[str, FloatArray] = {}
+    gaps: list[Gap] = []
+    for s, (t, v) in zip(series, cleaned, strict=True):
+        out = np.full(n, np.nan)
+        period = float(np.median(np.diff(t)))
+        breaks = np.flatnonzero(np.diff(t) > max_gap_periods * period)
+        gaps.extend(Gap(s.name, float(t[k]), float(t[k + 1])) for k in breaks)
+        for lo, hi in zip(np.r_[0, breaks + 1], np.r_[breaks + 1, t.size], strict=True):
+            _fill(out, clock, t[lo:hi], v[lo:hi], source_period=period, rate_hz=rate_hz)
+        values[s.name] = out
+    return UniformSignals(rate_hz=rate_hz, start_s=start, values=values, gaps=tuple(gaps))
+
+
+def _clean(s: TimeSeries) -> tuple[FloatArray, FloatArray]:
+    """Finite samples, sorted, with repeated timestamps dropped (the first one kept)."""
+    keep = np.isfinite(s.time_s) & np.isfinite(s.values)
+    t, v = s.time_s[keep], s.values[keep]
+    order = np.argsort(t, kind="stable")
+    t, v = t[order], v[order]
+    first = np.r_[True, np.diff(t) > 0]
+    t, v = t[first], v[first]
+    if t.size < 2:  # noqa: PLR2004
+        raise LogFormatError(f"{s.name} has {t.size} usable sample(s); at least 2 are needed")
+    return t, v
+
+
+def _fill(
+    out: FloatArray,
+    clock: FloatArray,
+    t: FloatArray,
+    v: FloatArray,
+    *,
+    source_period: float,
+    rate_hz: float,
+) -> None:
+    """Write the run (t, v) into `out` at the clock instants it covers."""
+    lo, hi = np.searchsorted(clock, [t[0], t[-1]], side="left")
+    hi = int(np.searchsorted(clock, t[-1], side="right"))
+    if hi <= lo:
+        return
+    source_rate = 1.0 / source_period
+    if source_rate > DECIMATION_MARGIN * rate_hz and t.size > 1:
+        m = math.floor((t[-1] - t[0]) * source_rate) + 1
+        grid = t[0] + np.arange(m) / source_rate
+        smooth = np.interp(grid, t, v)
+        sos = signal.butter(
+            ANTI_ALIAS_ORDER, ANTI_ALIAS_FRACTION * rate_hz / 2, fs=source_rate, output="sos"
+        )
+        padlen = min(3 * (2 * len(sos) + 1), m - 1)
+        if padlen > 0:
+            smooth = signal.sosfiltfilt(sos, smooth, padlen=padlen)
+        t, v = grid, smooth
+    out[lo:hi] = np.interp(clock[lo:hi], t, v)
