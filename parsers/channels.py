@@ -1,9 +1,9 @@
 """Channel maps (DESIGN.md §5): where a log keeps each canonical signal.
 
-    [channels]
-    steer_current = { topic = "/eps/motor", field = "current_q" }
-    steer_speed   = { topic = "/eps/column", field = "velocity[0]", scale = 0.0174533 }
-    wheel_speed   = { column = "wheel_fl_rad_s" }
+[channels]
+steer_current = { topic = "/eps/motor", field = "current_q" }
+steer_speed   = { topic = "/eps/column", field = "velocity[0]", scale = 0.0174533 }
+wheel_speed   = { column = "wheel_fl_rad_s" }
 """
 
 from __future__ import annotations
@@ -72,14 +72,16 @@ def load_channel_map(path: Path) -> ChannelMap:
 def _spec(name: str, entry: object, *, source: str) -> ChannelSpec:
     if name not in CANONICAL_SIGNALS:
         raise ChannelError(
-            f"{source}: {name!r} is not a canonical signal; use one of {', '.join(CANONICAL_SIGNALS)}"
+            f"{source}: {name!r} is not a canonical signal; "
+            f"use one of {', '.join(CANONICAL_SIGNALS)}"
         )
     if not isinstance(entry, dict):
         raise ChannelError(f"{source}: {name} must be a table like {{ topic = ..., field = ... }}")
     unknown = set(entry) - {"topic", "field", "column", "scale"}
     if unknown:
         raise ChannelError(
-            f"{source}: {name} has unknown key {min(unknown)!r}; keys are topic, field, column, scale"
+            f"{source}: {name} has unknown key {min(unknown)!r}; "
+            "keys are topic, field, column, scale"
         )
     topic, column, field = entry.get("topic"), entry.get("column"), entry.get("field", "")
     if (topic is None) == (column is None):
@@ -89,13 +91,17 @@ def _spec(name: str, entry: object, *, source: str) -> ChannelSpec:
             raise ChannelError(f"{source}: {name}.{key} = {value!r} must be a string")
     if column is not None and field:
         raise ChannelError(f"{source}: {name}: field applies to MCAP topics, not CSV columns")
-    scale = entry.get("scale", 1.0)
-    if isinstance(scale, bool) or not isinstance(scale, int | float) or not math.isfinite(scale):
-        raise ChannelError(f"{source}: {name}.scale = {scale!r} must be a finite number")
-    if scale == 0:
-        raise ChannelError(f"{source}: {name}.scale must not be 0")
+    scale = _scale(entry.get("scale", 1.0), name=name, source=source)
     try:
         path = parse_field_path(field) if field else ()
     except ChannelError as err:
         raise ChannelError(f"{source}: {name}: {err}") from err
-    return ChannelSpec(name=name, topic=topic, field=path, column=column, scale=float(scale))
+    return ChannelSpec(name=name, topic=topic, field=path, column=column, scale=scale)
+
+
+def _scale(scale: object, *, name: str, source: str) -> float:
+    if isinstance(scale, bool) or not isinstance(scale, int | float) or not math.isfinite(scale):
+        raise ChannelError(f"{source}: {name}.scale = {scale!r} must be a finite number")
+    if scale == 0:
+        raise ChannelError(f"{source}: {name}.scale must not be 0")
+    return float(scale)

@@ -23,8 +23,22 @@ from parsers.signals import CANONICAL_SIGNALS
 from parsers.units import factor_to_si
 from trfc_cli.errors import ChannelError, InputFileError, LogFormatError, UsageError
 
-TIME_NAMES = ("time", "time_s", "t", "timestamp", "times", "stamp", "zeit", "time_ms", "time_us",
-              "time_ns", "timestamp_ns", "timestamp_ms", "seconds", "sec")
+TIME_NAMES = (
+    "time",
+    "time_s",
+    "t",
+    "timestamp",
+    "times",
+    "stamp",
+    "zeit",
+    "time_ms",
+    "time_us",
+    "time_ns",
+    "timestamp_ns",
+    "timestamp_ms",
+    "seconds",
+    "sec",
+)
 """Column names taken as the time column, in order of preference (case-insensitive)."""
 
 TIME_UNITS = {"s": 1.0, "sec": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "ns": 1e-9}
@@ -41,7 +55,7 @@ class CsvReader:
     """Reader for ``.csv`` files (see `parsers.registry.LogReader`)."""
 
     format = "csv"
-    suffixes = (".csv", ".txt", ".tsv")
+    suffixes: tuple[str, ...] = (".csv", ".txt", ".tsv")
 
     def read(
         self,
@@ -50,7 +64,7 @@ class CsvReader:
         channel_map: ChannelMap | None = None,
         time_column: str | None = None,
         time_unit: str | None = None,
-        **_: Any,
+        **_: str | None,
     ) -> LogData:
         """Read every canonical signal of `path` (see `read_csv`)."""
         return read_csv(path, channel_map=channel_map, time_column=time_column, time_unit=time_unit)
@@ -149,7 +163,11 @@ def _load(path: Path) -> pd.DataFrame:
     decimal = "," if delimiter == ";" and re.search(r"\d,\d", text) else "."
     try:
         frame = pd.read_csv(
-            path, sep=delimiter, decimal=decimal, encoding=encoding, skipinitialspace=True,
+            path,
+            sep=delimiter,
+            decimal=decimal,
+            encoding=encoding,
+            skipinitialspace=True,
             comment="#",
         )
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
@@ -183,8 +201,10 @@ def _time_seconds(
     values = pd.to_numeric(series, errors="coerce")
     bad = _first_non_numeric(series, values.to_numpy(dtype=float), empty_is_bad=True)
     if bad is not None:
+        cell = series.iloc[bad]
+        what = "an empty cell" if pd.isna(cell) else repr(cell)
         raise LogFormatError(
-            f"{log}: time column {col!r} has {series.iloc[bad]!r} in data row {bad + 1}, "
+            f"{log}: time column {col!r} has {what} in data row {bad + 1}, "
             "not a number; every row needs a time"
         )
     factor = _time_factor(values, col, unit, log=log)
@@ -233,7 +253,10 @@ def _time_factor(values: pd.Series[Any], col: str, unit: str | None, *, log: str
 
 
 def _first_non_numeric(
-    raw: pd.Series[Any], values: np.ndarray[Any, np.dtype[np.float64]], *, empty_is_bad: bool = False
+    raw: pd.Series[Any],
+    values: np.ndarray[Any, np.dtype[np.float64]],
+    *,
+    empty_is_bad: bool = False,
 ) -> int | None:
     missing = np.isnan(values)
     if not missing.any():

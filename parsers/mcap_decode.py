@@ -97,7 +97,8 @@ class ChannelPlan:
                 lengths = gather(buf, record_offsets + 1, "<u8").astype(np.int64)
                 lengths -= MESSAGE_DATA - 9
             payloads = [
-                buf[o : o + n].tobytes() for o, n in zip(data_offsets.tolist(), lengths.tolist(), strict=True)
+                buf[o : o + n].tobytes()
+                for o, n in zip(data_offsets.tolist(), lengths.tolist(), strict=True)
             ]
             target.values.append(self._decode(target, payloads, log))
 
@@ -107,7 +108,9 @@ class ChannelPlan:
         for target in self.targets:
             target.values.append(self._decode(target, payloads, log))
 
-    def _decode(self, target: Target, payloads: list[bytes], log: str) -> np.ndarray[Any, np.dtype[np.float64]]:
+    def _decode(
+        self, target: Target, payloads: list[bytes], log: str
+    ) -> np.ndarray[Any, np.dtype[np.float64]]:
         decoder = self.decoder
         if decoder is None:  # pragma: no cover - plans with targets always have one
             raise LogFormatError(f"{log}: {self.channel.topic} cannot be decoded")
@@ -226,7 +229,7 @@ def _sole_field(spec: ChannelSpec, numeric: list[str], *, topic: str, log: str) 
         return (numeric[0],)
     raise ChannelError(
         f"{log}: {spec.name} maps to {topic} without a field, and its messages have "
-        f"{len(numeric)} numeric fields ({', '.join(numeric) or 'none'}); add field = \"...\""
+        f'{len(numeric)} numeric fields ({", ".join(numeric) or "none"}); add field = "..."'
     )
 
 

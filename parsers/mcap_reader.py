@@ -12,7 +12,7 @@ import struct
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, cast
 
 import lz4.frame
 import numpy as np
@@ -23,7 +23,13 @@ from mcap.stream_reader import StreamReader
 
 from parsers.channels import ChannelMap
 from parsers.mcap_decode import ChannelPlan, make_plan
-from parsers.mcap_records import OPCODE_CHANNEL, OPCODE_MESSAGE, OPCODE_SCHEMA, gather, record_offsets
+from parsers.mcap_records import (
+    OPCODE_CHANNEL,
+    OPCODE_MESSAGE,
+    OPCODE_SCHEMA,
+    gather,
+    record_offsets,
+)
 from parsers.series import LogData, SourceStats, TimeSeries, source_stats
 from parsers.signals import CANONICAL_SIGNALS
 from trfc_cli.errors import ChannelError, InputFileError, LogFormatError
@@ -35,7 +41,7 @@ _STREAM_ERRORS = (McapError, struct.error, EOFError, ValueError, UnicodeDecodeEr
 
 
 class _CountingReader:
-    """A binary stream that counts the bytes handed out."""
+    """A binary stream that counts the bytes handed out (not buffered: the count is exact)."""
 
     def __init__(self, stream: IO[bytes]) -> None:
         self._stream = stream
@@ -64,9 +70,11 @@ class McapReader:
     """Reader for ``.mcap`` files (see `parsers.registry.LogReader`)."""
 
     format = "mcap"
-    suffixes = (".mcap",)
+    suffixes: tuple[str, ...] = (".mcap",)
 
-    def read(self, path: Path, *, channel_map: ChannelMap | None = None, **_: Any) -> LogData:
+    def read(
+        self, path: Path, *, channel_map: ChannelMap | None = None, **_: str | None
+    ) -> LogData:
         """Read every canonical signal of `path` (see `read_mcap`)."""
         return read_mcap(path, channel_map=channel_map)
 
@@ -87,7 +95,12 @@ def read_mcap(path: Path, *, channel_map: ChannelMap | None = None) -> LogData:
     state = _State(log=log, channel_map=channel_map)
     with path.open("rb") as raw:
         counting = _CountingReader(raw)
-        reader = StreamReader(counting, emit_chunks=True, validate_crcs=True, record_size_limit=size)
+        reader = StreamReader(
+            cast("IO[bytes]", counting),
+            emit_chunks=True,
+            validate_crcs=True,
+            record_size_limit=size,
+        )
         good = len(MAGIC)
         try:
             for record in reader.records:
@@ -151,9 +164,7 @@ def _plan(channel_id: int, payload: bytes, state: _State) -> ChannelPlan | None:
         if channel is None:
             return None  # message before its channel: not valid MCAP, counted as skipped
         schema = state.schemas.get(channel.schema_id)
-        plan = make_plan(
-            channel, schema, payload, channel_map=state.channel_map, log=state.log
-        )
+        plan = make_plan(channel, schema, payload, channel_map=state.channel_map, log=state.log)
         state.plans[channel_id] = plan
     return plan
 
@@ -257,41 +268,21 @@ def _truncation_warning(state: _State, good: int, size: int, err: Exception) -> 
 
 def _finish(path: Path, state: _State) -> LogData:
     log = state.log
-    plans = list(state.plans.values())
-    all_times = [np.concatenate(p.times) for p in plans if p.times]
-    if not all_times:
+    plans = [p for p in state.plans.values() if p.times]
+    if not plans:
         if state.warnings:
             raise LogFormatError(f"{log}: no message could be read; {state.warnings[0]}")
         raise LogFormatError(f"{log}: the file holds no messages")
-    t0 = int(min(int(t.min()) for t in all_times))
+    times_ns = [np.concatenate(p.times) for p in plans]
+    t0 = min(int(t.min()) for t in times_ns)
     sources: list[SourceStats] = []
     found: dict[str, list[TimeSeries]] = {}
-    for plan, times_ns in zip([p for p in plans if p.times], all_times, strict=True):
-        time_s = (times_ns - t0) / 1e9
+    for plan, t_ns in zip(plans, times_ns, strict=True):
+        time_s = (t_ns - t0) / 1e9
         sources.append(source_stats(plan.channel.topic, plan.kind, time_s))
-        order = None if bool(np.all(np.diff(times_ns) >= 0)) else np.argsort(times_ns, kind="stable")
-        for target in plan.targets:
-            values = np.concatenate(target.values)
-            found.setdefault(target.name, []).append(
-                TimeSeries(
-                    name=target.name,
-                    unit=CANONICAL_SIGNALS[target.name].unit,
-                    time_s=time_s if order is None else time_s[order],
-                    values=values if order is None else values[order],
-                    source=target.describe(plan.channel.topic),
-                )
-            )
-    topics = sorted({c.topic for c in state.channels.values()})
-    for spec in (state.channel_map or {}).values():
-        if spec.topic is None:
-            raise ChannelError(
-                f"{log}: {spec.name} maps to CSV column {spec.column!r}; an MCAP needs topic = ..."
-            )
-        if spec.topic not in topics:
-            raise ChannelError(
-                f"{log}: topic {spec.topic!r} ({spec.name}) is not in the file; "
-                f"topics there: {', '.join(topics)}"
-            )
+        for series in _plan_series(plan, t_ns, time_s):
+            found.setdefault(series.name, []).append(series)
+    _check_map(state)
     signals: dict[str, TimeSeries] = {}
     for name, candidates in found.items():
         if len(candidates) > 1:
@@ -313,3 +304,36 @@ def _finish(path: Path, state: _State) -> LogData:
         metadata=state.metadata,
         warnings=tuple(state.warnings),
     )
+
+
+def _plan_series(plan: ChannelPlan, t_ns: np.ndarray, time_s: np.ndarray) -> list[TimeSeries]:
+    """The channel's signals, sorted by log time if the messages came out of order."""
+    order = None if bool(np.all(np.diff(t_ns) >= 0)) else np.argsort(t_ns, kind="stable")
+    out = []
+    for target in plan.targets:
+        values = np.concatenate(target.values)
+        out.append(
+            TimeSeries(
+                name=target.name,
+                unit=CANONICAL_SIGNALS[target.name].unit,
+                time_s=time_s if order is None else time_s[order],
+                values=values if order is None else values[order],
+                source=target.describe(plan.channel.topic),
+            )
+        )
+    return out
+
+
+def _check_map(state: _State) -> None:
+    topics = sorted({c.topic for c in state.channels.values()})
+    for spec in (state.channel_map or {}).values():
+        if spec.topic is None:
+            raise ChannelError(
+                f"{state.log}: {spec.name} maps to CSV column {spec.column!r}; "
+                "an MCAP needs topic = ..."
+            )
+        if spec.topic not in topics:
+            raise ChannelError(
+                f"{state.log}: topic {spec.topic!r} ({spec.name}) is not in the file; "
+                f"topics there: {', '.join(topics)}"
+            )

@@ -7,7 +7,7 @@ Adding a format (MDF4, Parquet, ...) is one module with a class that has `format
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Protocol
 
 from parsers.channels import ChannelMap
 from parsers.csv_reader import CsvReader
@@ -24,7 +24,9 @@ class LogReader(Protocol):
     suffixes: tuple[str, ...]
     """File-name endings it reads, lower case with the dot."""
 
-    def read(self, path: Path, *, channel_map: ChannelMap | None = None, **options: Any) -> LogData:
+    def read(
+        self, path: Path, *, channel_map: ChannelMap | None = None, **options: str | None
+    ) -> LogData:
         """Read the canonical signals of `path`."""
         ...
 
@@ -43,7 +45,9 @@ register(McapReader())
 register(CsvReader())
 
 
-def read_log(path: Path, *, channel_map: ChannelMap | None = None, **options: Any) -> LogData:
+def read_log(
+    path: Path, *, channel_map: ChannelMap | None = None, **options: str | None
+) -> LogData:
     """Read a log with the reader registered for its suffix.
 
     Options (`time_column`, `time_unit`) go to readers that take them.
@@ -57,5 +61,7 @@ def read_log(path: Path, *, channel_map: ChannelMap | None = None, **options: An
     reader = READERS.get(path.suffix.lower())
     if reader is None:
         known = ", ".join(sorted(READERS))
-        raise LogFormatError(f"{path.name}: trfc reads {known} logs, not {path.suffix or 'files without a suffix'!r}")
+        raise LogFormatError(
+            f"{path.name}: trfc reads {known} logs, not {path.suffix or 'files without a suffix'!r}"
+        )
     return reader.read(path, channel_map=channel_map, **options)

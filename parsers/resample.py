@@ -69,7 +69,10 @@ class UniformSignals:
     @property
     def valid(self) -> NDArray[np.bool_]:
         """True where every signal has a value."""
-        return np.logical_and.reduce([np.isfinite(v) for v in self.values.values()])
+        valid = np.ones(self.n_samples, dtype=bool)
+        for v in self.values.values():
+            valid &= np.isfinite(v)
+        return valid
 
 
 def to_uniform_clock(
@@ -136,10 +139,10 @@ def _fill(
         m = math.floor((t[-1] - t[0]) * source_rate) + 1
         grid = t[0] + np.arange(m) / source_rate
         smooth = np.interp(grid, t, v)
-        sos = signal.butter(
-            ANTI_ALIAS_ORDER, ANTI_ALIAS_FRACTION * rate_hz / 2, fs=source_rate, output="sos"
-        )
-        padlen = min(3 * (2 * len(sos) + 1), m - 1)
+        cutoff = ANTI_ALIAS_FRACTION * rate_hz / 2
+        sos = signal.butter(ANTI_ALIAS_ORDER, cutoff, fs=source_rate, output="sos")
+        # Odd extension over ten periods of the cut-off lets the edge transients die out.
+        padlen = min(round(10 * source_rate / cutoff), m - 1)
         if padlen > 0:
             smooth = signal.sosfiltfilt(sos, smooth, padlen=padlen)
         t, v = grid, smooth

@@ -102,32 +102,14 @@ class Definitions:
             name = remaining.pop(0)
             if not isinstance(name, str):
                 raise KeyError(f"index [{name}] where a field name belongs")
-            fields = self.fields(type_name)
-            names = [f.name for f in fields]
-            if name not in names:
-                raise KeyError(f"no field {name!r}; fields there: {', '.join(names)}")
-            for f in fields:
-                if f.name == name:
-                    break
-                advanced = self._advance(f, offset)
-                if advanced is None:
-                    return None
-                offset = advanced
+            f, start = self._locate(type_name, name, offset)
             index = remaining.pop(0) if remaining and isinstance(remaining[0], int) else None
-            if f.array == -1 or f.base == "string":
+            if start is None or f.array == -1 or f.base == "string":
                 return None
-            if index is None and f.array is not None:
-                raise KeyError(f"field {name!r} is an array: add an index, e.g. {name}[0]")
-            if index is not None:
-                if f.array is None:
-                    raise KeyError(f"field {name!r} is not an array")
-                if index >= f.array:
-                    raise KeyError(f"index [{index}] beyond {name}, an array of {f.array}")
-                for _ in range(index):
-                    advanced = self._advance(MsgField(f.name, f.base, None), offset)
-                    if advanced is None:
-                        return None
-                    offset = advanced
+            element = self._element(f, index if isinstance(index, int) else None, start)
+            if element is None:
+                return None
+            offset = element
             if f.base in PRIMITIVES:
                 if remaining:
                     raise KeyError(f"field {name!r} is a {f.base}, it has no sub-fields")
@@ -138,9 +120,41 @@ class Definitions:
             type_name = f.base
         return None
 
+    def _locate(self, type_name: str, name: str, offset: int) -> tuple[MsgField, int | None]:
+        """Field `name` of `type_name` and its start when the type starts at `offset`."""
+        fields = self.fields(type_name)
+        names = [f.name for f in fields]
+        if name not in names:
+            raise KeyError(f"no field {name!r}; fields there: {', '.join(names)}")
+        position: int | None = offset
+        for f in fields:
+            if f.name == name:
+                return f, position
+            position = self._advance(f, position) if position is not None else None
+        raise AssertionError  # pragma: no cover - name is in names
+
+    def _element(self, f: MsgField, index: int | None, start: int) -> int | None:
+        """Start of element `index` of fixed array `f` (or of `f` itself when scalar)."""
+        if index is None:
+            if f.array is not None:
+                raise KeyError(f"field {f.name!r} is an array: add an index, e.g. {f.name}[0]")
+            return start
+        if f.array is None:
+            raise KeyError(f"field {f.name!r} is not an array")
+        if index >= f.array:
+            raise KeyError(f"index [{index}] beyond {f.name}, an array of {f.array}")
+        offset: int | None = start
+        for _ in range(index):
+            offset = (
+                self._advance(MsgField(f.name, f.base, None), offset)
+                if offset is not None
+                else None
+            )
+        return offset
+
     def _advance(self, f: MsgField, offset: int) -> int | None:
         """Offset after field `f` starting at `offset`, or None if its size varies."""
-        if f.array == -1 or f.base == "string" or f.base == "wstring":
+        if f.array == -1 or f.base in {"string", "wstring"}:
             return None
         count = 1 if f.array is None else f.array
         for _ in range(count):

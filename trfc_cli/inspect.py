@@ -19,8 +19,10 @@ def inspect_lines(data: LogData) -> list[str]:
         start = f" from {stamp.isoformat(timespec='milliseconds').replace('+00:00', 'Z')}"
     unit = "messages" if data.format == "mcap" else "values"
     lines = [
-        f"{data.path.name}: {data.format.upper()}, {data.duration_s:.3f} s{start}, "
-        f"{len(data.sources)} {what}, {count} {unit}",
+        (
+            f"{data.path.name}: {data.format.upper()}, {data.duration_s:.3f} s{start}, "
+            f"{len(data.sources)} {what}, {count} {unit}"
+        ),
     ]
     name_w = max([len(what) - 1, *(len(s.name) for s in data.sources)])
     kind_w = max([4, *(len(s.kind) for s in data.sources)])

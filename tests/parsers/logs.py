@@ -86,7 +86,9 @@ def write_json_mcap(
         else:
             events.sort(key=lambda e: e[0])
         for t, cid, v in events:
-            writer.add_message(cid, log_time=t, data=json.dumps({"data": v}).encode(), publish_time=t)
+            writer.add_message(
+                cid, log_time=t, data=json.dumps({"data": v}).encode(), publish_time=t
+            )
         writer.finish()
 
 
@@ -110,7 +112,10 @@ def write_ros2_mcap(
                 "/eps/column",
                 joint,
                 {
-                    "header": {"stamp": {"sec": t // 10**9, "nanosec": t % 10**9}, "frame_id": "column"},
+                    "header": {
+                        "stamp": {"sec": t // 10**9, "nanosec": t % 10**9},
+                        "frame_id": "column",
+                    },
                     "name": ["column"],
                     "position": [0.0],
                     "velocity": [speed[k]],
@@ -132,19 +137,25 @@ def write_ros2_mcap(
 
 def wheel_message_class():
     """A protobuf message type made in code (no protoc): trfc_test.WheelState."""
-    file_proto = descriptor_pb2.FileDescriptorProto(name="trfc_test/wheel.proto", package="trfc_test")
+    file_proto = descriptor_pb2.FileDescriptorProto(
+        name="trfc_test/wheel.proto", package="trfc_test"
+    )
     message = file_proto.message_type.add(name="WheelState")
     fields = descriptor_pb2.FieldDescriptorProto
     message.field.add(name="wheel_speed", number=1, type=fields.TYPE_DOUBLE)
     message.field.add(name="wheel_current", number=2, type=fields.TYPE_FLOAT)
     message.field.add(name="label", number=3, type=fields.TYPE_STRING)
-    message.field.add(name="phase_currents", number=4, type=fields.TYPE_DOUBLE, label=fields.LABEL_REPEATED)
+    message.field.add(
+        name="phase_currents", number=4, type=fields.TYPE_DOUBLE, label=fields.LABEL_REPEATED
+    )
     pool = descriptor_pool.DescriptorPool()
     pool.Add(file_proto)
     return message_factory.GetMessageClass(pool.FindMessageTypeByName("trfc_test.WheelState"))
 
 
-def write_protobuf_mcap(path: Path, n: int = 150, *, compression=CompressionType.LZ4) -> dict[str, np.ndarray]:
+def write_protobuf_mcap(
+    path: Path, n: int = 150, *, compression=CompressionType.LZ4
+) -> dict[str, np.ndarray]:
     cls = wheel_message_class()
     speed = 50 + signal_values(n, 3)
     current = signal_values(n, 4).astype(np.float32).astype(float)

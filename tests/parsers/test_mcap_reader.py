@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap.writer import CompressionType
+from mcap_ros2.decoder import DecoderFactory
 from numpy.testing import assert_allclose, assert_array_equal
 
 from parsers import mcap_decode
@@ -68,15 +69,22 @@ def test_ros2_joint_state_and_float32_with_a_channel_map(tmp_path, compression):
     truth = write_ros2_mcap(path, compression=compression)
     channel_map = {
         "steer_speed": ChannelSpec(
-            "steer_speed", topic="/eps/column", field=parse_field_path("velocity[0]"), scale=math.pi / 180
+            "steer_speed",
+            topic="/eps/column",
+            field=parse_field_path("velocity[0]"),
+            scale=math.pi / 180,
         ),
         "steer_current": ChannelSpec(
             "steer_current", topic="/eps/motor", field=parse_field_path("current_q")
         ),
     }
     data = read_mcap(path, channel_map=channel_map)
-    assert_allclose(data.signals["steer_speed"].values, truth["steer_speed_deg_s"] * math.pi / 180, rtol=1e-15)
-    assert_array_equal(data.signals["steer_current"].values, truth["steer_current"])  # float32 exact
+    assert_allclose(
+        data.signals["steer_speed"].values, truth["steer_speed_deg_s"] * math.pi / 180, rtol=1e-15
+    )
+    assert_array_equal(
+        data.signals["steer_current"].values, truth["steer_current"]
+    )  # float32 exact
     assert data.signals["steer_current"].time_s[0] == pytest.approx(1e-6)  # logged 1 µs later
     assert data.signals["steer_speed"].source == "/eps/column velocity[0] × 0.0174533"
     kinds = {s.name: s.kind for s in data.sources}
@@ -89,7 +97,9 @@ def test_ros2_fixed_and_generic_paths_give_identical_arrays(tmp_path, monkeypatc
     channel_map = {
         "steer_current": ChannelSpec("steer_current", topic="/eps/motor", field=("current_q",)),
         "wheel_current": ChannelSpec("wheel_current", topic="/eps/motor", field=("current_d",)),
-        "steer_speed": ChannelSpec("steer_speed", topic="/eps/column", field=("header", "stamp", "nanosec")),
+        "steer_speed": ChannelSpec(
+            "steer_speed", topic="/eps/column", field=("header", "stamp", "nanosec")
+        ),
     }
     calls = []
     original = mcap_decode._target
@@ -110,18 +120,20 @@ def test_ros2_fixed_and_generic_paths_give_identical_arrays(tmp_path, monkeypatc
 
 
 def test_ros2_log_read_by_the_mcap_library_agrees(tmp_path):
-    from mcap_ros2.decoder import DecoderFactory
-
     path = tmp_path / "ros2.mcap"
     write_ros2_mcap(path, n=120)
     with path.open("rb") as f:
         reference = [
             m.velocity[0]
-            for _, ch, _, m in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages()
+            for _, ch, _, m in make_reader(
+                f, decoder_factories=[DecoderFactory()]
+            ).iter_decoded_messages()
             if ch.topic == "/eps/column"
         ]
     spec = ChannelSpec("steer_speed", topic="/eps/column", field=("velocity", 0))
-    assert_array_equal(read_mcap(path, channel_map={"steer_speed": spec}).signals["steer_speed"].values, reference)
+    assert_array_equal(
+        read_mcap(path, channel_map={"steer_speed": spec}).signals["steer_speed"].values, reference
+    )
 
 
 @pytest.mark.parametrize("compression", COMPRESSIONS)
@@ -150,10 +162,16 @@ def test_missing_empty_and_foreign_files(tmp_path):
     with pytest.raises(InputFileError, match=r"nope\.mcap: no such file"):
         read_mcap(tmp_path / "nope.mcap")
     (tmp_path / "empty.mcap").write_bytes(b"")
-    with pytest.raises(LogFormatError, match=r"^empty\.mcap: the file is empty \(0 bytes\); record the drive again$"):
+    with pytest.raises(
+        LogFormatError,
+        match=r"^empty\.mcap: the file is empty \(0 bytes\); record the drive again$",
+    ):
         read_mcap(tmp_path / "empty.mcap")
     (tmp_path / "bag.mcap").write_bytes(b"SQLite format 3\x00" + bytes(100))
-    with pytest.raises(LogFormatError, match=r"^bag\.mcap: not an MCAP file \(it does not start with the MCAP magic bytes\); convert it"):
+    with pytest.raises(
+        LogFormatError,
+        match=r"^bag\.mcap: not an MCAP file \(it does not start with the MCAP magic bytes\); convert it",
+    ):
         read_mcap(tmp_path / "bag.mcap")
 
 
@@ -191,7 +209,10 @@ def test_cut_inside_the_first_chunk_reads_nothing(tmp_path):
     write_json_mcap(path, _topics(3000))
     start, length = _chunk_spans(path)[0]
     (tmp_path / "cut.mcap").write_bytes(path.read_bytes()[: start + length // 2])
-    with pytest.raises(LogFormatError, match=r"^cut\.mcap: no message could be read; cut\.mcap: the file is cut off"):
+    with pytest.raises(
+        LogFormatError,
+        match=r"^cut\.mcap: no message could be read; cut\.mcap: the file is cut off",
+    ):
         read_mcap(tmp_path / "cut.mcap")
 
 
@@ -208,7 +229,9 @@ def test_flipped_byte_in_a_chunk_skips_that_chunk(tmp_path, compression):
     data = read_mcap(bad)
     (warning,) = data.warnings
     assert warning.startswith("flipped.mcap: skipped a chunk of ")
-    assert any(r in warning for r in ("CRC check", "does not decompress", "garbled", "size differs"))
+    assert any(
+        r in warning for r in ("CRC check", "does not decompress", "garbled", "size differs")
+    )
     n = data.signals["steer_speed"].values.size
     assert 2000 < n < 3000
     assert np.all(np.isin(data.signals["steer_speed"].values, topics["/eps/steer_speed"]))
@@ -243,10 +266,16 @@ def test_missing_field_names_the_fields_there(tmp_path):
     path = tmp_path / "ros2.mcap"
     write_ros2_mcap(path, n=5)
     spec = ChannelSpec("steer_speed", topic="/eps/column", field=("velocity", 3))
-    with pytest.raises(ChannelError, match=r"^ros2\.mcap: field 'velocity\[3\]' not in /eps/column \(sensor_msgs/msg/JointState\): index \[3\] beyond an array of 1$"):
+    with pytest.raises(
+        ChannelError,
+        match=r"^ros2\.mcap: field 'velocity\[3\]' not in /eps/column \(sensor_msgs/msg/JointState\): index \[3\] beyond an array of 1$",
+    ):
         read_mcap(path, channel_map={"steer_speed": spec})
     spec = ChannelSpec("steer_speed", topic="/eps/column", field=("speed",))
-    with pytest.raises(ChannelError, match=r"no field 'speed'; fields there: header, name, position, velocity, effort"):
+    with pytest.raises(
+        ChannelError,
+        match=r"no field 'speed'; fields there: header, name, position, velocity, effort",
+    ):
         read_mcap(path, channel_map={"steer_speed": spec})
 
 
@@ -254,13 +283,17 @@ def test_string_field_is_not_a_number(tmp_path):
     path = tmp_path / "proto.mcap"
     write_protobuf_mcap(path, n=3)
     spec = ChannelSpec("wheel_speed", topic="/wheel_fl/state", field=("label",))
-    with pytest.raises(ChannelError, match=r"field 'label' of /wheel_fl/state is str 'fl', not a number"):
+    with pytest.raises(
+        ChannelError, match=r"field 'label' of /wheel_fl/state is str 'fl', not a number"
+    ):
         read_mcap(path, channel_map={"wheel_speed": spec})
 
 
 def test_signal_found_twice_asks_for_a_map(tmp_path):
     path = tmp_path / "twice.mcap"
-    write_json_mcap(path, {"/a/steer_speed": signal_values(5, 1), "/b/steer_speed": signal_values(5, 2)})
+    write_json_mcap(
+        path, {"/a/steer_speed": signal_values(5, 1), "/b/steer_speed": signal_values(5, 2)}
+    )
     with pytest.raises(
         ChannelError,
         match=r"^twice\.mcap: steer_speed found in 2 places \(/a/steer_speed data; /b/steer_speed data\); "
