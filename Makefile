@@ -21,6 +21,10 @@ demo: $(STAMP)
 test: lint $(STAMP)
 	$(BIN)/pytest
 
+## bench: the benchmarks, each printing ratios against a baseline run on the same data
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_ingest.py
+
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .

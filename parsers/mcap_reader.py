@@ -1,25 +1,28 @@
 """MCAP logs (JSON, ROS 2 CDR, protobuf; zstd, lz4 or no compression) into canonical signals.
 
-One sequential pass with the mcap library's `StreamReader`, so indexed and unindexed files
-read alike and a truncated file keeps everything before the cut. Chunks are decompressed,
-CRC-checked and parsed here in bulk (`mcap_records`); a corrupt chunk is skipped with a
-warning that says what was lost.
+One sequential pass over the records (decoded with the mcap library's record classes), so
+indexed and unindexed files read alike and a truncated file keeps everything before the cut.
+Chunks are decompressed, CRC-checked and parsed here in bulk (`mcap_records`); a corrupt
+chunk is skipped with a warning that says what was lost.
 """
 
 from __future__ import annotations
 
+import io
 import struct
 import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, cast
+from typing import IO, Any
 
 import lz4.frame
 import numpy as np
 import zstandard
-from mcap.exceptions import McapError
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import EndOfFile, McapError
+from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, DataEnd, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
 
 from parsers.channels import ChannelMap
 from parsers.mcap_decode import ChannelPlan, make_plan
@@ -38,19 +41,6 @@ MAGIC = b"\x89MCAP0\r\n"
 
 _STREAM_ERRORS = (McapError, struct.error, EOFError, ValueError, UnicodeDecodeError, OverflowError)
 """What the mcap library raises on a cut or garbled record stream."""
-
-
-class _CountingReader:
-    """A binary stream that counts the bytes handed out (not buffered: the count is exact)."""
-
-    def __init__(self, stream: IO[bytes]) -> None:
-        self._stream = stream
-        self.count = 0
-
-    def read(self, size: int = -1) -> bytes:
-        data = self._stream.read(size)
-        self.count += len(data)
-        return data
 
 
 @dataclass
@@ -93,31 +83,59 @@ def read_mcap(path: Path, *, channel_map: ChannelMap | None = None) -> LogData:
     log = path.name
     size = _check_file(path)
     state = _State(log=log, channel_map=channel_map)
-    with path.open("rb") as raw:
-        counting = _CountingReader(raw)
-        reader = StreamReader(
-            cast("IO[bytes]", counting),
-            emit_chunks=True,
-            validate_crcs=True,
-            record_size_limit=size,
-        )
+    with path.open("rb") as stream:
+        stream.seek(len(MAGIC))
         good = len(MAGIC)
         try:
-            for record in reader.records:
+            for record in _records(stream, size):
                 _dispatch(record, state)
-                good = counting.count
-        except McapError as err:
-            if type(err).__name__ == "CRCValidationError" and "DataEnd" in str(err):
-                state.warnings.append(
-                    f"{log}: the data section fails its CRC check; some bytes are corrupt"
-                )
-            else:
-                state.warnings.append(_truncation_warning(state, good, size, err))
+                good = stream.tell()
         except (ChannelError, LogFormatError):
             raise
         except _STREAM_ERRORS as err:
             state.warnings.append(_truncation_warning(state, good, size, err))
     return _finish(path, state)
+
+
+_PARSED: dict[int, Any] = {
+    Opcode.SCHEMA: Schema,
+    Opcode.CHANNEL: Channel,
+    Opcode.CHUNK: Chunk,
+    Opcode.METADATA: Metadata,
+    Opcode.DATA_END: DataEnd,
+}
+"""Records decoded with the mcap library's record classes; all others are skipped unread."""
+
+
+def _records(stream: IO[bytes], size: int) -> Iterator[object]:
+    """The data records of an MCAP, in file order, up to the footer (None for skipped ones).
+
+    Indexes, statistics and summary records are skipped without parsing: they describe the
+    data this pass reads anyway, and parsing message indexes costs more than the messages.
+
+    Raises:
+        EndOfFile: the file ends before its footer (truncated).
+        ValueError: a record's length runs past the end of the file (garbled or truncated).
+    """
+    while True:
+        header = stream.read(9)
+        if len(header) < 9:  # noqa: PLR2004 - opcode and length
+            raise EndOfFile
+        opcode, length = struct.unpack("<BQ", header)
+        if length > size - stream.tell():
+            msg = f"record of {length} bytes runs past the end of the file"
+            raise ValueError(msg)
+        if opcode == Opcode.FOOTER:
+            return
+        if opcode == Opcode.MESSAGE:
+            content = stream.read(length)
+            yield Message.read(ReadDataStream(io.BytesIO(content)), length)
+        elif opcode in _PARSED:
+            content = stream.read(length)
+            yield _PARSED[opcode].read(ReadDataStream(io.BytesIO(content)))
+        else:
+            stream.seek(length, io.SEEK_CUR)
+            yield None
 
 
 def _check_file(path: Path) -> int:
@@ -207,11 +225,7 @@ def _chunk(chunk: Chunk, state: _State) -> None:
 
 
 def _inner_record(opcode: int, content: bytes, state: _State) -> None:
-    from io import BytesIO  # noqa: PLC0415 - rare: schemas and channels inside chunks
-
-    from mcap.data_stream import ReadDataStream  # noqa: PLC0415
-
-    stream = ReadDataStream(BytesIO(content))
+    stream = ReadDataStream(io.BytesIO(content))
     if opcode == OPCODE_SCHEMA:
         schema = Schema.read(stream)
         state.schemas[schema.id] = schema
@@ -254,7 +268,10 @@ def _skip_chunk(chunk: Chunk, state: _State, reason: str) -> None:
 
 def _truncation_warning(state: _State, good: int, size: int, err: Exception) -> str:
     kept = sum(sum(t.size for t in p.times) for p in state.plans.values())
-    what = "struct.error" if isinstance(err, struct.error) else type(err).__name__
+    if isinstance(err, EndOfFile):
+        what = "it ends before its footer"
+    else:
+        what = str(err) or type(err).__name__
     if state.data_end_seen:
         return (
             f"{state.log}: the summary section is cut off or garbled after byte {good} of {size} "
@@ -273,7 +290,7 @@ def _finish(path: Path, state: _State) -> LogData:
         if state.warnings:
             raise LogFormatError(f"{log}: no message could be read; {state.warnings[0]}")
         raise LogFormatError(f"{log}: the file holds no messages")
-    times_ns = [np.concatenate(p.times) for p in plans]
+    times_ns = [_drain(p.times) for p in plans]  # pieces freed as they are joined
     t0 = min(int(t.min()) for t in times_ns)
     sources: list[SourceStats] = []
     found: dict[str, list[TimeSeries]] = {}
@@ -311,7 +328,7 @@ def _plan_series(plan: ChannelPlan, t_ns: np.ndarray, time_s: np.ndarray) -> lis
     order = None if bool(np.all(np.diff(t_ns) >= 0)) else np.argsort(t_ns, kind="stable")
     out = []
     for target in plan.targets:
-        values = np.concatenate(target.values)
+        values = _drain(target.values)
         out.append(
             TimeSeries(
                 name=target.name,
@@ -322,6 +339,13 @@ def _plan_series(plan: ChannelPlan, t_ns: np.ndarray, time_s: np.ndarray) -> lis
             )
         )
     return out
+
+
+def _drain(pieces: list[np.ndarray]) -> np.ndarray:
+    """Join `pieces` and empty the list, so peak memory holds one copy, not two."""
+    joined = np.concatenate(pieces)
+    pieces.clear()
+    return joined
 
 
 def _check_map(state: _State) -> None:

@@ -199,7 +199,8 @@ def test_truncated_file_is_salvaged_with_a_warning(tmp_path):
     (warning,) = data.warnings
     kept = sum(s.count for s in data.sources)
     assert warning == (
-        f"cut.mcap: the file is cut off or garbled after byte {spans[3][0]} of {cut} (EndOfFile); "
+        f"cut.mcap: the file is cut off or garbled after byte {spans[3][0]} of {cut} "
+        f"(record of {spans[3][1] - 9} bytes runs past the end of the file); "
         f"kept the {kept} messages before it, lost the last {cut - spans[3][0]} bytes"
     )
 
