@@ -4,7 +4,6 @@ import re
 import shlex
 from pathlib import Path
 
-import pytest
 from typer.testing import CliRunner
 
 from trfc_cli.cli import app
@@ -57,8 +56,10 @@ EXAMPLES = [
 ]
 
 
-@pytest.mark.parametrize("command", EXAMPLES)
-def test_readme_examples_run(tmp_path, monkeypatch, command):
+def test_readme_examples_run_in_order(tmp_path, monkeypatch):
+    """The README's `trfc ...` lines, run one after another in one folder as a reader would."""
+    assert len(EXAMPLES) >= 5
     monkeypatch.chdir(tmp_path)
-    result = runner_invoke(shlex.split(command)[1:])
-    assert result.exit_code == 0, result.stderr
+    for command in EXAMPLES:
+        result = runner_invoke(shlex.split(command)[1:])
+        assert result.exit_code == 0, f"{command}: {result.stderr}"
