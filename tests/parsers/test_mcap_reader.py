@@ -13,7 +13,7 @@ from parsers import mcap_decode
 from parsers.channels import ChannelSpec
 from parsers.fieldpath import parse_field_path
 from parsers.mcap_reader import read_mcap
-from trfc_cli.errors import ChannelError, InputFileError, LogFormatError
+from trfc_cli.errors import ChannelError, InputFileError, LogFormatError, TrfcError
 
 from .logs import T0_NS, signal_values, write_json_mcap, write_protobuf_mcap, write_ros2_mcap
 
@@ -301,3 +301,25 @@ def test_signal_found_twice_asks_for_a_map(tmp_path):
         r"choose one with --channels$",
     ):
         read_mcap(path)
+
+
+@pytest.mark.parametrize("compression", COMPRESSIONS)
+def test_random_corruption_never_escapes_as_a_traceback(tmp_path, compression):
+    """Flip bytes anywhere: the reader returns data (maybe with warnings) or a TrfcError."""
+    path = tmp_path / "log.mcap"
+    write_json_mcap(path, _topics(2000), chunk_size=8000, compression=compression)
+    raw = path.read_bytes()
+    rng = np.random.default_rng(5)
+    outcomes = {"read": 0, "error": 0}
+    for trial in range(60):
+        bad = bytearray(raw)
+        for pos in rng.integers(8, len(raw), size=1 + trial % 3):
+            bad[pos] ^= int(rng.integers(1, 256))
+        victim = tmp_path / f"bad{trial}.mcap"
+        victim.write_bytes(bytes(bad))
+        try:
+            read_mcap(victim)
+            outcomes["read"] += 1
+        except TrfcError:
+            outcomes["error"] += 1
+    assert sum(outcomes.values()) == 60
