@@ -1,0 +1,244 @@
+"""Discrete ARX identification per window, after anti-alias decimation.
+
+    y[t] + a1 y[t-1] + ... + a_na y[t-na] = b0 u[t] + ... + b_na u[t-na] + c + e[t]
+
+Plain ARX(2, 2) on fast raw data is biased by output noise (DESIGN.md §4), so the signals
+are first decimated to `arx_rate_hz` (about 10x the mode) and the order is chosen by BIC
+over `arx_orders` on a sample of windows (one order per log: a per-window choice would add
+variance). The friction mode is the pole pair in the band nearest the model's own FRF peak
+(`modes.dominant_discrete_mode`); its uncertainty comes from the parameter covariance
+through the root sensitivity dz/da_k = -z^(na-k) / A'(z).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import signal
+
+from trfc_cli.lsq import BatchFit, batched_lstsq
+from trfc_cli.modes import Flag, FlagArray, ModeTrack, refuse
+from trfc_cli.settings import SubsystemSettings
+from trfc_cli.windows import Windows, make_windows
+
+FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
+
+_MIN_RUN = 30
+"""Decimated samples a run needs for the zero-phase filter's padding."""
+ORDER_SAMPLE = 200
+"""Windows used to choose the order."""
+PEAK_GRID = 160
+"""Log-spaced frequencies on which each model's FRF peak is searched."""
+MIN_R_SQUARED = 0.3
+CHUNK = 4096
+
+
+def decimate(x: FloatArray, factor: int, *, rate_hz: float) -> FloatArray:
+    """Anti-alias (zero-phase Butterworth at 0.8 of the new Nyquist) and keep every `factor`-th.
+
+    Each finite run is filtered on its own, so NaN gaps stay gaps and do not spread.
+    """
+    if factor == 1:
+        return x.copy()
+    sos = signal.butter(6, 0.8 * rate_hz / factor / 2, fs=rate_hz, output="sos")
+    out = np.full(x.size, np.nan)
+    finite = np.isfinite(x)
+    edges = np.flatnonzero(np.diff(np.r_[0, finite.astype(np.int8), 0]))
+    for lo, hi in zip(edges[::2], edges[1::2], strict=True):
+        if hi - lo > _MIN_RUN * factor:
+            out[lo:hi] = signal.sosfiltfilt(sos, x[lo:hi])
+    return out[::factor]
+
+
+def arx_track(
+    u: FloatArray,
+    y: FloatArray,
+    windows: Windows,
+    settings: SubsystemSettings,
+    base_flags: FlagArray,
+    *,
+    clock_start_s: float,
+) -> tuple[ModeTrack, int]:
+    """Natural frequency per window by ARX; also returns the order used."""
+    factor = max(round(settings.rate_hz / settings.arx_rate_hz), 1)
+    rate = settings.rate_hz / factor
+    ud, yd = (
+        decimate(u, factor, rate_hz=settings.rate_hz),
+        decimate(y, factor, rate_hz=settings.rate_hz),
+    )
+    dec = make_windows(
+        windows.end_s,
+        clock_start_s=clock_start_s,
+        rate_hz=rate,
+        n_samples=ud.size,
+        window_s=settings.window_s,
+    )
+    n = windows.end_s.size
+    f0, std, zeta, quality = (np.full(n, np.nan) for _ in range(4))
+    flags = base_flags.copy()
+    flags[~dec.covered] |= Flag.NOT_COVERED
+    frames_u, frames_y = dec.frame(ud), dec.frame(yd)
+    covered = np.flatnonzero(dec.covered)
+    clean = np.asarray(np.isfinite(frames_u).all(axis=1) & np.isfinite(frames_y).all(axis=1))
+    flags[covered[~clean]] |= Flag.GAP
+    order = settings.arx_order or _choose_order(
+        frames_u[clean], frames_y[clean], settings.arx_orders
+    )
+    lo, hi = settings.band_hz
+    grid = np.geomspace(lo, hi, PEAK_GRID)
+    for start in range(0, covered.size, CHUNK):
+        part = slice(start, start + CHUNK)
+        ok = clean[part]
+        idx = covered[part][ok]
+        if idx.size == 0:
+            continue
+        fit = _fit(frames_u[part][ok], frames_y[part][ok], order)
+        freq, damping, sd = _modes(fit, order, rate, settings.band_hz, grid)
+        f0[idx], std[idx], zeta[idx], quality[idx] = freq, sd, damping, fit.r_squared
+    fitted = dec.covered & ((flags & Flag.GAP) == 0)
+    flags[fitted & ~np.isfinite(f0)] |= Flag.NO_MODE
+    flags[fitted & ~(quality >= MIN_R_SQUARED)] |= Flag.POOR_FIT
+    refuse(f0, flags, std, zeta)
+    return ModeTrack("arx", f0, std, zeta, quality, flags), order
+
+
+def _regression(fu: FloatArray, fy: FloatArray, order: int) -> tuple[FloatArray, FloatArray]:
+    """ARX(order, order + 1) regressors with a constant, and targets, per window."""
+    length = fu.shape[1]
+    rows = length - order
+    cols = [-fy[:, order - k : length - k] for k in range(1, order + 1)]
+    cols += [fu[:, order - k : length - k] for k in range(order + 1)]
+    cols.append(np.ones((fu.shape[0], rows)))
+    return np.stack(cols, axis=2), fy[:, order:]
+
+
+def _fit(fu: FloatArray, fy: FloatArray, order: int) -> BatchFit:
+    fu = fu - fu.mean(axis=1, keepdims=True)
+    fy = fy - fy.mean(axis=1, keepdims=True)
+    phi, target = _regression(fu, fy, order)
+    return batched_lstsq(phi, target)
+
+
+def _choose_order(fu: FloatArray, fy: FloatArray, orders: tuple[int, ...]) -> int:
+    """The order with the lowest BIC summed over up to `ORDER_SAMPLE` evenly spread windows."""
+    if fu.shape[0] == 0:
+        return orders[len(orders) // 2]
+    pick = np.unique(np.linspace(0, fu.shape[0] - 1, min(ORDER_SAMPLE, fu.shape[0])).astype(int))
+    best, best_bic = orders[0], math.inf
+    for order in orders:
+        if fu.shape[1] - order < 4 * (2 * order + 2):  # too few rows for this many parameters
+            continue
+        fit = _fit(fu[pick], fy[pick], order)
+        rows = fu.shape[1] - order
+        n_par = 2 * order + 2
+        bic = float(np.nansum(rows * np.log(fit.residual_variance) + n_par * np.log(rows)))
+        if bic < best_bic:
+            best, best_bic = order, bic
+    return best
+
+
+def _modes(
+    fit: BatchFit, order: int, rate: float, band: tuple[float, float], grid: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """f0, ζ and std(f0) of the friction mode of each window's ARX model (vectorised)."""
+    n = fit.theta.shape[0]
+    a = np.concatenate([np.ones((n, 1)), fit.theta[:, :order]], axis=1)  # A(z) coefficients
+    b = fit.theta[:, order : 2 * order + 1]
+    finite = np.isfinite(a).all(axis=1)
+    a = np.where(finite[:, None], a, 0.0)
+    a[~finite, 0] = 1.0
+    companion = np.zeros((n, order, order))
+    companion[:, 0, :] = -a[:, 1:]
+    companion[:, np.arange(1, order), np.arange(order - 1)] = 1.0
+    poles = np.asarray(np.linalg.eigvals(companion), dtype=np.complex128)  # (n, order)
+    zinv = np.exp(-2j * np.pi * grid / rate)
+    powers = zinv[None, :] ** np.arange(order + 1)[:, None]  # (order+1, grid)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        gain = np.abs((np.nan_to_num(b) @ powers) / (a @ powers))
+    peak = grid[np.argmax(np.nan_to_num(gain), axis=1)]
+    freq, damping, which = _select(poles, rate, band, peak)
+    sd = _frequency_std(
+        poles, which, a=a, cov_a=fit.covariance[:, :order, :order], rate=rate, freq=freq
+    )
+    freq[~finite] = np.nan
+    return freq, damping, sd
+
+
+def _select(
+    poles: ComplexArray, rate: float, band: tuple[float, float], peak: FloatArray
+) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
+    """Vectorised `modes.dominant_discrete_mode`: f0, ζ and the poles used (i, j per window).
+
+    A complex pole p (upper half plane) stands for its pair, encoded (i, i); a pair of real
+    poles (i, j) is an over-damped mode with f0 = √(s_i s_j) / 2π.
+    """
+    n, order = poles.shape
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.log(poles) * rate
+    nyquist = np.pi * rate
+    usable = (s.real < 0) & (np.abs(s.imag) < 0.999 * nyquist) & np.isfinite(s)
+    tiny = 1e-9 * rate
+    is_complex = usable & (s.imag > tiny)
+    is_real = usable & (np.abs(s.imag) <= tiny)
+    pairs = [(i, i) for i in range(order)] + [
+        (i, j) for i in range(order) for j in range(i + 1, order)
+    ]
+    i_idx = np.array([p[0] for p in pairs])
+    j_idx = np.array([p[1] for p in pairs])
+    si, sj = s[:, i_idx], s[:, j_idx]
+    same = i_idx == j_idx
+    with np.errstate(invalid="ignore"):
+        w = np.where(same, np.abs(si), np.sqrt(np.abs(si.real * sj.real)))
+        zeta = np.where(same, -si.real / np.abs(si), -(si.real + sj.real) / (2 * w))
+    valid = np.where(same, is_complex[:, i_idx], is_real[:, i_idx] & is_real[:, j_idx])
+    f = w / (2 * np.pi)
+    valid &= (f >= band[0]) & (f <= band[1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        distance = np.where(valid, np.abs(np.log(f / peak[:, None])), np.inf)
+    best = np.argmin(distance, axis=1)
+    rows = np.arange(n)
+    found = np.isfinite(distance[rows, best])
+    freq = np.where(found, f[rows, best], np.nan)
+    damping = np.where(found, zeta[rows, best], np.nan)
+    which = np.stack([i_idx[best], j_idx[best]], axis=1)
+    return freq, damping, which
+
+
+def _frequency_std(
+    poles: ComplexArray,
+    which: NDArray[np.int64],
+    *,
+    a: FloatArray,
+    cov_a: FloatArray,
+    rate: float,
+    freq: FloatArray,
+) -> FloatArray:
+    """std(f0) from cov(a) through the root sensitivity of the chosen pole(s)."""
+    n, order = poles.shape
+    rows = np.arange(n)
+    k = np.arange(1, order + 1)
+
+    def dz_da(z: ComplexArray) -> ComplexArray:
+        # A(z) = z^na + a1 z^(na-1) + ... + a_na: dz/da_k = -z^(na-k) / A'(z)
+        deriv = np.zeros(n, dtype=complex)
+        for m in range(order):  # A'(z) = Σ (na - m) a_m z^(na - m - 1)
+            deriv += (order - m) * a[:, m] * z ** (order - m - 1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.asarray(-(z[:, None] ** (order - k[None, :])) / deriv[:, None])
+
+    zi, zj = poles[rows, which[:, 0]], poles[rows, which[:, 1]]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        si, sj = np.log(zi) * rate, np.log(zj) * rate
+        dsi = rate * dz_da(zi) / zi[:, None]
+        dsj = rate * dz_da(zj) / zj[:, None]
+        pair = which[:, 0] == which[:, 1]
+        # complex: f = |s|/2π → df = Re(conj(s) ds) / (2π|s|);
+        # real pair: df = f/2 (ds_i/s_i + ds_j/s_j)
+        g_complex = (np.conj(si)[:, None] * dsi).real / (2 * np.pi * np.abs(si)[:, None])
+        g_real = 0.5 * freq[:, None] * (dsi / si[:, None] + dsj / sj[:, None]).real
+        grad = np.where(pair[:, None], g_complex, g_real)
+        var = np.einsum("wi,wij,wj->w", grad, cov_a, grad)
+    return np.sqrt(np.where(var >= 0, var, np.nan))

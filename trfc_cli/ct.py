@@ -1,0 +1,117 @@
+"""Continuous-time fit of the friction mode per window (state-variable filter method).
+
+The mode is modelled as y/u = (b1 s + b0) / (s² + a1 s + a0), which holds for the steering
+column speed (b0 ≈ 0, the relaxation pole far above the band) and for the wheel speed.
+Both signals pass the same prefilter F(s) = ωc³ / (s + ωc)³, which also yields their exact
+first and second derivatives, so per window
+
+    s²F y = -a1 sF y - a0 F y + b1 sF u + b0 F u + c
+
+is linear least squares. Then f0 = √a0 / 2π and ζ = a1 / (2√a0) directly, for lightly and
+over-damped modes alike: no poles to pick. The prefilter is discretised with a first-order
+hold, which keeps the frequency scale exact for smooth signals (a bilinear map would shift
+f0 by (π f0 / fs)² / 3, 0.5 % for 2 Hz at 50 Hz).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import signal
+
+from trfc_cli.lsq import batched_lstsq
+from trfc_cli.modes import Flag, FlagArray, ModeTrack, continuous_mode, refuse
+from trfc_cli.settings import SubsystemSettings
+from trfc_cli.windows import Windows
+
+FloatArray = NDArray[np.float64]
+
+SETTLING_TIME_CONSTANTS = 8.0
+"""Prefilter time constants (1/ωc) after a start or gap before its output is used."""
+MIN_R_SQUARED = 0.3
+"""A fit explaining less of s²F y than this is refused."""
+CHUNK = 4096
+"""Windows fitted per batch (bounds memory on long logs)."""
+
+
+def prefilter_bank(rate_hz: float, corner_hz: float) -> list[tuple[FloatArray, FloatArray]]:
+    """Discrete filters (b, a) for s^k F(s), k = 0, 1, 2, with F = ωc³ / (s + ωc)³."""
+    wc = 2 * math.pi * corner_hz
+    # z''' = ωc³ u - 3ωc z'' - 3ωc² z' - ωc³ z, states [z, z', z''] = [F u, s F u, s² F u]
+    a = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-(wc**3), -3 * wc**2, -3 * wc]])
+    b = np.array([[0.0], [0.0], [wc**3]])
+    c = np.eye(3)
+    d = np.zeros((3, 1))
+    ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, d), 1.0 / rate_hz, method="foh")
+    bank = []
+    for k in range(3):
+        num, den = signal.ss2tf(ad, bd, cd[k : k + 1], dd[k : k + 1])
+        bank.append((np.asarray(num[0], dtype=float), np.asarray(den, dtype=float)))
+    return bank
+
+
+def filtered(x: FloatArray, bank: list[tuple[FloatArray, FloatArray]], settle: int) -> FloatArray:
+    """s^k F x for k = 0, 1, 2, shape (3, samples); NaN inside gaps and while settling.
+
+    The filters restart after every gap (NaN run), so a gap spoils only `settle` samples
+    after it rather than the rest of the log.
+    """
+    out = np.full((3, x.size), np.nan)
+    finite = np.isfinite(x)
+    edges = np.flatnonzero(np.diff(np.r_[0, finite.astype(np.int8), 0]))
+    for lo, hi in zip(edges[::2], edges[1::2], strict=True):
+        run = x[lo:hi] - x[lo]  # start the filter from rest at the run's first value
+        for k, (num, den) in enumerate(bank):
+            part = signal.lfilter(num, den, run)
+            if k == 0:
+                part = part + x[lo]
+            out[k, lo + settle : hi] = part[settle:]
+    return out
+
+
+def ct_track(
+    u: FloatArray,
+    y: FloatArray,
+    windows: Windows,
+    settings: SubsystemSettings,
+    base_flags: FlagArray,
+) -> ModeTrack:
+    """Natural frequency per window by the continuous-time fit."""
+    bank = prefilter_bank(settings.rate_hz, settings.ct_prefilter_hz)
+    settle = math.ceil(
+        SETTLING_TIME_CONSTANTS * settings.rate_hz / (2 * math.pi * settings.ct_prefilter_hz)
+    )
+    fu = filtered(u, bank, settle)
+    fy = filtered(y, bank, settle)
+    n = windows.end_s.size
+    f0 = np.full(n, np.nan)
+    std = np.full(n, np.nan)
+    zeta = np.full(n, np.nan)
+    quality = np.full(n, np.nan)
+    flags = base_flags.copy()
+    covered = np.flatnonzero(windows.covered)
+    framed = [windows.frame(s) for s in (fy[2], fy[1], fy[0], fu[1], fu[0])]
+    for lo in range(0, covered.size, CHUNK):
+        idx = covered[lo : lo + CHUNK]
+        y2, y1, y0, u1, u0 = (f[lo : lo + CHUNK] for f in framed)
+        spoiled = np.asarray(~(np.isfinite(y2).all(axis=1) & np.isfinite(u1).all(axis=1)))
+        flags[idx[spoiled]] |= Flag.GAP
+        phi = np.stack([-y1, -y0, u1, u0, np.ones_like(y0)], axis=2)
+        phi[spoiled] = 0.0
+        target = np.where(spoiled[:, None], 0.0, y2)
+        fit = batched_lstsq(phi, target)
+        a1, a0 = fit.theta[:, 0], fit.theta[:, 1]
+        freq, damping = continuous_mode(a1, a0)
+        # δf0 = f0 · δa0 / (2 a0): first-order propagation of the a0 variance.
+        with np.errstate(invalid="ignore", divide="ignore"):
+            sd = freq * np.sqrt(fit.covariance[:, 1, 1]) / (2 * a0)
+        f0[idx], std[idx], zeta[idx], quality[idx] = freq, sd, damping, fit.r_squared
+    lo_band, hi_band = settings.band_hz
+    fitted = windows.covered & ((flags & Flag.GAP) == 0)
+    flags[fitted & ~((f0 >= lo_band) & (f0 <= hi_band))] |= Flag.NO_MODE
+    flags[fitted & ~(quality >= MIN_R_SQUARED)] |= Flag.POOR_FIT
+    flags[~windows.covered] |= Flag.NOT_COVERED
+    refuse(f0, flags, std, zeta)
+    return ModeTrack("ct", f0, std, zeta, quality, flags)

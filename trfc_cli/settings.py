@@ -1,0 +1,136 @@
+"""Identification settings per subsystem: signals, search band, clocks, windows, thresholds.
+
+The defaults come from the identification benchmark (benchmarks/bench_identify.py): a 2 s
+steering window and a 0.25 s wheel window meet the accuracy targets at 10 % output noise
+with the shortest delay after a friction step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from trfc_cli.errors import UsageError
+
+
+@dataclass(frozen=True)
+class SubsystemSettings:
+    """How one subsystem's natural frequency is identified."""
+
+    name: str
+    """``steering`` or ``wheel``."""
+    input_signal: str
+    """Canonical name of the motor current [A]."""
+    output_signal: str
+    """Canonical name of the speed [rad/s]."""
+    band_hz: tuple[float, float]
+    """Where the friction mode is searched [Hz]."""
+    rate_hz: float
+    """Uniform analysis clock [Hz]."""
+    window_s: float
+    """Window length [s]; each estimate uses the window that ends at its time."""
+    hop_s: float
+    """Time between estimates [s]."""
+    arx_rate_hz: float
+    """Clock of the ARX fit after anti-alias decimation [Hz] (about 10x the mode)."""
+    arx_orders: tuple[int, ...] = (2, 3, 4, 5, 6)
+    """ARX orders na (nb = na + 1) the information criterion chooses from."""
+    arx_order: int | None = None
+    """Fixed ARX order instead of the criterion's choice."""
+    ct_prefilter_hz: float = 2.0
+    """Corner of the continuous-time fit's state-variable prefilter (ωc/2π) [Hz]."""
+    welch_segments: int = 3
+    """Half-overlapping Welch segments per window (Δf = (segments + 1) / (2 · window))."""
+    min_coherence: float = 0.5
+    """Mean coherence over the band below which a spectral estimate is refused [1]."""
+    min_excitation_a: float = 0.01
+    """Input standard deviation in a window below which it is refused [A]."""
+    min_relative_excitation: float = 0.2
+    """Input standard deviation below this fraction of the log's median is refused [1]."""
+    max_yaw_rate: float = 0.1
+    """Largest |yaw rate| of straight driving [rad/s] (when the log has yaw_rate)."""
+    max_speed_variation: float = 0.05
+    """Largest std/mean of vehicle speed in a window (when the log has speed) [1]."""
+    min_speed_mps: float = 2.0
+    """Slowest vehicle speed at which the tire models hold [m/s]."""
+    rls_memory_s: float = 1.0
+    """Time constant of the recursive fit's exponential forgetting [s]."""
+
+    @property
+    def rls_forgetting(self) -> float:
+        """Forgetting factor λ per sample of the analysis clock, exp(-1 / (memory · rate))."""
+        return math.exp(-1.0 / (self.rls_memory_s * self.rate_hz))
+
+    def with_changes(self, **changes: Any) -> SubsystemSettings:  # noqa: ANN401 - dataclass fields
+        """A copy with `changes`, checked.
+
+        Raises:
+            UsageError: a value is out of range.
+        """
+        new = dataclasses.replace(self, **changes)
+        new.check()
+        return new
+
+    def check(self) -> None:
+        """Raise `UsageError` for settings that cannot work."""
+        lo, hi = self.band_hz
+        label = f"{self.name}:"
+        if not (0 < lo < hi):
+            raise UsageError(f"{label} band {self.band_hz} Hz must be 0 < low < high")
+        if hi >= self.rate_hz / 2:
+            raise UsageError(
+                f"{label} band top {hi:g} Hz must be below half the analysis rate "
+                f"{self.rate_hz:g} Hz"
+            )
+        if hi >= self.arx_rate_hz / 2:
+            raise UsageError(
+                f"{label} band top {hi:g} Hz must be below half the ARX rate "
+                f"{self.arx_rate_hz:g} Hz"
+            )
+        if not (math.isfinite(self.window_s) and self.window_s * lo >= 0.25):  # noqa: PLR2004
+            raise UsageError(
+                f"{label} window {self.window_s:g} s is too short for a band starting at {lo:g} Hz "
+                f"(needs at least a quarter period: {0.25 / lo:g} s)"
+            )
+        if not (0 < self.hop_s <= self.window_s):
+            raise UsageError(f"{label} hop {self.hop_s:g} s must be in (0, window]")
+        if self.arx_order is not None and self.arx_order < 2:  # noqa: PLR2004
+            raise UsageError(f"{label} ARX order {self.arx_order} must be at least 2")
+        if not (math.isfinite(self.rls_memory_s) and self.rls_memory_s * self.rate_hz >= 10):  # noqa: PLR2004
+            raise UsageError(
+                f"{label} RLS memory {self.rls_memory_s:g} s must span at least 10 samples"
+            )
+
+
+STEERING = SubsystemSettings(
+    name="steering",
+    input_signal="steer_current",
+    output_signal="steer_speed",
+    band_hz=(0.3, 5.0),
+    rate_hz=50.0,
+    window_s=2.0,
+    hop_s=0.05,
+    arx_rate_hz=25.0,
+    ct_prefilter_hz=2.0,
+)
+"""Steering: 1-3 Hz mode, robust but slow."""
+
+WHEEL = SubsystemSettings(
+    name="wheel",
+    input_signal="wheel_current",
+    output_signal="wheel_speed",
+    band_hz=(5.0, 50.0),
+    rate_hz=500.0,
+    window_s=0.25,
+    hop_s=0.05,
+    arx_rate_hz=250.0,
+    ct_prefilter_hz=20.0,
+    min_excitation_a=0.1,
+    rls_memory_s=0.25,
+)
+"""In-wheel motor: 10-30 Hz mode, fast but noisy."""
+
+METHODS = ("ct", "arx", "spectral")
+"""Identification methods: continuous-time fit, discrete ARX, Welch H1 with a parametric fit."""

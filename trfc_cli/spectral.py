@@ -1,0 +1,186 @@
+"""Welch H1 frequency response and coherence per window, with a parametric fit near the peak.
+
+Each window is split into `welch_segments` half-overlapping Hann segments; H1 = Sxy / Sxx
+and γ² = |Sxy|² / (Sxx Syy) are averaged over them. A 2 s window at 1 Hz resolution has
+only a few bins in the band, so the peak is not read off a bin: the model
+(b1 s + b0) / (s² + a1 s + a0) is fitted to H1 over the band by weighted linear least
+squares (Levy), refined by Sanathanan-Koerner iterations, each bin weighted by the inverse
+variance of H1, (1 - γ²) |H|² / γ². Then f0 = √a0 / 2π. The interpolated peak of |H1|
+(parabola in log frequency) and its prominence are kept as diagnostics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import signal
+
+from trfc_cli.lsq import batched_lstsq
+from trfc_cli.modes import Flag, FlagArray, ModeTrack, continuous_mode, refuse
+from trfc_cli.settings import SubsystemSettings
+from trfc_cli.windows import Windows
+
+FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
+
+ZERO_PAD = 4
+"""FFT length over segment length: a smooth spectrum for display and peak search."""
+SK_ITERATIONS = 3
+"""Sanathanan-Koerner re-weightings after the first Levy fit."""
+HANN_BIN_CORRELATION = 1.5
+"""Equivalent noise bandwidth of a Hann window [bins]: neighbouring bins are not independent."""
+CHUNK = 2048
+
+
+@dataclass(frozen=True)
+class WindowSpectra:
+    """H1 and coherence of each covered window on the band's bins."""
+
+    frequency_hz: FloatArray
+    """Bin frequencies [Hz]."""
+    window_index: NDArray[np.int64]
+    """Which estimate time each row belongs to."""
+    h1: ComplexArray
+    """H1 = Sxy / Sxx, shape (rows, bins) [output unit per A]."""
+    coherence: FloatArray
+    """Magnitude-squared coherence γ², shape (rows, bins) [1]."""
+    peak_hz: FloatArray
+    """Interpolated peak of |H1| in the band, per row [Hz]."""
+    prominence: FloatArray
+    """Peak |H1| over the band's median |H1|, per row [1]."""
+
+
+def spectral_track(
+    u: FloatArray,
+    y: FloatArray,
+    windows: Windows,
+    settings: SubsystemSettings,
+    base_flags: FlagArray,
+) -> tuple[ModeTrack, WindowSpectra]:
+    """Natural frequency per window from the Welch H1 estimate, and the spectra themselves."""
+    nseg = settings.welch_segments
+    nperseg = 2 * windows.length // (nseg + 1)
+    step = nperseg // 2
+    nfft = int(2 ** np.ceil(np.log2(ZERO_PAD * nperseg)))
+    freq = np.asarray(np.fft.rfftfreq(nfft, d=1.0 / settings.rate_hz), dtype=np.float64)
+    lo, hi = settings.band_hz
+    band = (freq >= lo) & (freq <= hi)
+    f_band = freq[band]
+    taper = signal.get_window("hann", nperseg)
+    n = windows.end_s.size
+    f0, std, zeta, quality = (np.full(n, np.nan) for _ in range(4))
+    flags = base_flags.copy()
+    covered = np.flatnonzero(windows.covered)
+    frames_u, frames_y = windows.frame(u), windows.frame(y)
+    h_rows, c_rows, peaks, proms = [], [], [], []
+    for start in range(0, covered.size, CHUNK):
+        idx = covered[start : start + CHUNK]
+        fu, fy = frames_u[start : start + CHUNK], frames_y[start : start + CHUNK]
+        spoiled = ~(np.isfinite(fu).all(axis=1) & np.isfinite(fy).all(axis=1))
+        flags[idx[spoiled]] |= Flag.GAP
+        sxx, syy, sxy = _cross_spectra(
+            np.nan_to_num(fu), np.nan_to_num(fy), nperseg=nperseg, step=step, nfft=nfft, taper=taper
+        )
+        with np.errstate(invalid="ignore", divide="ignore"):
+            h = (sxy / sxx)[:, band]
+            coh = (np.abs(sxy) ** 2 / (sxx * syy))[:, band]
+        peak, prominence = _peak(f_band, np.asarray(np.abs(h), dtype=np.float64))
+        a1, a0, cov_a0 = _fit(
+            f_band,
+            h,
+            np.asarray(coh, dtype=np.float64),
+            peak,
+            n_segments=nseg,
+            oversampling=nfft / nperseg,
+        )
+        freq0, damping = continuous_mode(a1, a0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            sd = freq0 * np.sqrt(cov_a0) / (2 * a0)
+        mean_coh = np.nanmean(coh, axis=1)
+        f0[idx], std[idx], zeta[idx], quality[idx] = freq0, sd, damping, mean_coh
+        h_rows.append(h)
+        c_rows.append(coh)
+        peaks.append(peak)
+        proms.append(prominence)
+    fitted = windows.covered & ((flags & Flag.GAP) == 0)
+    flags[fitted & ~(quality >= settings.min_coherence)] |= Flag.LOW_COHERENCE
+    flags[fitted & ~((f0 >= lo) & (f0 <= hi))] |= Flag.NO_MODE
+    flags[~windows.covered] |= Flag.NOT_COVERED
+    refuse(f0, flags, std, zeta)
+    spectra = WindowSpectra(
+        frequency_hz=f_band,
+        window_index=covered,
+        h1=np.concatenate(h_rows) if h_rows else np.empty((0, f_band.size), complex),
+        coherence=np.concatenate(c_rows) if c_rows else np.empty((0, f_band.size)),
+        peak_hz=np.concatenate(peaks) if peaks else np.empty(0),
+        prominence=np.concatenate(proms) if proms else np.empty(0),
+    )
+    return ModeTrack("spectral", f0, std, zeta, quality, flags), spectra
+
+
+def _cross_spectra(
+    fu: FloatArray, fy: FloatArray, *, nperseg: int, step: int, nfft: int, taper: FloatArray
+) -> tuple[FloatArray, FloatArray, ComplexArray]:
+    """Segment-averaged auto and cross spectra per window (constant detrend per segment)."""
+    n_seg = (fu.shape[1] - nperseg) // step + 1
+    index = np.arange(n_seg)[:, None] * step + np.arange(nperseg)[None, :]
+    su, sy = fu[:, index], fy[:, index]  # (windows, segments, nperseg)
+    su = (su - su.mean(axis=2, keepdims=True)) * taper
+    sy = (sy - sy.mean(axis=2, keepdims=True)) * taper
+    xu = np.fft.rfft(su, n=nfft, axis=2)
+    xy = np.fft.rfft(sy, n=nfft, axis=2)
+    sxx = np.mean(np.abs(xu) ** 2, axis=1)
+    syy = np.mean(np.abs(xy) ** 2, axis=1)
+    sxy = np.mean(np.conj(xu) * xy, axis=1)
+    return sxx, syy, sxy
+
+
+def _peak(f: FloatArray, magnitude: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Parabolic (in ln f, ln|H|) interpolation of each row's largest bin, and prominence."""
+    rows = np.arange(magnitude.shape[0])
+    safe = np.where(np.isfinite(magnitude), magnitude, 0.0)
+    k = np.clip(np.argmax(safe, axis=1), 1, f.size - 2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        la, lb, lc = (np.log(safe[rows, k + d]) for d in (-1, 0, 1))
+        x = np.log(f)
+        denom = la - 2 * lb + lc
+        offset = np.where(denom < 0, 0.5 * (la - lc) / denom, 0.0)
+        offset = np.clip(offset, -1.0, 1.0)
+        step = np.where(offset >= 0, x[k + 1] - x[k], x[k] - x[k - 1])
+        peak = np.exp(x[k] + offset * step)
+        prominence = safe[rows, k] / np.median(safe, axis=1)
+    return peak, prominence
+
+
+def _fit(
+    f: FloatArray,
+    h: ComplexArray,
+    coh: FloatArray,
+    peak_hz: FloatArray,
+    *,
+    n_segments: int,
+    oversampling: float,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Sanathanan-Koerner fit of (b1 s + b0)/(s² + a1 s + a0): a1, a0 and var(a0) per row."""
+    s = 2j * np.pi * f[None, :]
+    gamma2 = np.clip(np.nan_to_num(coh), 1e-3, 0.999)
+    h = np.nan_to_num(h)
+    var_h = (1 - gamma2) * np.abs(h) ** 2 / (2 * n_segments * gamma2) + 1e-30
+    w_peak = 2 * np.pi * np.where(np.isfinite(peak_hz), peak_hz, np.sqrt(f[0] * f[-1]))
+    a_prev = s**2 + w_peak[:, None] * s + w_peak[:, None] ** 2  # ζ = 0.5 start
+    for _ in range(SK_ITERATIONS + 1):
+        weight = 1.0 / np.sqrt(var_h * np.abs(a_prev) ** 2)
+        columns = [-s * h, -h, s * np.ones_like(h), np.ones_like(h)]
+        complex_phi = np.stack(columns, axis=2) * weight[:, :, None]
+        complex_target = (s**2 * h) * weight
+        phi = np.concatenate([complex_phi.real, complex_phi.imag], axis=1)
+        target = np.concatenate([complex_target.real, complex_target.imag], axis=1)
+        fit = batched_lstsq(phi, target, coloured=False)
+        a1, a0 = fit.theta[:, 0], fit.theta[:, 1]
+        a_prev = s**2 + a1[:, None] * s + a0[:, None]
+        a_prev = np.where(np.isfinite(a_prev), a_prev, 1.0)
+    # Zero-padded and Hann-tapered bins are correlated: widen by the bins per independent one.
+    cov_a0 = fit.covariance[:, 1, 1] * oversampling * HANN_BIN_CORRELATION
+    return fit.theta[:, 0], fit.theta[:, 1], cov_a0

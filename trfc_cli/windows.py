@@ -1,0 +1,57 @@
+"""Windows over a uniform clock: one per estimate time, ending at that time (causal).
+
+Estimates of all subsystems share one clock, ``t_j = j · hop``; the estimate at t_j uses the
+samples in [t_j - window, t_j) of its subsystem's clock.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class Windows:
+    """Windows of equal length on one uniform clock."""
+
+    end_s: FloatArray
+    """Estimate times: the end of each window [s]."""
+    start_index: IntArray
+    """First sample of each window on the clock; -1 where the window is not covered."""
+    length: int
+    """Samples per window."""
+
+    @property
+    def covered(self) -> NDArray[np.bool_]:
+        """True where the whole window lies on the clock."""
+        return self.start_index >= 0
+
+    def frame(self, x: FloatArray) -> FloatArray:
+        """The covered windows of `x` as rows, shape (covered windows, length) (a view)."""
+        view = sliding_window_view(x, self.length)
+        return view[self.start_index[self.covered]].astype(np.float64, copy=False)
+
+
+def estimate_times(start_s: float, end_s: float, hop_s: float) -> FloatArray:
+    """The shared estimate clock: multiples of `hop_s` in (start_s, end_s] [s]."""
+    first = math.floor(start_s / hop_s) + 1
+    last = math.floor(end_s / hop_s + 1e-9)
+    return np.arange(first, last + 1) * hop_s
+
+
+def make_windows(
+    end_s: FloatArray, *, clock_start_s: float, rate_hz: float, n_samples: int, window_s: float
+) -> Windows:
+    """Windows of `window_s` ending at each of `end_s` on a clock of `n_samples` at `rate_hz`."""
+    length = round(window_s * rate_hz)
+    stop = np.round((end_s - clock_start_s) * rate_hz).astype(np.int64)  # exclusive
+    start = stop - length
+    ok = (start >= 0) & (stop <= n_samples)
+    return Windows(end_s=end_s, start_index=np.where(ok, start, -1), length=length)
