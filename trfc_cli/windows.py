@@ -43,7 +43,7 @@ def estimate_times(start_s: float, end_s: float, hop_s: float) -> FloatArray:
     """The shared estimate clock: multiples of `hop_s` in (start_s, end_s] [s]."""
     first = math.floor(start_s / hop_s) + 1
     last = math.floor(end_s / hop_s + 1e-9)
-    return np.arange(first, last + 1) * hop_s
+    return np.arange(first, last + 1, dtype=np.float64) * hop_s
 
 
 def make_windows(
