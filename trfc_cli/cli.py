@@ -13,6 +13,7 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
+import numpy as np
 import typer
 
 from trfc_cli import __version__
@@ -211,6 +212,84 @@ def inspect(
         typer.echo(f"trfc: warning: {warning}", err=True)
     for line in inspect_lines(data):
         typer.echo(line)
+
+
+class MethodName(StrEnum):
+    """Natural-frequency methods."""
+
+    ct = "ct"
+    arx = "arx"
+    spectral = "spectral"
+    rls = "rls"
+
+
+@app.command()
+def analyze(
+    log: Annotated[Path, typer.Argument(help="Drive log: .mcap or .csv.")],
+    *,
+    out: Annotated[
+        Path | None,
+        typer.Option("-o", "--out", help="Output folder (default: trfc-<log name> here)."),
+    ] = None,
+    channels: Annotated[
+        Path | None,
+        typer.Option(help="Channel map (TOML) saying where each canonical signal is."),
+    ] = None,
+    method: Annotated[
+        MethodName,
+        typer.Option(help="Natural-frequency method for the main f0 columns (all are written)."),
+    ] = MethodName.ct,
+    time_column: Annotated[
+        str | None, typer.Option(help="CSV only: the time column (default: found by name).")
+    ] = None,
+    time_unit: Annotated[
+        str | None, typer.Option(help="CSV only: unit of the time column: s, ms, us or ns.")
+    ] = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Replace results already in the output folder.")
+    ] = False,
+) -> None:
+    """Identify the steering and wheel natural frequencies per window and write the results."""
+    from parsers.channels import load_channel_map  # noqa: PLC0415
+    from reports.results import write_results  # noqa: PLC0415
+    from trfc_cli.analyze import AnalysisSettings, analyze_log  # noqa: PLC0415
+    from trfc_cli.progress import steps  # noqa: PLC0415
+
+    out_dir = out or Path(f"trfc-{log.stem}")
+    with user_errors():
+        channel_map = load_channel_map(channels) if channels else None
+        settings = AnalysisSettings(
+            method=method.value, options={"time_column": time_column, "time_unit": time_unit}
+        )
+        with steps(["reading", "steering", "wheel"], label=log.name) as on_step:
+            analysis = analyze_log(log, channel_map=channel_map, settings=settings, on_step=on_step)
+        written = write_results(analysis, out_dir, force=force)
+    for warning in analysis.log.warnings:
+        typer.echo(f"trfc: warning: {warning}", err=True)
+    typer.echo(f"wrote {', '.join(str(p) for p in written)}")
+    for line in analysis_lines(analysis):
+        typer.echo(line)
+
+
+def analysis_lines(analysis: object) -> list[str]:
+    """Short text summary of an analysis for the terminal."""
+    from trfc_cli.analyze import Analysis  # noqa: PLC0415
+
+    if not isinstance(analysis, Analysis):  # pragma: no cover - typed for the lazy import
+        return []
+    ident = analysis.identification
+    lines = [f"  {ident.time_s.size} estimate times, main method {analysis.settings.method}"]
+    for name, sub in ident.subsystems.items():
+        track = sub.tracks[analysis.settings.method]
+        valid = track.valid
+        median = f"{float(np.median(track.f0_hz[valid])):.3f} Hz" if valid.any() else "-"
+        lines.append(
+            f"  {name:<8} f0 median {median}, {valid.mean():.0%} of windows valid "
+            f"({sub.sources['input']} → {sub.sources['output']})"
+        )
+    for name, reason in ident.missing.items():
+        lines.append(f"  {name:<8} not identified: {reason}")
+    return lines
 
 
 def main() -> None:

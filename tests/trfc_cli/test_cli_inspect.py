@@ -6,7 +6,7 @@ from typer.testing import CliRunner
 from parsers.signals import CANONICAL_SIGNALS
 from trfc_cli.cli import app
 
-from .parsers.logs import write_ros2_mcap
+from tests.parsers.logs import write_ros2_mcap
 
 runner = CliRunner()
 

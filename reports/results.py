@@ -1,0 +1,111 @@
+"""Write an analysis to its output folder: results.csv, results.parquet, summary.json.
+
+Every file is written atomically (a temporary file beside it, then one rename), so a crash
+leaves the old file or the new one. Nothing is replaced unless asked (`force`), and a rerun
+on the same input gives byte-identical files: no wall-clock times are written.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from trfc_cli import __version__
+from trfc_cli.analyze import SHORT, Analysis
+from trfc_cli.atomic import atomic_path
+from trfc_cli.errors import OutputExistsError
+
+RESULT_FILES = ("results.csv", "results.parquet", "summary.json")
+
+
+def write_results(analysis: Analysis, out_dir: Path, *, force: bool = False) -> list[Path]:
+    """Write the result files of `analysis` into `out_dir` (created if needed).
+
+    Raises:
+        OutputExistsError: a result file exists there and `force` is false.
+    """
+    existing = [out_dir / n for n in RESULT_FILES if (out_dir / n).exists()]
+    if existing and not force:
+        raise OutputExistsError(
+            f"{out_dir} already holds results ({', '.join(p.name for p in existing)}); "
+            "pass --force to replace them or choose another folder with -o"
+        )
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    table = analysis.table
+    with atomic_path(out_dir / "results.csv", force=True) as tmp:
+        table.to_csv(tmp, index=False, float_format="%.9g", lineterminator="\n")
+    written.append(out_dir / "results.csv")
+    with atomic_path(out_dir / "results.parquet", force=True) as tmp:
+        table.to_parquet(tmp, index=False, compression="zstd")
+    written.append(out_dir / "results.parquet")
+    with atomic_path(out_dir / "summary.json", force=True) as tmp:
+        tmp.write_text(json.dumps(summary(analysis), indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    written.append(out_dir / "summary.json")
+    return written
+
+
+def summary(analysis: Analysis) -> dict[str, Any]:
+    """Settings, provenance and per-subsystem statistics, as plain JSON data."""
+    ident = analysis.identification
+    subsystems: dict[str, Any] = {}
+    for name, sub in ident.subsystems.items():
+        s = sub.settings
+        methods = {}
+        for method, track in sub.tracks.items():
+            valid = track.valid
+            methods[method] = {
+                "valid_fraction": _num(float(valid.mean()) if valid.size else math.nan),
+                "f0_median_hz": _num(float(np.median(track.f0_hz[valid])) if valid.any() else math.nan),
+            }
+        subsystems[name] = {
+            "input": sub.sources["input"],
+            "output": sub.sources["output"],
+            "band_hz": list(s.band_hz),
+            "rate_hz": s.rate_hz,
+            "window_s": s.window_s,
+            "hop_s": s.hop_s,
+            "arx_order": sub.arx_order,
+            "gaps": [{"signal": g.signal, "start_s": g.start_s, "end_s": g.end_s} for g in sub.gaps],
+            "methods": methods,
+        }
+    return {
+        "tool": f"trfc {__version__}",
+        "input": {
+            "file": analysis.log.path.name,
+            "sha256": analysis.input_sha256,
+            "format": analysis.log.format,
+            "duration_s": analysis.log.duration_s,
+            "warnings": list(analysis.log.warnings),
+        },
+        "main_method": analysis.settings.method,
+        "subsystems": subsystems,
+        "missing": ident.missing,
+        "columns": {c: _column_doc(c) for c in analysis.table.columns},
+    }
+
+
+def _num(x: float) -> float | None:
+    return None if not math.isfinite(x) else x
+
+
+def _column_doc(column: str) -> str:
+    if column == "time_s":
+        return "estimate time: end of its window [s]"
+    for name, stem in SHORT.items():
+        if column == f"f0_{stem}_hz":
+            return f"{name} natural frequency, main method [Hz]"
+        if column == f"f0_{stem}_std_hz":
+            return f"standard uncertainty of f0_{stem}_hz [Hz]"
+        if column == f"zeta_{stem}":
+            return f"{name} damping ratio [1]"
+        if column == f"flags_{stem}":
+            return f"why f0_{stem}_hz is empty: flag names joined by |"
+        if column.startswith(f"f0_{stem}_") and column.endswith("_hz"):
+            method = column[len(f"f0_{stem}_") : -3]
+            return f"{name} natural frequency by the {method} method [Hz]"
+    return ""
