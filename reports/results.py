@@ -44,7 +44,9 @@ def write_results(analysis: Analysis, out_dir: Path, *, force: bool = False) -> 
         table.to_parquet(tmp, index=False, compression="zstd")
     written.append(out_dir / "results.parquet")
     with atomic_path(out_dir / "summary.json", force=True) as tmp:
-        tmp.write_text(json.dumps(summary(analysis), indent=2, sort_keys=True) + "\n", encoding="utf-8")
+        tmp.write_text(
+            json.dumps(summary(analysis), indent=2, sort_keys=True) + "\n", encoding="utf-8"
+        )
     written.append(out_dir / "summary.json")
     return written
 
@@ -60,7 +62,9 @@ def summary(analysis: Analysis) -> dict[str, Any]:
             valid = track.valid
             methods[method] = {
                 "valid_fraction": _num(float(valid.mean()) if valid.size else math.nan),
-                "f0_median_hz": _num(float(np.median(track.f0_hz[valid])) if valid.any() else math.nan),
+                "f0_median_hz": _num(
+                    float(np.median(track.f0_hz[valid])) if valid.any() else math.nan
+                ),
             }
         subsystems[name] = {
             "input": sub.sources["input"],
@@ -70,7 +74,9 @@ def summary(analysis: Analysis) -> dict[str, Any]:
             "window_s": s.window_s,
             "hop_s": s.hop_s,
             "arx_order": sub.arx_order,
-            "gaps": [{"signal": g.signal, "start_s": g.start_s, "end_s": g.end_s} for g in sub.gaps],
+            "gaps": [
+                {"signal": g.signal, "start_s": g.start_s, "end_s": g.end_s} for g in sub.gaps
+            ],
             "methods": methods,
         }
     return {
@@ -93,18 +99,22 @@ def _num(x: float) -> float | None:
     return None if not math.isfinite(x) else x
 
 
+_COLUMN_DOCS = {
+    "f0_{stem}_hz": "{name} natural frequency, main method [Hz]",
+    "f0_{stem}_std_hz": "standard uncertainty of f0_{stem}_hz [Hz]",
+    "zeta_{stem}": "{name} damping ratio [1]",
+    "flags_{stem}": "why f0_{stem}_hz is empty: flag names joined by |",
+}
+
+
 def _column_doc(column: str) -> str:
+    """What a results column holds, with its unit, for summary.json."""
     if column == "time_s":
         return "estimate time: end of its window [s]"
     for name, stem in SHORT.items():
-        if column == f"f0_{stem}_hz":
-            return f"{name} natural frequency, main method [Hz]"
-        if column == f"f0_{stem}_std_hz":
-            return f"standard uncertainty of f0_{stem}_hz [Hz]"
-        if column == f"zeta_{stem}":
-            return f"{name} damping ratio [1]"
-        if column == f"flags_{stem}":
-            return f"why f0_{stem}_hz is empty: flag names joined by |"
+        for pattern, doc in _COLUMN_DOCS.items():
+            if column == pattern.format(stem=stem):
+                return doc.format(stem=stem, name=name)
         if column.startswith(f"f0_{stem}_") and column.endswith("_hz"):
             method = column[len(f"f0_{stem}_") : -3]
             return f"{name} natural frequency by the {method} method [Hz]"

@@ -32,7 +32,8 @@ ORDER_SAMPLE = 200
 """Windows used to choose the order."""
 PEAK_GRID = 160
 """Log-spaced frequencies on which each model's FRF peak is searched."""
-MIN_R_SQUARED = 0.3
+MIN_INPUT_SHARE = 0.2
+"""A fit whose input terms explain less than this share of the AR-only residual is refused."""
 CHUNK = 4096
 
 
@@ -95,12 +96,12 @@ def arx_track(
         idx = covered[part][ok]
         if idx.size == 0:
             continue
-        fit = _fit(frames_u[part][ok], frames_y[part][ok], order)
+        fit, share = _fit(frames_u[part][ok], frames_y[part][ok], order, input_share=True)
         freq, damping, sd = _modes(fit, order, rate, settings.band_hz, grid)
-        f0[idx], std[idx], zeta[idx], quality[idx] = freq, sd, damping, fit.r_squared
+        f0[idx], std[idx], zeta[idx], quality[idx] = freq, sd, damping, share
     fitted = dec.covered & ((flags & Flag.GAP) == 0)
     flags[fitted & ~np.isfinite(f0)] |= Flag.NO_MODE
-    flags[fitted & ~(quality >= MIN_R_SQUARED)] |= Flag.POOR_FIT
+    flags[fitted & ~(quality >= MIN_INPUT_SHARE)] |= Flag.POOR_FIT
     refuse(f0, flags, std, zeta)
     return ModeTrack("arx", f0, std, zeta, quality, flags), order
 
@@ -115,11 +116,21 @@ def _regression(fu: FloatArray, fy: FloatArray, order: int) -> tuple[FloatArray,
     return np.stack(cols, axis=2), fy[:, order:]
 
 
-def _fit(fu: FloatArray, fy: FloatArray, order: int) -> BatchFit:
+def _fit(
+    fu: FloatArray, fy: FloatArray, order: int, *, input_share: bool = False
+) -> tuple[BatchFit, FloatArray]:
+    """ARX fit per window, and (if asked) the share of the AR-only residual the input explains."""
     fu = fu - fu.mean(axis=1, keepdims=True)
     fy = fy - fy.mean(axis=1, keepdims=True)
     phi, target = _regression(fu, fy, order)
-    return batched_lstsq(phi, target)
+    fit = batched_lstsq(phi, target)
+    share = np.full(fu.shape[0], np.nan)
+    if input_share:
+        own = [*range(order), phi.shape[2] - 1]  # output lags and the constant
+        reduced = batched_lstsq(phi[:, :, own], target, coloured=False)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            share = 1.0 - fit.residual_variance / reduced.residual_variance
+    return fit, share
 
 
 def _choose_order(fu: FloatArray, fy: FloatArray, orders: tuple[int, ...]) -> int:
@@ -131,7 +142,7 @@ def _choose_order(fu: FloatArray, fy: FloatArray, orders: tuple[int, ...]) -> in
     for order in orders:
         if fu.shape[1] - order < 4 * (2 * order + 2):  # too few rows for this many parameters
             continue
-        fit = _fit(fu[pick], fy[pick], order)
+        fit, _ = _fit(fu[pick], fy[pick], order)
         rows = fu.shape[1] - order
         n_par = 2 * order + 2
         bic = float(np.nansum(rows * np.log(fit.residual_variance) + n_par * np.log(rows)))

@@ -30,8 +30,8 @@ FloatArray = NDArray[np.float64]
 
 SETTLING_TIME_CONSTANTS = 8.0
 """Prefilter time constants (1/ωc) after a start or gap before its output is used."""
-MIN_R_SQUARED = 0.3
-"""A fit explaining less of s²F y than this is refused."""
+MIN_INPUT_SHARE = 0.2
+"""A fit whose current terms explain less than this share of the residual is refused."""
 CHUNK = 4096
 """Windows fitted per batch (bounds memory on long logs)."""
 
@@ -102,16 +102,21 @@ def ct_track(
         phi[spoiled] = 0.0
         target = np.where(spoiled[:, None], 0.0, y2)
         fit = batched_lstsq(phi, target)
+        without_input = batched_lstsq(phi[:, :, [0, 1, 4]], target, coloured=False)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            # Share of what the output's own dynamics leave unexplained that the current
+            # explains: near 0 when speed and current are unrelated, whatever R² says.
+            explained = 1.0 - fit.residual_variance / without_input.residual_variance
         a1, a0 = fit.theta[:, 0], fit.theta[:, 1]
         freq, damping = continuous_mode(a1, a0)
         # δf0 = f0 · δa0 / (2 a0): first-order propagation of the a0 variance.
         with np.errstate(invalid="ignore", divide="ignore"):
             sd = freq * np.sqrt(fit.covariance[:, 1, 1]) / (2 * a0)
-        f0[idx], std[idx], zeta[idx], quality[idx] = freq, sd, damping, fit.r_squared
+        f0[idx], std[idx], zeta[idx], quality[idx] = freq, sd, damping, explained
     lo_band, hi_band = settings.band_hz
     fitted = windows.covered & ((flags & Flag.GAP) == 0)
     flags[fitted & ~((f0 >= lo_band) & (f0 <= hi_band))] |= Flag.NO_MODE
-    flags[fitted & ~(quality >= MIN_R_SQUARED)] |= Flag.POOR_FIT
+    flags[fitted & ~(quality >= MIN_INPUT_SHARE)] |= Flag.POOR_FIT
     flags[~windows.covered] |= Flag.NOT_COVERED
     refuse(f0, flags, std, zeta)
     return ModeTrack("ct", f0, std, zeta, quality, flags)

@@ -183,10 +183,13 @@ def _base_flags(
     speed = _on_clock(data.signals.get("speed"), clock_s)
     if speed is not None:
         framed = windows.frame(speed)
-        mean, std = np.full(n, np.nan), np.full(n, np.nan)
-        mean[cov], std[cov] = np.nanmean(framed, axis=1), np.nanstd(framed, axis=1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            unsteady = (mean < settings.min_speed_mps) | (std / mean > settings.max_speed_variation)
+        t = (np.arange(windows.length) - (windows.length - 1) / 2) / settings.rate_hz
+        mean, slope = np.full(n, np.nan), np.full(n, np.nan)
+        mean[cov] = framed.mean(axis=1)
+        slope[cov] = (framed - mean[cov, None]) @ t / (t @ t)  # least-squares slope [m/s²]
+        unsteady = (mean < settings.min_speed_mps) | (
+            np.abs(slope) > settings.max_acceleration_mps2
+        )
         flags[cov & unsteady] |= Flag.SPEED_NOT_STEADY
     return flags, input_std
 

@@ -66,7 +66,8 @@ class ModeTrack:
     zeta: FloatArray
     """Damping ratio of the mode [1]."""
     quality: FloatArray
-    """Fit quality in [0, 1]: R² of the fit, or band coherence (spectral)."""
+    """Fit quality in [0, 1]: the share of the output's unexplained variation the current
+    explains (ct, arx), or the band's mean coherence (spectral)."""
     flags: FlagArray
     """`Flag` bits; 0 where the estimate is valid."""
 

@@ -51,8 +51,10 @@ class SubsystemSettings:
     """Input standard deviation below this fraction of the log's median is refused [1]."""
     max_yaw_rate: float = 0.1
     """Largest |yaw rate| of straight driving [rad/s] (when the log has yaw_rate)."""
-    max_speed_variation: float = 0.05
-    """Largest std/mean of vehicle speed in a window (when the log has speed) [1]."""
+    max_acceleration_mps2: float = 1.0
+    """Largest |longitudinal acceleration| (speed slope over the window) of steady driving
+    [m/s²] (when the log has speed): beyond it drive torque moves the tire off its linear
+    range."""
     min_speed_mps: float = 2.0
     """Slowest vehicle speed at which the tire models hold [m/s]."""
     rls_memory_s: float = 1.0

@@ -98,8 +98,7 @@ def spectral_track(
         freq0, damping = continuous_mode(a1, a0)
         with np.errstate(invalid="ignore", divide="ignore"):
             sd = freq0 * np.sqrt(cov_a0) / (2 * a0)
-        mean_coh = np.nanmean(coh, axis=1)
-        f0[idx], std[idx], zeta[idx], quality[idx] = freq0, sd, damping, mean_coh
+        f0[idx], std[idx], zeta[idx], quality[idx] = freq0, sd, damping, _band_mean(coh)
         h_rows.append(h)
         c_rows.append(coh)
         peaks.append(peak)
@@ -118,6 +117,18 @@ def spectral_track(
         prominence=np.concatenate(proms) if proms else np.empty(0),
     )
     return ModeTrack("spectral", f0, std, zeta, quality, flags), spectra
+
+
+def _band_mean(coh: FloatArray) -> FloatArray:
+    """Mean γ² over the band per row (NaN for rows without a finite bin).
+
+    With three Welch averages γ² of unrelated signals is about 1/3 with a wide spread, so this
+    is a coarse screen; the fit's own checks (mode in band) catch what it lets through.
+    """
+    out = np.full(coh.shape[0], np.nan)
+    has = np.isfinite(coh).any(axis=1)
+    out[has] = np.nanmean(coh[has], axis=1)
+    return out
 
 
 def _cross_spectra(

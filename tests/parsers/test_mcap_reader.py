@@ -13,9 +13,14 @@ from parsers import mcap_decode
 from parsers.channels import ChannelSpec
 from parsers.fieldpath import parse_field_path
 from parsers.mcap_reader import read_mcap
+from tests.parsers.logs import (
+    T0_NS,
+    signal_values,
+    write_json_mcap,
+    write_protobuf_mcap,
+    write_ros2_mcap,
+)
 from trfc_cli.errors import ChannelError, InputFileError, LogFormatError, TrfcError
-
-from tests.parsers.logs import T0_NS, signal_values, write_json_mcap, write_protobuf_mcap, write_ros2_mcap
 
 COMPRESSIONS = [CompressionType.ZSTD, CompressionType.LZ4, CompressionType.NONE]
 

@@ -4,9 +4,8 @@ import pytest
 from typer.testing import CliRunner
 
 from parsers.signals import CANONICAL_SIGNALS
-from trfc_cli.cli import app
-
 from tests.parsers.logs import write_ros2_mcap
+from trfc_cli.cli import app
 
 runner = CliRunner()
 
