@@ -107,15 +107,22 @@ _COLUMN_DOCS = {
 }
 
 
+_COLUMN_DOCS = {
+    "f0_{stem}_hz": "{name} natural frequency, main method [Hz]",
+    "f0_{stem}_std_hz": "standard uncertainty of f0_{stem}_hz [Hz]",
+    "zeta_{stem}": "{name} damping ratio [1]",
+    "flags_{stem}": "why f0_{stem}_hz is empty: flag names joined by |",
+}
+
+
 def _column_doc(column: str) -> str:
     """What a results column holds, with its unit, for summary.json."""
-    if column == "time_s":
-        return "estimate time: end of its window [s]"
+    docs = {"time_s": "estimate time: end of its window [s]"}
     for name, stem in SHORT.items():
-        for pattern, doc in _COLUMN_DOCS.items():
-            if column == pattern.format(stem=stem):
-                return doc.format(stem=stem, name=name)
-        if column.startswith(f"f0_{stem}_") and column.endswith("_hz"):
-            method = column[len(f"f0_{stem}_") : -3]
-            return f"{name} natural frequency by the {method} method [Hz]"
-    return ""
+        docs |= {
+            p.format(stem=stem): d.format(stem=stem, name=name) for p, d in _COLUMN_DOCS.items()
+        }
+        prefix = f"f0_{stem}_"
+        if column.startswith(prefix) and column.endswith("_hz") and column not in docs:
+            docs[column] = f"{name} natural frequency by the {column[len(prefix) : -3]} method [Hz]"
+    return docs.get(column, "")

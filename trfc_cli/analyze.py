@@ -114,9 +114,10 @@ def analyze_log(
 def results_table(identification: Identification, *, main_method: str) -> pd.DataFrame:
     """The results table: one row per estimate time.
 
-    Columns ``time_s``, then per subsystem (stem ``steer`` or ``wheel``): ``f0_<stem>_hz``, ``f0_<stem>_std_hz``, ``zeta_<stem>``, ``flags_<stem>`` from the main
-    method, and ``f0_<stem>_<method>_hz`` for every method. A subsystem the log lacks has
-    empty values and the flag ``no_signal``.
+    Columns ``time_s``, then per subsystem (stem ``steer`` or ``wheel``): ``f0_<stem>_hz``,
+    ``f0_<stem>_std_hz``, ``zeta_<stem>``, ``flags_<stem>`` from the main method, and
+    ``f0_<stem>_<method>_hz`` for every method. A subsystem the log lacks has empty values
+    and the flag ``no_signal``.
     """
     n = identification.time_s.size
     columns: dict[str, object] = {"time_s": identification.time_s}
