@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from trfc_cli.arx import _select
@@ -55,6 +55,8 @@ def test_no_candidate_in_band():
     st.floats(0.3, 5.0),
 )
 def test_vectorised_choice_agrees_with_the_scalar_rule(pairs, reals, peak):
+    # Two modes at one frequency tie; which one wins then is round-off, not a rule.
+    assume(len({round(f, 6) for f, _ in pairs}) == len(pairs))
     poles = []
     for f, zeta in pairs:
         z = _z(f, zeta)
