@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import signal
 
-from trfc_cli.lsq import batched_lstsq
+from trfc_cli.lsq import residual_inflation, solve_moments, window_moments
 from trfc_cli.modes import Flag, FlagArray, ModeTrack, continuous_mode, refuse
 from trfc_cli.settings import SubsystemSettings
 from trfc_cli.windows import Windows
@@ -32,8 +32,8 @@ SETTLING_TIME_CONSTANTS = 8.0
 """Prefilter time constants (1/ωc) after a start or gap before its output is used."""
 MIN_INPUT_SHARE = 0.2
 """A fit whose current terms explain less than this share of the residual is refused."""
-CHUNK = 4096
-"""Windows fitted per batch (bounds memory on long logs)."""
+INFLATION_SAMPLE = 200
+"""Windows on which the residuals' autocorrelation is measured."""
 
 
 def prefilter_bank(rate_hz: float, corner_hz: float) -> list[tuple[FloatArray, FloatArray]]:
@@ -83,40 +83,49 @@ def ct_track(
     settle = math.ceil(
         SETTLING_TIME_CONSTANTS * settings.rate_hz / (2 * math.pi * settings.ct_prefilter_hz)
     )
-    fu = filtered(u, bank, settle)
-    fy = filtered(y, bank, settle)
-    n = windows.end_s.size
-    f0 = np.full(n, np.nan)
-    std = np.full(n, np.nan)
-    zeta = np.full(n, np.nan)
-    quality = np.full(n, np.nan)
-    flags = base_flags.copy()
-    covered = np.flatnonzero(windows.covered)
-    framed = [windows.frame(s) for s in (fy[2], fy[1], fy[0], fu[1], fu[0])]
-    for lo in range(0, covered.size, CHUNK):
-        idx = covered[lo : lo + CHUNK]
-        y2, y1, y0, u1, u0 = (f[lo : lo + CHUNK] for f in framed)
-        spoiled = np.asarray(~(np.isfinite(y2).all(axis=1) & np.isfinite(u1).all(axis=1)))
-        flags[idx[spoiled]] |= Flag.GAP
-        phi = np.stack([-y1, -y0, u1, u0, np.ones_like(y0)], axis=2)
-        phi[spoiled] = 0.0
-        target = np.where(spoiled[:, None], 0.0, y2)
-        fit = batched_lstsq(phi, target)
-        without_input = batched_lstsq(phi[:, :, [0, 1, 4]], target, coloured=False)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            # Share of what the output's own dynamics leave unexplained that the current
-            # explains: near 0 when speed and current are unrelated, whatever R² says.
-            explained = 1.0 - fit.residual_variance / without_input.residual_variance
-        a1, a0 = fit.theta[:, 0], fit.theta[:, 1]
+    # Removing the record means keeps the offsets (cruise current, wheel speed near vx / R)
+    # from swamping the variations in the window sums; the constant regressor takes the rest.
+    fu = filtered(u - np.nanmean(u), bank, settle)
+    fy = filtered(y - np.nanmean(y), bank, settle)
+    columns = np.column_stack([-fy[1], -fy[0], fu[1], fu[0], np.ones(u.size), fy[2]])
+    moments = window_moments(columns, windows)
+    full = solve_moments(moments, [0, 1, 2, 3, 4], 5)
+    own = solve_moments(moments, [0, 1, 4], 5)
+    inflation = _inflation_sample(columns, windows, full.theta, moments.spoiled)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        # Share of what the output's own dynamics leave unexplained that the current
+        # explains: near 0 when speed and current are unrelated, whatever R² says.
+        share = 1.0 - full.residual_variance / own.residual_variance
+        a1, a0 = full.theta[:, 0], full.theta[:, 1]
         freq, damping = continuous_mode(a1, a0)
         # δf0 = f0 · δa0 / (2 a0): first-order propagation of the a0 variance.
-        with np.errstate(invalid="ignore", divide="ignore"):
-            sd = freq * np.sqrt(fit.covariance[:, 1, 1]) / (2 * a0)
-        f0[idx], std[idx], zeta[idx], quality[idx] = freq, sd, damping, explained
+        sd = freq * np.sqrt(full.covariance[:, 1, 1] * inflation) / (2 * a0)
+    n = windows.end_s.size
+    f0, std, zeta, quality = (np.full(n, np.nan) for _ in range(4))
+    covered = windows.covered
+    f0[covered], std[covered], zeta[covered], quality[covered] = freq, sd, damping, share
+    flags = base_flags.copy()
+    flags[np.flatnonzero(covered)[moments.spoiled]] |= Flag.GAP
     lo_band, hi_band = settings.band_hz
-    fitted = windows.covered & ((flags & Flag.GAP) == 0)
+    fitted = covered & ((flags & Flag.GAP) == 0)
     flags[fitted & ~((f0 >= lo_band) & (f0 <= hi_band))] |= Flag.NO_MODE
     flags[fitted & ~(quality >= MIN_INPUT_SHARE)] |= Flag.POOR_FIT
-    flags[~windows.covered] |= Flag.NOT_COVERED
+    flags[~covered] |= Flag.NOT_COVERED
     refuse(f0, flags, std, zeta)
     return ModeTrack("ct", f0, std, zeta, quality, flags)
+
+
+def _inflation_sample(
+    columns: FloatArray, windows: Windows, theta: FloatArray, spoiled: NDArray[np.bool_]
+) -> float:
+    """Residual variance inflation, estimated on up to `INFLATION_SAMPLE` evenly spread windows."""
+    usable = np.flatnonzero(~spoiled & np.isfinite(theta).all(axis=1))
+    if usable.size == 0:
+        return 1.0
+    pick = usable[np.unique(np.linspace(0, usable.size - 1, INFLATION_SAMPLE).astype(int))]
+    start = windows.start_index[windows.covered][pick]
+    rows = start[:, None] + np.arange(windows.length)[None, :]
+    phi = columns[rows][:, :, :5]
+    target = columns[rows][:, :, 5]
+    residual = target - np.einsum("wri,wi->wr", phi, theta[pick])
+    return residual_inflation(residual)

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from trfc_cli.windows import Windows, window_nan_counts, window_sums
+
 FloatArray = NDArray[np.float64]
 
 AUTOCORRELATION_LAGS = 10
@@ -51,7 +53,7 @@ def batched_lstsq(phi: FloatArray, target: FloatArray, *, coloured: bool = True)
     rhs = np.einsum("wri,wr->wi", phi_s, target)
     theta_s = np.full((n_windows, n_par), np.nan)
     inverse = np.full((n_windows, n_par, n_par), np.nan)
-    ok = np.linalg.cond(gram) < 1e12  # noqa: PLR2004 - numerically singular beyond this
+    ok = _well_conditioned(gram)
     if ok.any():
         inverse[ok] = np.linalg.inv(gram[ok])
         theta_s[ok] = np.einsum("wij,wj->wi", inverse[ok], rhs[ok])
@@ -81,3 +83,106 @@ def _inflation(residual: FloatArray) -> FloatArray:
             rho = np.sum(e[:, :-k] * e[:, k:], axis=1) / power
             total += 2.0 * (1.0 - k / (lags + 1)) * rho
     return np.where(np.isfinite(total), np.maximum(total, 1.0), 1.0)
+
+
+@dataclass(frozen=True)
+class WindowMoments:
+    """Sums of products of regressors and target over every covered window."""
+
+    sums: FloatArray
+    """Σ z_i z_j per window, shape (windows, columns, columns), in scaled units."""
+    scale: FloatArray
+    """Scale of each column (its RMS over the record)."""
+    spoiled: NDArray[np.bool_]
+    """True for windows holding a NaN in any column."""
+    rows: int
+    """Samples per window."""
+
+
+def window_moments(columns: FloatArray, windows: Windows) -> WindowMoments:
+    """Second moments of `columns` (samples, k) over each covered window, by prefix sums.
+
+    Cost O(samples · k²) however much the windows overlap, instead of O(windows · length · k²).
+    """
+    z = np.array(columns, dtype=np.float64)
+    bad = ~np.isfinite(z).all(axis=1)
+    z[bad] = 0.0
+    scale = np.sqrt(np.mean(z[~bad] ** 2, axis=0)) if (~bad).any() else np.ones(z.shape[1])
+    scale[~(scale > 0)] = 1.0
+    z /= scale
+    k = z.shape[1]
+    n_win = int(windows.covered.sum())
+    sums = np.empty((n_win, k, k))
+    for i in range(k):
+        for j in range(i, k):
+            sums[:, i, j] = sums[:, j, i] = window_sums(z[:, i] * z[:, j], windows)
+    spoiled = window_nan_counts(np.where(bad, np.nan, 0.0), windows) > 0
+    return WindowMoments(sums=sums, scale=scale, spoiled=spoiled, rows=windows.length)
+
+
+def solve_moments(
+    moments: WindowMoments, regressors: list[int], target: int, *, inflation: float = 1.0
+) -> BatchFit:
+    """Least squares of column `target` on `regressors` per window, from their moments.
+
+    The residual sum of squares is Σy² - θ·Φᵀy. `inflation` widens the covariance for
+    coloured residuals (see `batched_lstsq`; estimate it on a sample of windows).
+    """
+    idx = np.array(regressors)
+    gram = moments.sums[:, idx[:, None], idx[None, :]]
+    rhs = moments.sums[:, idx, target]
+    yy = moments.sums[:, target, target]
+    n_windows, n_par = rhs.shape
+    theta_s = np.full((n_windows, n_par), np.nan)
+    inverse = np.full((n_windows, n_par, n_par), np.nan)
+    ok = ~moments.spoiled & _well_conditioned(gram)
+    if ok.any():
+        inverse[ok] = np.linalg.inv(gram[ok])
+        theta_s[ok] = np.einsum("wij,wj->wi", inverse[ok], rhs[ok])
+    ssr = np.maximum(yy - np.einsum("wi,wi->w", theta_s, rhs), 0.0)
+    dof = max(moments.rows - n_par, 1)
+    sigma2_s = ssr / dof
+    scale_y = moments.scale[target]
+    scale_x = moments.scale[idx]
+    theta = theta_s * scale_y / scale_x
+    covariance = inverse * (sigma2_s * inflation)[:, None, None] * scale_y**2
+    covariance /= np.outer(scale_x, scale_x)
+    return BatchFit(
+        theta=theta,
+        covariance=covariance,
+        r_squared=np.full(n_windows, np.nan),
+        residual_variance=sigma2_s * scale_y**2,
+    )
+
+
+MAX_CONDITION = 1e12
+"""Gram matrices conditioned worse than this are treated as singular."""
+
+
+def _well_conditioned(gram: FloatArray) -> NDArray[np.bool_]:
+    """Gram matrices that are finite, invertible and conditioned below `MAX_CONDITION`.
+
+    The condition number is estimated as ‖G‖₁ ‖G⁻¹‖₁ (an upper bound within a factor of
+    the dimension), far cheaper than singular values for tens of thousands of windows.
+    """
+    if gram.shape[0] == 0:
+        return np.zeros(0, dtype=bool)
+    finite = np.isfinite(gram).all(axis=(1, 2))
+    safe = np.where(finite[:, None, None], gram, np.eye(gram.shape[1]))
+    try:
+        inverse = np.linalg.inv(safe)
+    except np.linalg.LinAlgError:  # an exactly singular window: fall back to eigenvalues
+        eig = np.linalg.eigvalsh(safe)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.asarray(finite & (eig[:, 0] > 0) & (eig[:, -1] / eig[:, 0] < MAX_CONDITION))
+    norm = np.abs(safe).sum(axis=1).max(axis=1)
+    norm_inv = np.abs(inverse).sum(axis=1).max(axis=1)
+    with np.errstate(invalid="ignore", over="ignore"):
+        return np.asarray(finite & np.isfinite(norm_inv) & (norm * norm_inv < MAX_CONDITION))
+
+
+def residual_inflation(residuals: FloatArray) -> float:
+    """Median variance inflation of a sample of windows' residuals (rows = windows)."""
+    if residuals.size == 0:
+        return 1.0
+    return float(np.median(_inflation(residuals)))

@@ -55,3 +55,34 @@ def make_windows(
     start = stop - length
     ok = (start >= 0) & (stop <= n_samples)
     return Windows(end_s=end_s, start_index=np.where(ok, start, -1), length=length)
+
+
+def window_sums(x: FloatArray, windows: Windows) -> FloatArray:
+    """Σ x over each covered window, from one prefix sum: O(samples), not O(windows · length).
+
+    NaN samples count as 0; find them with `window_nan_counts`.
+    """
+    prefix = np.empty(x.size + 1)
+    prefix[0] = 0.0
+    np.cumsum(np.where(np.isnan(x), 0.0, x), out=prefix[1:])
+    start = windows.start_index[windows.covered]
+    return np.asarray(prefix[start + windows.length] - prefix[start], dtype=np.float64)
+
+
+def window_nan_counts(x: FloatArray, windows: Windows) -> IntArray:
+    """Number of NaN samples in each covered window."""
+    prefix = np.concatenate([[0], np.cumsum(~np.isfinite(x))]).astype(np.int64)
+    start = windows.start_index[windows.covered]
+    return np.asarray(prefix[start + windows.length] - prefix[start], dtype=np.int64)
+
+
+def window_max(x: FloatArray, windows: Windows) -> FloatArray:
+    """Largest value in each covered window (NaN ignored; NaN if the window has none)."""
+    from scipy.ndimage import maximum_filter1d  # noqa: PLC0415 - only the gating needs it
+
+    filled = np.where(np.isfinite(x), x, -np.inf)
+    # maximum over [i - length + 1, i] sits at index i with origin (length - 1) // 2
+    running = maximum_filter1d(filled, size=windows.length, origin=(windows.length - 1) // 2)
+    stop = windows.start_index[windows.covered] + windows.length - 1
+    out = running[stop]
+    return np.where(np.isfinite(out), out, np.nan)

@@ -70,18 +70,23 @@ def test_wheel_paper_preset(paper):
     assert np.median(np.abs(_errors(result, drive, "wheel", "ct"))) <= 0.01
 
 
-def test_uncertainty_matches_the_scatter(light):
-    """std(f0) of a valid window predicts its error: |error|/std has a median near 0.67."""
+@pytest.mark.parametrize("segment", [0, 1])
+@pytest.mark.parametrize("subsystem", ["steering", "wheel"])
+def test_uncertainty_matches_the_scatter(light, subsystem, segment):
+    """The stated std(f0) predicts the window-to-window scatter of the errors."""
     result, drive = light
-    for subsystem in ("steering", "wheel"):
-        track = result.subsystems[subsystem].tracks["ct"]
-        window = result.subsystems[subsystem].settings.window_s
-        seg = drive.segments[0]
-        keep = track.valid & (result.time_s - window > 3) & (result.time_s < seg.end_s)
-        z = (track.f0_hz[keep] - getattr(seg, TRUTH[subsystem])) / track.f0_std_hz[keep]
-        # For a calibrated Gaussian uncertainty the median of |z| is 0.674; overlapping windows
-        # make the sample small in effect, so a factor of two either way is accepted.
-        assert 0.33 <= np.median(np.abs(z)) <= 1.35, subsystem
+    track = result.subsystems[subsystem].tracks["ct"]
+    window = result.subsystems[subsystem].settings.window_s
+    seg = drive.segments[segment]
+    keep = track.valid & (result.time_s - window > seg.start_s + 3) & (result.time_s < seg.end_s)
+    errors = track.f0_hz[keep] - getattr(seg, TRUTH[subsystem])
+    ratio = np.std(errors) / np.median(track.f0_std_hz[keep])
+    # Overlapping windows leave ~10-100 independent ones per segment, so the scatter itself is
+    # known to ±30 % or so: a factor of two either way is the test (measured 0.9-1.6).
+    assert 0.5 <= ratio <= 2.0
+    # The std covers noise, not model error; the remaining bias (unmodelled tire relaxation
+    # pole, prefilter discretisation) stays under 0.5 % of f0.
+    assert abs(np.mean(errors)) <= 0.005 * getattr(seg, TRUTH[subsystem])
 
 
 def test_jittered_clocks_and_other_rates():
