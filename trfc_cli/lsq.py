@@ -167,7 +167,7 @@ def _well_conditioned(gram: FloatArray) -> NDArray[np.bool_]:
     """
     if gram.shape[0] == 0:
         return np.zeros(0, dtype=bool)
-    finite = np.isfinite(gram).all(axis=(1, 2))
+    finite = np.asarray(np.isfinite(gram).all(axis=(1, 2)), dtype=bool)
     safe = np.where(finite[:, None, None], gram, np.eye(gram.shape[1]))
     try:
         inverse = np.linalg.inv(safe)
