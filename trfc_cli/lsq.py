@@ -8,6 +8,7 @@ share a conditioning.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,15 +50,12 @@ def batched_lstsq(phi: FloatArray, target: FloatArray, *, coloured: bool = True)
     scale = np.sqrt(np.mean(phi**2, axis=(0, 1)))
     scale[scale == 0] = 1.0
     phi_s = phi / scale
-    gram = np.einsum("wri,wrj->wij", phi_s, phi_s)
-    rhs = np.einsum("wri,wr->wi", phi_s, target)
-    theta_s = np.full((n_windows, n_par), np.nan)
-    inverse = np.full((n_windows, n_par, n_par), np.nan)
-    ok = _well_conditioned(gram)
-    if ok.any():
-        inverse[ok] = np.linalg.inv(gram[ok])
-        theta_s[ok] = np.einsum("wij,wj->wi", inverse[ok], rhs[ok])
-    residual = target - np.einsum("wri,wi->wr", phi_s, theta_s)
+    phi_t = phi_s.transpose(0, 2, 1)
+    gram = phi_t @ phi_s
+    rhs = (phi_t @ target[:, :, None])[:, :, 0]
+    ok, inverse = _invert(gram)
+    theta_s = (inverse @ rhs[:, :, None])[:, :, 0]
+    residual = target - (phi_s @ theta_s[:, :, None])[:, :, 0]
     dof = max(rows - n_par, 1)
     sigma2 = np.sum(residual**2, axis=1) / dof
     centred = target - target.mean(axis=1, keepdims=True)
@@ -133,12 +131,9 @@ def solve_moments(
     rhs = moments.sums[:, idx, target]
     yy = moments.sums[:, target, target]
     n_windows, n_par = rhs.shape
-    theta_s = np.full((n_windows, n_par), np.nan)
-    inverse = np.full((n_windows, n_par, n_par), np.nan)
-    ok = ~moments.spoiled & _well_conditioned(gram)
-    if ok.any():
-        inverse[ok] = np.linalg.inv(gram[ok])
-        theta_s[ok] = np.einsum("wij,wj->wi", inverse[ok], rhs[ok])
+    ok, inverse = _invert(gram)
+    inverse[moments.spoiled] = np.nan
+    theta_s = (inverse @ rhs[:, :, None])[:, :, 0]
     ssr = np.maximum(yy - np.einsum("wi,wi->w", theta_s, rhs), 0.0)
     dof = max(moments.rows - n_par, 1)
     sigma2_s = ssr / dof
@@ -159,26 +154,31 @@ MAX_CONDITION = 1e12
 """Gram matrices conditioned worse than this are treated as singular."""
 
 
-def _well_conditioned(gram: FloatArray) -> NDArray[np.bool_]:
-    """Gram matrices that are finite, invertible and conditioned below `MAX_CONDITION`.
+def _invert(gram: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
+    """Inverses of the Gram matrices that are finite and conditioned below `MAX_CONDITION`.
 
-    The condition number is estimated as ‖G‖₁ ‖G⁻¹‖₁ (an upper bound within a factor of
-    the dimension), far cheaper than singular values for tens of thousands of windows.
+    Returns a mask of the good ones and the inverses, NaN for the others. The condition
+    number is estimated as ‖G‖₁ ‖G⁻¹‖₁ (an upper bound within a factor of the dimension),
+    far cheaper than singular values for tens of thousands of windows.
     """
-    if gram.shape[0] == 0:
-        return np.zeros(0, dtype=bool)
+    n, p, _ = gram.shape
+    if n == 0:
+        return np.zeros(0, dtype=bool), np.empty((0, p, p))
     finite = np.asarray(np.isfinite(gram).all(axis=(1, 2)), dtype=bool)
-    safe = np.where(finite[:, None, None], gram, np.eye(gram.shape[1]))
+    safe = np.where(finite[:, None, None], gram, np.eye(p))
     try:
         inverse = np.linalg.inv(safe)
-    except np.linalg.LinAlgError:  # an exactly singular window: fall back to eigenvalues
-        eig = np.linalg.eigvalsh(safe)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.asarray(finite & (eig[:, 0] > 0) & (eig[:, -1] / eig[:, 0] < MAX_CONDITION))
+    except np.linalg.LinAlgError:  # an exactly singular window: invert one by one
+        inverse = np.full((n, p, p), np.nan)
+        for k in range(n):
+            with contextlib.suppress(np.linalg.LinAlgError):
+                inverse[k] = np.linalg.inv(safe[k])
     norm = np.abs(safe).sum(axis=1).max(axis=1)
     norm_inv = np.abs(inverse).sum(axis=1).max(axis=1)
     with np.errstate(invalid="ignore", over="ignore"):
-        return np.asarray(finite & np.isfinite(norm_inv) & (norm * norm_inv < MAX_CONDITION))
+        ok = finite & np.isfinite(norm_inv) & (norm * norm_inv < MAX_CONDITION)
+    inverse[~ok] = np.nan
+    return np.asarray(ok, dtype=bool), inverse
 
 
 def residual_inflation(residuals: FloatArray) -> float:

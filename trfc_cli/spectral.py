@@ -25,9 +25,9 @@ from trfc_cli.windows import Windows
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 
-ZERO_PAD = 4
+ZERO_PAD = 2
 """FFT length over segment length: a smooth spectrum for display and peak search."""
-SK_ITERATIONS = 3
+SK_ITERATIONS = 2
 """Sanathanan-Koerner re-weightings after the first Levy fit."""
 HANN_BIN_CORRELATION = 1.5
 """Equivalent noise bandwidth of a Hann window [bins]: neighbouring bins are not independent."""
