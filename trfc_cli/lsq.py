@@ -53,7 +53,7 @@ def batched_lstsq(phi: FloatArray, target: FloatArray, *, coloured: bool = True)
     phi_t = phi_s.transpose(0, 2, 1)
     gram = phi_t @ phi_s
     rhs = (phi_t @ target[:, :, None])[:, :, 0]
-    ok, inverse = _invert(gram)
+    _, inverse = _invert(gram)
     theta_s = (inverse @ rhs[:, :, None])[:, :, 0]
     residual = target - (phi_s @ theta_s[:, :, None])[:, :, 0]
     dof = max(rows - n_par, 1)
@@ -131,7 +131,7 @@ def solve_moments(
     rhs = moments.sums[:, idx, target]
     yy = moments.sums[:, target, target]
     n_windows, n_par = rhs.shape
-    ok, inverse = _invert(gram)
+    _, inverse = _invert(gram)
     inverse[moments.spoiled] = np.nan
     theta_s = (inverse @ rhs[:, :, None])[:, :, 0]
     ssr = np.maximum(yy - np.einsum("wi,wi->w", theta_s, rhs), 0.0)
