@@ -23,7 +23,9 @@ test: lint $(STAMP)
 
 ## bench: the benchmarks, each printing ratios against a baseline run on the same data
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_ingest.py
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e ".[bench]"
+	$(BIN)/python -m benchmarks.bench_ingest
+	$(BIN)/python -m benchmarks.bench_identify
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

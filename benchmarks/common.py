@@ -1,0 +1,58 @@
+"""Shared pieces of the benchmarks: simulated logs in memory, tiling, timing."""
+
+from __future__ import annotations
+
+import dataclasses
+import statistics
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from parsers.series import LogData, TimeSeries
+from trfc_cli.simulation.scenarios import MuStep
+from trfc_cli.simulation.simulate import (
+    SensorSettings,
+    SimulatedDrive,
+    SimulationSettings,
+    simulate_drive,
+)
+from trfc_cli.simulation.vehicle import PRESETS
+
+
+def simulated(
+    preset, profile, *, duration_s, noise, seed, speed_mps=15.0
+) -> tuple[LogData, SimulatedDrive]:
+    settings = SimulationSettings(
+        profile=tuple(MuStep(t, mu) for t, mu in profile),
+        duration_s=duration_s,
+        speed_mps=speed_mps,
+        seed=seed,
+        sensors=SensorSettings(output_noise=noise),
+    )
+    drive = simulate_drive(PRESETS[preset], settings)
+    signals = {n: TimeSeries(n, s.unit, s.time_s, s.values, n) for n, s in drive.signals.items()}
+    return LogData(Path(f"{preset}.sim"), "sim", 0, signals, ()), drive
+
+
+def tiled(log: LogData, times: int, period_s: float) -> LogData:
+    """`log` repeated `times` times back to back: a long log with the same content."""
+    signals = {}
+    for name, s in log.signals.items():
+        t = np.concatenate([s.time_s + period_s * k for k in range(times)])
+        signals[name] = TimeSeries(name, s.unit, t, np.tile(s.values, times), s.source)
+    return dataclasses.replace(log, signals=signals)
+
+
+def median_time(fn: Callable[[], object], repeats: int) -> float:
+    durations = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        durations.append(time.perf_counter() - start)
+    return statistics.median(durations)
+
+
+def pct(x: float) -> str:
+    return "-" if not np.isfinite(x) else f"{100 * x:.2f}"
