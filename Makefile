@@ -14,8 +14,7 @@ $(STAMP): pyproject.toml
 
 ## demo: the main job on the bundled example (writes demo-output/)
 demo: $(STAMP)
-	mkdir -p demo-output
-	$(BIN)/trfc simulate --scenario paper demo-output/paper.mcap --force
+	$(BIN)/trfc demo demo-output --force
 
 ## test: lint, type check and the test suite
 test: lint $(STAMP)

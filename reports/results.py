@@ -17,6 +17,7 @@ import numpy as np
 from trfc_cli import __version__
 from trfc_cli.analyze import SHORT, Analysis
 from trfc_cli.atomic import atomic_path
+from trfc_cli.calibration import to_json
 from trfc_cli.errors import OutputExistsError
 
 RESULT_FILES = ("results.csv", "results.parquet", "summary.json")
@@ -89,6 +90,20 @@ def summary(analysis: Analysis) -> dict[str, Any]:
             "warnings": list(analysis.log.warnings),
         },
         "main_method": analysis.settings.method,
+        "calibration": {
+            "source": analysis.settings.calibration.source,
+            **{
+                k: v
+                for k, v in to_json(analysis.settings.calibration).items()
+                if k in ("lateral", "longitudinal")
+            },
+        },
+        "fusion": {
+            "method": analysis.settings.fusion.method,
+            "tau0_s": analysis.settings.fusion.tau0_s,
+            "steps_detected_s": [float(t) for t in analysis.friction.steps_s],
+        },
+        "segments": analysis.segments,
         "subsystems": subsystems,
         "missing": ident.missing,
         "columns": {c: _column_doc(c) for c in analysis.table.columns},

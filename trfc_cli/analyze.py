@@ -1,13 +1,15 @@
-"""`trfc analyze`: a log in, a table of natural frequencies per estimate time out.
+"""`trfc analyze`: a log in; natural frequencies, μ and fused μ per estimate time out.
 
 The table has one row per estimate time (the end of each window: estimates are causal). For
-each subsystem it carries the estimate of the method chosen to feed μ (`DEFAULT_METHOD`,
-picked by benchmarks/bench_identify.py) and, beside it, every method's estimate.
+each subsystem it carries the f0 of the method chosen to feed μ (`DEFAULT_METHOD`, picked
+by benchmarks/bench_identify.py) and, beside it, every method's f0; then μ per subsystem
+through the calibration, and the fused μ.
 """
 
 from __future__ import annotations
 
 import hashlib
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,7 +20,11 @@ import pandas as pd
 from parsers.channels import ChannelMap
 from parsers.registry import read_log
 from parsers.series import LogData
+from trfc_cli.calibration import PAPER_DEFAULT, Calibration
 from trfc_cli.errors import LogFormatError, UsageError
+from trfc_cli.evaluation import Segment, convergence_time, segments, steady_stats
+from trfc_cli.friction import FrictionEstimates, friction
+from trfc_cli.fusion import FusionSettings
 from trfc_cli.identify import ALL_METHODS, Identification, identify
 from trfc_cli.modes import Flag, flag_names
 from trfc_cli.settings import STEERING, WHEEL, SubsystemSettings
@@ -43,6 +49,10 @@ class AnalysisSettings:
     """Methods run (the main one always among them)."""
     options: dict[str, str | None] = field(default_factory=dict)
     """Reader options (time_column, time_unit)."""
+    calibration: Calibration = PAPER_DEFAULT
+    """f0² = c μ + d per subsystem."""
+    fusion: FusionSettings = FusionSettings()
+    """How lateral and longitudinal μ are fused."""
 
 
 @dataclass(frozen=True)
@@ -57,6 +67,10 @@ class Analysis:
     """Natural frequencies per subsystem and method."""
     table: pd.DataFrame
     """One row per estimate time (see `results_table`)."""
+    friction: FrictionEstimates
+    """μ per subsystem and fused."""
+    segments: list[dict[str, object]]
+    """Per-segment statistics against mu_ref (one whole-log segment without it)."""
     settings: AnalysisSettings
     """Settings used."""
 
@@ -101,23 +115,88 @@ def analyze_log(
             f"{path.name}: no subsystem can be identified ({reasons}); signals found: {found}. "
             "Map them with --channels (see trfc inspect)"
         )
-    table = results_table(identification, main_method=settings.method)
+    mu = friction(
+        identification, settings.calibration, method=settings.method, fusion=settings.fusion
+    )
+    mu_ref = reference_at(log, identification.time_s)
+    table = results_table(identification, main_method=settings.method, mu=mu, mu_ref=mu_ref)
     return Analysis(
         log=log,
         input_sha256=file_sha256(path),
         identification=identification,
         table=table,
+        friction=mu,
+        segments=segment_summary(identification, mu, mu_ref),
         settings=settings,
     )
 
 
-def results_table(identification: Identification, *, main_method: str) -> pd.DataFrame:
+def reference_at(log: LogData, time_s: np.ndarray) -> np.ndarray | None:
+    """The log's mu_ref at each estimate time (the last value logged before it), if any."""
+    ref = log.signals.get("mu_ref")
+    if ref is None or ref.values.size == 0:
+        return None
+    k = np.searchsorted(ref.time_s, time_s, side="right") - 1
+    out = np.where(k >= 0, ref.values[np.clip(k, 0, None)], np.nan)
+    return np.asarray(out, dtype=np.float64)
+
+
+ESTIMATORS = {
+    "lateral": "lateral",
+    "longitudinal": "longitudinal",
+    "fused": "fused",
+    "fused_paper": "fused_paper",
+}
+
+
+def segment_summary(
+    identification: Identification, mu: FrictionEstimates, mu_ref: np.ndarray | None
+) -> list[dict[str, object]]:
+    """μ statistics per constant-mu_ref segment: steady mean, std, RMSE, convergence time.
+
+    Steady means after one steering window plus 1 s; without mu_ref the whole log is one
+    segment and only means and spreads are given.
+    """
+    t = identification.time_s
+    if t.size == 0:
+        return []
+    steering = identification.subsystems.get("steering")
+    settle = (steering.settings.window_s if steering else 0.5) + 1.0
+    if mu_ref is None:
+        parts = [Segment(float(t[0]), float(t[-1]), math.nan)]
+    else:
+        parts = segments(t, mu_ref)
+    out: list[dict[str, object]] = []
+    for seg in parts:
+        row: dict[str, object] = {"start_s": seg.start_s, "end_s": seg.end_s}
+        row["mu_ref"] = None if math.isnan(seg.mu) else seg.mu
+        for label, attr in ESTIMATORS.items():
+            stats = steady_stats(t, getattr(mu, attr), seg, settle_s=settle)
+            if math.isnan(seg.mu):
+                stats.pop("rmse")
+            else:
+                conv = convergence_time(t, getattr(mu, attr), seg)
+                stats["convergence_s"] = None if math.isnan(conv) else conv
+            row[label] = stats
+        out.append(row)
+    return out
+
+
+def results_table(
+    identification: Identification,
+    *,
+    main_method: str,
+    mu: FrictionEstimates,
+    mu_ref: np.ndarray | None,
+) -> pd.DataFrame:
     """The results table: one row per estimate time.
 
     Columns ``time_s``, then per subsystem (stem ``steer`` or ``wheel``): ``f0_<stem>_hz``,
     ``f0_<stem>_std_hz``, ``zeta_<stem>``, ``flags_<stem>`` from the main method, and
     ``f0_<stem>_<method>_hz`` for every method. A subsystem the log lacks has empty values
-    and the flag ``no_signal``.
+    and the flag ``no_signal``. Then ``mu_lateral``, ``mu_longitudinal``, ``mu_fused`` with
+    ``_std`` uncertainties and flags, ``fusion`` (what the fused value was made of),
+    ``mu_fused_paper`` and ``mu_fused_adaptive`` (both fusions), and ``mu_ref`` if logged.
     """
     n = identification.time_s.size
     columns: dict[str, object] = {"time_s": identification.time_s}
@@ -135,4 +214,19 @@ def results_table(identification: Identification, *, main_method: str) -> pd.Dat
         columns[f"flags_{stem}"] = flag_names(main.flags)
         for method, track in sub.tracks.items():
             columns[f"f0_{stem}_{method}_hz"] = track.f0_hz
+    columns |= {
+        "mu_lateral": mu.lateral,
+        "mu_lateral_std": mu.lateral_std,
+        "flags_lateral": flag_names(mu.lateral_flags),
+        "mu_longitudinal": mu.longitudinal,
+        "mu_longitudinal_std": mu.longitudinal_std,
+        "flags_longitudinal": flag_names(mu.longitudinal_flags),
+        "mu_fused": mu.fused,
+        "mu_fused_std": mu.fused_std,
+        "fusion": mu.fusion_mode,
+        "mu_fused_paper": mu.fused_paper,
+        "mu_fused_adaptive": mu.fused_adaptive,
+    }
+    if mu_ref is not None:
+        columns["mu_ref"] = mu_ref
     return pd.DataFrame(columns)

@@ -11,13 +11,16 @@ import sys
 from collections.abc import Iterator
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import numpy as np
 import typer
 
 from trfc_cli import __version__
 from trfc_cli.errors import TrfcError, UsageError
+
+if TYPE_CHECKING:
+    from trfc_cli.calibration import Calibration
 
 app = typer.Typer(
     name="trfc",
@@ -214,6 +217,13 @@ def inspect(
         typer.echo(line)
 
 
+class FusionName(StrEnum):
+    """Fusions of lateral and longitudinal μ."""
+
+    adaptive = "adaptive"
+    paper = "paper"
+
+
 class MethodName(StrEnum):
     """Natural-frequency methods."""
 
@@ -245,21 +255,41 @@ def analyze(
     time_unit: Annotated[
         str | None, typer.Option(help="CSV only: unit of the time column: s, ms, us or ns.")
     ] = None,
+    calibration: Annotated[
+        Path | None,
+        typer.Option(
+            help="Calibration JSON from trfc calibrate (default: ./calibration.json if there, "
+            "else the paper's c = 2.4, d = 2.08)."
+        ),
+    ] = None,
+    fusion: Annotated[
+        FusionName,
+        typer.Option(help="Fusion for mu_fused: adaptive (step-aware) or paper (eq. 26)."),
+    ] = FusionName.adaptive,
+    tau0: Annotated[
+        float, typer.Option(help="Time constant τ0 of eq. 26's complementary filters [s].")
+    ] = 0.5,
     force: Annotated[
         bool, typer.Option("--force", help="Replace results already in the output folder.")
     ] = False,
 ) -> None:
-    """Identify the steering and wheel natural frequencies per window and write the results."""
+    """Estimate μ per window from the steering and wheel natural frequencies; write the results."""
     from parsers.channels import load_channel_map  # noqa: PLC0415
     from reports.results import write_results  # noqa: PLC0415
     from trfc_cli.analyze import AnalysisSettings, analyze_log  # noqa: PLC0415
+    from trfc_cli.fusion import FusionSettings  # noqa: PLC0415
     from trfc_cli.progress import steps  # noqa: PLC0415
 
     out_dir = out or Path(f"trfc-{log.stem}")
     with user_errors():
         channel_map = load_channel_map(channels) if channels else None
+        if not (tau0 > 0):
+            raise UsageError(f"--tau0 {tau0:g}: the time constant must be positive")
         settings = AnalysisSettings(
-            method=method.value, options={"time_column": time_column, "time_unit": time_unit}
+            method=method.value,
+            options={"time_column": time_column, "time_unit": time_unit},
+            calibration=_calibration(calibration),
+            fusion=FusionSettings(method=fusion.value, tau0_s=tau0),
         )
         with steps(["reading", "steering", "wheel"], label=log.name) as on_step:
             analysis = analyze_log(log, channel_map=channel_map, settings=settings, on_step=on_step)
@@ -271,6 +301,78 @@ def analyze(
         typer.echo(line)
 
 
+def _calibration(path: Path | None) -> Calibration:
+    """The calibration asked for, else ./calibration.json, else the paper's."""
+    from trfc_cli.calibration import PAPER_DEFAULT, load_calibration  # noqa: PLC0415
+
+    if path is not None:
+        return load_calibration(path)
+    here = Path("calibration.json")
+    return load_calibration(here) if here.is_file() else PAPER_DEFAULT
+
+
+@app.command()
+def calibrate(
+    logs: Annotated[
+        list[str],
+        typer.Argument(
+            help="Logs of known friction: LOG or LOG:MU (μ otherwise from metadata, mu_ref or "
+            "a surface in the file name: snow 0.2, cement 0.8, dry-asphalt 0.9, ...)."
+        ),
+    ],
+    *,
+    out: Annotated[Path, typer.Option("-o", "--out", help="Calibration JSON to write.")] = Path(
+        "calibration.json"
+    ),
+    channels: Annotated[
+        Path | None,
+        typer.Option(help="Channel map (TOML) saying where each canonical signal is."),
+    ] = None,
+    method: Annotated[
+        MethodName, typer.Option(help="Natural-frequency method (use the one analyze uses).")
+    ] = MethodName.ct,
+    force: Annotated[bool, typer.Option("--force", help="Replace OUT if it exists.")] = False,
+) -> None:
+    """Fit f0² = c μ + d per subsystem from logs of known friction."""
+    from parsers.channels import load_channel_map  # noqa: PLC0415
+    from reports.calibration_file import write_calibration  # noqa: PLC0415
+    from trfc_cli.analyze import AnalysisSettings  # noqa: PLC0415
+    from trfc_cli.atomic import check_writable  # noqa: PLC0415
+    from trfc_cli.calibrate import calibrate_logs  # noqa: PLC0415
+
+    with user_errors():
+        check_writable(out, force=force)
+        channel_map = load_channel_map(channels) if channels else None
+        cal = calibrate_logs(
+            logs, channel_map=channel_map, settings=AnalysisSettings(method=method.value)
+        )
+        write_calibration(cal, out, force=force)
+    for warning in cal.warnings:
+        typer.echo(f"trfc: warning: {warning}", err=True)
+    typer.echo(f"wrote {out}")
+    for line in calibration_lines(cal):
+        typer.echo(line)
+
+
+def calibration_lines(cal: Calibration) -> list[str]:
+    """Points and fitted lines of a calibration, for the terminal."""
+    lines = []
+    for label, sub in (("lateral", cal.lateral), ("longitudinal", cal.longitudinal)):
+        if sub is None:
+            continue
+        r2 = f", R² {sub.r_squared:.4f}" if sub.r_squared is not None else ""
+        lines.append(
+            f"  {label}: f0² = {sub.c:.4g} (± {sub.c_std:.2g}) Hz² · μ + {sub.d:.4g} "
+            f"(± {sub.d_std:.2g}) Hz²{r2}"
+        )
+        for p in sub.points:
+            lines.append(
+                f"    {p.log}: μ {p.mu:g} ({p.mu_source}), f0 {p.f0_hz:.4f} ± {p.f0_spread_hz:.4f} Hz "
+                f"over {p.windows} windows"
+            )
+    return lines
+
+
 def analysis_lines(analysis: object) -> list[str]:
     """Short text summary of an analysis for the terminal."""
     from trfc_cli.analyze import Analysis  # noqa: PLC0415
@@ -278,7 +380,11 @@ def analysis_lines(analysis: object) -> list[str]:
     if not isinstance(analysis, Analysis):  # pragma: no cover - typed for the lazy import
         return []
     ident = analysis.identification
-    lines = [f"  {ident.time_s.size} estimate times, main method {analysis.settings.method}"]
+    lines = [
+        f"  {ident.time_s.size} estimate times, f0 by {analysis.settings.method}, "
+        f"calibration: {analysis.settings.calibration.source}, "
+        f"fusion: {analysis.settings.fusion.method}"
+    ]
     for name, sub in ident.subsystems.items():
         track = sub.tracks[analysis.settings.method]
         valid = track.valid
@@ -289,7 +395,57 @@ def analysis_lines(analysis: object) -> list[str]:
         )
     for name, reason in ident.missing.items():
         lines.append(f"  {name:<8} not identified: {reason}")
+    lines.append(
+        "  segment           μ ref   lateral  longitudinal  fused   (steady mean; convergence [s])"
+    )
+    for seg in analysis.segments:
+        ref = f"{seg['mu_ref']:.2f}" if seg["mu_ref"] is not None else "  - "
+        cells = []
+        for key in ("lateral", "longitudinal", "fused"):
+            stats = seg[key]
+            assert isinstance(stats, dict)  # noqa: S101 - built by segment_summary
+            mean = stats["mean"]
+            conv = stats.get("convergence_s")
+            text = f"{mean:.3f}" if mean is not None else "  -  "
+            text += f" ({conv:.2f})" if conv is not None else ""
+            cells.append(f"{text:<13}")
+        lines.append(
+            f"  {seg['start_s']:6.2f}-{seg['end_s']:6.2f} s  {ref:>5}   " + " ".join(cells)
+        )
     return lines
+
+
+@app.command()
+def demo(
+    folder: Annotated[
+        Path, typer.Argument(help="Folder for the simulated logs and all results.")
+    ] = Path("trfc-demo"),
+    *,
+    force: Annotated[
+        bool, typer.Option("--force", help="Replace files of an earlier demo in FOLDER.")
+    ] = False,
+) -> None:
+    """Simulate snow, cement and the paper's drive; calibrate; analyze; summarise."""
+    from trfc_cli.demo import run_demo  # noqa: PLC0415
+    from trfc_cli.progress import steps  # noqa: PLC0415
+
+    names = [
+        "simulating snow",
+        "simulating cement",
+        "simulating paper",
+        "calibrating",
+        "analyzing paper",
+    ]
+    with user_errors(), steps(names, label="demo") as on_step:
+        result = run_demo(folder, force=force, on_step=on_step)
+    typer.echo(f"simulated {', '.join(str(p) for p in result.logs.values())}")
+    typer.echo(f"calibrated on snow (μ 0.2) and cement (μ 0.8): {result.calibration_file}")
+    for line in calibration_lines(result.calibration):
+        typer.echo(line)
+    typer.echo(f"analyzed {result.logs['paper']} (μ 0.8 for 0-9 s, 0.2 for 9-18 s):")
+    for line in analysis_lines(result.analysis):
+        typer.echo(line)
+    typer.echo(f"results: {', '.join(str(p) for p in result.results)}")
 
 
 def main() -> None:

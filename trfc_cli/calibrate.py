@@ -1,0 +1,192 @@
+"""`trfc calibrate`: natural frequencies of logs with known μ → f0² = c μ + d per subsystem.
+
+The μ of each log comes, in this order, from a ``LOG:MU`` suffix, the log's metadata (a
+simulated log's segments), its mu_ref signal, or a surface named in its file name
+(`SURFACES`). A log holding several frictions gives one point per friction.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from parsers.channels import ChannelMap
+from parsers.registry import read_log
+from parsers.series import LogData
+from trfc_cli.analyze import AnalysisSettings
+from trfc_cli.calibration import ESTIMATES, Calibration, CalibrationPoint, SubsystemCalibration, fit
+from trfc_cli.errors import UsageError
+from trfc_cli.identify import Identification, identify
+
+SURFACES: dict[str, float] = {
+    "ice": 0.1,
+    "compacted-snow": 0.2,
+    "snow": 0.2,
+    "gravel": 0.55,
+    "wet-asphalt": 0.6,
+    "wet-cement": 0.65,
+    "cement": 0.8,
+    "concrete": 0.8,
+    "dry-asphalt": 0.9,
+    "asphalt": 0.9,
+}
+"""Friction of common surfaces named in file names (the paper: snow 0.2, cement 0.8)."""
+SETTLE_S = 1.0
+"""Windows starting within this of a friction change are left out of the points [s]."""
+
+
+@dataclass(frozen=True)
+class LogSpec:
+    """A log given to calibrate, with its μ if the user stated it."""
+
+    path: Path
+    """The log file."""
+    mu: float | None
+    """μ from a ``:MU`` suffix."""
+
+
+def parse_log_spec(text: str) -> LogSpec:
+    """``snow.csv:0.2`` → (snow.csv, 0.2); ``snow.csv`` → (snow.csv, None).
+
+    Raises:
+        UsageError: the suffix is a number outside (0, 2].
+    """
+    head, sep, tail = text.rpartition(":")
+    if sep and head and re.fullmatch(r"[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?", tail):
+        mu = float(tail)
+        if not 0 < mu <= 2:  # noqa: PLR2004
+            raise UsageError(f"{text}: μ {mu:g} after ':' must be in (0, 2]")
+        return LogSpec(Path(head), mu)
+    return LogSpec(Path(text), None)
+
+
+def surface_mu(path: Path) -> tuple[float, str] | None:
+    """μ of a surface named in the file name (longest name first), and which one."""
+    stem = re.sub(r"[\s_.]+", "-", path.stem.lower())
+    for name in sorted(SURFACES, key=len, reverse=True):
+        if re.search(rf"(^|-){re.escape(name)}($|-|\d)", stem):
+            return SURFACES[name], f"surface '{name}' in the file name"
+    return None
+
+
+def friction_groups(
+    log: LogData, spec: LogSpec, time_s: np.ndarray
+) -> list[tuple[float, str, np.ndarray]]:
+    """(μ, where it came from, mask of estimate times) for each friction the log holds.
+
+    Raises:
+        UsageError: the friction cannot be told.
+    """
+    everything = np.ones(time_s.size, dtype=bool)
+    if spec.mu is not None:
+        return [(spec.mu, "given after ':'", everything)]
+    meta = log.metadata.get("trfc.simulation", {})
+    if "segments" in meta:
+        segments = json.loads(meta["segments"])
+        return [
+            (float(s["mu"]), "log metadata", (time_s >= s["start_s"]) & (time_s <= s["end_s"]))
+            for s in segments
+        ]
+    ref = log.signals.get("mu_ref")
+    if ref is not None and ref.values.size:
+        k = np.clip(np.searchsorted(ref.time_s, time_s, side="right") - 1, 0, None)
+        at = ref.values[k]
+        return [(float(m), "mu_ref signal", at == m) for m in np.unique(at[np.isfinite(at)])]
+    surface = surface_mu(spec.path)
+    if surface is not None:
+        return [(surface[0], surface[1], everything)]
+    raise UsageError(
+        f"{spec.path.name}: cannot tell this log's friction; append it ({spec.path.name}:0.2), "
+        f"log a mu_ref signal, or name the surface in the file name "
+        f"({', '.join(sorted(SURFACES))})"
+    )
+
+
+def calibrate_logs(
+    texts: list[str],
+    *,
+    channel_map: ChannelMap | None = None,
+    settings: AnalysisSettings | None = None,
+    on_log: Callable[[str], None] | None = None,
+) -> Calibration:
+    """Fit f0² = c μ + d per subsystem from the logs `texts` (``LOG`` or ``LOG:MU``).
+
+    Raises:
+        UsageError: no log, a friction that cannot be told, or fewer than two frictions for
+            the steering.
+    """
+    if not texts:
+        raise UsageError("give at least two logs of known friction, e.g. snow.csv cement.csv")
+    settings = settings or AnalysisSettings()
+    points: dict[str, list[CalibrationPoint]] = {"steering": [], "wheel": []}
+    for text in texts:
+        spec = parse_log_spec(text)
+        if on_log:
+            on_log(spec.path.name)
+        log = read_log(spec.path, channel_map=channel_map, **settings.options)
+        ident = identify(
+            log, subsystems=(settings.steering, settings.wheel), methods=(settings.method,)
+        )
+        for mu, source, mask in friction_groups(log, spec, ident.time_s):
+            for name, point in _points(ident, spec.path.name, mu, source, mask, settings.method):
+                points[name].append(point)
+    fitted: dict[str, SubsystemCalibration | None] = {}
+    warnings: list[str] = []
+    for name, pts in points.items():
+        distinct = {p.mu for p in pts}
+        if len(distinct) >= 2:  # noqa: PLR2004
+            fitted[name], notes = fit(pts, method=settings.method)
+            warnings += [f"{ESTIMATES[name]}: {n}" for n in notes]
+        else:
+            fitted[name] = None
+            if pts or name == "steering":
+                warnings.append(
+                    f"{ESTIMATES[name]}: no fit, the logs hold {len(distinct)} friction(s) with "
+                    f"{name} signals; at least two are needed"
+                )
+    if fitted["steering"] is None and fitted["wheel"] is None:
+        raise UsageError("; ".join(warnings) + " (e.g. snow 0.2 and cement 0.8)")
+    return Calibration(
+        lateral=fitted["steering"],
+        longitudinal=fitted["wheel"],
+        source="fitted",
+        warnings=tuple(warnings),
+    )
+
+
+def _points(
+    ident: Identification, log_name: str, mu: float, source: str, mask: np.ndarray, method: str
+) -> list[tuple[str, CalibrationPoint]]:
+    out = []
+    t = ident.time_s
+    for name, sub in ident.subsystems.items():
+        track = sub.tracks[method]
+        if not mask.any():
+            continue
+        group_start = t[mask][0] - sub.settings.hop_s
+        settle = SETTLE_S if group_start > t[0] else 0.0  # after a change, not at the log start
+        keep = mask & (t - sub.settings.window_s >= group_start + settle) & track.valid
+        if keep.sum() < 3:  # noqa: PLR2004 - a median of fewer is not worth a point
+            continue
+        f0 = track.f0_hz[keep]
+        q1, med, q3 = np.percentile(f0, [25, 50, 75])
+        out.append(
+            (
+                name,
+                CalibrationPoint(
+                    log=log_name,
+                    mu=mu,
+                    mu_source=source,
+                    f0_hz=float(med),
+                    f0_spread_hz=float((q3 - q1) / 2) if math.isfinite(q3 - q1) else 0.0,
+                    windows=int(keep.sum()),
+                ),
+            )
+        )
+    return out

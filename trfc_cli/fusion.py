@@ -1,0 +1,147 @@
+"""Fusing the slow, robust lateral μ with the fast, noisy longitudinal μ.
+
+`complementary` is the paper's eq. 26, μ = μx + LowPass_τ0(μy - μx), discretised exactly for
+the estimate clock (α = e^(-h/τ0), zero-order hold). After a friction step its low-passed
+difference keeps pulling the result back toward the stale lateral estimate until that one's
+window has passed the step, so it converges no faster than the steering window.
+
+`adaptive` weighs the two by their uncertainties and watches the fast estimate for a step:
+when μx moves by more than `step_mu` against its own recent past and stays there, the
+lateral estimate is known to be stale for one steering window, and μx alone is used until
+that window has passed the step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+MODES = ("none", "both", "lateral_only", "longitudinal_only", "after_step")
+"""What each fused value was made of (column ``fusion``)."""
+
+
+@dataclass(frozen=True)
+class FusionSettings:
+    """How μx and μy are fused."""
+
+    method: str = "adaptive"
+    """``adaptive`` (uncertainty-weighted, step-aware) or ``paper`` (eq. 26)."""
+    tau0_s: float = 0.5
+    """Time constant of eq. 26's complementary filters [s] (the paper's 0.5 s)."""
+    floor_mu: float = 0.02
+    """Uncertainty floor added to each estimate's, for calibration error [1]."""
+    step_mu: float = 0.1
+    """A move of the fast estimate this large is a friction step [1]."""
+    step_samples: int = 3
+    """Estimates in a row that must show the move (against noise spikes)."""
+
+
+@dataclass(frozen=True)
+class Fused:
+    """Fused μ per estimate time."""
+
+    mu: FloatArray
+    """Fused friction coefficient [1]."""
+    std: FloatArray
+    """Its standard uncertainty [1]."""
+    mode: list[str]
+    """What it was made of, one of `MODES`."""
+    steps_s: FloatArray
+    """Times at which a friction step was detected (adaptive only) [s]."""
+
+
+def complementary(
+    mu_y: FloatArray, mu_x: FloatArray, *, hop_s: float, tau0_s: float
+) -> tuple[FloatArray, list[str]]:
+    """Eq. 26, μ = μx + LP(μy - μx), exact for a first-order low-pass at hop `hop_s`.
+
+    Where only one estimate exists it is passed on (and the filter state held); the
+    low-pass starts from the first difference, so the output starts at μy.
+    """
+    alpha = math.exp(-hop_s / tau0_s)
+    n = mu_x.size
+    out = np.full(n, np.nan)
+    mode = ["none"] * n
+    state = math.nan
+    for k in range(n):
+        x, y = mu_x[k], mu_y[k]
+        has_x, has_y = math.isfinite(x), math.isfinite(y)
+        if has_x and has_y:
+            diff = y - x
+            state = diff if math.isnan(state) else alpha * state + (1 - alpha) * diff
+            out[k], mode[k] = x + state, "both"
+        elif has_y:
+            out[k], mode[k] = y, "lateral_only"
+        elif has_x:
+            out[k], mode[k] = x, "longitudinal_only"
+    return out, mode
+
+
+def adaptive(
+    mu_y: FloatArray,
+    std_y: FloatArray,
+    mu_x: FloatArray,
+    std_x: FloatArray,
+    *,
+    hop_s: float,
+    lateral_window_s: float,
+    settings: FusionSettings,
+) -> Fused:
+    """Uncertainty-weighted fusion that trusts the fast estimate alone right after a step."""
+    n = mu_x.size
+    var_y = np.nan_to_num(std_y, nan=0.0) ** 2 + settings.floor_mu**2
+    var_x = np.nan_to_num(std_x, nan=0.0) ** 2 + settings.floor_mu**2
+    steps = detect_steps(mu_x, step_mu=settings.step_mu, samples=settings.step_samples)
+    stale = np.zeros(n, dtype=bool)
+    hold = math.ceil(lateral_window_s / hop_s) + settings.step_samples
+    for k in steps:
+        stale[k : k + hold] = True
+    has_x, has_y = np.isfinite(mu_x), np.isfinite(mu_y)
+    w_y = np.where(has_y & ~stale, 1.0 / var_y, 0.0)
+    w_x = np.where(has_x, 1.0 / var_x, 0.0)
+    total = w_y + w_x
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mu = (w_y * np.nan_to_num(mu_y) + w_x * np.nan_to_num(mu_x)) / total
+        std = np.sqrt(1.0 / total)
+    mu[total == 0] = np.nan
+    std[total == 0] = np.nan
+    # right after a step with no wheel estimate, the stale lateral value is all there is
+    only_y = has_y & ~has_x
+    mu[only_y], std[only_y] = mu_y[only_y], np.sqrt(var_y[only_y])
+    mode = np.full(n, "none", dtype=object)
+    mode[has_x & has_y] = "both"
+    mode[has_x & has_y & stale] = "after_step"
+    mode[has_x & ~has_y] = "longitudinal_only"
+    mode[has_y & ~has_x] = "lateral_only"
+    times = np.asarray(steps, dtype=float) * hop_s
+    return Fused(mu=mu, std=std, mode=[str(m) for m in mode], steps_s=times)
+
+
+def detect_steps(mu_x: FloatArray, *, step_mu: float, samples: int) -> list[int]:
+    """Indices where μx starts a lasting move of more than `step_mu` against its recent past.
+
+    The reference is the median of the `samples` estimates before the candidate run; the
+    run's own median must differ from it by `step_mu` for `samples` estimates in a row.
+    """
+    series = pd.Series(mu_x)
+    recent = series.rolling(samples, min_periods=samples).median()
+    reference = recent.shift(samples)
+    moved = ((recent - reference).abs() > step_mu).to_numpy()
+    steps = []
+    k, n = 0, mu_x.size
+    while k < n:
+        if moved[k]:
+            start = max(k - samples + 1, 0)
+            steps.append(start)
+            k += 2 * samples  # one step, not one per estimate while it crosses
+            while k < n and moved[k]:
+                k += 1
+        else:
+            k += 1
+    return steps
