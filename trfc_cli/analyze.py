@@ -51,7 +51,7 @@ class AnalysisSettings:
     """Reader options (time_column, time_unit)."""
     calibration: Calibration = PAPER_DEFAULT
     """f0² = c μ + d per subsystem."""
-    fusion: FusionSettings = FusionSettings()
+    fusion: FusionSettings = field(default_factory=FusionSettings)
     """How lateral and longitudinal μ are fused."""
 
 

@@ -134,7 +134,10 @@ def calibrate_logs(
             log, subsystems=(settings.steering, settings.wheel), methods=(settings.method,)
         )
         for mu, source, mask in friction_groups(log, spec, ident.time_s):
-            for name, point in _points(ident, spec.path.name, mu, source, mask, settings.method):
+            found = _points(
+                ident, spec.path.name, mu=mu, source=source, mask=mask, method=settings.method
+            )
+            for name, point in found:
                 points[name].append(point)
     fitted: dict[str, SubsystemCalibration | None] = {}
     warnings: list[str] = []
@@ -161,7 +164,13 @@ def calibrate_logs(
 
 
 def _points(
-    ident: Identification, log_name: str, mu: float, source: str, mask: np.ndarray, method: str
+    ident: Identification,
+    log_name: str,
+    *,
+    mu: float,
+    source: str,
+    mask: np.ndarray,
+    method: str,
 ) -> list[tuple[str, CalibrationPoint]]:
     out = []
     t = ident.time_s

@@ -13,7 +13,6 @@ from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
-import numpy as np
 import typer
 
 from trfc_cli import __version__
@@ -276,6 +275,7 @@ def analyze(
     """Estimate μ per window from the steering and wheel natural frequencies; write the results."""
     from parsers.channels import load_channel_map  # noqa: PLC0415
     from reports.results import write_results  # noqa: PLC0415
+    from reports.text import analysis_lines  # noqa: PLC0415
     from trfc_cli.analyze import AnalysisSettings, analyze_log  # noqa: PLC0415
     from trfc_cli.fusion import FusionSettings  # noqa: PLC0415
     from trfc_cli.progress import steps  # noqa: PLC0415
@@ -336,6 +336,7 @@ def calibrate(
     """Fit f0² = c μ + d per subsystem from logs of known friction."""
     from parsers.channels import load_channel_map  # noqa: PLC0415
     from reports.calibration_file import write_calibration  # noqa: PLC0415
+    from reports.text import calibration_lines  # noqa: PLC0415
     from trfc_cli.analyze import AnalysisSettings  # noqa: PLC0415
     from trfc_cli.atomic import check_writable  # noqa: PLC0415
     from trfc_cli.calibrate import calibrate_logs  # noqa: PLC0415
@@ -354,67 +355,6 @@ def calibrate(
         typer.echo(line)
 
 
-def calibration_lines(cal: Calibration) -> list[str]:
-    """Points and fitted lines of a calibration, for the terminal."""
-    lines = []
-    for label, sub in (("lateral", cal.lateral), ("longitudinal", cal.longitudinal)):
-        if sub is None:
-            continue
-        r2 = f", R² {sub.r_squared:.4f}" if sub.r_squared is not None else ""
-        lines.append(
-            f"  {label}: f0² = {sub.c:.4g} (± {sub.c_std:.2g}) Hz² · μ + {sub.d:.4g} "
-            f"(± {sub.d_std:.2g}) Hz²{r2}"
-        )
-        for p in sub.points:
-            lines.append(
-                f"    {p.log}: μ {p.mu:g} ({p.mu_source}), f0 {p.f0_hz:.4f} ± {p.f0_spread_hz:.4f} Hz "
-                f"over {p.windows} windows"
-            )
-    return lines
-
-
-def analysis_lines(analysis: object) -> list[str]:
-    """Short text summary of an analysis for the terminal."""
-    from trfc_cli.analyze import Analysis  # noqa: PLC0415
-
-    if not isinstance(analysis, Analysis):  # pragma: no cover - typed for the lazy import
-        return []
-    ident = analysis.identification
-    lines = [
-        f"  {ident.time_s.size} estimate times, f0 by {analysis.settings.method}, "
-        f"calibration: {analysis.settings.calibration.source}, "
-        f"fusion: {analysis.settings.fusion.method}"
-    ]
-    for name, sub in ident.subsystems.items():
-        track = sub.tracks[analysis.settings.method]
-        valid = track.valid
-        median = f"{float(np.median(track.f0_hz[valid])):.3f} Hz" if valid.any() else "-"
-        lines.append(
-            f"  {name:<8} f0 median {median}, {valid.mean():.0%} of windows valid "
-            f"({sub.sources['input']} → {sub.sources['output']})"
-        )
-    for name, reason in ident.missing.items():
-        lines.append(f"  {name:<8} not identified: {reason}")
-    lines.append(
-        "  segment           μ ref   lateral  longitudinal  fused   (steady mean; convergence [s])"
-    )
-    for seg in analysis.segments:
-        ref = f"{seg['mu_ref']:.2f}" if seg["mu_ref"] is not None else "  - "
-        cells = []
-        for key in ("lateral", "longitudinal", "fused"):
-            stats = seg[key]
-            assert isinstance(stats, dict)  # noqa: S101 - built by segment_summary
-            mean = stats["mean"]
-            conv = stats.get("convergence_s")
-            text = f"{mean:.3f}" if mean is not None else "  -  "
-            text += f" ({conv:.2f})" if conv is not None else ""
-            cells.append(f"{text:<13}")
-        lines.append(
-            f"  {seg['start_s']:6.2f}-{seg['end_s']:6.2f} s  {ref:>5}   " + " ".join(cells)
-        )
-    return lines
-
-
 @app.command()
 def demo(
     folder: Annotated[
@@ -426,6 +366,7 @@ def demo(
     ] = False,
 ) -> None:
     """Simulate snow, cement and the paper's drive; calibrate; analyze; summarise."""
+    from reports.text import analysis_lines, calibration_lines  # noqa: PLC0415
     from trfc_cli.demo import run_demo  # noqa: PLC0415
     from trfc_cli.progress import steps  # noqa: PLC0415
 
