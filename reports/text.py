@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from typing import cast
 
-import numpy as np
-
 from trfc_cli.analyze import Analysis
 from trfc_cli.calibration import Calibration
 
@@ -18,8 +16,8 @@ def calibration_lines(cal: Calibration) -> list[str]:
             continue
         r2 = f", R² {sub.r_squared:.4f}" if sub.r_squared is not None else ""
         lines.append(
-            f"  {label}: f0² = {sub.c:.4g} (± {sub.c_std:.2g}) Hz² · μ + {sub.d:.4g} "
-            f"(± {sub.d_std:.2g}) Hz²{r2}"
+            f"  {label}: f0² = {sub.c:.4g} (± {sub.c_std:.2g}) Hz² · μ "
+            f"{'+' if sub.d >= 0 else '-'} {abs(sub.d):.4g} (± {sub.d_std:.2g}) Hz²{r2}"
         )
         lines.extend(
             f"    {p.log}: μ {p.mu:g} ({p.mu_source}), f0 {p.f0_hz:.4f} ± "
@@ -32,18 +30,17 @@ def calibration_lines(cal: Calibration) -> list[str]:
 def analysis_lines(analysis: Analysis) -> list[str]:
     """Short text summary of an analysis for the terminal."""
     ident = analysis.identification
-    lines = [
+    header = (
         f"  {ident.time_s.size} estimate times, f0 by {analysis.settings.method}, "
         f"calibration: {analysis.settings.calibration.source}, "
         f"fusion: {analysis.settings.fusion.method}"
-    ]
+    )
+    lines = [header]
     for name, sub in ident.subsystems.items():
-        track = sub.tracks[analysis.settings.method]
-        valid = track.valid
-        median = f"{float(np.median(track.f0_hz[valid])):.3f} Hz" if valid.any() else "-"
+        valid = sub.tracks[analysis.settings.method].valid
         lines.append(
-            f"  {name:<8} f0 median {median}, {valid.mean():.0%} of windows valid "
-            f"({sub.sources['input']} → {sub.sources['output']})"
+            f"  {name:<8} {valid.mean():.0%} of windows valid, {sub.settings.window_s:g} s "
+            f"windows ({sub.sources['input']} → {sub.sources['output']})"
         )
     for name, reason in ident.missing.items():
         lines.append(f"  {name:<8} not identified: {reason}")
@@ -62,6 +59,8 @@ def analysis_lines(analysis: Analysis) -> list[str]:
             text += f" ({conv:.2f})" if conv is not None else ""
             cells.append(f"{text:<13}")
         lines.append(
-            f"  {seg['start_s']:6.2f}-{seg['end_s']:6.2f} s  {ref:>5}   " + " ".join(cells)
+            (
+                f"  {seg['start_s']:6.2f}-{seg['end_s']:6.2f} s  {ref:>5}   " + " ".join(cells)
+            ).rstrip()
         )
     return lines
