@@ -1,0 +1,208 @@
+"""f0² = c μ + d: the paper's numbers, regressions, files, and where μ comes from."""
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from trfc_cli.calibrate import calibrate_logs, parse_log_spec, surface_mu
+from trfc_cli.calibration import (
+    PAPER_DEFAULT,
+    Calibration,
+    CalibrationPoint,
+    fit,
+    load_calibration,
+    to_json,
+)
+from trfc_cli.cli import app
+from trfc_cli.errors import InputFileError, LogFormatError, UsageError
+
+runner = CliRunner()
+
+
+def _point(mu, f0, spread=0.01, windows=100, log="x.mcap"):
+    return CalibrationPoint(
+        log=log, mu=mu, mu_source="test", f0_hz=f0, f0_spread_hz=spread, windows=windows
+    )
+
+
+def test_paper_experiment_gives_eq_27():
+    """Sec. 6.1: 1.6 Hz on compacted snow (μ 0.2), 2.0 Hz on cement (μ 0.8) → c = 2.4, d = 2.08."""
+    cal, warnings = fit([_point(0.2, 1.6), _point(0.8, 2.0)], method="ct")
+    assert cal.c == pytest.approx(2.4, abs=1e-12)
+    assert cal.d == pytest.approx(2.08, abs=1e-12)
+    assert cal.r_squared is None
+    assert warnings == []
+    mu, _ = cal.mu(np.array([1.6, 2.0]), np.zeros(2))
+    np.testing.assert_allclose(mu, [0.2, 0.8], atol=1e-12)
+
+
+def test_regression_with_standard_errors():
+    rng = np.random.default_rng(0)
+    mus = np.linspace(0.1, 0.9, 9)
+    f0 = np.sqrt(5.0 * mus + 0.1) * (1 + 0.002 * rng.standard_normal(mus.size))
+    cal, _ = fit([_point(m, f) for m, f in zip(mus, f0, strict=True)], method="ct")
+    # 0.2 % f0 noise is 0.4 % in f0², about 0.01 Hz²: c and d within a few standard errors.
+    assert abs(cal.c - 5.0) < 4 * cal.c_std
+    assert abs(cal.d - 0.1) < 4 * cal.d_std
+    assert 0 < cal.c_std < 0.1
+    assert cal.r_squared > 0.999
+
+
+def test_mu_uncertainty_propagates_f0_and_calibration():
+    cal, _ = fit([_point(0.2, 1.0, spread=0.0), _point(0.8, 2.0, spread=0.0)], method="ct")
+    mu, std = cal.mu(np.array([2.0]), np.array([0.01]))
+    # dμ/df0 = 2 f0 / c = 4 / 5 per Hz; a calibration without spread adds nothing
+    assert std[0] == pytest.approx(0.8 * 0.01, rel=1e-9)
+    assert mu[0] == pytest.approx(0.8)
+
+
+def test_one_surface_cannot_be_fitted_and_falling_f0_warns():
+    with pytest.raises(
+        UsageError, match=r"a calibration needs logs of at least two frictions; got μ = 0\.2"
+    ):
+        fit([_point(0.2, 1.0), _point(0.2, 1.1)], method="ct")
+    _, warnings = fit([_point(0.2, 2.0), _point(0.8, 1.0)], method="ct")
+    assert warnings == ["ct: f0 does not rise with μ (c = -5 Hz²); check the μ of each log"]
+
+
+def test_file_round_trip(tmp_path):
+    cal, _ = fit([_point(0.2, 1.6), _point(0.8, 2.0)], method="ct")
+    path = tmp_path / "cal.json"
+    path.write_text(json.dumps(to_json(Calibration(cal, None, "fitted"))))
+    back = load_calibration(path)
+    assert back.lateral == cal
+    assert back.longitudinal is None
+    assert json.loads(path.read_text())["lateral"]["model"] == "f0² [Hz²] = c μ + d"
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ("{nope", r"^cal\.json: not a JSON calibration file"),
+        (
+            '{"lateral": {"c": 1, "d": 0}}',
+            r'^cal\.json: not a trfc calibration \(no "format": "trfc-calibration"\); make one with trfc calibrate$',
+        ),
+        (
+            '{"format": "trfc-calibration", "version": 2}',
+            r"^cal\.json: calibration format version 2, this trfc reads version 1; recalibrate with this trfc$",
+        ),
+        (
+            '{"format": "trfc-calibration", "version": 1, "lateral": {"c": "big", "d": 0}}',
+            r"^cal\.json: lateral\.c = 'big' is not a finite number$",
+        ),
+        (
+            '{"format": "trfc-calibration", "version": 1, "lateral": {"c": 0, "d": 0}}',
+            r"^cal\.json: lateral\.c is 0",
+        ),
+        (
+            '{"format": "trfc-calibration", "version": 1}',
+            r"^cal\.json: holds neither a lateral nor a longitudinal calibration$",
+        ),
+    ],
+)
+def test_bad_calibration_files(tmp_path, content, message):
+    path = tmp_path / "cal.json"
+    path.write_text(content)
+    with pytest.raises(LogFormatError, match=message):
+        load_calibration(path)
+
+
+def test_missing_calibration_file(tmp_path):
+    with pytest.raises(
+        InputFileError, match=r"nope\.json: no such calibration file; make one with trfc calibrate"
+    ):
+        load_calibration(tmp_path / "nope.json")
+
+
+def test_paper_default_is_eq_27():
+    assert (PAPER_DEFAULT.lateral.c, PAPER_DEFAULT.lateral.d) == (2.4, 2.08)
+
+
+def test_log_specs_and_surfaces(tmp_path):
+    assert parse_log_spec("snow.csv:0.2").mu == 0.2
+    assert parse_log_spec("C:/logs/drive.mcap").mu is None  # a drive letter is not a μ
+    assert parse_log_spec("drive.mcap").mu is None
+    with pytest.raises(UsageError, match=r"drive\.mcap:3: μ 3 after ':' must be in \(0, 2\]"):
+        parse_log_spec("drive.mcap:3")
+    assert surface_mu(tmp_path / "2026-03_wet_asphalt_run2.csv") == (
+        0.6,
+        "surface 'wet-asphalt' in the file name",
+    )
+    assert surface_mu(tmp_path / "dry-asphalt.mcap")[0] == 0.9
+    assert surface_mu(tmp_path / "snowy-road.csv") is None  # 'snowy' is not 'snow'
+    assert surface_mu(tmp_path / "cement2.csv")[0] == 0.8
+
+
+@pytest.fixture(scope="module")
+def calibration_logs(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("cal")
+    for scenario in ("snow", "cement"):
+        result = runner.invoke(
+            app,
+            [
+                "simulate",
+                "--scenario",
+                scenario,
+                "--duration",
+                "8",
+                str(folder / f"{scenario}.csv"),
+            ],
+        )
+        assert result.exit_code == 0, result.stderr
+    return folder
+
+
+def test_trfc_calibrate_snow_cement_as_typed(calibration_logs, monkeypatch):
+    monkeypatch.chdir(calibration_logs)
+    result = runner.invoke(app, ["calibrate", "snow.csv", "cement.csv"])
+    assert result.exit_code == 0, result.stderr
+    cal = load_calibration(calibration_logs / "calibration.json")
+    # The paper preset: f0² = 5.01 μ + 0 (steering), 570 μ + 0.08 (wheel); windows of 2 s and
+    # 0.25 s at 2 % noise measure f0 within 0.5 %, f0² within 1 %.
+    assert cal.lateral.c == pytest.approx(5.01, rel=0.02)
+    assert cal.longitudinal.c == pytest.approx(570.0, rel=0.02)
+    assert [p.mu_source for p in cal.lateral.points] == ["log metadata", "log metadata"]
+    assert result.stdout.startswith("wrote calibration.json\n  lateral: f0² = ")
+    again = runner.invoke(app, ["calibrate", "snow.csv", "cement.csv"])
+    assert again.exit_code == 1
+    assert (
+        again.stderr
+        == "trfc: error: calibration.json exists; pass --force to replace it or choose another name\n"
+    )
+
+
+def test_mu_from_file_name_and_suffix(calibration_logs, tmp_path):
+    # Without the sidecar metadata and mu_ref column, μ must come from the name or a suffix.
+    for scenario, name in (("snow", "run1_compacted_snow.csv"), ("cement", "run2.csv")):
+        frame = pd.read_csv(calibration_logs / f"{scenario}.csv").drop(columns=["mu_ref [1]"])
+        frame.to_csv(tmp_path / name, index=False)
+    cal = calibrate_logs(
+        [str(tmp_path / "run1_compacted_snow.csv"), f"{tmp_path / 'run2.csv'}:0.8"]
+    )
+    assert [p.mu_source for p in cal.lateral.points] == [
+        "surface 'compacted-snow' in the file name",
+        "given after ':'",
+    ]
+    with pytest.raises(
+        UsageError,
+        match=r"^run2\.csv: cannot tell this log's friction; append it \(run2\.csv:0\.2\), log a mu_ref signal",
+    ):
+        calibrate_logs([str(tmp_path / "run1_compacted_snow.csv"), str(tmp_path / "run2.csv")])
+
+
+def test_mu_ref_splits_a_log_into_points(tmp_path):
+    result = runner.invoke(
+        app,
+        ["simulate", "--mu", "0.3", "--mu", "0.9@6", "--duration", "12", str(tmp_path / "two.csv")],
+    )
+    assert result.exit_code == 0
+    (tmp_path / "two.meta.json").unlink()  # only the mu_ref column tells the frictions now
+    cal = calibrate_logs([str(tmp_path / "two.csv")])
+    assert sorted(p.mu for p in cal.lateral.points) == [0.3, 0.9]
+    assert {p.mu_source for p in cal.lateral.points} == {"mu_ref signal"}
+    assert math.isfinite(cal.lateral.c)

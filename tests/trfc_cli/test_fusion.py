@@ -1,0 +1,109 @@
+"""Fusion: eq. 26 discretised exactly, equal estimates unchanged, steps followed."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from trfc_cli.fusion import FusionSettings, adaptive, complementary, detect_steps
+
+HOP = 0.05
+
+
+def test_complementary_low_pass_is_exact():
+    """μy steps from 0 to 1 with μx = 0: the output is 1 - e^(-t/τ0) at every sample."""
+    n = 100
+    mu_y = np.r_[0.0, np.ones(n - 1)]
+    mu_x = np.zeros(n)
+    out, mode = complementary(mu_y, mu_x, hop_s=HOP, tau0_s=0.5)
+    # the first-order low-pass driven by a held step: exact at the samples, not Euler's (1 - h/τ)^k
+    expected = np.zeros(n)
+    alpha = math.exp(-HOP / 0.5)
+    for k in range(1, n):
+        expected[k] = alpha * expected[k - 1] + (1 - alpha)
+    np.testing.assert_allclose(out, expected, rtol=1e-12)
+    np.testing.assert_allclose(out[1:], 1 - alpha ** np.arange(1, n), rtol=1e-12)
+    assert set(mode) == {"both"}
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.floats(0.05, 1.2), min_size=2, max_size=60))
+def test_equal_estimates_fuse_to_themselves(values):
+    mu = np.array(values)
+    paper, _ = complementary(mu, mu, hop_s=HOP, tau0_s=0.5)
+    np.testing.assert_allclose(paper, mu, rtol=1e-12)
+    smart = adaptive(
+        mu,
+        np.full(mu.size, 0.01),
+        mu,
+        np.full(mu.size, 0.02),
+        hop_s=HOP,
+        lateral_window_s=2.0,
+        settings=FusionSettings(),
+    )
+    np.testing.assert_allclose(smart.mu, mu, rtol=1e-12)
+
+
+def test_one_side_missing_passes_the_other_on():
+    mu_y = np.array([0.5, np.nan, 0.5, np.nan])
+    mu_x = np.array([np.nan, 0.6, 0.6, np.nan])
+    out, mode = complementary(mu_y, mu_x, hop_s=HOP, tau0_s=0.5)
+    assert mode == ["lateral_only", "longitudinal_only", "both", "none"]
+    assert out[0] == 0.5 and out[1] == 0.6 and math.isnan(out[3])
+    smart = adaptive(
+        mu_y,
+        np.full(4, 0.01),
+        mu_x,
+        np.full(4, 0.01),
+        hop_s=HOP,
+        lateral_window_s=2.0,
+        settings=FusionSettings(),
+    )
+    assert smart.mode == ["lateral_only", "longitudinal_only", "both", "none"]
+    assert smart.mu[0] == 0.5 and smart.mu[1] == 0.6
+
+
+def _step_case(seed=0):
+    """μ 0.8 → 0.2 at 10 s: μx follows at once (noisy), μy one 2 s window later."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0, 20, HOP)
+    true = np.where(t < 10, 0.8, 0.2)
+    mu_x = true + 0.02 * rng.standard_normal(t.size)
+    lag = np.clip((t - 10) / 2.0, 0, 1)
+    mu_y = 0.8 + (0.2 - 0.8) * lag + 0.005 * rng.standard_normal(t.size)
+    return t, true, mu_x, mu_y
+
+
+def _converged_after(t, est, true_new, start=10.0):
+    off = (t >= start) & (np.abs(est - true_new) > 0.1)
+    return (t[off].max() if off.any() else start) - start + HOP
+
+
+def test_step_is_detected_once():
+    t, _, mu_x, _ = _step_case()
+    steps = detect_steps(mu_x, step_mu=0.1, samples=3)
+    assert len(steps) == 1
+    assert t[steps[0]] == pytest.approx(10.0, abs=0.1)
+
+
+def test_adaptive_follows_the_step_paper_lags():
+    t, _, mu_x, mu_y = _step_case()
+    paper, _ = complementary(mu_y, mu_x, hop_s=HOP, tau0_s=0.5)
+    smart = adaptive(
+        mu_y,
+        np.full(t.size, 0.005),
+        mu_x,
+        np.full(t.size, 0.02),
+        hop_s=HOP,
+        lateral_window_s=2.0,
+        settings=FusionSettings(),
+    )
+    # eq. 26 is pulled back toward the stale lateral value: about one steering window late.
+    assert _converged_after(t, paper, 0.2) > 1.0
+    # the step-aware fusion is within 0.1 a few estimates after the step
+    assert _converged_after(t, smart.mu, 0.2) <= 0.25
+    assert "after_step" in smart.mode
+    steady = t > 14
+    assert np.sqrt(np.mean((smart.mu[steady] - 0.2) ** 2)) < 0.01
