@@ -125,3 +125,19 @@ def test_rls_follows_a_friction_step(light):
         settle = 20.0 + 5 * sub.settings.rls_memory_s
         late = track.valid & (result.time_s > settle)
         assert np.median(np.abs(track.f0_hz[late] / getattr(drive.segments[1], attr) - 1)) < 0.03
+
+
+def test_rls_recursion_equals_the_textbook_update():
+    """The moment recursion gives the P-matrix RLS's θ (to round-off) at every sample."""
+    from trfc_cli import rls
+
+    rng = np.random.default_rng(9)
+    n, p = 3000, 4
+    phi = rng.standard_normal((n, p))
+    target = phi @ np.array([0.5, -1.0, 2.0, 0.1]) + 0.3 * rng.standard_normal(n)
+    usable = rng.uniform(size=n) > 0.05
+    lam = 0.99
+    reference = rls._run(phi, target, usable, lam)
+    at = np.arange(100, n, 97)
+    got = rls._exponential_fit(phi, target, usable, lam, at)
+    np.testing.assert_allclose(got, reference[at], rtol=1e-6, atol=1e-9)
