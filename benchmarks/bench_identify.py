@@ -222,8 +222,9 @@ def latency(quick: bool) -> None:
                         track = result.subsystems[name].tracks[method]
                         t = result.time_s
                         after = t > 15.0
-                        # a refused window (NaN) is not a wrong one; an estimate off by > 3 % is
-                        off = after & (np.abs(track.f0_hz / truth - 1) > 0.03)
+                        # the trailing 0.5 s median of the estimates (refused windows left out)
+                        smooth = pd.Series(track.f0_hz).rolling(10, min_periods=3).median().to_numpy()
+                        off = after & ~(np.abs(smooth / truth - 1) <= 0.03)
                         last_off = t[off].max() if off.any() else 15.0
                         settled = last_off < t[after].max() - 2.0
                         cells.append(f"{last_off - 15.0:.2f}" if settled else "never")

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from tests.helpers import simulated
+from trfc_cli import rls
 from trfc_cli.identify import identify
 from trfc_cli.modes import Flag
 from trfc_cli.settings import STEERING
@@ -129,8 +130,6 @@ def test_rls_follows_a_friction_step(light):
 
 def test_rls_recursion_equals_the_textbook_update():
     """The moment recursion gives the P-matrix RLS's θ (to round-off) at every sample."""
-    from trfc_cli import rls
-
     rng = np.random.default_rng(9)
     n, p = 3000, 4
     phi = rng.standard_normal((n, p))
