@@ -19,6 +19,7 @@ import sys
 import time
 
 import numpy as np
+import pandas as pd
 from scipy import signal
 
 from benchmarks.common import median_time, pct, simulated, tiled
@@ -198,7 +199,7 @@ def peers(quick: bool) -> None:
 
 def latency(quick: bool) -> None:
     print(
-        "\n## 3. Latency: seconds after a μ step until every estimate is within 3 % of the new f0, 10 % noise\n"
+        "\n## 3. Latency: seconds after a μ step until the trailing 0.5 s median of f0 stays within 3 % of the new value, 10 % noise\n"
     )
     print("| preset | step | subsystem | window [s] | " + " | ".join(METHODS) + " |")
     print("|---|---|---|---|" + "---|" * len(METHODS))
@@ -223,7 +224,9 @@ def latency(quick: bool) -> None:
                         t = result.time_s
                         after = t > 15.0
                         # the trailing 0.5 s median of the estimates (refused windows left out)
-                        smooth = pd.Series(track.f0_hz).rolling(10, min_periods=3).median().to_numpy()
+                        smooth = (
+                            pd.Series(track.f0_hz).rolling(10, min_periods=3).median().to_numpy()
+                        )
                         off = after & ~(np.abs(smooth / truth - 1) <= 0.03)
                         last_off = t[off].max() if off.any() else 15.0
                         settled = last_off < t[after].max() - 2.0
