@@ -1,0 +1,195 @@
+"""Friction estimates end to end: RMSE in steady segments, convergence after steps, speed.
+
+    python -m benchmarks.bench_friction [--quick]
+
+Each scenario is calibrated on its own snow (μ 0.2) and cement (μ 0.8) runs (same vehicle,
+speed and noise), then analyzed with `trfc analyze`'s pipeline. Per estimator (lateral,
+longitudinal, fused by eq. 26, fused adaptively): the RMSE against the truth after the
+estimators have settled (one steering window plus 1 s into each segment), and the time from
+each step until the estimate stays within 0.1 of the new μ. Targets (10 % noise): fused
+convergence ≤ 0.5 s, lateral ≤ 1.0 s, fused RMSE ≤ 0.03. The paper reports lateral
+convergence of 2 s (μ 0.8) and 3 s (μ 0.2), fused 1.5 s.
+
+Speed: the whole pipeline (read, identify, μ, fuse) on a 1-hour CSV log at 1 kHz, against
+its duration (target ≥ 300x).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.common import median_time
+from reports.results import write_results
+from trfc_cli.analyze import AnalysisSettings, analyze_log
+from trfc_cli.calibrate import calibrate_logs
+from trfc_cli.evaluation import convergence_time, segments, steady_stats
+from trfc_cli.settings import STEERING
+from trfc_cli.simulation.scenarios import MuStep
+from trfc_cli.simulation.simulate import (
+    SampledSignal,
+    SensorSettings,
+    SimulationSettings,
+    simulate_drive,
+)
+from trfc_cli.simulation.vehicle import PRESETS
+from trfc_cli.simulation.writers import write_drive
+
+ESTIMATORS = {
+    "lateral": "lateral",
+    "longitudinal": "longitudinal",
+    "fused (eq. 26)": "fused_paper",
+    "fused (adaptive)": "fused_adaptive",
+}
+PAPER = ((0.0, 0.8), (9.0, 0.2))
+THREE = ((0.0, 0.9), (8.0, 0.15), (16.0, 0.4))
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    name: str
+    preset: str
+    noise: float
+    speed: float
+    profile: tuple[tuple[float, float], ...]
+    duration: float
+
+
+CASES = (
+    Case("paper Sec. 5", "paper", 0.1, 15.0, PAPER, 18.0),
+    Case("paper Sec. 5, light damping", "light-damping", 0.1, 15.0, PAPER, 18.0),
+    Case("paper Sec. 5, 20 % noise", "paper", 0.2, 15.0, PAPER, 18.0),
+    Case("three steps", "paper", 0.1, 15.0, THREE, 24.0),
+    Case("three steps, 25 m/s", "paper", 0.1, 25.0, THREE, 24.0),
+    Case("three steps, light damping, 20 % noise", "light-damping", 0.2, 15.0, THREE, 24.0),
+)
+
+
+def _simulate(folder: Path, name: str, case: Case, profile, duration: float, seed: int) -> Path:
+    settings = SimulationSettings(
+        profile=tuple(MuStep(t, m) for t, m in profile),
+        duration_s=duration,
+        speed_mps=case.speed,
+        seed=seed,
+        sensors=SensorSettings(output_noise=case.noise),
+    )
+    path = folder / f"{name}.mcap"
+    write_drive(simulate_drive(PRESETS[case.preset], settings), path, force=True)
+    return path
+
+
+def run_case(case: Case, folder: Path, settings: AnalysisSettings, seed: int) -> list[dict]:
+    snow = _simulate(folder, "snow", case, ((0.0, 0.2),), 20.0, seed + 1)
+    cement = _simulate(folder, "cement", case, ((0.0, 0.8),), 20.0, seed + 2)
+    calibration = calibrate_logs([str(snow), str(cement)], settings=settings)
+    log = _simulate(folder, "drive", case, case.profile, case.duration, seed)
+    analysis = analyze_log(log, settings=dataclasses.replace(settings, calibration=calibration))
+    t = analysis.identification.time_s
+    mu_ref = analysis.table["mu_ref"].to_numpy()
+    settle = settings.steering.window_s + 1.0
+    rows = []
+    for k, seg in enumerate(segments(t, mu_ref)):
+        row = {"segment": f"{seg.mu:g}", "step": k > 0}
+        for label, attr in ESTIMATORS.items():
+            est = getattr(analysis.friction, attr)
+            row[label] = (
+                steady_stats(t, est, seg, settle_s=settle)["rmse"],
+                convergence_time(t, est, seg) if k > 0 else np.nan,
+            )
+        rows.append(row)
+    return rows
+
+
+def accuracy(quick: bool, settings: AnalysisSettings, title: str) -> dict:
+    print(f"\n## {title}\n")
+    print("| scenario | μ | " + " | ".join(f"{e} RMSE / conv. [s]" for e in ESTIMATORS) + " |")
+    print("|---|---|" + "---|" * len(ESTIMATORS))
+    totals: dict = {e: {"rmse": [], "conv": []} for e in ESTIMATORS}
+    cases = CASES[:2] if quick else CASES
+    with tempfile.TemporaryDirectory() as tmp:
+        for i, case in enumerate(cases):
+            for row in run_case(case, Path(tmp), settings, seed=100 + 10 * i):
+                cells = []
+                for label in ESTIMATORS:
+                    rmse, conv = row[label]
+                    if case.noise <= 0.1:
+                        if rmse is not None:
+                            totals[label]["rmse"].append(rmse)
+                        if row["step"]:
+                            totals[label]["conv"].append(conv)
+                    r = f"{rmse:.3f}" if rmse is not None else "-"
+                    c = (
+                        f"{conv:.2f}"
+                        if np.isfinite(conv)
+                        else ("-" if not row["step"] else "never")
+                    )
+                    cells.append(f"{r} / {c}")
+                print(f"| {case.name} | {row['segment']} | " + " | ".join(cells) + " |")
+    print("\nAt 10 % noise, over all steady segments and steps:\n")
+    print("| estimator | worst RMSE | median convergence [s] | worst convergence [s] |")
+    print("|---|---|---|---|")
+    for label, v in totals.items():
+        conv = np.array(v["conv"], dtype=float)
+        worst = "never" if np.isnan(conv).any() else f"{conv.max():.2f}"
+        print(f"| {label} | {max(v['rmse']):.3f} | {np.nanmedian(conv):.2f} | {worst} |")
+    return totals
+
+
+def speed(quick: bool) -> None:
+    minutes = 10 if quick else 60
+    print(f"\n## Speed: the whole pipeline on a {minutes}-minute CSV log at 1 kHz\n")
+    settings = SimulationSettings(
+        profile=(MuStep(0.0, 0.8), MuStep(30.0, 0.2)),
+        duration_s=60.0,
+        seed=5,
+        sensors=SensorSettings(output_noise=0.1, common_clock_hz=1000.0),
+    )
+    drive = simulate_drive(PRESETS["paper"], settings)
+    tiled = {
+        name: SampledSignal(
+            name,
+            s.unit,
+            np.concatenate([s.time_s + 60.0 * k for k in range(minutes)]),
+            np.tile(s.values, minutes),
+        )
+        for name, s in drive.signals.items()
+    }
+    long_drive = dataclasses.replace(drive, signals=tiled)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "hour.csv"
+        start = time.perf_counter()
+        write_drive(long_drive, path)
+        print(f"wrote {path.stat().st_size / 1e6:.0f} MB in {time.perf_counter() - start:.0f} s")
+        out = Path(tmp) / "out"
+        elapsed = median_time(
+            lambda: write_results(analyze_log(path), out, force=True), 3 if not quick else 1
+        )
+    duration = minutes * 60.0
+    ratio = duration / elapsed
+    print(f"\n| log | pipeline time [s] | duration / time | target |\n|---|---|---|---|")
+    print(
+        f"| {minutes} min at 1 kHz | {elapsed:.1f} | {ratio:.0f} | ≥ 300 {'met' if ratio >= 300 else 'NOT met'} |"
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args(argv)
+    accuracy(
+        args.quick, AnalysisSettings(), "Accuracy with the default settings (2 s steering windows)"
+    )
+    short = AnalysisSettings(steering=STEERING.with_changes(window_s=1.0))
+    accuracy(args.quick, short, "Accuracy with 1 s steering windows")
+    speed(args.quick)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
