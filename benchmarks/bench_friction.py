@@ -172,7 +172,7 @@ def speed(quick: bool) -> None:
         )
     duration = minutes * 60.0
     ratio = duration / elapsed
-    print(f"\n| log | pipeline time [s] | duration / time | target |\n|---|---|---|---|")
+    print("\n| log | pipeline time [s] | duration / time | target |\n|---|---|---|---|")
     print(
         f"| {minutes} min at 1 kHz | {elapsed:.1f} | {ratio:.0f} | ≥ 300 {'met' if ratio >= 300 else 'NOT met'} |"
     )
