@@ -16,12 +16,13 @@ f0 by (π f0 / fs)² / 3, 0.5 % for 2 Hz at 50 Hz).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy import signal
 
-from trfc_cli.lsq import residual_inflation, solve_moments, window_moments
+from trfc_cli.lsq import residual_inflation, solve_moments, span_moments
 from trfc_cli.modes import Flag, FlagArray, ModeTrack, continuous_mode, refuse
 from trfc_cli.settings import SubsystemSettings
 from trfc_cli.windows import Windows
@@ -71,14 +72,24 @@ def filtered(x: FloatArray, bank: list[tuple[FloatArray, FloatArray]], settle: i
     return out
 
 
-def ct_track(
-    u: FloatArray,
-    y: FloatArray,
-    windows: Windows,
-    settings: SubsystemSettings,
-    base_flags: FlagArray,
-) -> ModeTrack:
-    """Natural frequency per window by the continuous-time fit."""
+@dataclass(frozen=True)
+class SpanFit:
+    """Continuous-time fits of arbitrary sample spans."""
+
+    f0_hz: FloatArray
+    """Natural frequency [Hz] (NaN where the fit failed)."""
+    f0_std_hz: FloatArray
+    """Its standard uncertainty [Hz]."""
+    zeta: FloatArray
+    """Damping ratio [1]."""
+    input_share: FloatArray
+    """Share of the residual of the output's own dynamics that the current explains [1]."""
+    spoiled: NDArray[np.bool_]
+    """True where the span holds missing or settling samples."""
+
+
+def regression_columns(u: FloatArray, y: FloatArray, settings: SubsystemSettings) -> FloatArray:
+    """Columns [-sFy, -Fy, sFu, Fu, 1, s²Fy] of the continuous-time regression, per sample."""
     bank = prefilter_bank(settings.rate_hz, settings.ct_prefilter_hz)
     settle = math.ceil(
         SETTLING_TIME_CONSTANTS * settings.rate_hz / (2 * math.pi * settings.ct_prefilter_hz)
@@ -87,11 +98,20 @@ def ct_track(
     # from swamping the variations in the window sums; the constant regressor takes the rest.
     fu = filtered(u - np.nanmean(u), bank, settle)
     fy = filtered(y - np.nanmean(y), bank, settle)
-    columns = np.column_stack([-fy[1], -fy[0], fu[1], fu[0], np.ones(u.size), fy[2]])
-    moments = window_moments(columns, windows)
+    return np.column_stack([-fy[1], -fy[0], fu[1], fu[0], np.ones(u.size), fy[2]])
+
+
+def fit_spans(
+    columns: FloatArray, start: NDArray[np.int64], stop: NDArray[np.int64], *, sample: int
+) -> SpanFit:
+    """Fit every span [start, stop) of the regression `columns` at once.
+
+    The residual inflation for coloured residuals is measured on up to `sample` spans.
+    """
+    moments = span_moments(columns, start, stop)
     full = solve_moments(moments, [0, 1, 2, 3, 4], 5)
     own = solve_moments(moments, [0, 1, 4], 5)
-    inflation = _inflation_sample(columns, windows, full.theta, moments.spoiled)
+    inflation = _inflation_sample(columns, start, stop, full.theta, moments.spoiled, sample=sample)
     with np.errstate(invalid="ignore", divide="ignore"):
         # Share of what the output's own dynamics leave unexplained that the current
         # explains: near 0 when speed and current are unrelated, whatever R² says.
@@ -100,31 +120,60 @@ def ct_track(
         freq, damping = continuous_mode(a1, a0)
         # δf0 = f0 · δa0 / (2 a0): first-order propagation of the a0 variance.
         sd = freq * np.sqrt(full.covariance[:, 1, 1] * inflation) / (2 * a0)
+    return SpanFit(freq, sd, damping, share, moments.spoiled)
+
+
+def ct_track(
+    u: FloatArray,
+    y: FloatArray,
+    windows: Windows,
+    settings: SubsystemSettings,
+    base_flags: FlagArray,
+) -> ModeTrack:
+    """Natural frequency per window by the continuous-time fit."""
+    columns = regression_columns(u, y, settings)
+    covered = windows.covered
+    start = windows.start_index[covered]
+    spans = fit_spans(columns, start, start + windows.length, sample=INFLATION_SAMPLE)
     n = windows.end_s.size
     f0, std, zeta, quality = (np.full(n, np.nan) for _ in range(4))
-    covered = windows.covered
-    f0[covered], std[covered], zeta[covered], quality[covered] = freq, sd, damping, share
+    f0[covered], std[covered], zeta[covered] = spans.f0_hz, spans.f0_std_hz, spans.zeta
+    quality[covered] = spans.input_share
     flags = base_flags.copy()
-    flags[np.flatnonzero(covered)[moments.spoiled]] |= Flag.GAP
-    lo_band, hi_band = settings.band_hz
-    fitted = covered & ((flags & Flag.GAP) == 0)
-    flags[fitted & ~((f0 >= lo_band) & (f0 <= hi_band))] |= Flag.NO_MODE
-    flags[fitted & ~(quality >= MIN_INPUT_SHARE)] |= Flag.POOR_FIT
+    flags[np.flatnonzero(covered)[spans.spoiled]] |= Flag.GAP
+    flags |= judge(f0, quality, settings, fitted=covered & ((flags & Flag.GAP) == 0))
     flags[~covered] |= Flag.NOT_COVERED
     refuse(f0, flags, std, zeta)
     return ModeTrack("ct", f0, std, zeta, quality, flags)
 
 
+def judge(
+    f0: FloatArray, share: FloatArray, settings: SubsystemSettings, *, fitted: NDArray[np.bool_]
+) -> FlagArray:
+    """NO_MODE where f0 is outside the band, POOR_FIT where the current explains too little."""
+    lo, hi = settings.band_hz
+    flags = np.zeros(f0.size, dtype=np.int64)
+    flags[fitted & ~((f0 >= lo) & (f0 <= hi))] |= Flag.NO_MODE
+    flags[fitted & ~(share >= MIN_INPUT_SHARE)] |= Flag.POOR_FIT
+    return flags
+
+
 def _inflation_sample(
-    columns: FloatArray, windows: Windows, theta: FloatArray, spoiled: NDArray[np.bool_]
+    columns: FloatArray,
+    start: NDArray[np.int64],
+    stop: NDArray[np.int64],
+    theta: FloatArray,
+    spoiled: NDArray[np.bool_],
+    *,
+    sample: int,
 ) -> float:
-    """Residual variance inflation, estimated on up to `INFLATION_SAMPLE` evenly spread windows."""
+    """Residual variance inflation, estimated on up to `sample` evenly spread spans."""
     usable = np.flatnonzero(~spoiled & np.isfinite(theta).all(axis=1))
     if usable.size == 0:
         return 1.0
-    pick = usable[np.unique(np.linspace(0, usable.size - 1, INFLATION_SAMPLE).astype(int))]
-    start = windows.start_index[windows.covered][pick]
-    rows = start[:, None] + np.arange(windows.length)[None, :]
+    pick = usable[np.unique(np.linspace(0, usable.size - 1, sample).astype(int))]
+    length = int(np.min(stop[pick] - start[pick]))
+    rows = start[pick][:, None] + np.arange(length)[None, :]
     phi = columns[rows][:, :, :5]
     target = columns[rows][:, :, 5]
     residual = target - np.einsum("wri,wi->wr", phi, theta[pick])

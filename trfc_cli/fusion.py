@@ -40,6 +40,9 @@ class FusionSettings:
     """A move of the fast estimate this large is a friction step [1]."""
     step_samples: int = 3
     """Estimates in a row that must show the move (against noise spikes)."""
+    restart_s: float = 0.8
+    """After a detected step the lateral fit restarts from it, once this much data is in [s]
+    (0 turns the restart off: windows then straddle the step until they have passed it)."""
 
 
 @dataclass(frozen=True)
@@ -129,7 +132,7 @@ def detect_steps(mu_x: FloatArray, *, step_mu: float, samples: int) -> list[int]
     The reference is the median of the `samples` estimates before the candidate run; the
     run's own median must differ from it by `step_mu` for `samples` estimates in a row.
     """
-    series = pd.Series(mu_x)
+    series = pd.Series(mu_x).ffill()  # a refused estimate (NaN) keeps the last value
     recent = series.rolling(samples, min_periods=samples).median()
     reference = recent.shift(samples)
     moved = ((recent - reference).abs() > step_mu).to_numpy()

@@ -47,6 +47,12 @@ class SubsystemIdentification:
     """Gaps in this subsystem's signals."""
     sources: dict[str, str]
     """Where the input and output came from."""
+    clock_start_s: float
+    """Time of the first sample of the analysis clock [s]."""
+    current: FloatArray
+    """Motor current on the analysis clock [A] (NaN in gaps)."""
+    speed: FloatArray
+    """Column or wheel speed on the analysis clock [rad/s] (NaN in gaps)."""
 
 
 @dataclass(frozen=True)
@@ -144,6 +150,9 @@ def _identify_subsystem(
         input_std_a=input_std,
         gaps=clock.gaps,
         sources={"input": u_series.source, "output": y_series.source},
+        clock_start_s=clock.start_s,
+        current=u,
+        speed=y,
     )
 
 

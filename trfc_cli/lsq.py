@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from trfc_cli.windows import Windows, window_nan_counts, window_sums
+from trfc_cli.windows import Windows, span_sums
 
 FloatArray = NDArray[np.float64]
 
@@ -93,7 +93,7 @@ class WindowMoments:
     """Scale of each column (its RMS over the record)."""
     spoiled: NDArray[np.bool_]
     """True for windows holding a NaN in any column."""
-    rows: int
+    rows: NDArray[np.int64]
     """Samples per window."""
 
 
@@ -102,6 +102,14 @@ def window_moments(columns: FloatArray, windows: Windows) -> WindowMoments:
 
     Cost O(samples · k²) however much the windows overlap, instead of O(windows · length · k²).
     """
+    start = windows.start_index[windows.covered]
+    return span_moments(columns, start, start + windows.length)
+
+
+def span_moments(
+    columns: FloatArray, start: NDArray[np.int64], stop: NDArray[np.int64]
+) -> WindowMoments:
+    """Second moments of `columns` over the sample spans [start, stop), any lengths."""
     z = np.array(columns, dtype=np.float64)
     bad = ~np.isfinite(z).all(axis=1)
     z[bad] = 0.0
@@ -109,13 +117,14 @@ def window_moments(columns: FloatArray, windows: Windows) -> WindowMoments:
     scale[~(scale > 0)] = 1.0
     z /= scale
     k = z.shape[1]
-    n_win = int(windows.covered.sum())
-    sums = np.empty((n_win, k, k))
+    sums = np.empty((start.size, k, k))
     for i in range(k):
         for j in range(i, k):
-            sums[:, i, j] = sums[:, j, i] = window_sums(z[:, i] * z[:, j], windows)
-    spoiled = window_nan_counts(np.where(bad, np.nan, 0.0), windows) > 0
-    return WindowMoments(sums=sums, scale=scale, spoiled=spoiled, rows=windows.length)
+            sums[:, i, j] = sums[:, j, i] = span_sums(z[:, i] * z[:, j], start, stop)
+    spoiled = span_sums(np.asarray(bad, dtype=np.float64), start, stop) > 0
+    return WindowMoments(
+        sums=sums, scale=scale, spoiled=spoiled, rows=(stop - start).astype(np.int64)
+    )
 
 
 def solve_moments(
@@ -135,7 +144,7 @@ def solve_moments(
     inverse[moments.spoiled] = np.nan
     theta_s = (inverse @ rhs[:, :, None])[:, :, 0]
     ssr = np.maximum(yy - np.einsum("wi,wi->w", theta_s, rhs), 0.0)
-    dof = max(moments.rows - n_par, 1)
+    dof = np.maximum(moments.rows - n_par, 1)
     sigma2_s = ssr / dof
     scale_y = moments.scale[target]
     scale_x = moments.scale[idx]

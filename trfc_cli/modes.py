@@ -39,6 +39,8 @@ class Flag(IntFlag):
     """The friction coefficient from this frequency is outside the physical range."""
     NO_SIGNAL = 512
     """The log does not have this subsystem's signals."""
+    AFTER_STEP = 1024
+    """A friction step was detected less than the restart time ago: too little data after it."""
 
 
 def flag_names(flags: FlagArray) -> list[str]:

@@ -108,7 +108,7 @@ def _exponential_fit(
     decay = lam ** (pos[ok] + 1.0)
 
     def moment(values: FloatArray) -> FloatArray:
-        return signal.lfilter([1.0], [1.0, -lam], values)[pos[ok]]
+        return np.asarray(signal.lfilter([1.0], [1.0, -lam], values)[pos[ok]], dtype=np.float64)
 
     for i in range(p):
         rhs[ok, i] = moment(x[:, i] * y)

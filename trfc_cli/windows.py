@@ -62,11 +62,16 @@ def window_sums(x: FloatArray, windows: Windows) -> FloatArray:
 
     NaN samples count as 0; find them with `window_nan_counts`.
     """
+    start = windows.start_index[windows.covered]
+    return span_sums(x, start, start + windows.length)
+
+
+def span_sums(x: FloatArray, start: IntArray, stop: IntArray) -> FloatArray:
+    """Σ x over each sample span [start, stop), by one prefix sum (NaN counts as 0)."""
     prefix = np.empty(x.size + 1)
     prefix[0] = 0.0
     np.cumsum(np.where(np.isnan(x), 0.0, x), out=prefix[1:])
-    start = windows.start_index[windows.covered]
-    return np.asarray(prefix[start + windows.length] - prefix[start], dtype=np.float64)
+    return np.asarray(prefix[stop] - prefix[start], dtype=np.float64)
 
 
 def window_nan_counts(x: FloatArray, windows: Windows) -> IntArray:

@@ -107,3 +107,10 @@ def test_adaptive_follows_the_step_paper_lags():
     assert "after_step" in smart.mode
     steady = t > 14
     assert np.sqrt(np.mean((smart.mu[steady] - 0.2) ** 2)) < 0.01
+
+
+def test_step_is_found_across_refused_estimates():
+    """Windows straddling a step are often refused (NaN): the step is still detected."""
+    x = np.r_[np.full(40, 0.8), [0.62, np.nan, 0.29], np.full(40, 0.2)]
+    (step,) = detect_steps(x, step_mu=0.1, samples=3)
+    assert 39 <= step <= 41  # the move starts at 40; its median may show a sample early
