@@ -1,4 +1,7 @@
-"""Write an analysis to its output folder: results.csv, results.parquet, summary.json.
+"""Write an analysis to its output folder: results, summary and per-window spectra.
+
+Files: results.csv, results.parquet, summary.json, and spectra_<subsystem>.parquet for the
+report and the dashboard.
 
 Every file is written atomically (a temporary file beside it, then one rename), so a crash
 leaves the old file or the new one. Nothing is replaced unless asked (`force`), and a rerun
@@ -14,13 +17,20 @@ from typing import Any
 
 import numpy as np
 
+from reports.spectra import write_spectra
 from trfc_cli import __version__
 from trfc_cli.analyze import SHORT, Analysis
 from trfc_cli.atomic import atomic_path
 from trfc_cli.calibration import to_json
 from trfc_cli.errors import OutputExistsError
 
-RESULT_FILES = ("results.csv", "results.parquet", "summary.json")
+RESULT_FILES = (
+    "results.csv",
+    "results.parquet",
+    "summary.json",
+    "spectra_steering.parquet",
+    "spectra_wheel.parquet",
+)
 
 
 def write_results(analysis: Analysis, out_dir: Path, *, force: bool = False) -> list[Path]:
@@ -49,6 +59,7 @@ def write_results(analysis: Analysis, out_dir: Path, *, force: bool = False) -> 
             json.dumps(summary(analysis), indent=2, sort_keys=True) + "\n", encoding="utf-8"
         )
     written.append(out_dir / "summary.json")
+    written += write_spectra(analysis, out_dir)
     return written
 
 

@@ -268,6 +268,9 @@ def analyze(
     tau0: Annotated[
         float, typer.Option(help="Time constant τ0 of eq. 26's complementary filters [s].")
     ] = 0.5,
+    report: Annotated[
+        bool, typer.Option("--report", help="Also write report.html (figures, no network needed).")
+    ] = False,
     force: Annotated[
         bool, typer.Option("--force", help="Replace results already in the output folder.")
     ] = False,
@@ -294,6 +297,10 @@ def analyze(
         with steps(["reading", "steering", "wheel"], label=log.name) as on_step:
             analysis = analyze_log(log, channel_map=channel_map, settings=settings, on_step=on_step)
         written = write_results(analysis, out_dir, force=force)
+        if report:
+            from reports.html import write_report  # noqa: PLC0415
+
+            written.append(write_report(out_dir))
     for warning in analysis.log.warnings:
         typer.echo(f"trfc: warning: {warning}", err=True)
     typer.echo(f"wrote {', '.join(str(p) for p in written)}")
@@ -331,6 +338,9 @@ def calibrate(
     method: Annotated[
         MethodName, typer.Option(help="Natural-frequency method (use the one analyze uses).")
     ] = MethodName.ct,
+    report: Annotated[
+        bool, typer.Option("--report", help="Also write OUT with .html: f0² against μ, the fit.")
+    ] = False,
     force: Annotated[bool, typer.Option("--force", help="Replace OUT if it exists.")] = False,
 ) -> None:
     """Fit f0² = c μ + d per subsystem from logs of known friction."""
@@ -348,11 +358,31 @@ def calibrate(
             logs, channel_map=channel_map, settings=AnalysisSettings(method=method.value)
         )
         write_calibration(cal, out, force=force)
+        if report:
+            from reports.calibration_html import write_calibration_report  # noqa: PLC0415
+
+            html_path = write_calibration_report(cal, out.with_suffix(".html"), force=force)
     for warning in cal.warnings:
         typer.echo(f"trfc: warning: {warning}", err=True)
-    typer.echo(f"wrote {out}")
+    typer.echo(f"wrote {out}" + (f", {html_path}" if report else ""))
     for line in calibration_lines(cal):
         typer.echo(line)
+
+
+@app.command()
+def report(
+    folder: Annotated[Path, typer.Argument(help="An output folder of trfc analyze.")],
+    *,
+    out: Annotated[
+        Path | None, typer.Option("-o", "--out", help="HTML file (default: FOLDER/report.html).")
+    ] = None,
+) -> None:
+    """Write a self-contained HTML report (figures of μ, f0 and spectra) for an analysis."""
+    from reports.html import write_report  # noqa: PLC0415
+
+    with user_errors():
+        path = write_report(folder, out=out)
+    typer.echo(f"wrote {path}")
 
 
 @app.command()

@@ -1,8 +1,8 @@
 """`trfc demo`: the whole job on simulated logs, from calibration runs to fused μ.
 
 Simulates the calibration runs (compacted snow μ 0.2, cement μ 0.8) and the paper's Sec. 5
-drive (μ 0.8 → 0.2 at 9 s), calibrates on the first two, analyzes the third, and returns
-what a user would look at.
+drive (μ 0.8 → 0.2 at 9 s), calibrates on the first two, analyzes the third, writes the HTML
+reports, and returns what a user would look at.
 """
 
 from __future__ import annotations
@@ -13,6 +13,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from reports.calibration_file import write_calibration
+from reports.calibration_html import write_calibration_report
+from reports.html import write_report
 from reports.results import write_results
 from trfc_cli.analyze import Analysis, AnalysisSettings, analyze_log
 from trfc_cli.calibrate import calibrate_logs
@@ -80,4 +82,6 @@ def run_demo(
         on_step("analyzing paper")
     analysis = analyze_log(logs["paper"], settings=AnalysisSettings(calibration=calibration))
     results = write_results(analysis, folder / "paper", force=force)
+    results.append(write_report(folder / "paper"))
+    write_calibration_report(calibration, folder / "calibration.html", force=force)
     return Demo(folder, logs, cal_file, calibration, results, analysis)
