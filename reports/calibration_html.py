@@ -80,7 +80,10 @@ def figure(sub: SubsystemCalibration, label: str) -> go.Figure:
     grid = np.linspace(0.0, max(1.0, float(mus.max()) * 1.1), 50)
     fig.add_trace(
         go.Scatter(
-            x=grid, y=sub.c * grid + sub.d, mode="lines", name=f"f0² = {sub.c:.4g} μ + {sub.d:.4g}"
+            x=grid,
+            y=sub.c * grid + sub.d,
+            mode="lines",
+            name=f"f0² = {sub.c:.4g} μ {'+' if sub.d >= 0 else '-'} {abs(sub.d):.4g}",
         ),
         row=1,
         col=1,
@@ -98,7 +101,13 @@ def figure(sub: SubsystemCalibration, label: str) -> go.Figure:
         col=1,
     )
     fig.update_yaxes(title_text="f0² [Hz²]", row=1, col=1)
-    fig.update_yaxes(title_text="residual [Hz²]", row=2, col=1)
+    # scale the residuals against the points' spread, not against round-off (2-point fits)
+    span = max(
+        3 * float(err.max(initial=0.0)),
+        1.2 * float(np.abs(f2 - (sub.c * mus + sub.d)).max()),
+        1e-3 * float(f2.max()),
+    )
+    fig.update_yaxes(title_text="residual [Hz²]", range=[-span, span], row=2, col=1)
     fig.update_xaxes(title_text="μ [1]", row=2, col=1)
     fig.update_layout(title=f"{label}: f0² = c μ + d", **{**LAYOUT, "height": 520})
     return fig
