@@ -110,7 +110,8 @@ def test_existing_results_are_kept(folder):
     result = runner.invoke(app, ["analyze", str(folder / "paper.mcap"), "-o", str(out)])
     assert result.exit_code == 1
     assert result.stderr == (
-        f"trfc: error: {out} already holds results (results.csv, results.parquet, summary.json); "
+        f"trfc: error: {out} already holds results (results.csv, results.parquet, summary.json, "
+        "spectra_steering.parquet, spectra_wheel.parquet); "
         "pass --force to replace them or choose another folder with -o\n"
     )
     assert (out / "results.csv").read_bytes() == before
