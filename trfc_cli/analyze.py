@@ -31,6 +31,9 @@ from trfc_cli.settings import STEERING, WHEEL, SubsystemSettings
 
 DEFAULT_METHOD = "ct"
 """The f0 method that feeds μ: the most accurate in the identification benchmark."""
+DEFAULT_METHODS = ("ct", "arx", "spectral")
+"""Methods `trfc analyze` runs unless told (rls on request: it adds a fifth of the run time
+and the same information as ct with a different memory)."""
 SHORT = {"steering": "steer", "wheel": "wheel"}
 """Column-name stem of each subsystem."""
 
@@ -45,7 +48,7 @@ class AnalysisSettings:
     """In-wheel-motor identification settings."""
     method: str = DEFAULT_METHOD
     """Method whose f0 goes into the main columns."""
-    methods: tuple[str, ...] = ALL_METHODS
+    methods: tuple[str, ...] = DEFAULT_METHODS
     """Methods run (the main one always among them)."""
     options: dict[str, str | None] = field(default_factory=dict)
     """Reader options (time_column, time_unit)."""

@@ -30,7 +30,7 @@ _MIN_RUN = 30
 """Decimated samples a run needs for the zero-phase filter's padding."""
 ORDER_SAMPLE = 200
 """Windows used to choose the order."""
-PEAK_GRID = 160
+PEAK_GRID = 64
 """Log-spaced frequencies on which each model's FRF peak is searched."""
 MIN_INPUT_SHARE = 0.2
 """A fit whose input terms explain less than this share of the AR-only residual is refused."""

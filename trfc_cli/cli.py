@@ -246,8 +246,14 @@ def analyze(
     ] = None,
     method: Annotated[
         MethodName,
-        typer.Option(help="Natural-frequency method for the main f0 columns (all are written)."),
+        typer.Option(help="Natural-frequency method for the main f0 columns and μ."),
     ] = MethodName.ct,
+    methods: Annotated[
+        str,
+        typer.Option(
+            help="Methods to run and write, comma-separated, from ct, arx, spectral, rls."
+        ),
+    ] = "ct,arx,spectral",
     time_column: Annotated[
         str | None, typer.Option(help="CSV only: the time column (default: found by name).")
     ] = None,
@@ -290,6 +296,7 @@ def analyze(
             raise UsageError(f"--tau0 {tau0:g}: the time constant must be positive")
         settings = AnalysisSettings(
             method=method.value,
+            methods=tuple(m.strip() for m in methods.split(",") if m.strip()),
             options={"time_column": time_column, "time_unit": time_unit},
             calibration=_calibration(calibration),
             fusion=FusionSettings(method=fusion.value, tau0_s=tau0),

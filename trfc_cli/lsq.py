@@ -18,6 +18,8 @@ from trfc_cli.windows import Windows, span_sums
 
 FloatArray = NDArray[np.float64]
 
+INFLATION_SAMPLE = 256
+"""Windows on which the residuals' autocorrelation is measured."""
 AUTOCORRELATION_LAGS = 10
 """Residual lags used to widen the covariance for coloured residuals."""
 
@@ -61,7 +63,19 @@ def batched_lstsq(phi: FloatArray, target: FloatArray, *, coloured: bool = True)
     centred = target - target.mean(axis=1, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
         r2 = 1.0 - np.sum(residual**2, axis=1) / np.sum(centred**2, axis=1)
-    inflation = _inflation(residual) if coloured else np.ones(n_windows)
+    if not coloured:
+        inflation = np.ones(n_windows)
+    elif n_windows > INFLATION_SAMPLE:
+        # the residuals' colour is a property of the signals, not of one window: measure it on
+        # an even sample and use the median for all (the full computation costs as much as the fit)
+        pick = np.unique(np.linspace(0, n_windows - 1, INFLATION_SAMPLE).astype(int))
+        sampled = _inflation(residual[pick])
+        inflation = np.full(
+            n_windows,
+            float(np.median(sampled[np.isfinite(sampled)])) if np.isfinite(sampled).any() else 1.0,
+        )
+    else:
+        inflation = _inflation(residual)
     cov_s = inverse * (sigma2 * inflation)[:, None, None]
     theta = theta_s / scale
     covariance = cov_s / np.outer(scale, scale)

@@ -23,7 +23,11 @@ def test_report_holds_the_summary_numbers(demo):
     html = (folder / "report.html").read_text(encoding="utf-8")
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["input"]["sha256"] in html
-    table = html[html.index('<table id="segments">') : html.index("</table>", html.index('<table id="segments">'))]
+    table = html[
+        html.index('<table id="segments">') : html.index(
+            "</table>", html.index('<table id="segments">')
+        )
+    ]
     for seg in summary["segments"]:
         for key in ("lateral", "longitudinal", "fused"):
             assert f"{seg[key]['mean']:.3f} ± {seg[key]['std']:.3f}" in table
@@ -78,7 +82,10 @@ def test_trfc_report_command_and_missing_folder(demo, tmp_path):
     assert out.stat().st_size > 1_000_000  # plotly.js is inlined
     result = runner.invoke(app, ["report", str(tmp_path)])
     assert result.exit_code == 1
-    assert result.stderr == f"trfc: error: {tmp_path}: no results.parquet and summary.json here; run trfc analyze LOG -o {tmp_path}\n"
+    assert (
+        result.stderr
+        == f"trfc: error: {tmp_path}: no results.parquet and summary.json here; run trfc analyze LOG -o {tmp_path}\n"
+    )
 
 
 def test_calibration_report_is_drawn(demo):
