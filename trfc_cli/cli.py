@@ -277,6 +277,9 @@ def analyze(
     report: Annotated[
         bool, typer.Option("--report", help="Also write report.html (figures, no network needed).")
     ] = False,
+    view: Annotated[
+        bool, typer.Option("--view", help="Then open the dashboard on 127.0.0.1 (Ctrl-C stops).")
+    ] = False,
     force: Annotated[
         bool, typer.Option("--force", help="Replace results already in the output folder.")
     ] = False,
@@ -313,6 +316,9 @@ def analyze(
     typer.echo(f"wrote {', '.join(str(p) for p in written)}")
     for line in analysis_lines(analysis):
         typer.echo(line)
+    if view:
+        with user_errors():
+            _serve(out_dir, host="127.0.0.1", port=8080, compare=None)
 
 
 def _calibration(path: Path | None) -> Calibration:
@@ -393,6 +399,32 @@ def report(
 
 
 @app.command()
+def view(
+    folder: Annotated[Path, typer.Argument(help="An output folder of trfc analyze.")],
+    *,
+    host: Annotated[
+        str, typer.Option(help="Address to serve on (loopback by default).")
+    ] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="Port (the next free one if taken).")] = 8080,
+    compare: Annotated[
+        Path | None, typer.Option(help="A second analysis folder to overlay.")
+    ] = None,
+) -> None:
+    """Open the interactive dashboard (μ, f0, spectra, 3D waterfall) in a browser; Ctrl-C stops."""
+    with user_errors():
+        _serve(folder, host=host, port=port, compare=compare)
+
+
+def _serve(folder: Path, *, host: str, port: int, compare: Path | None) -> None:
+    from viewer.dashboard import serve  # noqa: PLC0415 - viser starts a server on import of use
+
+    def ready(url: str) -> None:
+        typer.echo(f"dashboard: {url} (Ctrl-C to stop)")
+
+    serve(folder, host=host, port=port, compare=compare, on_ready=ready)
+
+
+@app.command()
 def demo(
     folder: Annotated[
         Path, typer.Argument(help="Folder for the simulated logs and all results.")
@@ -400,6 +432,9 @@ def demo(
     *,
     force: Annotated[
         bool, typer.Option("--force", help="Replace files of an earlier demo in FOLDER.")
+    ] = False,
+    view: Annotated[
+        bool, typer.Option("--view", help="End in the dashboard on 127.0.0.1 (Ctrl-C stops).")
     ] = False,
 ) -> None:
     """Simulate snow, cement and the paper's drive; calibrate; analyze; summarise."""
@@ -424,6 +459,9 @@ def demo(
     for line in analysis_lines(result.analysis):
         typer.echo(line)
     typer.echo(f"results: {', '.join(str(p) for p in result.results)}")
+    if view:
+        with user_errors():
+            _serve(result.folder / "paper", host="127.0.0.1", port=8080, compare=None)
 
 
 def main() -> None:
