@@ -10,6 +10,7 @@ and a second folder to compare with. Long logs are thinned for the time charts t
 
 from __future__ import annotations
 
+import signal
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -472,13 +473,17 @@ def serve(
     compare: Path | None,
     on_ready: Callable[[str], None] | None = None,
 ) -> None:
-    """Serve the dashboard of `folder` until Ctrl-C, then free the port."""
+    """Serve the dashboard of `folder` until Ctrl-C (or SIGTERM), then free the port."""
     dashboard = Dashboard(folder, host=host, port=port, compare=compare)
-    if on_ready is not None:
-        on_ready(dashboard.url)
+    done = threading.Event()
+    previous = {
+        sig: signal.signal(sig, lambda *_: done.set()) for sig in (signal.SIGINT, signal.SIGTERM)
+    }
     try:
-        threading.Event().wait()
-    except KeyboardInterrupt:
-        pass
+        if on_ready is not None:
+            on_ready(dashboard.url)
+        done.wait()
     finally:
         dashboard.stop()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
