@@ -25,6 +25,8 @@ bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e ".[bench]"
 	$(BIN)/python -m benchmarks.bench_ingest
 	$(BIN)/python -m benchmarks.bench_identify
+	$(BIN)/python -m benchmarks.bench_friction
+	$(BIN)/python -m benchmarks.bench_viewer
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

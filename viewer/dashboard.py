@@ -25,6 +25,8 @@ from reports.html import load_folder
 from reports.spectra import Spectra
 from trfc_cli.errors import InputFileError
 
+CURSOR_DELAY_S = 0.15
+"""Quiet time after the last selector move before the time charts' cursors follow [s]."""
 MAX_CHART_POINTS = 3000
 """Points per series on the time charts."""
 COLOURS = {
@@ -38,6 +40,10 @@ COLOURS = {
 }
 METHOD_COLOURS = {"ct": "#2ca02c", "arx": "#1f77b4", "spectral": "#ff7f0e", "rls": "#9467bd"}
 STEMS = {"steering": "steer", "wheel": "wheel"}
+WATERFALL_ROWS = 400
+"""Windows drawn per waterfall (an overview: the spectrum panel shows every window)."""
+TRACK_POINTS = 300
+"""Points of the f0 track drawn on each waterfall."""
 _PARALLEL = 1e-9
 """A click ray this close to parallel with the waterfalls' plane misses them."""
 WATERFALL_SIZE = (10.0, 4.0, 2.0)
@@ -83,7 +89,8 @@ class Dashboard:
         self.results = Results.load(folder)
         self.compare: Results | None = None
         self.server = viser.ViserServer(host=host, port=port, label="trfc", verbose=False)
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()
+        self._cursor_timer: threading.Timer | None = None
         table = self.results.table
         self.rows = _thin(len(table))
         self.time = table["time_s"].to_numpy()[self.rows]
@@ -101,6 +108,8 @@ class Dashboard:
 
     def stop(self) -> None:
         """Stop serving and free the port."""
+        if self._cursor_timer is not None:
+            self._cursor_timer.cancel()
         self.server.stop()
 
     # --- panels ---------------------------------------------------------------------------
@@ -279,42 +288,57 @@ class Dashboard:
         self.slider.value = int(np.clip(self.index + delta, 0, len(self.results.table) - 1))
 
     def select(self, index: int) -> None:
-        """Show window `index`: its spectra, its values, the cursors."""
+        """Show window `index`: its spectra and values now, the cursors a moment later.
+
+        The spectra and the text are small and go out at once; moving the cursors means
+        resending the time charts, so rapid moves of the selector are coalesced into one.
+        """
         with self._lock, self.server.atomic():
             self.index = index
             t = self.results.table
-            time = float(t["time_s"].iloc[index])
-            lines = [f"**window ending {time:.2f} s** (estimate {index + 1} of {len(t)})", ""]
-            for label, column in (
-                ("μ fused", "mu_fused"),
-                ("μ lateral", "mu_lateral"),
-                ("μ longitudinal", "mu_longitudinal"),
-                ("μ reference", "mu_ref"),
-            ):
-                if column in t:
-                    v = self._value(column)
-                    lines.append(f"- {label}: {v:.3f}" if np.isfinite(v) else f"- {label}: -")
-            for name, stem in STEMS.items():
-                if f"f0_{stem}_hz" in t:
-                    v = self._value(f"f0_{stem}_hz")
-                    flags = str(t[f"flags_{stem}"].iloc[index] or "")
-                    lines.append(
-                        f"- f0 {name}: {v:.3f} Hz"
-                        if np.isfinite(v)
-                        else f"- f0 {name}: - ({flags})"
-                    )
-            self.window_text.content = "\n".join(lines)
+            time_s = float(t["time_s"].iloc[index])
+            self.window_text.content = self._window_markdown(index, time_s)
+            for name, chart in self.spectrum_charts.items():
+                spec = self.results.spectra[name]
+                row = int(np.argmin(np.abs(spec.time_s - time_s)))
+                chart.data = self._spectrum_data(name, row)[0]  # same series: no chart rebuild
+        if self._cursor_timer is not None:
+            self._cursor_timer.cancel()
+        self._cursor_timer = threading.Timer(CURSOR_DELAY_S, self._move_cursors)
+        self._cursor_timer.daemon = True
+        self._cursor_timer.start()
+
+    def _move_cursors(self) -> None:
+        with self._lock, self.server.atomic():
+            time_s = float(self.results.table["time_s"].iloc[self.index])
             self.mu_chart.data = self._mu_data()[0]
             for name, chart in self.f0_charts.items():
                 data = self._f0_data(name)
                 if data is not None:
                     chart.data = data[0]
-            for name, chart in self.spectrum_charts.items():
-                spec = self.results.spectra[name]
-                row = int(np.argmin(np.abs(spec.time_s - time)))
-                chart.data, chart.series = self._spectrum_data(name, row)
             for name, line in self.cursor_lines.items():
-                line.position = (self._scene_x(name, time), 0.0, 0.0)
+                line.position = (self._scene_x(name, time_s), 0.0, 0.0)
+
+    def _window_markdown(self, index: int, time_s: float) -> str:
+        t = self.results.table
+        lines = [f"**window ending {time_s:.2f} s** (estimate {index + 1} of {len(t)})", ""]
+        for label, column in (
+            ("μ fused", "mu_fused"),
+            ("μ lateral", "mu_lateral"),
+            ("μ longitudinal", "mu_longitudinal"),
+            ("μ reference", "mu_ref"),
+        ):
+            if column in t:
+                v = self._value(column)
+                lines.append(f"- {label}: {v:.3f}" if np.isfinite(v) else f"- {label}: -")
+        for name, stem in STEMS.items():
+            if f"f0_{stem}_hz" in t:
+                v = self._value(f"f0_{stem}_hz")
+                flags = str(t[f"flags_{stem}"].iloc[index] or "")
+                lines.append(
+                    f"- f0 {name}: {v:.3f} Hz" if np.isfinite(v) else f"- f0 {name}: - ({flags})"
+                )
+        return "\n".join(lines)
 
     # --- 3D waterfall ---------------------------------------------------------------------
 
@@ -327,8 +351,13 @@ class Dashboard:
             y0 = -k * (WATERFALL_SIZE[1] + 1.5)
             t_lo, t_hi = float(spec.time_s[0]), float(spec.time_s[-1])
             self._scene_extent[name] = (t_lo, max(t_hi, t_lo + 1e-9), y0)
-            tt, ff = np.meshgrid(spec.time_s, spec.frequency_hz, indexing="ij")
-            db = 20 * np.log10(np.maximum(spec.magnitude, 1e-12))
+            keep = np.unique(
+                np.linspace(0, spec.time_s.size - 1, min(spec.time_s.size, WATERFALL_ROWS)).astype(
+                    int
+                )
+            )
+            tt, ff = np.meshgrid(spec.time_s[keep], spec.frequency_hz, indexing="ij")
+            db = 20 * np.log10(np.maximum(spec.magnitude[keep], 1e-12))
             lo, hi = np.nanpercentile(db, [2, 98])
             level = np.clip((db - lo) / max(hi - lo, 1e-9), 0, 1)
             x = (tt - t_lo) / max(t_hi - t_lo, 1e-9) * WATERFALL_SIZE[0]
@@ -343,8 +372,12 @@ class Dashboard:
             column = f"f0_{stem}_hz"
             if column in self.results.table:
                 table = self.results.table
-                f0 = table[column].to_numpy()
-                ts = table["time_s"].to_numpy()
+                # fat lines are costly to draw (each segment is a quad): an overview of the track
+                track_rows = np.unique(
+                    np.linspace(0, len(table) - 1, min(len(table), TRACK_POINTS)).astype(int)
+                )
+                f0 = table[column].to_numpy()[track_rows]
+                ts = table["time_s"].to_numpy()[track_rows]
                 ok = np.isfinite(f0) & (ts >= t_lo) & (ts <= t_hi)
                 track = np.stack(
                     [
