@@ -390,7 +390,11 @@ class Dashboard:
                 if track.shape[0] > 1:
                     segments = np.stack([track[:-1], track[1:]], axis=1).astype(np.float32)
                     scene.add_line_segments(
-                        f"/{name}/f0", points=segments, colors=(220, 30, 30), thickness=3.0
+                        f"/{name}/f0",
+                        points=segments,
+                        colors=(220, 30, 30),
+                        thickness=3.0,
+                        thickness_units="screen",
                     )
             cursor = np.array(
                 [
@@ -400,7 +404,11 @@ class Dashboard:
                 dtype=np.float32,
             )
             self.cursor_lines[name] = scene.add_line_segments(
-                f"/{name}/cursor", points=cursor, colors=(0, 0, 0), thickness=4.0
+                f"/{name}/cursor",
+                points=cursor,
+                colors=(0, 0, 0),
+                thickness=4.0,
+                thickness_units="screen",
             )
             scene.add_label(
                 f"/{name}/label",
