@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import median_time
+from benchmarks.common import hour_like_drive, median_time
 from reports.results import write_results
 from trfc_cli.analyze import AnalysisSettings, analyze_log
 from trfc_cli.calibrate import calibrate_logs
@@ -33,7 +33,6 @@ from trfc_cli.evaluation import convergence_time, segments, steady_stats
 from trfc_cli.settings import STEERING
 from trfc_cli.simulation.scenarios import MuStep
 from trfc_cli.simulation.simulate import (
-    SampledSignal,
     SensorSettings,
     SimulationSettings,
     simulate_drive,
@@ -144,23 +143,7 @@ def accuracy(quick: bool, settings: AnalysisSettings, title: str) -> dict:
 def speed(quick: bool) -> None:
     minutes = 10 if quick else 60
     print(f"\n## Speed: the whole pipeline on a {minutes}-minute CSV log at 1 kHz\n")
-    settings = SimulationSettings(
-        profile=(MuStep(0.0, 0.8), MuStep(30.0, 0.2)),
-        duration_s=60.0,
-        seed=5,
-        sensors=SensorSettings(output_noise=0.1, common_clock_hz=1000.0),
-    )
-    drive = simulate_drive(PRESETS["paper"], settings)
-    tiled = {
-        name: SampledSignal(
-            name,
-            s.unit,
-            np.concatenate([s.time_s + 60.0 * k for k in range(minutes)]),
-            np.tile(s.values, minutes),
-        )
-        for name, s in drive.signals.items()
-    }
-    long_drive = dataclasses.replace(drive, signals=tiled)
+    long_drive = hour_like_drive(minutes)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "hour.csv"
         start = time.perf_counter()

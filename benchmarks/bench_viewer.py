@@ -12,26 +12,16 @@ the 3D waterfall's canvas costs the page's main thread far more than on a GPU.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
+from benchmarks.common import hour_like_drive
 from reports.results import write_results
 from tests.browser import browser_page
 from trfc_cli.analyze import analyze_log
-from trfc_cli.simulation.scenarios import MuStep
-from trfc_cli.simulation.simulate import (
-    SampledSignal,
-    SensorSettings,
-    SimulationSettings,
-    simulate_drive,
-)
-from trfc_cli.simulation.vehicle import PRESETS
 from trfc_cli.simulation.writers import write_drive
 from viewer.dashboard import Dashboard
 
@@ -39,24 +29,9 @@ DRAWN = "[...document.querySelectorAll('.uplot')].filter(u => [...u.querySelecto
 
 
 def results_folder(tmp: Path, minutes: int) -> Path:
-    settings = SimulationSettings(
-        profile=(MuStep(0.0, 0.8), MuStep(30.0, 0.2)),
-        duration_s=60.0,
-        seed=5,
-        sensors=SensorSettings(output_noise=0.1, common_clock_hz=1000.0),
-    )
-    drive = simulate_drive(PRESETS["paper"], settings)
-    signals = {
-        n: SampledSignal(
-            n,
-            s.unit,
-            np.concatenate([s.time_s + 60.0 * k for k in range(minutes)]),
-            np.tile(s.values, minutes),
-        )
-        for n, s in drive.signals.items()
-    }
+    drive = hour_like_drive(minutes)
     log = tmp / "long.csv"
-    write_drive(dataclasses.replace(drive, signals=signals), log)
+    write_drive(drive, log)
     out = tmp / "results"
     write_results(analyze_log(log), out)
     return out

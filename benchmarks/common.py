@@ -13,6 +13,7 @@ import numpy as np
 from parsers.series import LogData, TimeSeries
 from trfc_cli.simulation.scenarios import MuStep
 from trfc_cli.simulation.simulate import (
+    SampledSignal,
     SensorSettings,
     SimulatedDrive,
     SimulationSettings,
@@ -56,3 +57,24 @@ def median_time(fn: Callable[[], object], repeats: int) -> float:
 
 def pct(x: float) -> str:
     return "-" if not np.isfinite(x) else f"{100 * x:.2f}"
+
+
+def hour_like_drive(minutes: int) -> SimulatedDrive:
+    """A 60 s simulated drive at 1 kHz on one clock (a CSV raster), repeated `minutes` times."""
+    settings = SimulationSettings(
+        profile=(MuStep(0.0, 0.8), MuStep(30.0, 0.2)),
+        duration_s=60.0,
+        seed=5,
+        sensors=SensorSettings(output_noise=0.1, common_clock_hz=1000.0),
+    )
+    drive = simulate_drive(PRESETS["paper"], settings)
+    signals = {
+        name: SampledSignal(
+            name,
+            s.unit,
+            np.concatenate([s.time_s + 60.0 * k for k in range(minutes)]),
+            np.tile(s.values, minutes),
+        )
+        for name, s in drive.signals.items()
+    }
+    return dataclasses.replace(drive, signals=signals)
