@@ -130,8 +130,10 @@ def _fill(
     rate_hz: float,
 ) -> None:
     """Write the run (t, v) into `out` at the clock instants it covers."""
-    lo, hi = np.searchsorted(clock, [t[0], t[-1]], side="left")
-    hi = int(np.searchsorted(clock, t[-1], side="right"))
+    # a clock instant within a millionth of a period of the run's ends is inside it (round-off)
+    tol = 1e-6 / rate_hz
+    lo = int(np.searchsorted(clock, t[0] - tol, side="left"))
+    hi = int(np.searchsorted(clock, t[-1] + tol, side="right"))
     if hi <= lo:
         return
     source_rate = 1.0 / source_period

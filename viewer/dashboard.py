@@ -452,6 +452,7 @@ class Dashboard:
             f"overlaid: `{folder}` ({self.compare.summary['input']['file']})"
         )
         self.select(self.index)
+        self._move_cursors()  # the overlay belongs on the time charts now, not after a pause
 
     def _compare_on_grid(self, column: str) -> np.ndarray:
         if self.compare is None or column not in self.compare.table:

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
@@ -98,6 +98,7 @@ def test_bad_requests():
     n=st.integers(min_value=3, max_value=400),
     source_rate=st.floats(min_value=10.0, max_value=2000.0),
 )
+@example(rate=5.0, n=3, source_rate=10.000000000000002)  # last instant equal up to round-off
 def test_clock_covers_the_common_span(rate, n, source_rate):
     """Every output instant lies inside the span all inputs cover, one period apart."""
     t = np.arange(n) / source_rate
