@@ -56,22 +56,22 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 page.wait_for_function(f"{DRAWN} >= 3", timeout=60000)
                 usable = time.perf_counter() - start
-                slider = page.locator("[role=slider]").first
-                slider.focus()
-                latencies = []
-                for _ in range(15):
-                    target = board.index + 2  # the page shows estimate numbers from 1
-                    start = time.perf_counter()
-                    slider.press("ArrowRight")
-                    page.wait_for_function(
-                        f"[...document.querySelectorAll('p')].some(e => e.textContent.includes('(estimate {target} of '))",
-                        timeout=60000,
-                        polling=5,
-                    )
-                    latencies.append(time.perf_counter() - start)
+                shown = "[...document.querySelectorAll('p')].some(e => e.textContent.includes('(estimate {} of '))"
+                latencies = {}
+                for label, control, action in (
+                    ("next ▶ button", page.get_by_role("button", name="next ▶"), "click"),
+                    ("slider, arrow key", page.locator("[role=slider]").first, "press"),
+                ):
+                    times = []
+                    for _ in range(15):
+                        target = board.index + 2  # the page numbers estimates from 1
+                        start = time.perf_counter()
+                        control.click() if action == "click" else control.press("ArrowRight")
+                        page.wait_for_function(shown.format(target), timeout=60000, polling=5)
+                        times.append(time.perf_counter() - start)
+                    latencies[label] = times
         finally:
             board.stop()
-    median = statistics.median(latencies)
     print(
         f"results of a {args.minutes}-minute log: {rows} estimate times; server start {ready:.2f} s\n"
     )
@@ -79,9 +79,11 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"| page usable (connected, charts drawn) | {usable:.2f} s | ≤ 3 s {'met' if usable <= 3 else 'NOT met'} |"
     )
-    print(
-        f"| selector move → new window shown (median of 15) | {1000 * median:.0f} ms (max {1000 * max(latencies):.0f} ms) | ≤ 100 ms {'met' if median <= 0.1 else 'NOT met'} |"
-    )
+    for label, times in latencies.items():
+        median = statistics.median(times)
+        print(
+            f"| {label} → new window shown (median of 15) | {1000 * median:.0f} ms (max {1000 * max(times):.0f} ms) | ≤ 100 ms {'met' if median <= 0.1 else 'NOT met'} |"
+        )
     return 0
 
 
