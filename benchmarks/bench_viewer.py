@@ -56,7 +56,8 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 page.wait_for_function(f"{DRAWN} >= 3", timeout=60000)
                 usable = time.perf_counter() - start
-                shown = "[...document.querySelectorAll('p')].some(e => e.textContent.includes('(estimate {} of '))"
+                # the page numbers estimates from 1; wait until it no longer shows the current one
+                moved = "![...document.querySelectorAll('p')].some(e => e.textContent.includes('(estimate {} of '))"
                 latencies = {}
                 for label, control, action in (
                     ("next ▶ button", page.get_by_role("button", name="next ▶"), "click"),
@@ -64,10 +65,10 @@ def main(argv: list[str] | None = None) -> int:
                 ):
                     times = []
                     for _ in range(15):
-                        target = board.index + 2  # the page numbers estimates from 1
+                        current = board.index + 1
                         start = time.perf_counter()
                         control.click() if action == "click" else control.press("ArrowRight")
-                        page.wait_for_function(shown.format(target), timeout=60000, polling=5)
+                        page.wait_for_function(moved.format(current), timeout=60000, polling=5)
                         times.append(time.perf_counter() - start)
                     latencies[label] = times
         finally:
