@@ -59,6 +59,17 @@ def _root(
     """Tire-road friction from steering and in-wheel-motor natural frequencies."""
 
 
+ChannelsOption = Annotated[
+    Path | None, typer.Option(help="Channel map (TOML) saying where each canonical signal is.")
+]
+TimeColumnOption = Annotated[
+    str | None, typer.Option(help="CSV only: the time column (default: found by name).")
+]
+TimeUnitOption = Annotated[
+    str | None, typer.Option(help="CSV only: unit of the time column: s, ms, us or ns.")
+]
+
+
 class ScenarioName(StrEnum):
     """Built-in scenarios (see `trfc_cli.simulation.scenarios`)."""
 
@@ -191,16 +202,9 @@ def simulate(
 def inspect(
     log: Annotated[Path, typer.Argument(help="Drive log: .mcap or .csv.")],
     *,
-    channels: Annotated[
-        Path | None,
-        typer.Option(help="Channel map (TOML) saying where each canonical signal is."),
-    ] = None,
-    time_column: Annotated[
-        str | None, typer.Option(help="CSV only: the time column (default: found by name).")
-    ] = None,
-    time_unit: Annotated[
-        str | None, typer.Option(help="CSV only: unit of the time column: s, ms, us or ns.")
-    ] = None,
+    channels: ChannelsOption = None,
+    time_column: TimeColumnOption = None,
+    time_unit: TimeUnitOption = None,
 ) -> None:
     """List a log's topics or columns (counts, rates, gaps) and the canonical signals found."""
     from parsers.channels import load_channel_map  # noqa: PLC0415
@@ -240,10 +244,7 @@ def analyze(
         Path | None,
         typer.Option("-o", "--out", help="Output folder (default: trfc-<log name> here)."),
     ] = None,
-    channels: Annotated[
-        Path | None,
-        typer.Option(help="Channel map (TOML) saying where each canonical signal is."),
-    ] = None,
+    channels: ChannelsOption = None,
     method: Annotated[
         MethodName,
         typer.Option(help="Natural-frequency method for the main f0 columns and μ."),
@@ -254,12 +255,8 @@ def analyze(
             help="Methods to run and write, comma-separated, from ct, arx, spectral, rls."
         ),
     ] = "ct,arx,spectral",
-    time_column: Annotated[
-        str | None, typer.Option(help="CSV only: the time column (default: found by name).")
-    ] = None,
-    time_unit: Annotated[
-        str | None, typer.Option(help="CSV only: unit of the time column: s, ms, us or ns.")
-    ] = None,
+    time_column: TimeColumnOption = None,
+    time_unit: TimeUnitOption = None,
     calibration: Annotated[
         Path | None,
         typer.Option(
@@ -344,10 +341,7 @@ def calibrate(
     out: Annotated[Path, typer.Option("-o", "--out", help="Calibration JSON to write.")] = Path(
         "calibration.json"
     ),
-    channels: Annotated[
-        Path | None,
-        typer.Option(help="Channel map (TOML) saying where each canonical signal is."),
-    ] = None,
+    channels: ChannelsOption = None,
     method: Annotated[
         MethodName, typer.Option(help="Natural-frequency method (use the one analyze uses).")
     ] = MethodName.ct,
