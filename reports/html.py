@@ -19,6 +19,7 @@ from plotly.subplots import make_subplots
 from reports.spectra import Spectra, read_spectra
 from trfc_cli.atomic import atomic_path
 from trfc_cli.errors import InputFileError
+from trfc_cli.windows import runs
 
 COLOURS = {
     "lateral": "#1f77b4",
@@ -330,11 +331,9 @@ def _band(
 
     A single fill between an upper and a lower line would bridge the gaps between runs.
     """
-    ok = np.isfinite(mid) & np.isfinite(std)
-    edges = np.flatnonzero(np.diff(np.r_[0, ok.astype(np.int8), 0]))
     xs: list[float | None] = []
     ys: list[float | None] = []
-    for lo, hi in zip(edges[::2], edges[1::2], strict=True):
+    for lo, hi in runs(np.isfinite(mid) & np.isfinite(std)):
         tt, m, s = t[lo:hi], mid[lo:hi], std[lo:hi]
         xs += [*tt.tolist(), *tt[::-1].tolist(), None]
         ys += [*(m + s).tolist(), *(m - s)[::-1].tolist(), None]

@@ -144,12 +144,8 @@ def reference_at(log: LogData, time_s: np.ndarray) -> np.ndarray | None:
     return np.asarray(out, dtype=np.float64)
 
 
-ESTIMATORS = {
-    "lateral": "lateral",
-    "longitudinal": "longitudinal",
-    "fused": "fused",
-    "fused_paper": "fused_paper",
-}
+ESTIMATORS = ("lateral", "longitudinal", "fused", "fused_paper")
+"""`FrictionEstimates` attributes summarised per segment."""
 
 
 def segment_summary(
@@ -173,12 +169,12 @@ def segment_summary(
     for seg in parts:
         row: dict[str, object] = {"start_s": seg.start_s, "end_s": seg.end_s}
         row["mu_ref"] = None if math.isnan(seg.mu) else seg.mu
-        for label, attr in ESTIMATORS.items():
-            stats = steady_stats(t, getattr(mu, attr), seg, settle_s=settle)
+        for label in ESTIMATORS:
+            stats = steady_stats(t, getattr(mu, label), seg, settle_s=settle)
             if math.isnan(seg.mu):
                 stats.pop("rmse")
             else:
-                conv = convergence_time(t, getattr(mu, attr), seg)
+                conv = convergence_time(t, getattr(mu, label), seg)
                 stats["convergence_s"] = None if math.isnan(conv) else conv
             row[label] = stats
         out.append(row)

@@ -21,7 +21,7 @@ from scipy import signal
 from trfc_cli.lsq import BatchFit, batched_lstsq
 from trfc_cli.modes import Flag, FlagArray, ModeTrack, refuse
 from trfc_cli.settings import SubsystemSettings
-from trfc_cli.windows import Windows, make_windows
+from trfc_cli.windows import Windows, make_windows, runs
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -46,9 +46,7 @@ def decimate(x: FloatArray, factor: int, *, rate_hz: float) -> FloatArray:
         return x.copy()
     sos = signal.butter(6, 0.8 * rate_hz / factor / 2, fs=rate_hz, output="sos")
     out = np.full(x.size, np.nan)
-    finite = np.isfinite(x)
-    edges = np.flatnonzero(np.diff(np.r_[0, finite.astype(np.int8), 0]))
-    for lo, hi in zip(edges[::2], edges[1::2], strict=True):
+    for lo, hi in runs(np.isfinite(x)):
         if hi - lo > _MIN_RUN * factor:
             out[lo:hi] = signal.sosfiltfilt(sos, x[lo:hi])
     return out[::factor]

@@ -25,7 +25,7 @@ from scipy import signal
 from trfc_cli.lsq import residual_inflation, solve_moments, span_moments
 from trfc_cli.modes import Flag, FlagArray, ModeTrack, continuous_mode, refuse
 from trfc_cli.settings import SubsystemSettings
-from trfc_cli.windows import Windows
+from trfc_cli.windows import Windows, runs
 
 FloatArray = NDArray[np.float64]
 
@@ -60,9 +60,7 @@ def filtered(x: FloatArray, bank: list[tuple[FloatArray, FloatArray]], settle: i
     after it rather than the rest of the log.
     """
     out = np.full((3, x.size), np.nan)
-    finite = np.isfinite(x)
-    edges = np.flatnonzero(np.diff(np.r_[0, finite.astype(np.int8), 0]))
-    for lo, hi in zip(edges[::2], edges[1::2], strict=True):
+    for lo, hi in runs(np.isfinite(x)):
         run = x[lo:hi] - x[lo]  # start the filter from rest at the run's first value
         for k, (num, den) in enumerate(bank):
             part = signal.lfilter(num, den, run)

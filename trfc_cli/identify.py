@@ -170,13 +170,12 @@ def _base_flags(
     flags = np.zeros(n, dtype=np.int64)
     flags[~windows.covered] |= Flag.NOT_COVERED
     cov = windows.covered
+    framed_u = windows.frame(u)
     gap = np.zeros(n, dtype=bool)
-    gap[cov] = ~(
-        np.isfinite(windows.frame(u)).all(axis=1) & np.isfinite(windows.frame(y)).all(axis=1)
-    )
+    gap[cov] = ~(np.isfinite(framed_u).all(axis=1) & np.isfinite(windows.frame(y)).all(axis=1))
     flags[gap] |= Flag.GAP
     input_std = np.full(n, np.nan)
-    input_std[cov] = np.nanstd(windows.frame(u), axis=1)
+    input_std[cov] = np.nanstd(framed_u, axis=1)
     good = cov & ~gap
     if good.any():
         threshold = max(

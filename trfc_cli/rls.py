@@ -21,7 +21,7 @@ from scipy import signal
 from trfc_cli.ct import SETTLING_TIME_CONSTANTS, filtered, prefilter_bank
 from trfc_cli.modes import Flag, FlagArray, ModeTrack, continuous_mode, refuse
 from trfc_cli.settings import SubsystemSettings
-from trfc_cli.windows import Windows
+from trfc_cli.windows import Windows, runs
 
 FloatArray = NDArray[np.float64]
 
@@ -39,9 +39,7 @@ def _high_pass(x: FloatArray, corner_hz: float, rate_hz: float) -> FloatArray:
     """
     pole = math.exp(-2 * math.pi * corner_hz / rate_hz)
     out = np.full(x.size, np.nan)
-    finite = np.isfinite(x)
-    edges = np.flatnonzero(np.diff(np.r_[0, finite.astype(np.int8), 0]))
-    for lo, hi in zip(edges[::2], edges[1::2], strict=True):
+    for lo, hi in runs(np.isfinite(x)):
         run = x[lo:hi] - x[lo]
         out[lo:hi] = signal.lfilter([1.0, -1.0], [1.0, -pole], run) * (1 + pole) / 2
     return out

@@ -57,13 +57,10 @@ def make_windows(
     return Windows(end_s=end_s, start_index=np.where(ok, start, -1), length=length)
 
 
-def window_sums(x: FloatArray, windows: Windows) -> FloatArray:
-    """Σ x over each covered window, from one prefix sum: O(samples), not O(windows · length).
-
-    NaN samples count as 0; find them with `window_nan_counts`.
-    """
-    start = windows.start_index[windows.covered]
-    return span_sums(x, start, start + windows.length)
+def runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """[start, stop) of every run of True in `mask` (e.g. the finite stretches between gaps)."""
+    edges = np.flatnonzero(np.diff(np.r_[0, np.asarray(mask, dtype=np.int8), 0]))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
 
 
 def span_sums(x: FloatArray, start: IntArray, stop: IntArray) -> FloatArray:
@@ -72,22 +69,3 @@ def span_sums(x: FloatArray, start: IntArray, stop: IntArray) -> FloatArray:
     prefix[0] = 0.0
     np.cumsum(np.where(np.isnan(x), 0.0, x), out=prefix[1:])
     return np.asarray(prefix[stop] - prefix[start], dtype=np.float64)
-
-
-def window_nan_counts(x: FloatArray, windows: Windows) -> IntArray:
-    """Number of NaN samples in each covered window."""
-    prefix = np.concatenate([[0], np.cumsum(~np.isfinite(x))]).astype(np.int64)
-    start = windows.start_index[windows.covered]
-    return np.asarray(prefix[start + windows.length] - prefix[start], dtype=np.int64)
-
-
-def window_max(x: FloatArray, windows: Windows) -> FloatArray:
-    """Largest value in each covered window (NaN ignored; NaN if the window has none)."""
-    from scipy.ndimage import maximum_filter1d  # noqa: PLC0415 - only the gating needs it
-
-    filled = np.where(np.isfinite(x), x, -np.inf)
-    # maximum over [i - length + 1, i] sits at index i with origin (length - 1) // 2
-    running = maximum_filter1d(filled, size=windows.length, origin=(windows.length - 1) // 2)
-    stop = windows.start_index[windows.covered] + windows.length - 1
-    out = running[stop]
-    return np.where(np.isfinite(out), out, np.nan)

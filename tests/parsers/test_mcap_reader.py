@@ -327,4 +327,6 @@ def test_random_corruption_never_escapes_as_a_traceback(tmp_path, compression):
             outcomes["read"] += 1
         except TrfcError:
             outcomes["error"] += 1
-    assert sum(outcomes.values()) == 60
+    # any other exception has failed the test already; both outcomes must have been exercised
+    assert outcomes["read"] > 0
+    assert outcomes["error"] > 0
