@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import sys
 import tempfile
 import time
@@ -30,6 +31,7 @@ from reports.results import write_results
 from trfc_cli.analyze import AnalysisSettings, analyze_log
 from trfc_cli.calibrate import calibrate_logs
 from trfc_cli.evaluation import convergence_time, segments, steady_stats
+from trfc_cli.fusion import FusionSettings
 from trfc_cli.settings import STEERING
 from trfc_cli.simulation.scenarios import MuStep
 from trfc_cli.simulation.simulate import (
@@ -105,32 +107,41 @@ def run_case(case: Case, folder: Path, settings: AnalysisSettings, seed: int) ->
     return rows
 
 
-def accuracy(quick: bool, settings: AnalysisSettings, title: str) -> dict:
+def _worst(values: list[float]) -> float:
+    """The largest value, NaN (not converged, or no estimate) beating everything."""
+    array = np.array(values, dtype=float)
+    return math.nan if np.isnan(array).any() else float(array.max())
+
+
+def accuracy(quick: bool, settings: AnalysisSettings, title: str, seeds: int) -> dict:
     print(f"\n## {title}\n")
+    print(f"Each cell: the worst over {seeds} seeds (a different noise draw each).\n")
     print("| scenario | μ | " + " | ".join(f"{e} RMSE / conv. [s]" for e in ESTIMATORS) + " |")
     print("|---|---|" + "---|" * len(ESTIMATORS))
     totals: dict = {e: {"rmse": [], "conv": []} for e in ESTIMATORS}
     cases = CASES[:2] if quick else CASES
     with tempfile.TemporaryDirectory() as tmp:
         for i, case in enumerate(cases):
-            for row in run_case(case, Path(tmp), settings, seed=100 + 10 * i):
+            runs = [
+                run_case(case, Path(tmp), settings, seed=100 + 10 * i + 1000 * k)
+                for k in range(seeds)
+            ]
+            for rows in zip(*runs, strict=True):
+                first = rows[0]
                 cells = []
                 for label in ESTIMATORS:
-                    rmse, conv = row[label]
+                    rmses = [r[label][0] if r[label][0] is not None else math.nan for r in rows]
+                    convs = [r[label][1] for r in rows]
                     if case.noise <= 0.1:
-                        if rmse is not None:
-                            totals[label]["rmse"].append(rmse)
-                        if row["step"]:
-                            totals[label]["conv"].append(conv)
-                    r = f"{rmse:.3f}" if rmse is not None else "-"
-                    c = (
-                        f"{conv:.2f}"
-                        if np.isfinite(conv)
-                        else ("-" if not row["step"] else "never")
-                    )
+                        totals[label]["rmse"].extend(x for x in rmses if np.isfinite(x))
+                        if first["step"]:
+                            totals[label]["conv"].extend(convs)
+                    rmse, conv = _worst(rmses), _worst(convs)
+                    r = f"{rmse:.3f}" if np.isfinite(rmse) else "-"
+                    c = f"{conv:.2f}" if np.isfinite(conv) else ("never" if first["step"] else "-")
                     cells.append(f"{r} / {c}")
-                print(f"| {case.name} | {row['segment']} | " + " | ".join(cells) + " |")
-    print("\nAt 10 % noise, over all steady segments and steps:\n")
+                print(f"| {case.name} | {first['segment']} | " + " | ".join(cells) + " |")
+    print("\nAt 10 % noise, over all steady segments, steps and seeds:\n")
     print("| estimator | worst RMSE | median convergence [s] | worst convergence [s] |")
     print("|---|---|---|---|")
     for label, v in totals.items():
@@ -164,12 +175,19 @@ def speed(quick: bool) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--seeds", type=int, default=3, help="noise draws per scenario")
     args = parser.parse_args(argv)
+    seeds = 1 if args.quick else args.seeds
     accuracy(
-        args.quick, AnalysisSettings(), "Accuracy with the default settings (2 s steering windows)"
+        args.quick,
+        AnalysisSettings(),
+        "Accuracy with the default settings (2 s steering windows, restart after steps)",
+        seeds,
     )
+    no_restart = AnalysisSettings(fusion=FusionSettings(restart_s=0.0))
+    accuracy(args.quick, no_restart, "Without the lateral restart after detected steps", seeds)
     short = AnalysisSettings(steering=STEERING.with_changes(window_s=1.0))
-    accuracy(args.quick, short, "Accuracy with 1 s steering windows")
+    accuracy(args.quick, short, "With 1 s steering windows", seeds)
     speed(args.quick)
     return 0
 

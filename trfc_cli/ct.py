@@ -84,6 +84,8 @@ class SpanFit:
     """Share of the residual of the output's own dynamics that the current explains [1]."""
     spoiled: NDArray[np.bool_]
     """True where the span holds missing or settling samples."""
+    theta: FloatArray
+    """Parameters [a1, a0, b1, b0, c] per span, shape (spans, 5)."""
 
 
 def regression_columns(u: FloatArray, y: FloatArray, settings: SubsystemSettings) -> FloatArray:
@@ -118,7 +120,7 @@ def fit_spans(
         freq, damping = continuous_mode(a1, a0)
         # δf0 = f0 · δa0 / (2 a0): first-order propagation of the a0 variance.
         sd = freq * np.sqrt(full.covariance[:, 1, 1] * inflation) / (2 * a0)
-    return SpanFit(freq, sd, damping, share, moments.spoiled)
+    return SpanFit(freq, sd, damping, share, moments.spoiled, full.theta)
 
 
 def ct_track(
@@ -176,3 +178,54 @@ def _inflation_sample(
     target = columns[rows][:, :, 5]
     residual = target - np.einsum("wri,wi->wr", phi, theta[pick])
     return residual_inflation(residual)
+
+
+def free_response(settings: SubsystemSettings, samples: int) -> FloatArray:
+    """The prefilter's free responses (ωc τ)^k e^(-ωc τ), k = 0, 1, 2, from a restart on.
+
+    Whatever happened before a restart reaches the filtered equation after it only through
+    the prefilter's state, that is as a combination of these three functions of the time τ
+    since the restart: fitting them as extra regressors removes the pre-restart data exactly.
+    """
+    wc = 2 * math.pi * settings.ct_prefilter_hz
+    x = wc * np.arange(samples) / settings.rate_hz
+    return np.column_stack([x**k * np.exp(-x) for k in range(3)])
+
+
+def refit_stiffness(
+    columns: FloatArray,
+    before: FloatArray,
+    step: int,
+    stop: NDArray[np.int64],
+    settings: SubsystemSettings,
+) -> SpanFit:
+    """Refit only the stiffness a0 on the samples [step, stop) after a friction step.
+
+    A friction step changes the tire's stiffness term and nothing else: in both models
+    a1 (damping), b1 and b0 (motor gain, relaxation) are properties of the vehicle and its
+    speed. So they are held at `before` ([a1, a0, b1, b0, c] of the window that ended at
+    the step) and only a0, the offset and the prefilter's free responses (`free_response`)
+    are fitted to the new data: one physical unknown instead of five, which is what lets
+    a fraction of a steering window pin f0 down. Spans are [step, stop) for each stop.
+    """
+    a1, _, b1, b0, _ = before
+    seg = columns[step : int(stop.max())]
+    own = seg[:, 5] - a1 * seg[:, 0]  # s²Fy + a1 sFy = a0 Fy + b1 sFu + b0 Fu + c + free
+    target = own - b1 * seg[:, 2] - b0 * seg[:, 3]
+    z = np.column_stack([seg[:, 1], seg[:, 4], free_response(settings, seg.shape[0]), target, own])
+    start = np.zeros(stop.size, dtype=np.int64)
+    moments = span_moments(z, start, stop - step)
+    regressors = [0, 1, 2, 3, 4]
+    full = solve_moments(moments, regressors, 5)
+    alone = solve_moments(moments, regressors, 6)
+    longest = int(np.argmax(stop))
+    residual = z[: stop[longest] - step, 5] - z[: stop[longest] - step, :5] @ full.theta[longest]
+    inflation = residual_inflation(residual[None, :]) if np.isfinite(residual).all() else 1.0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = 1.0 - full.residual_variance / alone.residual_variance
+        a0 = full.theta[:, 0]
+        freq, damping = continuous_mode(np.full(a0.size, a1), a0)
+        sd = freq * np.sqrt(full.covariance[:, 0, 0] * inflation) / (2 * a0)
+    held = np.broadcast_to([a1, b1, b0], (a0.size, 3))
+    theta = np.column_stack([held[:, 0], a0, held[:, 1:], full.theta[:, 1]])
+    return SpanFit(freq, sd, damping, share, moments.spoiled, theta)

@@ -2,14 +2,21 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from trfc_cli.calibration import MU_RANGE, Calibration
-from trfc_cli.ct import fit_spans, judge, regression_columns
-from trfc_cli.fusion import FusionSettings, adaptive, complementary, detect_steps
+from trfc_cli.ct import (
+    SETTLING_TIME_CONSTANTS,
+    fit_spans,
+    judge,
+    refit_stiffness,
+    regression_columns,
+)
+from trfc_cli.fusion import FusionSettings, Step, adaptive, complementary, detect_steps
 from trfc_cli.identify import Identification, SubsystemIdentification
 from trfc_cli.modes import Flag, FlagArray
 
@@ -62,17 +69,22 @@ def friction(
     hop = float(np.median(np.diff(identification.time_s))) if n > 1 else 1.0
     mu_x, sx, fx = _subsystem_mu(identification, calibration, "wheel", method, None)
     steps = detect_steps(mu_x, step_mu=fusion.step_mu, samples=fusion.step_samples)
-    steps_s = identification.time_s[steps] - hop if steps else np.empty(0)
     steering = identification.subsystems.get("steering")
     restart = None
     if steering is not None and method == "ct" and fusion.restart_s > 0 and steps:
-        restart = restart_lateral(steering, identification.time_s, steps_s, fusion.restart_s)
+        wheel = identification.subsystems.get("wheel")
+        margin = wheel.settings.window_s if wheel else 0.0
+        restart = restart_lateral(
+            steering, identification.time_s, steps, fusion.restart_s, onset_margin_s=margin
+        )
     mu_y, sy, fy = _subsystem_mu(identification, calibration, "steering", method, restart)
     paper, paper_mode = complementary(mu_y, mu_x, hop_s=hop, tau0_s=fusion.tau0_s)
     stale_s = steering.settings.window_s if steering else 0.0
     if restart is not None:
         stale_s = fusion.restart_s
-    smart = adaptive(mu_y, sy, mu_x, sx, hop_s=hop, lateral_window_s=stale_s, settings=fusion)
+    smart = adaptive(
+        mu_y, sy, mu_x, sx, hop_s=hop, lateral_window_s=stale_s, settings=fusion, steps=steps
+    )
     chosen_is_paper = fusion.method == "paper"
     return FrictionEstimates(
         lateral=mu_y,
@@ -86,7 +98,7 @@ def friction(
         fusion_mode=paper_mode if chosen_is_paper else smart.mode,
         fused_paper=paper,
         fused_adaptive=smart.mu,
-        steps_s=smart.steps_s,
+        steps_s=identification.time_s[[s.onset for s in steps]],
     )
 
 
@@ -121,40 +133,59 @@ def _subsystem_mu(
 def restart_lateral(
     steering: SubsystemIdentification,
     time_s: FloatArray,
-    steps_s: FloatArray,
+    steps: list[Step],
     restart_s: float,
+    onset_margin_s: float,
 ) -> tuple[FloatArray, FloatArray, FlagArray]:
-    """The steering ct track with windows that straddle a detected step cut at the step.
+    """The steering ct track with windows that straddle a detected step refitted after it.
 
-    An estimate within `restart_s` after a step is refused (AFTER_STEP); later ones, until a
-    full window has passed, fit only the data since the step.
+    From the estimate at which a step is known, estimates whose window (or the prefilter's
+    memory before it) straddles the step are replaced: within `restart_s` of the step's
+    onset they are refused (AFTER_STEP), later ones refit the stiffness on the data since
+    the onset with the other parameters held at their values before the step
+    (`ct.refit_stiffness`).
+    The onset is where the fast estimate first shows the move, so the step itself may lie up
+    to `onset_margin_s` (its window) earlier: the parameters come from the window ending
+    that much before the onset. A step less than a window after the previous one reuses
+    that one's parameters.
     """
     settings = steering.settings
     track = steering.tracks["ct"]
     f0, std, flags = track.f0_hz.copy(), track.f0_std_hz.copy(), track.flags.copy()
     rate, t0 = settings.rate_hz, steering.clock_start_s
-    index, span_start, span_stop = [], [], []
-    for ts in steps_s:
-        inside = np.flatnonzero((time_s > ts) & (time_s - settings.window_s < ts))
+    window = round(settings.window_s * rate)
+    settle = SETTLING_TIME_CONSTANTS / (2 * math.pi * settings.ct_prefilter_hz)
+    columns = regression_columns(steering.current, steering.speed, settings)
+    before, previous = None, -window
+    for step in steps:
+        ts = float(time_s[step.onset])
+        first = math.ceil((ts - t0) * rate - 1e-9)
+        end = first - math.ceil(onset_margin_s * rate)
+        if end - window >= previous:
+            pre = fit_spans(columns, np.array([end - window]), np.array([end]), sample=1)
+            clean = judge(pre.f0_hz, pre.input_share, settings, fitted=~pre.spoiled)[0] == 0
+            before = pre.theta[0] if clean and not pre.spoiled[0] else None
+        previous = first
+        if before is None or end - window < 0:
+            continue
+        # the prefilter remembers the pre-step data for `settle` seconds past a window's start
+        reach = settings.window_s + settle
+        inside = np.flatnonzero(
+            (time_s >= time_s[step.known]) & (time_s > ts) & (time_s - reach < ts)
+        )
         early = inside[time_s[inside] - ts < restart_s]
         flags[early] |= Flag.AFTER_STEP
         f0[early] = std[early] = np.nan
         later = inside[time_s[inside] - ts >= restart_s]
-        index.extend(later.tolist())
-        span_start.extend([round((ts - t0) * rate)] * later.size)
-        span_stop.extend(np.round((time_s[later] - t0) * rate).astype(int).tolist())
-    if not index:
-        return f0, std, flags
-    k = np.array(index)
-    start = np.clip(np.array(span_start), 0, steering.current.size)
-    stop = np.clip(np.array(span_stop), 0, steering.current.size)
-    columns = regression_columns(steering.current, steering.speed, settings)
-    fits = fit_spans(columns, start, stop, sample=50)
-    base = track.flags[k] & ~(Flag.NO_MODE | Flag.POOR_FIT | Flag.GAP)
-    new_flags = base | judge(fits.f0_hz, fits.input_share, settings, fitted=~fits.spoiled)
-    new_flags[fits.spoiled] |= Flag.GAP
-    flags[k] = new_flags
-    ok = new_flags == 0
-    f0[k] = np.where(ok, fits.f0_hz, np.nan)
-    std[k] = np.where(ok, fits.f0_std_hz, np.nan)
+        stop = np.minimum(np.round((time_s[later] - t0) * rate).astype(np.int64), columns.shape[0])
+        if later.size == 0 or stop.max() <= first:
+            continue
+        fits = refit_stiffness(columns, before, first, stop, settings)
+        base = track.flags[later] & ~(Flag.NO_MODE | Flag.POOR_FIT | Flag.GAP)
+        new_flags = base | judge(fits.f0_hz, fits.input_share, settings, fitted=~fits.spoiled)
+        new_flags[fits.spoiled] |= Flag.GAP
+        flags[later] = new_flags
+        ok = new_flags == 0
+        f0[later] = np.where(ok, fits.f0_hz, np.nan)
+        std[later] = np.where(ok, fits.f0_std_hz, np.nan)
     return f0, std, flags

@@ -40,9 +40,19 @@ class FusionSettings:
     """A move of the fast estimate this large is a friction step [1]."""
     step_samples: int = 3
     """Estimates in a row that must show the move (against noise spikes)."""
-    restart_s: float = 0.8
+    restart_s: float = 0.6
     """After a detected step the lateral fit restarts from it, once this much data is in [s]
     (0 turns the restart off: windows then straddle the step until they have passed it)."""
+
+
+@dataclass(frozen=True)
+class Step:
+    """A friction step found in the fast estimate."""
+
+    onset: int
+    """Index of the first estimate that shows the move."""
+    known: int
+    """Index of the estimate at which the move is confirmed: nothing before it may use it."""
 
 
 @dataclass(frozen=True)
@@ -55,8 +65,8 @@ class Fused:
     """Its standard uncertainty [1]."""
     mode: list[str]
     """What it was made of, one of `MODES`."""
-    steps_s: FloatArray
-    """Times at which a friction step was detected (adaptive only) [s]."""
+    steps: list[Step]
+    """Friction steps set aside the lateral estimate for."""
 
 
 def complementary(
@@ -95,16 +105,22 @@ def adaptive(
     hop_s: float,
     lateral_window_s: float,
     settings: FusionSettings,
+    steps: list[Step] | None = None,
 ) -> Fused:
-    """Uncertainty-weighted fusion that trusts the fast estimate alone right after a step."""
+    """Uncertainty-weighted fusion that trusts the fast estimate alone right after a step.
+
+    The lateral estimate is set aside from the estimate at which a step is known until
+    `lateral_window_s` after its onset; `steps` defaults to `detect_steps` on `mu_x`.
+    """
     n = mu_x.size
     var_y = np.nan_to_num(std_y, nan=0.0) ** 2 + settings.floor_mu**2
     var_x = np.nan_to_num(std_x, nan=0.0) ** 2 + settings.floor_mu**2
-    steps = detect_steps(mu_x, step_mu=settings.step_mu, samples=settings.step_samples)
+    if steps is None:
+        steps = detect_steps(mu_x, step_mu=settings.step_mu, samples=settings.step_samples)
     stale = np.zeros(n, dtype=bool)
     hold = math.ceil(lateral_window_s / hop_s) + settings.step_samples
-    for k in steps:
-        stale[k : k + hold] = True
+    for step in steps:
+        stale[step.known : step.onset + hold] = True
     has_x, has_y = np.isfinite(mu_x), np.isfinite(mu_y)
     w_y = np.where(has_y & ~stale, 1.0 / var_y, 0.0)
     w_x = np.where(has_x, 1.0 / var_x, 0.0)
@@ -122,15 +138,16 @@ def adaptive(
     mode[has_x & has_y & stale] = "after_step"
     mode[has_x & ~has_y] = "longitudinal_only"
     mode[has_y & ~has_x] = "lateral_only"
-    times = np.asarray(steps, dtype=float) * hop_s
-    return Fused(mu=mu, std=std, mode=[str(m) for m in mode], steps_s=times)
+    return Fused(mu=mu, std=std, mode=[str(m) for m in mode], steps=steps)
 
 
-def detect_steps(mu_x: FloatArray, *, step_mu: float, samples: int) -> list[int]:
-    """Indices where μx starts a lasting move of more than `step_mu` against its recent past.
+def detect_steps(mu_x: FloatArray, *, step_mu: float, samples: int) -> list[Step]:
+    """Where μx starts a lasting move of more than `step_mu` against its recent past.
 
     The reference is the median of the `samples` estimates before the candidate run; the
-    run's own median must differ from it by `step_mu` for `samples` estimates in a row.
+    run's own median must differ from it by `step_mu` for `samples` estimates in a row. A
+    step is known at the estimate that completes that run (causal), and its onset is the
+    run's first estimate.
     """
     series = pd.Series(mu_x).ffill()  # a refused estimate (NaN) keeps the last value
     recent = series.rolling(samples, min_periods=samples).median()
@@ -140,8 +157,7 @@ def detect_steps(mu_x: FloatArray, *, step_mu: float, samples: int) -> list[int]
     k, n = 0, mu_x.size
     while k < n:
         if moved[k]:
-            start = max(k - samples + 1, 0)
-            steps.append(start)
+            steps.append(Step(onset=max(k - samples + 1, 0), known=k))
             k += 2 * samples  # one step, not one per estimate while it crosses
             while k < n and moved[k]:
                 k += 1

@@ -85,7 +85,8 @@ def test_step_is_detected_once():
     t, _, mu_x, _ = _step_case()
     steps = detect_steps(mu_x, step_mu=0.1, samples=3)
     assert len(steps) == 1
-    assert t[steps[0]] == pytest.approx(10.0, abs=0.1)
+    assert t[steps[0].onset] == pytest.approx(10.0, abs=0.1)
+    assert steps[0].onset <= steps[0].known <= steps[0].onset + 2
 
 
 def test_adaptive_follows_the_step_paper_lags():
@@ -113,4 +114,28 @@ def test_step_is_found_across_refused_estimates():
     """Windows straddling a step are often refused (NaN): the step is still detected."""
     x = np.r_[np.full(40, 0.8), [0.62, np.nan, 0.29], np.full(40, 0.2)]
     (step,) = detect_steps(x, step_mu=0.1, samples=3)
-    assert 39 <= step <= 41  # the move starts at 40; its median may show a sample early
+    assert 39 <= step.onset <= 41  # the move starts at 40; its median may show a sample early
+
+
+def test_step_detection_and_fusion_are_causal():
+    """Nothing before the estimate at which a step is known may change because of it:
+    each output must equal the one computed from the estimates up to that time only."""
+    t, _, mu_x, mu_y = _step_case(seed=4)
+    std_y, std_x = np.full(t.size, 0.005), np.full(t.size, 0.02)
+    (step,) = detect_steps(mu_x, step_mu=0.1, samples=3)
+    assert detect_steps(mu_x[: step.known], step_mu=0.1, samples=3) == []
+    full = adaptive(
+        mu_y, std_y, mu_x, std_x, hop_s=HOP, lateral_window_s=2.0, settings=FusionSettings()
+    )
+    for m in range(step.onset, step.known + 3):
+        part = adaptive(
+            mu_y[: m + 1],
+            std_y[: m + 1],
+            mu_x[: m + 1],
+            std_x[: m + 1],
+            hop_s=HOP,
+            lateral_window_s=2.0,
+            settings=FusionSettings(),
+        )
+        assert part.mu[m] == full.mu[m], m
+    assert full.mode[step.known - 1] == "both" and full.mode[step.known] == "after_step"
