@@ -9,6 +9,7 @@ nanoseconds. Empty cells mean "no sample here" and are left out of that signal.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import re
 from pathlib import Path
@@ -101,13 +102,19 @@ def read_csv(
     time_s, start_time_ns = _time_seconds(frame[tcol], tcol, time_unit, log=log)
     sources: list[SourceStats] = []
     numeric: dict[str, np.ndarray[Any, np.dtype[np.float64]]] = {}
+    full: SourceStats | None = None
     for col in columns:
         if col == tcol:
             continue
         values = pd.to_numeric(frame[col], errors="coerce").to_numpy(dtype=float)
         numeric[col] = values
         present = ~np.isnan(values)
-        sources.append(source_stats(col, str(frame[col].dtype), time_s[present]))
+        if present.all():  # most columns of a CSV: the time column's own statistics
+            if full is None:
+                full = source_stats(col, str(frame[col].dtype), time_s)
+            sources.append(dataclasses.replace(full, name=col, kind=str(frame[col].dtype)))
+        else:
+            sources.append(source_stats(col, str(frame[col].dtype), time_s[present]))
     specs = _specs(columns, tcol, channel_map, log=log)
     signals: dict[str, TimeSeries] = {}
     for name, (col, scale) in specs.items():
@@ -139,15 +146,21 @@ def read_csv(
     )
 
 
-def _load(path: Path) -> pd.DataFrame:
+def _head(path: Path) -> bytes:
+    """The first 64 KiB of `path`, for sniffing its dialect."""
     try:
-        head = path.read_bytes()[:65536]
+        with path.open("rb") as f:
+            return f.read(65536)
     except FileNotFoundError as err:
         raise InputFileError(f"{path}: no such file") from err
     except IsADirectoryError as err:
         raise InputFileError(f"{path}: is a folder, not a log file") from err
     except OSError as err:
         raise InputFileError(f"{path}: cannot read: {err.strerror}") from err
+
+
+def _load(path: Path) -> pd.DataFrame:
+    head = _head(path)
     if not head.strip():
         raise LogFormatError(f"{path.name}: the file is empty; export the measurement again")
     encoding = "utf-8-sig"
@@ -161,19 +174,28 @@ def _load(path: Path) -> pd.DataFrame:
     except csv.Error:
         delimiter = ","
     decimal = "," if delimiter == ";" and re.search(r"\d,\d", text) else "."
-    try:
-        frame = pd.read_csv(
-            path,
-            sep=delimiter,
-            decimal=decimal,
-            encoding=encoding,
-            skipinitialspace=True,
-            comment="#",
-        )
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-        raise LogFormatError(f"{path.name}: not a readable CSV table: {err}") from err
+    options: dict[str, Any] = {"sep": delimiter, "decimal": decimal, "encoding": encoding}
+    # Comment lines and spaces after the delimiter cost the parser three times its plain
+    # speed: a file whose start shows neither is read plainly first, and read again with
+    # both handled if anything in it did not parse as numbers.
+    plain = "#" not in text and not re.search(re.escape(delimiter) + r"[ \t]", text)
+    frame = None
+    if plain:
+        frame = _parse(path, options)
+        if not all(pd.api.types.is_numeric_dtype(d) for d in frame.dtypes):
+            frame = None
+    if frame is None:
+        frame = _parse(path, {**options, "skipinitialspace": True, "comment": "#"})
     if frame.shape[0] == 0:
         raise LogFormatError(f"{path.name}: the table has a header but no rows")
+    return frame
+
+
+def _parse(path: Path, options: dict[str, Any]) -> pd.DataFrame:
+    try:
+        frame: pd.DataFrame = pd.read_csv(path, **options)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
+        raise LogFormatError(f"{path.name}: not a readable CSV table: {err}") from err
     return frame
 
 

@@ -16,6 +16,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.csv as pa_csv
 
 from reports.spectra import write_spectra
 from trfc_cli import __version__
@@ -49,7 +52,7 @@ def write_results(analysis: Analysis, out_dir: Path, *, force: bool = False) -> 
     written = []
     table = analysis.table
     with atomic_path(out_dir / "results.csv", force=True) as tmp:
-        table.to_csv(tmp, index=False, float_format="%.9g", lineterminator="\n")
+        write_csv(table, tmp)
     written.append(out_dir / "results.csv")
     with atomic_path(out_dir / "results.parquet", force=True) as tmp:
         table.to_parquet(tmp, index=False, compression="zstd")
@@ -61,6 +64,55 @@ def write_results(analysis: Analysis, out_dir: Path, *, force: bool = False) -> 
     written.append(out_dir / "summary.json")
     written += write_spectra(analysis, out_dir)
     return written
+
+
+CSV_DIGITS = 9
+"""Significant digits of the numbers in results.csv (results.parquet keeps all)."""
+
+
+def write_csv(table: pd.DataFrame, path: Path) -> None:
+    """`table` as CSV: numbers to `CSV_DIGITS` significant digits, empty cells for NaN.
+
+    Written by Arrow's CSV writer, ten times faster than pandas' for long results. Text
+    columns (flag names, fusion modes) never hold commas or quotes, so nothing is quoted.
+    """
+    columns = {}
+    for name in table.columns:
+        values = table[name]
+        if pd.api.types.is_float_dtype(values):
+            columns[name] = pa.array(significant(values.to_numpy(), CSV_DIGITS), from_pandas=True)
+        else:
+            columns[name] = pa.array(values, from_pandas=True)
+    with path.open("wb") as f:
+        f.write((",".join(map(str, table.columns)) + "\n").encode())
+        pa_csv.write_csv(
+            pa.table(columns),
+            f,
+            pa_csv.WriteOptions(include_header=False, quoting_style="none"),
+        )
+
+
+def significant(x: np.ndarray, digits: int) -> np.ndarray:
+    """`x` rounded to `digits` significant digits.
+
+    Each result is the double nearest to a decimal of `digits` significant digits, so its
+    shortest representation has at most that many; it is ``float(f"{v:.{digits}g}")``
+    except, at a near tie, one unit apart in the last digit.
+    """
+    out = np.array(x, dtype=float)
+    finite = np.isfinite(out) & (out != 0)
+    v = out[finite]
+    power = digits - 1 - np.floor(np.log10(np.abs(v))).astype(int)
+    # x·10^p rounds exactly while 10^p is exact (|p| ≤ 22); the rare others one by one
+    exact = np.abs(power) <= 22  # noqa: PLR2004 - largest exact power of ten in a double
+    up = exact & (power >= 0)
+    r = np.empty_like(v)
+    r[up] = np.round(v[up] * 10.0 ** power[up]) / 10.0 ** power[up]
+    down = exact & ~up
+    r[down] = np.round(v[down] / 10.0 ** -power[down]) * 10.0 ** -power[down]
+    r[~exact] = [float(f"{value:.{digits}g}") for value in v[~exact]]
+    out[finite] = r
+    return out
 
 
 def summary(analysis: Analysis) -> dict[str, Any]:

@@ -19,6 +19,7 @@ from trfc_cli.ct import (
 from trfc_cli.fusion import FusionSettings, Step, adaptive, complementary, detect_steps
 from trfc_cli.identify import Identification, SubsystemIdentification
 from trfc_cli.modes import Flag, FlagArray
+from trfc_cli.settings import SubsystemSettings
 
 FloatArray = NDArray[np.float64]
 
@@ -156,17 +157,16 @@ def restart_lateral(
     window = round(settings.window_s * rate)
     settle = SETTLING_TIME_CONSTANTS / (2 * math.pi * settings.ct_prefilter_hz)
     columns = regression_columns(steering.current, steering.speed, settings)
-    before, previous = None, -window
+    before: FloatArray | None = None
+    previous: int | None = None
     for step in steps:
         ts = float(time_s[step.onset])
         first = math.ceil((ts - t0) * rate - 1e-9)
         end = first - math.ceil(onset_margin_s * rate)
-        if end - window >= previous:
-            pre = fit_spans(columns, np.array([end - window]), np.array([end]), sample=1)
-            clean = judge(pre.f0_hz, pre.input_share, settings, fitted=~pre.spoiled)[0] == 0
-            before = pre.theta[0] if clean and not pre.spoiled[0] else None
-        previous = first
-        if before is None or end - window < 0:
+        if previous is None or end - window >= previous:
+            before = _parameters_before(columns, end, window, settings)
+        previous = first  # a window reaching back past this step would mix two roads
+        if before is None:
             continue
         # the prefilter remembers the pre-step data for `settle` seconds past a window's start
         reach = settings.window_s + settle
@@ -189,3 +189,15 @@ def restart_lateral(
         f0[later] = np.where(ok, fits.f0_hz, np.nan)
         std[later] = np.where(ok, fits.f0_std_hz, np.nan)
     return f0, std, flags
+
+
+def _parameters_before(
+    columns: FloatArray, end: int, window: int, settings: SubsystemSettings
+) -> FloatArray | None:
+    """[a1, a0, b1, b0, c] of the window of samples ending at `end`, None if it has none."""
+    if end - window < 0:
+        return None
+    rows = columns[end - window : end]  # its rows only: prefix sums over the record cost more
+    fit = fit_spans(rows, np.array([0]), np.array([window]), sample=1)
+    clean = judge(fit.f0_hz, fit.input_share, settings, fitted=~fit.spoiled)[0] == 0
+    return fit.theta[0] if clean and not fit.spoiled[0] else None

@@ -75,6 +75,25 @@ def test_delimiters_are_sniffed(tmp_path, text, decimal):
     assert decimal == ("," in text.splitlines()[1])
 
 
+@pytest.mark.parametrize(
+    "late",
+    [
+        "# operator note: tyre pressure checked\n",  # a comment line past the sniffed start
+        "30.0, 9\n",  # a space after the delimiter
+    ],
+)
+def test_comments_and_spaces_beyond_the_sniffed_start(tmp_path, late):
+    """The plain fast parse is only a first try: what it cannot read as numbers is read
+    again with comments and spaces handled, so the result does not depend on where they are."""
+    rows = "".join(f"{k * 1e-3:.3f},{k % 7}\n" for k in range(20000))  # > 64 KiB
+    path = _write(tmp_path / "a.csv", "time,steer_current [A]\n" + rows + late + "31.0,8\n")
+    sig = read_csv(path).signals["steer_current"]
+    expected_tail = [8.0] if late.startswith("#") else [9.0, 8.0]
+    assert sig.values.size == 20000 + len(expected_tail)
+    assert_allclose(sig.values[-len(expected_tail) :], expected_tail)
+    assert sig.time_s[-1] == 31.0
+
+
 def test_header_units_are_converted(tmp_path):
     path = _write(
         tmp_path / "a.csv",
