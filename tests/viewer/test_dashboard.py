@@ -88,7 +88,23 @@ def test_moving_the_selector_changes_the_window(dashboard):
         page.wait_for_function(
             f"document.body.innerText.includes('(estimate {before_index + 6} of ')", timeout=10000
         )
-    assert dashboard.index == before_index + 5
+        assert dashboard.index == before_index + 5
+        # the keyboard way the README gives: ↑ in the number box beside the slider
+        number_box = page.locator(".mantine-NumberInput-input").first
+        for _ in range(2):
+            number_box.press("ArrowUp")
+        page.wait_for_function(
+            f"document.body.innerText.includes('(estimate {before_index + 8} of ')", timeout=10000
+        )
+        assert dashboard.index == before_index + 7
+        # a click on the slider's track picks the window at that fraction of the log
+        track = page.locator(".mantine-Slider-root").first.bounding_box()
+        page.mouse.click(track["x"] + 0.25 * track["width"], track["y"] + track["height"] / 2)
+        page.wait_for_function(
+            f"!document.body.innerText.includes('(estimate {before_index + 8} of ')", timeout=10000
+        )
+        n = len(dashboard.results.table)
+        assert abs(dashboard.index - 0.25 * (n - 1)) < 0.05 * n
     # the spectrum shown is that window's
     spec = dashboard.results.spectra["steering"]
     time_s = float(dashboard.results.table["time_s"].iloc[dashboard.index])
