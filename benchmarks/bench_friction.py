@@ -1,14 +1,16 @@
 """Friction estimates end to end: RMSE in steady segments, convergence after steps, speed.
 
-    python -m benchmarks.bench_friction [--quick]
+    python -m benchmarks.bench_friction [--quick] [--seeds N]
 
-Each scenario is calibrated on its own snow (μ 0.2) and cement (μ 0.8) runs (same vehicle,
+Each scenario (run with N noise draws, 3 by default; each cell shows the worst) is calibrated on its own snow (μ 0.2) and cement (μ 0.8) runs (same vehicle,
 speed and noise), then analyzed with `trfc analyze`'s pipeline. Per estimator (lateral,
 longitudinal, fused by eq. 26, fused adaptively): the RMSE against the truth after the
 estimators have settled (one steering window plus 1 s into each segment), and the time from
 each step until the estimate stays within 0.1 of the new μ. Targets (10 % noise): fused
 convergence ≤ 0.5 s, lateral ≤ 1.0 s, fused RMSE ≤ 0.03. The paper reports lateral
-convergence of 2 s (μ 0.8) and 3 s (μ 0.2), fused 1.5 s.
+convergence of 2 s (μ 0.8) and 3 s (μ 0.2), fused 1.5 s. Three settings: the defaults, the
+defaults without the lateral restart after detected steps (what the restart buys), and 1 s
+steering windows (the other way to converge faster, and what it costs in RMSE).
 
 Speed: the whole pipeline (read, identify, μ, fuse) on a 1-hour CSV log at 1 kHz, against
 its duration (target ≥ 300x).

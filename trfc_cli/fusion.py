@@ -7,8 +7,9 @@ window has passed the step, so it converges no faster than the steering window.
 
 `adaptive` weighs the two by their uncertainties and watches the fast estimate for a step:
 when μx moves by more than `step_mu` against its own recent past and stays there, the
-lateral estimate is known to be stale for one steering window, and μx alone is used until
-that window has passed the step.
+lateral estimate is known to be stale, and μx alone is used until it is fresh again: one
+steering window after the step, or `restart_s` when the lateral fit restarts from the step
+(`friction.restart_lateral`).
 """
 
 from __future__ import annotations
