@@ -164,6 +164,7 @@ def summary(analysis: Analysis) -> dict[str, Any]:
         "fusion": {
             "method": analysis.settings.fusion.method,
             "tau0_s": analysis.settings.fusion.tau0_s,
+            "lateral_restart_s": analysis.settings.fusion.restart_s,
             "steps_detected_s": [float(t) for t in analysis.friction.steps_s],
         },
         "segments": analysis.segments,

@@ -271,6 +271,13 @@ def analyze(
     tau0: Annotated[
         float, typer.Option(help="Time constant τ0 of eq. 26's complementary filters [s].")
     ] = 0.5,
+    lateral_restart: Annotated[
+        float,
+        typer.Option(
+            help="After a friction step the wheel estimate shows, refit the lateral μ from the "
+            "step once this much data is in [s]; 0 keeps the paper's sliding steering windows."
+        ),
+    ] = 0.6,
     report: Annotated[
         bool, typer.Option("--report", help="Also write report.html (figures, no network needed).")
     ] = False,
@@ -294,12 +301,16 @@ def analyze(
         channel_map = load_channel_map(channels) if channels else None
         if not (tau0 > 0):
             raise UsageError(f"--tau0 {tau0:g}: the time constant must be positive")
+        if not (lateral_restart >= 0):
+            raise UsageError(
+                f"--lateral-restart {lateral_restart:g}: give seconds ≥ 0 (0 turns it off)"
+            )
         settings = AnalysisSettings(
             method=method.value,
             methods=tuple(m.strip() for m in methods.split(",") if m.strip()),
             options={"time_column": time_column, "time_unit": time_unit},
             calibration=_calibration(calibration),
-            fusion=FusionSettings(method=fusion.value, tau0_s=tau0),
+            fusion=FusionSettings(method=fusion.value, tau0_s=tau0, restart_s=lateral_restart),
         )
         with steps(["reading", "steering", "wheel"], label=log.name) as on_step:
             analysis = analyze_log(log, channel_map=channel_map, settings=settings, on_step=on_step)

@@ -184,6 +184,7 @@ def test_ros2_log_with_a_channel_map(tmp_path):
             "badcal",
             "trfc: error: cal.json: not a JSON calibration file: Expecting value: line 1 column 1 (char 0)",
         ),
+        ("restart", "trfc: error: --lateral-restart -1: give seconds ≥ 0 (0 turns it off)"),
     ],
 )
 def test_bad_input(tmp_path, monkeypatch, setup, line):
@@ -193,14 +194,38 @@ def test_bad_input(tmp_path, monkeypatch, setup, line):
         (tmp_path / "x.csv").write_text("time,speed\n0.0,1\n0.1,1\n")
     elif setup == "short":
         (tmp_path / "x.csv").write_text("time,steer_current,steer_speed\n0.0,1,2\n")
+    elif setup == "restart":
+        (tmp_path / "x.csv").write_text("time,speed\n0.0,1\n")
+        args += ["--lateral-restart=-1"]
     else:
         (tmp_path / "x.csv").write_text("time,speed\n0.0,1\n")
         (tmp_path / "cal.json").write_text("")
         args += ["--calibration", "cal.json"]
     result = runner.invoke(app, args)
-    assert result.exit_code == 1
+    assert result.exit_code == (2 if setup == "restart" else 1)  # 2: a usage error
     assert result.stderr == line + "\n"
     assert not (tmp_path / "trfc-x").exists()
+
+
+def test_lateral_restart_can_be_turned_off(folder):
+    """0 gives the paper's sliding windows: no after_step flags, and the lateral estimate
+    lags the 0.8 → 0.2 step at 9 s by about a steering window instead of 0.6 s."""
+    lags = {}
+    for restart in ("0.6", "0"):
+        out = folder / f"restart-{restart}"
+        args = ["analyze", str(folder / "paper.mcap"), "--calibration", str(folder / "cal.json")]
+        result = runner.invoke(app, [*args, "--lateral-restart", restart, "-o", str(out)])
+        assert result.exit_code == 0, result.stderr
+        table = pd.read_csv(
+            out / "results.csv", keep_default_na=False, na_values={"mu_lateral": [""]}
+        )
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["fusion"]["lateral_restart_s"] == float(restart)
+        assert table["flags_lateral"].str.contains("after_step").any() == (restart != "0")
+        late = table[(table["time_s"] > 9.0) & (abs(table["mu_lateral"] - 0.2) > 0.1)]
+        lags[restart] = late["time_s"].max() - 9.0
+    assert lags["0.6"] < 1.0
+    assert lags["0"] > 1.5
 
 
 def test_demo_writes_everything(tmp_path):
