@@ -143,6 +143,24 @@ def mu_figure(table: pd.DataFrame) -> go.Figure:
     return fig
 
 
+REFITTED = "used for μ (refitted after steps)"
+"""Legend of the f0 track μ came from, where it is none of the methods' sliding windows."""
+
+
+def refitted_track(table: pd.DataFrame, stem: str) -> bool:
+    """Whether ``f0_<stem>_hz`` differs from every method's own column.
+
+    It does when the lateral fit restarted after detected steps: μ then came from a track
+    the methods' lines do not show.
+    """
+    main = table.get(f"f0_{stem}_hz")
+    if main is None:
+        return False
+    methods = [c for c in table.columns if c.startswith(f"f0_{stem}_") and c.endswith("_hz")]
+    methods = [c for c in methods if c not in (f"f0_{stem}_hz", f"f0_{stem}_std_hz")]
+    return not any(main.equals(table[c]) for c in methods)
+
+
 def f0_figure(table: pd.DataFrame) -> go.Figure:
     """Natural frequency over time, per method, one panel per subsystem."""
     fig = make_subplots(
@@ -166,6 +184,18 @@ def f0_figure(table: pd.DataFrame) -> go.Figure:
                     legendgroup=method,
                     showlegend=row == 1,
                     line={"color": colour, "width": 1.5},
+                ),
+                row=row,
+                col=1,
+            )
+        if refitted_track(table, stem):
+            fig.add_trace(
+                go.Scatter(
+                    x=table["time_s"],
+                    y=table[f"f0_{stem}_hz"],
+                    mode="lines",
+                    name=REFITTED,
+                    line={"color": "black", "width": 1.5, "dash": "dot"},
                 ),
                 row=row,
                 col=1,

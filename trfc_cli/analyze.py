@@ -191,11 +191,13 @@ def results_table(
     """The results table: one row per estimate time.
 
     Columns ``time_s``, then per subsystem (stem ``steer`` or ``wheel``): ``f0_<stem>_hz``,
-    ``f0_<stem>_std_hz``, ``zeta_<stem>``, ``flags_<stem>`` from the main method, and
-    ``f0_<stem>_<method>_hz`` for every method. A subsystem the log lacks has empty values
-    and the flag ``no_signal``. Then ``mu_lateral``, ``mu_longitudinal``, ``mu_fused`` with
-    ``_std`` uncertainties and flags, ``fusion`` (what the fused value was made of),
-    ``mu_fused_paper`` and ``mu_fused_adaptive`` (both fusions), and ``mu_ref`` if logged.
+    ``f0_<stem>_std_hz``, ``zeta_<stem>``, ``flags_<stem>`` from the main method (for the
+    steering, as μ_lateral used it: refitted after detected steps), and
+    ``f0_<stem>_<method>_hz`` for every method's sliding windows. A subsystem the log
+    lacks has empty values and the flag ``no_signal``. Then ``mu_lateral``,
+    ``mu_longitudinal``, ``mu_fused`` with ``_std`` uncertainties and flags, ``fusion``
+    (what the fused value was made of), ``mu_fused_paper`` and ``mu_fused_adaptive`` (both
+    fusions), and ``mu_ref`` if logged.
     """
     n = identification.time_s.size
     columns: dict[str, object] = {"time_s": identification.time_s}
@@ -207,6 +209,8 @@ def results_table(
             columns[f"flags_{stem}"] = flag_names(np.full(n, int(Flag.NO_SIGNAL)))
             continue
         main = sub.tracks[main_method]
+        if name == "steering" and mu.steering_track is not None:
+            main = mu.steering_track  # what μ_lateral came from: refitted after steps
         columns[f"f0_{stem}_hz"] = main.f0_hz
         columns[f"f0_{stem}_std_hz"] = main.f0_std_hz
         columns[f"zeta_{stem}"] = main.zeta

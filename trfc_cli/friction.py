@@ -18,7 +18,7 @@ from trfc_cli.ct import (
 )
 from trfc_cli.fusion import FusionSettings, Step, adaptive, complementary, detect_steps
 from trfc_cli.identify import Identification, SubsystemIdentification
-from trfc_cli.modes import Flag, FlagArray
+from trfc_cli.modes import Flag, FlagArray, ModeTrack
 from trfc_cli.settings import SubsystemSettings
 
 FloatArray = NDArray[np.float64]
@@ -52,6 +52,9 @@ class FrictionEstimates:
     """Uncertainty-weighted, step-aware fusion [1]."""
     steps_s: FloatArray
     """Friction steps the adaptive fusion detected [s]."""
+    steering_track: ModeTrack | None = None
+    """The steering f0 track μ_lateral was computed from, where it is not the main method's
+    own (the lateral fit restarted after steps); None otherwise."""
 
 
 def friction(
@@ -100,6 +103,7 @@ def friction(
         fused_paper=paper,
         fused_adaptive=smart.mu,
         steps_s=identification.time_s[[s.onset for s in steps]],
+        steering_track=restart,
     )
 
 
@@ -108,7 +112,7 @@ def _subsystem_mu(
     calibration: Calibration,
     name: str,
     method: str,
-    replaced: tuple[FloatArray, FloatArray, FlagArray] | None,
+    replaced: ModeTrack | None,
 ) -> tuple[FloatArray, FloatArray, FlagArray]:
     """μ, its uncertainty and flags of one subsystem (f0 track optionally `replaced`)."""
     n = identification.time_s.size
@@ -120,8 +124,8 @@ def _subsystem_mu(
             np.full(n, np.nan),
             np.full(n, int(Flag.NO_SIGNAL), dtype=np.int64),
         )
-    track = sub.tracks[method]
-    f0, f0_std, flags = replaced or (track.f0_hz, track.f0_std_hz, track.flags)
+    track = replaced or sub.tracks[method]
+    f0, f0_std, flags = track.f0_hz, track.f0_std_hz, track.flags
     mu, std = cal.mu(f0, f0_std)
     flags = flags.copy()
     outside = np.isfinite(mu) & ((mu < MU_RANGE[0]) | (mu > MU_RANGE[1]))
@@ -137,7 +141,7 @@ def restart_lateral(
     steps: list[Step],
     restart_s: float,
     onset_margin_s: float,
-) -> tuple[FloatArray, FloatArray, FlagArray]:
+) -> ModeTrack:
     """The steering ct track with windows that straddle a detected step refitted after it.
 
     From the estimate at which a step is known, estimates whose window (or the prefilter's
@@ -153,6 +157,7 @@ def restart_lateral(
     settings = steering.settings
     track = steering.tracks["ct"]
     f0, std, flags = track.f0_hz.copy(), track.f0_std_hz.copy(), track.flags.copy()
+    zeta, quality = track.zeta.copy(), track.quality.copy()
     rate, t0 = settings.rate_hz, steering.clock_start_s
     window = round(settings.window_s * rate)
     settle = SETTLING_TIME_CONSTANTS / (2 * math.pi * settings.ct_prefilter_hz)
@@ -175,7 +180,7 @@ def restart_lateral(
         )
         early = inside[time_s[inside] - ts < restart_s]
         flags[early] |= Flag.AFTER_STEP
-        f0[early] = std[early] = np.nan
+        f0[early] = std[early] = zeta[early] = np.nan
         later = inside[time_s[inside] - ts >= restart_s]
         stop = np.minimum(np.round((time_s[later] - t0) * rate).astype(np.int64), columns.shape[0])
         if later.size == 0 or stop.max() <= first:
@@ -188,7 +193,9 @@ def restart_lateral(
         ok = new_flags == 0
         f0[later] = np.where(ok, fits.f0_hz, np.nan)
         std[later] = np.where(ok, fits.f0_std_hz, np.nan)
-    return f0, std, flags
+        zeta[later] = np.where(ok, fits.zeta, np.nan)
+        quality[later] = fits.input_share
+    return ModeTrack(track.method, f0, std, zeta, quality, flags)
 
 
 def _parameters_before(

@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 import viser
 
-from reports.html import load_folder
+from reports.html import METHOD_COLOURS, REFITTED, load_folder, refitted_track
 from reports.spectra import Spectra
 from trfc_cli.errors import InputFileError
 
@@ -38,7 +38,6 @@ COLOURS = {
     "compare": "#d62728",
     "cursor": "#000000",
 }
-METHOD_COLOURS = {"ct": "#2ca02c", "arx": "#1f77b4", "spectral": "#ff7f0e", "rls": "#9467bd"}
 STEMS = {"steering": "steer", "wheel": "wheel"}
 WATERFALL_ROWS = 400
 """Windows drawn per waterfall (an overview: the spectrum panel shows every window)."""
@@ -225,6 +224,9 @@ class Dashboard:
             data.append(t[f"f0_{stem}_{m}_hz"].to_numpy()[self.rows])
             series.append(_series(m, METHOD_COLOURS[m]))
         main = t[f"f0_{stem}_hz"].to_numpy()
+        if refitted_track(t, stem):
+            data.append(main[self.rows])
+            series.append(_series(REFITTED, "#000000", dash=[4, 4]))
         floor = float(np.nanmin(main)) * 0.95 if np.isfinite(main).any() else 0.0
         refused = t[f"flags_{stem}"].fillna("").astype(str).to_numpy()[self.rows] != ""
         data.append(np.where(refused, floor, np.nan))

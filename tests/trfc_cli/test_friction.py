@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from tests.helpers import simulated
+from trfc_cli.analyze import results_table
 from trfc_cli.calibration import Calibration, SubsystemCalibration
 from trfc_cli.ct import fit_spans, refit_stiffness, regression_columns
 from trfc_cli.evaluation import convergence_time, segments
@@ -97,3 +98,19 @@ def test_restart_changes_nothing_before_the_step_is_known(runs):
     assert not np.array_equal(restarted.lateral[known:], plain.lateral[known:])
     assert restarted.steps_s.tolist() == [identification.time_s[step.onset]]
     assert math.isclose(restarted.steps_s[0], STEP_S, abs_tol=0.15)
+
+
+def test_results_give_the_f0_that_mu_lateral_came_from(runs):
+    """f0_steer_hz is the refitted track after steps, so the calibration turns it into
+    mu_lateral row by row; the per-method column keeps the sliding windows."""
+    identification, drive = runs[1]
+    calibration = _true_calibration(drive)
+    mu = friction(identification, calibration, method="ct", fusion=FusionSettings())
+    table = results_table(identification, main_method="ct", mu=mu, mu_ref=None)
+    f0 = table["f0_steer_hz"].to_numpy()
+    expected, _ = calibration.lateral.mu(f0, np.zeros_like(f0))
+    valid = np.isfinite(table["mu_lateral"].to_numpy())
+    np.testing.assert_allclose(table["mu_lateral"].to_numpy()[valid], expected[valid], rtol=1e-12)
+    after = (identification.time_s > STEP_S + 0.7) & (identification.time_s < STEP_S + 1.5)
+    assert not np.allclose(f0[after], table["f0_steer_ct_hz"].to_numpy()[after])
+    assert table["flags_steer"].str.contains("after_step").any()
