@@ -203,8 +203,8 @@ def refit_stiffness(
 
     A friction step changes the tire's stiffness term and nothing else: in both models
     a1 (damping), b1 and b0 (motor gain, relaxation) are properties of the vehicle and its
-    speed. So they are held at `before` ([a1, a0, b1, b0, c] of the window that ended at
-    the step) and only a0, the offset and the prefilter's free responses (`free_response`)
+    speed. So they are held at `before` ([a1, a0, b1, b0, c] of a window before the step)
+    and only a0, the offset and the prefilter's free responses (`free_response`)
     are fitted to the new data: one physical unknown instead of five, which is what lets
     a fraction of a steering window pin f0 down. Spans are [step, stop) for each stop.
     """

@@ -67,7 +67,7 @@ class Fused:
     mode: list[str]
     """What it was made of, one of `MODES`."""
     steps: list[Step]
-    """Friction steps set aside the lateral estimate for."""
+    """Friction steps for which the lateral estimate was set aside."""
 
 
 def complementary(
