@@ -45,8 +45,8 @@ def test_stiffness_refit_pins_f0_down_soon_after_a_step(runs):
     a free five-parameter fit of the same samples is not.
 
     Tolerance: μ ∝ f0² here, so the 0.1 band around μ 0.2 is ±22 % in f0; the refit's worst
-    over 12 seeds in development was 11 %. The free fit sees 0.8 of an over-damped period
-    and the pre-step data in its prefilter: it was off by 20-75 %.
+    over 8 seeds in development was 11 %. The free fit sees 0.8 of an over-damped period
+    and the pre-step data in its prefilter: it was off by 37 % (median) to 75 %.
     """
     refit_errors, free_errors = [], []
     for identification, drive in runs:
