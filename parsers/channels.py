@@ -15,7 +15,7 @@ from pathlib import Path
 
 from parsers.fieldpath import FieldPath, format_field_path, parse_field_path
 from parsers.signals import CANONICAL_SIGNALS
-from trfc_cli.errors import ChannelError, InputFileError, LogFormatError
+from trfc_cli.errors import ChannelError, LogFormatError, reading
 
 
 @dataclass(frozen=True)
@@ -53,11 +53,9 @@ def load_channel_map(path: Path) -> ChannelMap:
         ChannelError: an entry names an unknown signal or is malformed.
     """
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError as err:
-        raise InputFileError(f"{path}: no such channel map") from err
-    except OSError as err:
-        raise InputFileError(f"{path}: cannot read the channel map: {err.strerror}") from err
+        with reading(path, "channel map"):
+            text = path.read_text(encoding="utf-8")
+        raw = tomllib.loads(text)
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise LogFormatError(f"{path.name}: not valid TOML: {err}") from err
     table = raw.get("channels")

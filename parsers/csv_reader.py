@@ -22,7 +22,7 @@ from parsers.channels import ChannelMap
 from parsers.series import LogData, SourceStats, TimeSeries, source_stats
 from parsers.signals import CANONICAL_SIGNALS
 from parsers.units import factor_to_si
-from trfc_cli.errors import ChannelError, InputFileError, LogFormatError, UsageError
+from trfc_cli.errors import ChannelError, LogFormatError, UsageError, reading
 
 TIME_NAMES = (
     "time",
@@ -148,15 +148,8 @@ def read_csv(
 
 def _head(path: Path) -> bytes:
     """The first 64 KiB of `path`, for sniffing its dialect."""
-    try:
-        with path.open("rb") as f:
-            return f.read(65536)
-    except FileNotFoundError as err:
-        raise InputFileError(f"{path}: no such file") from err
-    except IsADirectoryError as err:
-        raise InputFileError(f"{path}: is a folder, not a log file") from err
-    except OSError as err:
-        raise InputFileError(f"{path}: cannot read: {err.strerror}") from err
+    with reading(path), path.open("rb") as f:
+        return f.read(65536)
 
 
 def _load(path: Path) -> pd.DataFrame:

@@ -35,7 +35,7 @@ from parsers.mcap_records import (
 )
 from parsers.series import LogData, SourceStats, TimeSeries, source_stats
 from parsers.signals import CANONICAL_SIGNALS
-from trfc_cli.errors import ChannelError, InputFileError, LogFormatError
+from trfc_cli.errors import ChannelError, LogFormatError, reading
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -139,17 +139,10 @@ def _records(stream: IO[bytes], size: int) -> Iterator[object]:
 
 
 def _check_file(path: Path) -> int:
-    try:
-        with path.open("rb") as f:
-            head = f.read(len(MAGIC))
-            f.seek(0, 2)
-            size = f.tell()
-    except FileNotFoundError as err:
-        raise InputFileError(f"{path}: no such file") from err
-    except IsADirectoryError as err:
-        raise InputFileError(f"{path}: is a folder, not a log file") from err
-    except OSError as err:
-        raise InputFileError(f"{path}: cannot read: {err.strerror}") from err
+    with reading(path), path.open("rb") as f:
+        head = f.read(len(MAGIC))
+        f.seek(0, 2)
+        size = f.tell()
     if size == 0:
         raise LogFormatError(f"{path.name}: the file is empty (0 bytes); record the drive again")
     if head != MAGIC:

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from trfc_cli.errors import InputFileError, LogFormatError, UsageError
+from trfc_cli.errors import LogFormatError, UsageError, reading
 
 FloatArray = NDArray[np.float64]
 FORMAT = "trfc-calibration"
@@ -196,13 +196,9 @@ def load_calibration(path: Path) -> Calibration:
         LogFormatError: not JSON, not a trfc calibration, another version, or bad values.
     """
     try:
-        raw = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError as err:
-        raise InputFileError(
-            f"{path}: no such calibration file; make one with trfc calibrate"
-        ) from err
-    except OSError as err:
-        raise InputFileError(f"{path}: cannot read: {err.strerror}") from err
+        with reading(path, "calibration file", hint="; make one with trfc calibrate"):
+            text = path.read_text(encoding="utf-8")
+        raw = json.loads(text)
     except (ValueError, UnicodeDecodeError) as err:
         raise LogFormatError(f"{path.name}: not a JSON calibration file: {err}") from err
     if not isinstance(raw, dict) or raw.get("format") != FORMAT:

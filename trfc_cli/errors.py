@@ -10,6 +10,10 @@ This module imports nothing from the project, so every layer (parsers included) 
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
+from pathlib import Path
+
 
 class TrfcError(Exception):
     """Base of all errors raised by trfc on bad input or impossible requests."""
@@ -45,3 +49,19 @@ class ChannelError(TrfcError, KeyError):
 
 class ParameterError(TrfcError, ValueError):
     """A vehicle parameter set is malformed or describes an unstable model."""
+
+
+@contextlib.contextmanager
+def reading(path: Path, what: str = "file", *, hint: str = "") -> Iterator[None]:
+    """Turn the OS errors of reading `path` (a `what`) into an `InputFileError` naming it.
+
+    `hint` follows the message of a missing file, e.g. how to make one.
+    """
+    try:
+        yield
+    except FileNotFoundError as err:
+        raise InputFileError(f"{path}: no such {what}{hint}") from err
+    except IsADirectoryError as err:
+        raise InputFileError(f"{path}: is a folder, not a {what}") from err
+    except OSError as err:
+        raise InputFileError(f"{path}: cannot read: {err.strerror}") from err

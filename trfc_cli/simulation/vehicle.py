@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
-from trfc_cli.errors import InputFileError, ParameterError
+from trfc_cli.errors import ParameterError, reading
 
 
 @dataclass(frozen=True)
@@ -139,11 +139,9 @@ def load_vehicle(spec: str | Path) -> VehicleParameters:
             f"unknown vehicle {text!r}: use a preset ({', '.join(PRESETS)}) or a .toml file"
         )
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError as err:
-        raise InputFileError(f"{path}: no such vehicle file") from err
-    except OSError as err:
-        raise InputFileError(f"{path}: cannot read: {err.strerror}") from err
+        with reading(path, "vehicle file"):
+            text = path.read_text(encoding="utf-8")
+        raw = tomllib.loads(text)
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ParameterError(f"{path.name}: not valid TOML: {err}") from err
     return _vehicle_from_mapping(raw, source=path.name)
