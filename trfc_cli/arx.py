@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from scipy import signal
 
 from trfc_cli.lsq import BatchFit, batched_lstsq
-from trfc_cli.modes import Flag, FlagArray, ModeTrack, refuse
+from trfc_cli.modes import MIN_INPUT_SHARE, Flag, FlagArray, ModeTrack, refuse
 from trfc_cli.settings import SubsystemSettings
 from trfc_cli.windows import Windows, make_windows, runs
 
@@ -32,8 +32,6 @@ ORDER_SAMPLE = 200
 """Windows used to choose the order."""
 PEAK_GRID = 64
 """Log-spaced frequencies on which each model's FRF peak is searched."""
-MIN_INPUT_SHARE = 0.2
-"""A fit whose input terms explain less than this share of the AR-only residual is refused."""
 CHUNK = 4096
 
 

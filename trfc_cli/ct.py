@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from scipy import signal
 
 from trfc_cli.lsq import residual_inflation, solve_moments, span_moments
-from trfc_cli.modes import Flag, FlagArray, ModeTrack, continuous_mode, refuse
+from trfc_cli.modes import MIN_INPUT_SHARE, Flag, FlagArray, ModeTrack, continuous_mode, refuse
 from trfc_cli.settings import SubsystemSettings
 from trfc_cli.windows import Windows, runs
 
@@ -31,8 +31,6 @@ FloatArray = NDArray[np.float64]
 
 SETTLING_TIME_CONSTANTS = 8.0
 """Prefilter time constants (1/ωc) after a start or gap before its output is used."""
-MIN_INPUT_SHARE = 0.2
-"""A fit whose current terms explain less than this share of the residual is refused."""
 INFLATION_SAMPLE = 200
 """Windows on which the residuals' autocorrelation is measured."""
 

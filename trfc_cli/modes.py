@@ -43,6 +43,11 @@ class Flag(IntFlag):
     """A friction step was detected less than the restart time ago: too little data after it."""
 
 
+MIN_INPUT_SHARE = 0.2
+"""A fit whose current (input) terms explain less than this share of what the output's own
+dynamics leave unexplained is refused as POOR_FIT (ct and arx)."""
+
+
 def flag_names(flags: FlagArray) -> list[str]:
     """Flag bits as text per window: ``""`` or names such as ``gap|low_excitation``."""
     names = [(int(f), (f.name or "").lower()) for f in Flag]
