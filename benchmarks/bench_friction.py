@@ -27,22 +27,22 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-from benchmarks.common import hour_like_drive, median_time
-from reports.results import write_results
-from trfc_cli.analyze import AnalysisSettings, analyze_log
-from trfc_cli.calibrate import calibrate_logs
-from trfc_cli.evaluation import convergence_time, segments, steady_stats
-from trfc_cli.fusion import FusionSettings
-from trfc_cli.settings import STEERING
-from trfc_cli.simulation.scenarios import MuStep
-from trfc_cli.simulation.simulate import (
+from trfc.friction.evaluation import convergence_time, segments, steady_stats
+from trfc.friction.fusion import FusionSettings
+from trfc.identification.settings import STEERING
+from trfc.pipeline.analyze import AnalysisSettings, analyze_log
+from trfc.pipeline.calibrate import calibrate_logs
+from trfc.reports.results import write_results
+from trfc.simulation.scenarios import MuStep
+from trfc.simulation.simulate import (
     SensorSettings,
     SimulationSettings,
     simulate_drive,
 )
-from trfc_cli.simulation.vehicle import PRESETS
-from trfc_cli.simulation.writers import write_drive
+from trfc.simulation.vehicle import PRESETS
+from trfc.simulation.writers import write_drive
+
+from benchmarks.common import hour_like_drive, median_time
 
 ESTIMATORS = {
     "lateral": "lateral",

@@ -21,12 +21,12 @@ import time
 import numpy as np
 import pandas as pd
 from scipy import signal
+from trfc.identification.arx import decimate
+from trfc.identification.identify import identify
+from trfc.identification.modes import dominant_discrete_mode
+from trfc.identification.settings import STEERING, WHEEL
 
 from benchmarks.common import median_time, pct, simulated, tiled
-from trfc_cli.arx import decimate
-from trfc_cli.identify import identify
-from trfc_cli.modes import dominant_discrete_mode
-from trfc_cli.settings import STEERING, WHEEL
 
 TRUTH = {"steering": "f0_steer_hz", "wheel": "f0_wheel_hz"}
 METHODS = ("ct", "arx", "spectral", "rls")
@@ -141,7 +141,7 @@ def peers(quick: bool) -> None:
             log, drive = simulated(preset, ((0.0, mu),), duration_s=40.0, noise=0.1, seed=12)
             result = identify(log, methods=("ct", "arx", "spectral"))
             for name, settings in (("steering", STEERING), ("wheel", WHEEL)):
-                from parsers.resample import to_uniform_clock
+                from trfc.parsers.resample import to_uniform_clock
 
                 truth = getattr(drive.segments[0], TRUTH[name])
                 clock = to_uniform_clock(
@@ -250,7 +250,7 @@ def speed(quick: bool) -> None:
             f"| {method} | {elapsed:.2f} | {duration / elapsed:,.0f} | ≥ {target} {'met' if duration / elapsed >= target else 'NOT met'} |"
         )
     # the scipy loop on the same steering windows, timed on 2000 of them and scaled
-    from parsers.resample import to_uniform_clock
+    from trfc.parsers.resample import to_uniform_clock
 
     clock = to_uniform_clock(
         [log.signals["steer_current"], log.signals["steer_speed"]], STEERING.rate_hz

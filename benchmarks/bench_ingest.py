@@ -22,8 +22,7 @@ import numpy as np
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 from mcap_ros2.decoder import DecoderFactory
-
-from parsers.mcap_reader import read_mcap
+from trfc.parsers.mcap_reader import read_mcap
 
 TOPICS = (
     "/eps/steer_current",

@@ -24,12 +24,13 @@ import tempfile
 import time
 from pathlib import Path
 
+from trfc.pipeline.analyze import analyze_log
+from trfc.reports.results import write_results
+from trfc.simulation.writers import write_drive
+from trfc.viewer.dashboard import Dashboard
+
 from benchmarks.common import hour_like_drive
-from reports.results import write_results
 from tests.browser import browser_page
-from trfc_cli.analyze import analyze_log
-from trfc_cli.simulation.writers import write_drive
-from viewer.dashboard import Dashboard
 
 THUMB_KEYS = "slider thumb, → key"
 DRAWN = "[...document.querySelectorAll('.uplot')].filter(u => [...u.querySelectorAll('canvas')].some(c => c.width > 100)).length"

@@ -9,17 +9,16 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-
-from parsers.series import LogData, TimeSeries
-from trfc_cli.simulation.scenarios import MuStep
-from trfc_cli.simulation.simulate import (
+from trfc.parsers.series import LogData, TimeSeries
+from trfc.simulation.scenarios import MuStep
+from trfc.simulation.simulate import (
     SampledSignal,
     SensorSettings,
     SimulatedDrive,
     SimulationSettings,
     simulate_drive,
 )
-from trfc_cli.simulation.vehicle import PRESETS
+from trfc.simulation.vehicle import PRESETS
 
 
 def simulated(

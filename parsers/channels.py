@@ -13,9 +13,9 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from parsers.fieldpath import FieldPath, format_field_path, parse_field_path
-from parsers.signals import CANONICAL_SIGNALS
-from trfc_cli.errors import ChannelError, LogFormatError, reading
+from trfc.errors import ChannelError, LogFormatError, reading
+from trfc.parsers.fieldpath import FieldPath, format_field_path, parse_field_path
+from trfc.parsers.signals import CANONICAL_SIGNALS
 
 
 @dataclass(frozen=True)

@@ -17,12 +17,11 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-
-from parsers.channels import ChannelMap
-from parsers.series import LogData, SourceStats, TimeSeries, source_stats
-from parsers.signals import CANONICAL_SIGNALS
-from parsers.units import factor_to_si
-from trfc_cli.errors import ChannelError, LogFormatError, UsageError, reading
+from trfc.errors import ChannelError, LogFormatError, UsageError, reading
+from trfc.parsers.channels import ChannelMap
+from trfc.parsers.series import LogData, SourceStats, TimeSeries, source_stats
+from trfc.parsers.signals import CANONICAL_SIGNALS
+from trfc.parsers.units import factor_to_si
 
 TIME_NAMES = (
     "time",

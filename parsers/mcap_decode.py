@@ -17,14 +17,13 @@ import numpy as np
 from mcap.records import Channel, Schema
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
-
-from parsers.channels import ChannelMap, ChannelSpec
-from parsers.fieldpath import FieldPath, extract, field_names, format_field_path
-from parsers.mcap_records import MESSAGE_DATA, ByteArray, IntArray, gather
-from parsers.ros2_layout import NUMERIC, Definitions, FixedField
-from parsers.signals import CANONICAL_SIGNALS
-from parsers.units import factor_to_si
-from trfc_cli.errors import ChannelError, LogFormatError
+from trfc.errors import ChannelError, LogFormatError
+from trfc.parsers.channels import ChannelMap, ChannelSpec
+from trfc.parsers.fieldpath import FieldPath, extract, field_names, format_field_path
+from trfc.parsers.mcap_records import MESSAGE_DATA, ByteArray, IntArray, gather
+from trfc.parsers.ros2_layout import NUMERIC, Definitions, FixedField
+from trfc.parsers.signals import CANONICAL_SIGNALS
+from trfc.parsers.units import factor_to_si
 
 Decoder = Callable[[bytes], Any]
 DECODABLE = ("json", "cdr", "protobuf")

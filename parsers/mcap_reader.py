@@ -23,19 +23,18 @@ from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, DataEnd, Message, Metadata, Schema
-
-from parsers.channels import ChannelMap
-from parsers.mcap_decode import ChannelPlan, make_plan
-from parsers.mcap_records import (
+from trfc.errors import ChannelError, LogFormatError, reading
+from trfc.parsers.channels import ChannelMap
+from trfc.parsers.mcap_decode import ChannelPlan, make_plan
+from trfc.parsers.mcap_records import (
     OPCODE_CHANNEL,
     OPCODE_MESSAGE,
     OPCODE_SCHEMA,
     gather,
     record_offsets,
 )
-from parsers.series import LogData, SourceStats, TimeSeries, source_stats
-from parsers.signals import CANONICAL_SIGNALS
-from trfc_cli.errors import ChannelError, LogFormatError, reading
+from trfc.parsers.series import LogData, SourceStats, TimeSeries, source_stats
+from trfc.parsers.signals import CANONICAL_SIGNALS
 
 MAGIC = b"\x89MCAP0\r\n"
 

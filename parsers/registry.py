@@ -9,11 +9,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Protocol
 
-from parsers.channels import ChannelMap
-from parsers.csv_reader import CsvReader
-from parsers.mcap_reader import McapReader
-from parsers.series import LogData
-from trfc_cli.errors import InputFileError, LogFormatError
+from trfc.errors import InputFileError, LogFormatError
+from trfc.parsers.channels import ChannelMap
+from trfc.parsers.csv_reader import CsvReader
+from trfc.parsers.mcap_reader import McapReader
+from trfc.parsers.series import LogData
 
 
 class LogReader(Protocol):

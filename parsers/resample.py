@@ -17,9 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy import signal
-
-from parsers.series import GAP_PERIODS, TimeSeries
-from trfc_cli.errors import LogFormatError, UsageError
+from trfc.errors import LogFormatError, UsageError
+from trfc.parsers.series import GAP_PERIODS, TimeSeries
 
 FloatArray = NDArray[np.float64]
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-from parsers.fieldpath import FieldPath
+from trfc.parsers.fieldpath import FieldPath
 
 PRIMITIVES: dict[str, tuple[str, int]] = {
     "bool": ("u1", 1),

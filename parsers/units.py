@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from trfc_cli.errors import ChannelError
+from trfc.errors import ChannelError
 
 _FACTORS: dict[str, dict[str, float]] = {
     "A": {"a": 1.0, "ma": 1e-3, "ka": 1e3},

@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from trfc_cli.atomic import atomic_path
-from trfc_cli.calibration import Calibration, to_json
+from trfc.atomic import atomic_path
+from trfc.friction.calibration import Calibration, to_json
 
 
 def write_calibration(calibration: Calibration, path: Path, *, force: bool = False) -> Path:

@@ -8,10 +8,9 @@ from pathlib import Path
 import numpy as np
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
-
-from reports.html import LAYOUT
-from trfc_cli.atomic import atomic_path
-from trfc_cli.calibration import Calibration, SubsystemCalibration
+from trfc.atomic import atomic_path
+from trfc.friction.calibration import Calibration, SubsystemCalibration
+from trfc.reports.html import LAYOUT
 
 
 def write_calibration_report(calibration: Calibration, path: Path, *, force: bool = False) -> Path:

@@ -15,11 +15,10 @@ import numpy as np
 import pandas as pd
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
-
-from reports.spectra import Spectra, read_spectra
-from trfc_cli.atomic import atomic_path
-from trfc_cli.errors import InputFileError
-from trfc_cli.windows import runs
+from trfc.atomic import atomic_path
+from trfc.errors import InputFileError
+from trfc.identification.windows import runs
+from trfc.reports.spectra import Spectra, read_spectra
 
 COLOURS = {
     "lateral": "#1f77b4",

@@ -19,13 +19,12 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.csv as pa_csv
-
-from reports.spectra import write_spectra
-from trfc_cli import __version__
-from trfc_cli.analyze import SHORT, Analysis
-from trfc_cli.atomic import atomic_path
-from trfc_cli.calibration import to_json
-from trfc_cli.errors import OutputExistsError
+from trfc.atomic import atomic_path
+from trfc.errors import OutputExistsError
+from trfc.friction.calibration import to_json
+from trfc.pipeline.analyze import SHORT, Analysis
+from trfc.reports.spectra import write_spectra
+from trfc.version import __version__
 
 RESULT_FILES = (
     "results.csv",

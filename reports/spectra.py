@@ -16,9 +16,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 from numpy.typing import NDArray
-
-from trfc_cli.analyze import Analysis
-from trfc_cli.atomic import atomic_path
+from trfc.atomic import atomic_path
+from trfc.pipeline.analyze import Analysis
 
 MAX_ROWS = 1500
 """Windows kept per subsystem."""

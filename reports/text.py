@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import cast
 
-from trfc_cli.analyze import Analysis
-from trfc_cli.calibration import Calibration
+from trfc.friction.calibration import Calibration
+from trfc.pipeline.analyze import Analysis
 
 
 def calibration_lines(cal: Calibration) -> list[str]:

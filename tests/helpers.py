@@ -4,15 +4,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from parsers.series import LogData, TimeSeries
-from trfc_cli.simulation.scenarios import MuStep
-from trfc_cli.simulation.simulate import (
+from trfc.parsers.series import LogData, TimeSeries
+from trfc.simulation.scenarios import MuStep
+from trfc.simulation.simulate import (
     SensorSettings,
     SimulatedDrive,
     SimulationSettings,
     simulate_drive,
 )
-from trfc_cli.simulation.vehicle import PRESETS
+from trfc.simulation.vehicle import PRESETS
 
 
 def simulated(

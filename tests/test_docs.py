@@ -4,9 +4,8 @@ import re
 import shlex
 from pathlib import Path
 
+from trfc.cli.app import app
 from typer.testing import CliRunner
-
-from trfc_cli.cli import app
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text(encoding="utf-8")

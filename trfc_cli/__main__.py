@@ -1,5 +1,5 @@
-"""`python -m trfc_cli` runs the `trfc` command."""
+"""`python -m trfc` runs the `trfc` command."""
 
-from trfc_cli.cli import main
+from trfc.cli.app import main
 
 main()

@@ -8,7 +8,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-from trfc_cli.errors import InputFileError, OutputExistsError
+from trfc.errors import InputFileError, OutputExistsError
 
 
 def check_writable(path: Path, *, force: bool) -> None:

@@ -20,10 +20,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import viser
-
-from reports.html import METHOD_COLOURS, REFITTED, load_folder, refitted_track
-from reports.spectra import Spectra
-from trfc_cli.errors import InputFileError
+from trfc.errors import InputFileError
+from trfc.reports.html import METHOD_COLOURS, REFITTED, load_folder, refitted_track
+from trfc.reports.spectra import Spectra
 
 CURSOR_DELAY_S = 0.15
 """Quiet time after the last selector move before the time charts' cursors follow [s]."""

@@ -1,10 +1,9 @@
 """Channel map TOML files and field paths."""
 
 import pytest
-
-from parsers.channels import load_channel_map
-from parsers.fieldpath import extract, format_field_path, parse_field_path
-from trfc_cli.errors import ChannelError, InputFileError, LogFormatError
+from trfc.errors import ChannelError, InputFileError, LogFormatError
+from trfc.parsers.channels import load_channel_map
+from trfc.parsers.fieldpath import extract, format_field_path, parse_field_path
 
 
 def test_design_example_parses(tmp_path):

@@ -8,10 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
-
-from parsers.channels import ChannelSpec
-from parsers.csv_reader import read_csv, split_unit
-from trfc_cli.errors import ChannelError, InputFileError, LogFormatError, UsageError
+from trfc.errors import ChannelError, InputFileError, LogFormatError, UsageError
+from trfc.parsers.channels import ChannelSpec
+from trfc.parsers.csv_reader import read_csv, split_unit
 
 
 def _write(path, text):

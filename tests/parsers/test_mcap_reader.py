@@ -8,11 +8,12 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType
 from mcap_ros2.decoder import DecoderFactory
 from numpy.testing import assert_allclose, assert_array_equal
+from trfc.errors import ChannelError, InputFileError, LogFormatError, TrfcError
+from trfc.parsers import mcap_decode
+from trfc.parsers.channels import ChannelSpec
+from trfc.parsers.fieldpath import parse_field_path
+from trfc.parsers.mcap_reader import read_mcap
 
-from parsers import mcap_decode
-from parsers.channels import ChannelSpec
-from parsers.fieldpath import parse_field_path
-from parsers.mcap_reader import read_mcap
 from tests.parsers.logs import (
     T0_NS,
     signal_values,
@@ -20,7 +21,6 @@ from tests.parsers.logs import (
     write_protobuf_mcap,
     write_ros2_mcap,
 )
-from trfc_cli.errors import ChannelError, InputFileError, LogFormatError, TrfcError
 
 COMPRESSIONS = [CompressionType.ZSTD, CompressionType.LZ4, CompressionType.NONE]
 

@@ -5,10 +5,9 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
-
-from parsers.resample import to_uniform_clock
-from parsers.series import TimeSeries
-from trfc_cli.errors import LogFormatError, UsageError
+from trfc.errors import LogFormatError, UsageError
+from trfc.parsers.resample import to_uniform_clock
+from trfc.parsers.series import TimeSeries
 
 
 def _series(name, t, v):

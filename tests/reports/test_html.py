@@ -4,11 +4,11 @@ import json
 import re
 
 import pytest
+from trfc.cli.app import app
+from trfc.cli.demo import run_demo
 from typer.testing import CliRunner
 
 from tests.browser import browser_page
-from trfc_cli.cli import app
-from trfc_cli.demo import run_demo
 
 runner = CliRunner()
 

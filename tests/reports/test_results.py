@@ -6,8 +6,7 @@ import numpy as np
 import pandas as pd
 from hypothesis import given
 from hypothesis import strategies as st
-
-from reports.results import significant, write_csv
+from trfc.reports.results import significant, write_csv
 
 
 def _digits(text: str) -> int:

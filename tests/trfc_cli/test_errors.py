@@ -1,12 +1,11 @@
 """Input files that cannot be read name themselves and what they should have been."""
 
 import pytest
-
-from parsers.channels import load_channel_map
-from parsers.registry import read_log
-from trfc_cli.calibration import load_calibration
-from trfc_cli.errors import InputFileError
-from trfc_cli.simulation.vehicle import load_vehicle
+from trfc.errors import InputFileError
+from trfc.friction.calibration import load_calibration
+from trfc.parsers.channels import load_channel_map
+from trfc.parsers.registry import read_log
+from trfc.simulation.vehicle import load_vehicle
 
 
 @pytest.mark.parametrize(

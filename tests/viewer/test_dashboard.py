@@ -10,10 +10,10 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from trfc.cli.demo import run_demo
+from trfc.viewer.dashboard import WATERFALL_SIZE, Dashboard
 
 from tests.browser import browser_page
-from trfc_cli.demo import run_demo
-from viewer.dashboard import WATERFALL_SIZE, Dashboard
 
 
 def _free_port() -> int:
@@ -178,7 +178,7 @@ def test_trfc_view_prints_the_bound_url_and_stops_on_ctrl_c(demo):
     command = [
         sys.executable,
         "-m",
-        "trfc_cli",
+        "trfc",
         "view",
         str(demo.folder / "paper"),
         "--port",

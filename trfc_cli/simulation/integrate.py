@@ -14,8 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy import signal
-
-from trfc_cli.errors import ParameterError
+from trfc.errors import ParameterError
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]

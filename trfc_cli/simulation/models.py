@@ -21,9 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy import optimize
-
-from trfc_cli.errors import ParameterError
-from trfc_cli.simulation.vehicle import SteeringParameters, WheelParameters
+from trfc.errors import ParameterError
+from trfc.simulation.vehicle import SteeringParameters, WheelParameters
 
 FloatArray = NDArray[np.float64]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from trfc_cli.errors import UsageError
+from trfc.errors import UsageError
 
 
 @dataclass(frozen=True)

@@ -14,14 +14,13 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-
-from parsers.signals import CANONICAL_SIGNALS
-from trfc_cli.errors import UsageError
-from trfc_cli.simulation.excitation import band_limited_noise
-from trfc_cli.simulation.integrate import Segment, simulate_piecewise
-from trfc_cli.simulation.models import LinearModel, steering_model, wheel_model
-from trfc_cli.simulation.scenarios import MuStep
-from trfc_cli.simulation.vehicle import VehicleParameters
+from trfc.errors import UsageError
+from trfc.parsers.signals import CANONICAL_SIGNALS
+from trfc.simulation.excitation import band_limited_noise
+from trfc.simulation.integrate import Segment, simulate_piecewise
+from trfc.simulation.models import LinearModel, steering_model, wheel_model
+from trfc.simulation.scenarios import MuStep
+from trfc.simulation.vehicle import VehicleParameters
 
 FloatArray = NDArray[np.float64]
 

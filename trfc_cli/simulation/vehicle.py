@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
-from trfc_cli.errors import ParameterError, reading
+from trfc.errors import ParameterError, reading
 
 
 @dataclass(frozen=True)

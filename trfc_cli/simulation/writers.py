@@ -20,11 +20,10 @@ from typing import Any, Literal
 
 import numpy as np
 from mcap.writer import CompressionType, Writer
-
-from trfc_cli import __version__
-from trfc_cli.atomic import atomic_path, check_writable
-from trfc_cli.errors import UsageError
-from trfc_cli.simulation.simulate import SimulatedDrive
+from trfc.atomic import atomic_path, check_writable
+from trfc.errors import UsageError
+from trfc.simulation.simulate import SimulatedDrive
+from trfc.version import __version__
 
 Encoding = Literal["json", "ros2"]
 

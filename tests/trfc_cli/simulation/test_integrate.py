@@ -4,11 +4,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 from scipy import integrate
-
-from trfc_cli.errors import ParameterError
-from trfc_cli.simulation.integrate import Segment, simulate_piecewise
-from trfc_cli.simulation.models import steering_model, wheel_model
-from trfc_cli.simulation.vehicle import PRESETS
+from trfc.errors import ParameterError
+from trfc.simulation.integrate import Segment, simulate_piecewise
+from trfc.simulation.models import steering_model, wheel_model
+from trfc.simulation.vehicle import PRESETS
 
 
 def _reference(segments, inputs, step, x0, times):

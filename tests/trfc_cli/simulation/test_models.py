@@ -6,10 +6,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 from scipy import signal
-
-from trfc_cli.errors import ParameterError
-from trfc_cli.simulation.models import steering_model, wheel_model
-from trfc_cli.simulation.vehicle import PRESETS, SteeringParameters
+from trfc.errors import ParameterError
+from trfc.simulation.models import steering_model, wheel_model
+from trfc.simulation.vehicle import PRESETS, SteeringParameters
 
 PAPER = PRESETS["paper"]
 

@@ -3,12 +3,11 @@
 import numpy as np
 import pytest
 from scipy import signal
-
-from trfc_cli.errors import UsageError
-from trfc_cli.simulation.models import steering_model, wheel_model
-from trfc_cli.simulation.scenarios import MuStep
-from trfc_cli.simulation.simulate import SensorSettings, SimulationSettings, simulate_drive
-from trfc_cli.simulation.vehicle import PRESETS
+from trfc.errors import UsageError
+from trfc.simulation.models import steering_model, wheel_model
+from trfc.simulation.scenarios import MuStep
+from trfc.simulation.simulate import SensorSettings, SimulationSettings, simulate_drive
+from trfc.simulation.vehicle import PRESETS
 
 FS = 500.0
 RECORD_S = 200.0

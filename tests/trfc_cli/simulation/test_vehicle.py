@@ -3,9 +3,8 @@
 import math
 
 import pytest
-
-from trfc_cli.errors import InputFileError, ParameterError
-from trfc_cli.simulation.vehicle import PRESETS, load_vehicle
+from trfc.errors import InputFileError, ParameterError
+from trfc.simulation.vehicle import PRESETS, load_vehicle
 
 
 def test_presets_follow_design_table():

@@ -7,12 +7,11 @@ import pandas as pd
 import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-
-from trfc_cli.errors import OutputExistsError, UsageError
-from trfc_cli.simulation.scenarios import SCENARIOS
-from trfc_cli.simulation.simulate import SensorSettings, SimulationSettings, simulate_drive
-from trfc_cli.simulation.vehicle import PRESETS
-from trfc_cli.simulation.writers import START_TIME_NS, TOPICS, write_drive
+from trfc.errors import OutputExistsError, UsageError
+from trfc.simulation.scenarios import SCENARIOS
+from trfc.simulation.simulate import SensorSettings, SimulationSettings, simulate_drive
+from trfc.simulation.vehicle import PRESETS
+from trfc.simulation.writers import START_TIME_NS, TOPICS, write_drive
 
 
 @pytest.fixture(scope="module")

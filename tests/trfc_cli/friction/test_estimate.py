@@ -4,15 +4,15 @@ import math
 
 import numpy as np
 import pytest
+from trfc.friction.calibration import Calibration, SubsystemCalibration
+from trfc.friction.estimate import friction
+from trfc.friction.evaluation import convergence_time, segments
+from trfc.friction.fusion import FusionSettings, detect_steps
+from trfc.identification.ct import fit_spans, refit_stiffness, regression_columns
+from trfc.identification.identify import identify
+from trfc.pipeline.analyze import results_table
 
 from tests.helpers import simulated
-from trfc_cli.analyze import results_table
-from trfc_cli.calibration import Calibration, SubsystemCalibration
-from trfc_cli.ct import fit_spans, refit_stiffness, regression_columns
-from trfc_cli.evaluation import convergence_time, segments
-from trfc_cli.friction import friction
-from trfc_cli.fusion import FusionSettings, detect_steps
-from trfc_cli.identify import identify
 
 STEP_S = 8.0
 SEEDS = (0, 1, 2)

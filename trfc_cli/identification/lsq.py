@@ -13,8 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-
-from trfc_cli.windows import Windows, span_sums
+from trfc.identification.windows import Windows, span_sums
 
 FloatArray = NDArray[np.float64]
 

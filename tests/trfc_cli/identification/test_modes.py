@@ -4,9 +4,8 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-
-from trfc_cli.arx import _select
-from trfc_cli.modes import Flag, continuous_mode, dominant_discrete_mode, flag_names
+from trfc.identification.arx import _select
+from trfc.identification.modes import Flag, continuous_mode, dominant_discrete_mode, flag_names
 
 RATE = 25.0
 BAND = (0.3, 5.0)

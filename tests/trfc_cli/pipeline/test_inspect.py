@@ -1,11 +1,11 @@
 """`trfc inspect` on simulated and on ROS 2 logs, and its error lines."""
 
 import pytest
+from trfc.cli.app import app
+from trfc.parsers.signals import CANONICAL_SIGNALS
 from typer.testing import CliRunner
 
-from parsers.signals import CANONICAL_SIGNALS
 from tests.parsers.logs import write_ros2_mcap
-from trfc_cli.cli import app
 
 runner = CliRunner()
 

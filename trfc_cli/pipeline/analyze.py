@@ -16,18 +16,17 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-
-from parsers.channels import ChannelMap
-from parsers.registry import read_log
-from parsers.series import LogData
-from trfc_cli.calibration import PAPER_DEFAULT, Calibration
-from trfc_cli.errors import LogFormatError, UsageError
-from trfc_cli.evaluation import Segment, convergence_time, segments, steady_stats
-from trfc_cli.friction import FrictionEstimates, friction
-from trfc_cli.fusion import FusionSettings
-from trfc_cli.identify import ALL_METHODS, Identification, identify
-from trfc_cli.modes import Flag, flag_names
-from trfc_cli.settings import STEERING, WHEEL, SubsystemSettings
+from trfc.errors import LogFormatError, UsageError
+from trfc.friction.calibration import PAPER_DEFAULT, Calibration
+from trfc.friction.estimate import FrictionEstimates, friction
+from trfc.friction.evaluation import Segment, convergence_time, segments, steady_stats
+from trfc.friction.fusion import FusionSettings
+from trfc.identification.identify import ALL_METHODS, Identification, identify
+from trfc.identification.modes import Flag, flag_names
+from trfc.identification.settings import STEERING, WHEEL, SubsystemSettings
+from trfc.parsers.channels import ChannelMap
+from trfc.parsers.registry import read_log
+from trfc.parsers.series import LogData
 
 DEFAULT_METHOD = "ct"
 """The f0 method that feeds μ: the most accurate in the identification benchmark."""

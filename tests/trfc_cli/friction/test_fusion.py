@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from trfc_cli.fusion import FusionSettings, adaptive, complementary, detect_steps
+from trfc.friction.fusion import FusionSettings, adaptive, complementary, detect_steps
 
 HOP = 0.05
 

@@ -7,19 +7,18 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-
-from trfc_cli.calibration import MU_RANGE, Calibration
-from trfc_cli.ct import (
+from trfc.friction.calibration import MU_RANGE, Calibration
+from trfc.friction.fusion import FusionSettings, Step, adaptive, complementary, detect_steps
+from trfc.identification.ct import (
     SETTLING_TIME_CONSTANTS,
     fit_spans,
     judge,
     refit_stiffness,
     regression_columns,
 )
-from trfc_cli.fusion import FusionSettings, Step, adaptive, complementary, detect_steps
-from trfc_cli.identify import Identification, SubsystemIdentification
-from trfc_cli.modes import Flag, FlagArray, ModeTrack
-from trfc_cli.settings import SubsystemSettings
+from trfc.identification.identify import Identification, SubsystemIdentification
+from trfc.identification.modes import Flag, FlagArray, ModeTrack
+from trfc.identification.settings import SubsystemSettings
 
 FloatArray = NDArray[np.float64]
 

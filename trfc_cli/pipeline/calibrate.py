@@ -15,14 +15,19 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
-from parsers.channels import ChannelMap
-from parsers.registry import read_log
-from parsers.series import LogData
-from trfc_cli.analyze import AnalysisSettings
-from trfc_cli.calibration import ESTIMATES, Calibration, CalibrationPoint, SubsystemCalibration, fit
-from trfc_cli.errors import UsageError
-from trfc_cli.identify import Identification, identify
+from trfc.errors import UsageError
+from trfc.friction.calibration import (
+    ESTIMATES,
+    Calibration,
+    CalibrationPoint,
+    SubsystemCalibration,
+    fit,
+)
+from trfc.identification.identify import Identification, identify
+from trfc.parsers.channels import ChannelMap
+from trfc.parsers.registry import read_log
+from trfc.parsers.series import LogData
+from trfc.pipeline.analyze import AnalysisSettings
 
 SURFACES: dict[str, float] = {
     "ice": 0.1,

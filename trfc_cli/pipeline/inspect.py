@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from datetime import UTC, datetime
 
-from parsers.series import GAP_PERIODS, LogData
-from parsers.signals import CANONICAL_SIGNALS
+from trfc.parsers.series import GAP_PERIODS, LogData
+from trfc.parsers.signals import CANONICAL_SIGNALS
 
 
 def inspect_lines(data: LogData) -> list[str]:

@@ -16,11 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy import signal
-
-from trfc_cli.lsq import batched_lstsq
-from trfc_cli.modes import Flag, FlagArray, ModeTrack, continuous_mode, refuse
-from trfc_cli.settings import SubsystemSettings
-from trfc_cli.windows import Windows
+from trfc.identification.lsq import batched_lstsq
+from trfc.identification.modes import Flag, FlagArray, ModeTrack, continuous_mode, refuse
+from trfc.identification.settings import SubsystemSettings
+from trfc.identification.windows import Windows
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]

@@ -15,8 +15,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-
-from trfc_cli.errors import LogFormatError, UsageError, reading
+from trfc.errors import LogFormatError, UsageError, reading
 
 FloatArray = NDArray[np.float64]
 FORMAT = "trfc-calibration"
@@ -167,7 +166,7 @@ def fit(points: list[CalibrationPoint], *, method: str) -> tuple[SubsystemCalibr
 
 def to_json(calibration: Calibration) -> dict[str, Any]:
     """Plain data for the calibration file."""
-    from trfc_cli import __version__  # noqa: PLC0415
+    from trfc.version import __version__  # noqa: PLC0415
 
     def entry(sub: SubsystemCalibration | None) -> dict[str, Any] | None:
         if sub is None:

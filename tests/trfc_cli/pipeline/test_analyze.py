@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from trfc.cli.app import app
 from typer.testing import CliRunner
 
 from tests.parsers.logs import write_ros2_mcap
-from trfc_cli.cli import app
 
 runner = CliRunner()
 CONTRACT = ["time_s", "f0_steer_hz", "f0_wheel_hz", "mu_lateral", "mu_longitudinal", "mu_fused"]

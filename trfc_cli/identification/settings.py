@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from trfc_cli.errors import UsageError
+from trfc.errors import UsageError
 
 
 @dataclass(frozen=True)

@@ -4,12 +4,11 @@ import subprocess
 import sys
 
 import pytest
+from trfc.cli.app import app
+from trfc.version import __version__
 from typer.core import TyperGroup
 from typer.main import get_command
 from typer.testing import CliRunner
-
-from trfc_cli import __version__
-from trfc_cli.cli import app
 
 runner = CliRunner()
 
@@ -22,7 +21,7 @@ def test_version():
 
 def test_python_dash_m_runs_the_cli():
     done = subprocess.run(
-        [sys.executable, "-m", "trfc_cli", "--version"], capture_output=True, text=True, check=False
+        [sys.executable, "-m", "trfc", "--version"], capture_output=True, text=True, check=False
     )
     assert done.returncode == 0
     assert done.stdout.strip() == f"trfc {__version__}"

@@ -13,17 +13,16 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-
-from parsers.resample import Gap, to_uniform_clock
-from parsers.series import LogData, TimeSeries
-from trfc_cli.arx import arx_track
-from trfc_cli.ct import ct_track
-from trfc_cli.errors import UsageError
-from trfc_cli.modes import Flag, FlagArray, ModeTrack
-from trfc_cli.rls import rls_track
-from trfc_cli.settings import METHODS, STEERING, WHEEL, SubsystemSettings
-from trfc_cli.spectral import WindowSpectra, spectral_track
-from trfc_cli.windows import Windows, estimate_times, make_windows
+from trfc.errors import UsageError
+from trfc.identification.arx import arx_track
+from trfc.identification.ct import ct_track
+from trfc.identification.modes import Flag, FlagArray, ModeTrack
+from trfc.identification.rls import rls_track
+from trfc.identification.settings import METHODS, STEERING, WHEEL, SubsystemSettings
+from trfc.identification.spectral import WindowSpectra, spectral_track
+from trfc.identification.windows import Windows, estimate_times, make_windows
+from trfc.parsers.resample import Gap, to_uniform_clock
+from trfc.parsers.series import LogData, TimeSeries
 
 FloatArray = NDArray[np.float64]
 ALL_METHODS = (*METHODS, "rls")

@@ -6,10 +6,9 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from typer.testing import CliRunner
-
-from trfc_cli.calibrate import calibrate_logs, parse_log_spec, surface_mu
-from trfc_cli.calibration import (
+from trfc.cli.app import app
+from trfc.errors import InputFileError, LogFormatError, UsageError
+from trfc.friction.calibration import (
     PAPER_DEFAULT,
     Calibration,
     CalibrationPoint,
@@ -17,8 +16,8 @@ from trfc_cli.calibration import (
     load_calibration,
     to_json,
 )
-from trfc_cli.cli import app
-from trfc_cli.errors import InputFileError, LogFormatError, UsageError
+from trfc.pipeline.calibrate import calibrate_logs, parse_log_spec, surface_mu
+from typer.testing import CliRunner
 
 runner = CliRunner()
 

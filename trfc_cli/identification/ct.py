@@ -21,11 +21,17 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy import signal
-
-from trfc_cli.lsq import residual_inflation, solve_moments, span_moments
-from trfc_cli.modes import MIN_INPUT_SHARE, Flag, FlagArray, ModeTrack, continuous_mode, refuse
-from trfc_cli.settings import SubsystemSettings
-from trfc_cli.windows import Windows, runs
+from trfc.identification.lsq import residual_inflation, solve_moments, span_moments
+from trfc.identification.modes import (
+    MIN_INPUT_SHARE,
+    Flag,
+    FlagArray,
+    ModeTrack,
+    continuous_mode,
+    refuse,
+)
+from trfc.identification.settings import SubsystemSettings
+from trfc.identification.windows import Windows, runs
 
 FloatArray = NDArray[np.float64]
 

@@ -14,12 +14,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
-
-from trfc_cli import __version__
-from trfc_cli.errors import TrfcError, UsageError
+from trfc.errors import TrfcError, UsageError
+from trfc.version import __version__
 
 if TYPE_CHECKING:
-    from trfc_cli.calibration import Calibration
+    from trfc.friction.calibration import Calibration
 
 app = typer.Typer(
     name="trfc",
@@ -144,14 +143,14 @@ def simulate(
     force: Annotated[bool, typer.Option("--force", help="Replace OUT if it exists.")] = False,
 ) -> None:
     """Simulate a drive log with known friction from the paper's steering and wheel models."""
-    from trfc_cli.simulation.scenarios import SCENARIOS, parse_mu_profile  # noqa: PLC0415
-    from trfc_cli.simulation.simulate import (  # noqa: PLC0415
+    from trfc.simulation.scenarios import SCENARIOS, parse_mu_profile  # noqa: PLC0415
+    from trfc.simulation.simulate import (  # noqa: PLC0415
         SensorSettings,
         SimulationSettings,
         simulate_drive,
     )
-    from trfc_cli.simulation.vehicle import load_vehicle  # noqa: PLC0415
-    from trfc_cli.simulation.writers import write_drive  # noqa: PLC0415
+    from trfc.simulation.vehicle import load_vehicle  # noqa: PLC0415
+    from trfc.simulation.writers import write_drive  # noqa: PLC0415
 
     with user_errors():
         base = SCENARIOS[scenario.value] if scenario else None
@@ -207,9 +206,9 @@ def inspect(
     time_unit: TimeUnitOption = None,
 ) -> None:
     """List a log's topics or columns (counts, rates, gaps) and the canonical signals found."""
-    from parsers.channels import load_channel_map  # noqa: PLC0415
-    from parsers.registry import read_log  # noqa: PLC0415
-    from trfc_cli.inspect import inspect_lines  # noqa: PLC0415
+    from trfc.parsers.channels import load_channel_map  # noqa: PLC0415
+    from trfc.parsers.registry import read_log  # noqa: PLC0415
+    from trfc.pipeline.inspect import inspect_lines  # noqa: PLC0415
 
     with user_errors():
         channel_map = load_channel_map(channels) if channels else None
@@ -289,12 +288,12 @@ def analyze(
     ] = False,
 ) -> None:
     """Estimate μ per window from the steering and wheel natural frequencies; write the results."""
-    from parsers.channels import load_channel_map  # noqa: PLC0415
-    from reports.results import write_results  # noqa: PLC0415
-    from reports.text import analysis_lines  # noqa: PLC0415
-    from trfc_cli.analyze import AnalysisSettings, analyze_log  # noqa: PLC0415
-    from trfc_cli.fusion import FusionSettings  # noqa: PLC0415
-    from trfc_cli.progress import steps  # noqa: PLC0415
+    from trfc.cli.progress import steps  # noqa: PLC0415
+    from trfc.friction.fusion import FusionSettings  # noqa: PLC0415
+    from trfc.parsers.channels import load_channel_map  # noqa: PLC0415
+    from trfc.pipeline.analyze import AnalysisSettings, analyze_log  # noqa: PLC0415
+    from trfc.reports.results import write_results  # noqa: PLC0415
+    from trfc.reports.text import analysis_lines  # noqa: PLC0415
 
     out_dir = out or Path(f"trfc-{log.stem}")
     with user_errors():
@@ -316,7 +315,7 @@ def analyze(
             analysis = analyze_log(log, channel_map=channel_map, settings=settings, on_step=on_step)
         written = write_results(analysis, out_dir, force=force)
         if report:
-            from reports.html import write_report  # noqa: PLC0415
+            from trfc.reports.html import write_report  # noqa: PLC0415
 
             written.append(write_report(out_dir))
     for warning in analysis.log.warnings:
@@ -331,7 +330,7 @@ def analyze(
 
 def _calibration(path: Path | None) -> Calibration:
     """The calibration asked for, else ./calibration.json, else the paper's."""
-    from trfc_cli.calibration import PAPER_DEFAULT, load_calibration  # noqa: PLC0415
+    from trfc.friction.calibration import PAPER_DEFAULT, load_calibration  # noqa: PLC0415
 
     if path is not None:
         return load_calibration(path)
@@ -362,12 +361,12 @@ def calibrate(
     force: Annotated[bool, typer.Option("--force", help="Replace OUT if it exists.")] = False,
 ) -> None:
     """Fit f0² = c μ + d per subsystem from logs of known friction."""
-    from parsers.channels import load_channel_map  # noqa: PLC0415
-    from reports.calibration_file import write_calibration  # noqa: PLC0415
-    from reports.text import calibration_lines  # noqa: PLC0415
-    from trfc_cli.analyze import AnalysisSettings  # noqa: PLC0415
-    from trfc_cli.atomic import check_writable  # noqa: PLC0415
-    from trfc_cli.calibrate import calibrate_logs  # noqa: PLC0415
+    from trfc.atomic import check_writable  # noqa: PLC0415
+    from trfc.parsers.channels import load_channel_map  # noqa: PLC0415
+    from trfc.pipeline.analyze import AnalysisSettings  # noqa: PLC0415
+    from trfc.pipeline.calibrate import calibrate_logs  # noqa: PLC0415
+    from trfc.reports.calibration_file import write_calibration  # noqa: PLC0415
+    from trfc.reports.text import calibration_lines  # noqa: PLC0415
 
     with user_errors():
         check_writable(out, force=force)
@@ -377,7 +376,7 @@ def calibrate(
         )
         write_calibration(cal, out, force=force)
         if report:
-            from reports.calibration_html import write_calibration_report  # noqa: PLC0415
+            from trfc.reports.calibration_html import write_calibration_report  # noqa: PLC0415
 
             html_path = write_calibration_report(cal, out.with_suffix(".html"), force=force)
     for warning in cal.warnings:
@@ -396,7 +395,7 @@ def report(
     ] = None,
 ) -> None:
     """Write a self-contained HTML report (figures of μ, f0 and spectra) for an analysis."""
-    from reports.html import write_report  # noqa: PLC0415
+    from trfc.reports.html import write_report  # noqa: PLC0415
 
     with user_errors():
         path = write_report(folder, out=out)
@@ -421,7 +420,7 @@ def view(
 
 
 def _serve(folder: Path, *, host: str, port: int, compare: Path | None) -> None:
-    from viewer.dashboard import serve  # noqa: PLC0415 - viser starts a server on import of use
+    from trfc.viewer.dashboard import serve  # noqa: PLC0415 - viser starts a server on import of use
 
     def ready(url: str) -> None:
         typer.echo(f"dashboard: {url} (Ctrl-C to stop)")
@@ -443,9 +442,9 @@ def demo(
     ] = False,
 ) -> None:
     """Simulate snow, cement and the paper's drive; calibrate; analyze; summarise."""
-    from reports.text import analysis_lines, calibration_lines  # noqa: PLC0415
-    from trfc_cli.demo import run_demo  # noqa: PLC0415
-    from trfc_cli.progress import steps  # noqa: PLC0415
+    from trfc.cli.demo import run_demo  # noqa: PLC0415
+    from trfc.cli.progress import steps  # noqa: PLC0415
+    from trfc.reports.text import analysis_lines, calibration_lines  # noqa: PLC0415
 
     names = [
         "simulating snow",

@@ -17,11 +17,10 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 from scipy import signal
-
-from trfc_cli.ct import SETTLING_TIME_CONSTANTS, filtered, prefilter_bank
-from trfc_cli.modes import Flag, FlagArray, ModeTrack, continuous_mode, refuse
-from trfc_cli.settings import SubsystemSettings
-from trfc_cli.windows import Windows, runs
+from trfc.identification.ct import SETTLING_TIME_CONSTANTS, filtered, prefilter_bank
+from trfc.identification.modes import Flag, FlagArray, ModeTrack, continuous_mode, refuse
+from trfc.identification.settings import SubsystemSettings
+from trfc.identification.windows import Windows, runs
 
 FloatArray = NDArray[np.float64]
 

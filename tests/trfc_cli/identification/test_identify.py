@@ -2,12 +2,12 @@
 
 import numpy as np
 import pytest
+from trfc.identification import rls
+from trfc.identification.identify import identify
+from trfc.identification.modes import Flag
+from trfc.identification.settings import STEERING
 
 from tests.helpers import simulated
-from trfc_cli import rls
-from trfc_cli.identify import identify
-from trfc_cli.modes import Flag
-from trfc_cli.settings import STEERING
 
 TRUTH = {"steering": "f0_steer_hz", "wheel": "f0_wheel_hz"}
 

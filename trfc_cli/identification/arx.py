@@ -17,11 +17,10 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 from scipy import signal
-
-from trfc_cli.lsq import BatchFit, batched_lstsq
-from trfc_cli.modes import MIN_INPUT_SHARE, Flag, FlagArray, ModeTrack, refuse
-from trfc_cli.settings import SubsystemSettings
-from trfc_cli.windows import Windows, make_windows, runs
+from trfc.identification.lsq import BatchFit, batched_lstsq
+from trfc.identification.modes import MIN_INPUT_SHARE, Flag, FlagArray, ModeTrack, refuse
+from trfc.identification.settings import SubsystemSettings
+from trfc.identification.windows import Windows, make_windows, runs
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]

@@ -12,17 +12,17 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from reports.calibration_file import write_calibration
-from reports.calibration_html import write_calibration_report
-from reports.html import write_report
-from reports.results import write_results
-from trfc_cli.analyze import Analysis, AnalysisSettings, analyze_log
-from trfc_cli.calibrate import calibrate_logs
-from trfc_cli.calibration import Calibration
-from trfc_cli.simulation.scenarios import SCENARIOS
-from trfc_cli.simulation.simulate import SimulationSettings, simulate_drive
-from trfc_cli.simulation.vehicle import load_vehicle
-from trfc_cli.simulation.writers import write_drive
+from trfc.friction.calibration import Calibration
+from trfc.pipeline.analyze import Analysis, AnalysisSettings, analyze_log
+from trfc.pipeline.calibrate import calibrate_logs
+from trfc.reports.calibration_file import write_calibration
+from trfc.reports.calibration_html import write_calibration_report
+from trfc.reports.html import write_report
+from trfc.reports.results import write_results
+from trfc.simulation.scenarios import SCENARIOS
+from trfc.simulation.simulate import SimulationSettings, simulate_drive
+from trfc.simulation.vehicle import load_vehicle
+from trfc.simulation.writers import write_drive
 
 DEMO_LOGS = ("snow", "cement", "paper")
 

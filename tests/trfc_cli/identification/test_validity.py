@@ -4,13 +4,13 @@ import dataclasses
 
 import numpy as np
 import pytest
+from trfc.errors import UsageError
+from trfc.identification.identify import identify
+from trfc.identification.modes import Flag
+from trfc.identification.settings import STEERING, WHEEL
+from trfc.parsers.series import TimeSeries
 
-from parsers.series import TimeSeries
 from tests.helpers import simulated
-from trfc_cli.errors import UsageError
-from trfc_cli.identify import identify
-from trfc_cli.modes import Flag
-from trfc_cli.settings import STEERING, WHEEL
 
 
 def _replace(log, name, values=None, time_s=None):

@@ -1,0 +1,1 @@
+"""Natural frequencies [Hz] of the friction modes -> μ per subsystem (calibration) -> fused μ."""

@@ -1,0 +1,1 @@
+"""Signals on uniform clocks -> windows -> natural frequencies [Hz] and damping, per method."""
