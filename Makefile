@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 SOURCES_LIST := $(VENV)/.sources
 
-.PHONY: demo test lint bench browser FORCE
+.PHONY: demo test lint bench browser fuzz FORCE
 
 # The install is editable in setuptools' "strict" mode: the import name `trfc` maps the
 # folders trfc_cli/, parsers/, reports/ and viewer/ (pyproject.toml), and strict mode builds
@@ -50,6 +50,10 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks.bench_identify
 	$(BIN)/python -m benchmarks.bench_friction
 	$(BIN)/python -m benchmarks.bench_viewer
+
+## fuzz: the long fuzz campaign of the readers (100,000 inputs; tests/fuzz)
+fuzz: $(STAMP)
+	$(BIN)/python -m tests.fuzz --count 100000 --workers 2
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

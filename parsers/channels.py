@@ -8,6 +8,7 @@ wheel_speed   = { column = "wheel_fl_rad_s" }
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 from dataclasses import dataclass
@@ -32,6 +33,14 @@ class ChannelSpec:
     """CSV column."""
     scale: float = 1.0
     """Factor from the logged unit to the canonical SI unit."""
+    origin: str = ""
+    """The channel-map file the entry came from (empty when made in code)."""
+
+    def entry(self) -> str:
+        """The map entry, for error messages: ``channel map x.toml, entry steer_speed``."""
+        if self.origin:
+            return f"channel map {self.origin}, entry {self.name}"
+        return f"channel-map entry {self.name}"
 
     def describe(self) -> str:
         """Where the signal is, in the channel-map notation."""
@@ -94,7 +103,17 @@ def _spec(name: str, entry: object, *, source: str) -> ChannelSpec:
         path = parse_field_path(field) if field else ()
     except ChannelError as err:
         raise ChannelError(f"{source}: {name}: {err}") from err
-    return ChannelSpec(name=name, topic=topic, field=path, column=column, scale=scale)
+    return ChannelSpec(
+        name=name, topic=topic, field=path, column=column, scale=scale, origin=source
+    )
+
+
+def close_matches(wanted: str, there: list[str]) -> str:
+    """``"; did you mean '/eps/motor'?"`` for names in `there` close to `wanted`, or ``""``."""
+    found = difflib.get_close_matches(wanted, there, n=3, cutoff=0.6)
+    if not found:
+        return ""
+    return "; did you mean " + " or ".join(repr(f) for f in found) + "?"
 
 
 def _scale(scale: object, *, name: str, source: str) -> float:

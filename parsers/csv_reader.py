@@ -18,9 +18,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 from trfc.errors import ChannelError, LogFormatError, UsageError, reading
-from trfc.parsers.channels import ChannelMap
+from trfc.parsers.channels import ChannelMap, close_matches
 from trfc.parsers.series import LogData, SourceStats, TimeSeries, source_stats
 from trfc.parsers.signals import CANONICAL_SIGNALS
+from trfc.parsers.timecheck import far_stamps
 from trfc.parsers.units import factor_to_si
 
 TIME_NAMES = (
@@ -47,6 +48,10 @@ TIME_UNITS = {"s": 1.0, "sec": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "ns": 1
 _UNIT = re.compile(r"^(?P<name>.*?)\s*(?:\[(?P<b>[^\]]*)\]|\((?P<p>[^)]*)\))\s*$")
 _EPOCH_S = 1e8
 """Times above this many seconds (3 years) are taken as an absolute epoch."""
+_LAST_EPOCH_S = 2**63 / 1e9
+"""Times from this many seconds on (the year 2262) do not fit a nanosecond clock."""
+_BACKWARDS_TOLERANCE = 1e-12
+"""A step back smaller than this fraction of the time (printing round-off) is not a reversal."""
 _INT_NS_MIN_STEP = 1000
 """An integer time column without a unit is nanoseconds if its median step is at least this."""
 
@@ -99,13 +104,19 @@ def read_csv(
     columns = [str(c) for c in frame.columns]
     tcol = _time_column(columns, time_column, log=log)
     time_s, start_time_ns = _time_seconds(frame[tcol], tcol, time_unit, log=log)
+    time_s, kept_rows, time_warning = _screen_times(time_s, tcol, log=log)
+    if kept_rows is not None:
+        frame = frame.loc[kept_rows].reset_index(drop=True)
+        if start_time_ns and not kept_rows[0]:  # the epoch came from a dropped first row
+            start_time_ns += round(float(time_s[0]) * 1e9)
+            time_s = time_s - time_s[0]
     sources: list[SourceStats] = []
     numeric: dict[str, np.ndarray[Any, np.dtype[np.float64]]] = {}
     full: SourceStats | None = None
     for col in columns:
         if col == tcol:
             continue
-        values = pd.to_numeric(frame[col], errors="coerce").to_numpy(dtype=float)
+        values = _numeric(frame[col]).to_numpy(dtype=float)
         numeric[col] = values
         present = ~np.isnan(values)
         if present.all():  # most columns of a CSV: the time column's own statistics
@@ -142,6 +153,7 @@ def read_csv(
         signals=signals,
         sources=tuple(sources),
         metadata=_sidecar(path),
+        warnings=() if time_warning is None else (time_warning,),
     )
 
 
@@ -212,7 +224,7 @@ def _time_seconds(
     series: pd.Series[Any], col: str, unit: str | None, *, log: str
 ) -> tuple[np.ndarray[Any, np.dtype[np.float64]], int]:
     """Times [s] on the log's own axis, or from row 1 when they are an absolute epoch."""
-    values = pd.to_numeric(series, errors="coerce")
+    values = _numeric(series)
     bad = _first_non_numeric(series, values.to_numpy(dtype=float), empty_is_bad=True)
     if bad is not None:
         cell = series.iloc[bad]
@@ -223,7 +235,19 @@ def _time_seconds(
         )
     factor = _time_factor(values, col, unit, log=log)
     raw = values.to_numpy()
+    infinite = ~np.isfinite(raw.astype(float))
+    if infinite.any():
+        k = int(np.argmax(infinite))
+        raise LogFormatError(
+            f"{log}: time column {col!r} has {float(raw[k])} in data row {k + 1}, not a "
+            "finite time; every row needs one"
+        )
     first = float(raw[0]) * factor
+    if not abs(first) < _LAST_EPOCH_S:
+        raise LogFormatError(
+            f"{log}: time column {col!r} starts at {first:.6g} s, beyond the year 2262 where "
+            "nanosecond clocks end; if the times are not seconds, give --time-unit (s, ms, us, ns)"
+        )
     relative = (raw - raw[0]).astype(float) * factor  # integer differences stay exact
     if first > _EPOCH_S:
         exact = raw.dtype.kind in "iu"
@@ -231,14 +255,49 @@ def _time_seconds(
         seconds = relative
     else:
         seconds, start_ns = relative + first, 0
-    step = np.diff(seconds)
-    if np.any(step < 0):
-        k = int(np.argmax(step < 0)) + 1
-        raise LogFormatError(
-            f"{log}: time column {col!r} goes backwards at data row {k + 1} "
-            f"({seconds[k]:.6g} s after {seconds[k - 1]:.6g} s); sort the rows by time"
-        )
     return seconds, start_ns
+
+
+def _screen_times(
+    seconds: np.ndarray[Any, np.dtype[np.float64]], col: str, *, log: str
+) -> tuple[
+    np.ndarray[Any, np.dtype[np.float64]], np.ndarray[Any, np.dtype[np.bool_]] | None, str | None
+]:
+    """Far-off stamps dropped (`timecheck.far_stamps`), then the order checked.
+
+    Returns the kept times, the mask of kept rows (None when all are) and a warning.
+
+    Raises:
+        LogFormatError: the times go backwards by more than rounding.
+    """
+    screened = far_stamps(seconds, what=f"{log}: time column {col!r}")
+    keep = None if screened.warning is None else screened.keep
+    kept = seconds if keep is None else seconds[keep]
+    rows = np.arange(seconds.size) if keep is None else np.flatnonzero(keep)
+    step = np.diff(kept)
+    tolerance = _BACKWARDS_TOLERANCE * np.maximum(np.abs(kept[1:]), 1.0)
+    if np.any(step < -tolerance):
+        k = int(np.argmax(step < -tolerance)) + 1
+        raise LogFormatError(
+            f"{log}: time column {col!r} goes backwards at data row {int(rows[k]) + 1} "
+            f"({kept[k]:.6g} s after {kept[k - 1]:.6g} s); sort the rows by time"
+        )
+    return kept, keep, screened.warning
+
+
+def _numeric(series: pd.Series[Any]) -> pd.Series[Any]:
+    """Numbers of a column, NaN where a cell is not one (integers too long for a float too)."""
+    try:
+        return pd.to_numeric(series, errors="coerce")
+    except OverflowError:  # pandas gives up on a 400-digit integer instead of coercing it
+        return pd.Series([_cell_number(v) for v in series], index=series.index, dtype=float)
+
+
+def _cell_number(value: object) -> float:
+    try:
+        return float(str(value).strip())
+    except (ValueError, OverflowError):
+        return float("nan")
 
 
 def _time_factor(values: pd.Series[Any], col: str, unit: str | None, *, log: str) -> float:
@@ -288,12 +347,14 @@ def _specs(
         for spec in channel_map.values():
             if spec.column is None:
                 raise ChannelError(
-                    f"{log}: {spec.name} maps to topic {spec.topic!r}; a CSV needs column = ..."
+                    f"{log}: {spec.name} maps to topic {spec.topic!r} ({spec.entry()}); "
+                    "a CSV needs column = ..."
                 )
             if spec.column not in columns:
+                others = [c for c in columns if c != tcol]
                 raise ChannelError(
-                    f"{log}: column {spec.column!r} ({spec.name}) is not in the file; "
-                    f"columns there: {', '.join(c for c in columns if c != tcol)}"
+                    f"{log}: column {spec.column!r} ({spec.entry()}) is not in the file"
+                    f"{close_matches(spec.column, others)}; columns there: {', '.join(others)}"
                 )
             out[spec.name] = (spec.column, spec.scale)
         return out

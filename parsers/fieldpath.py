@@ -57,6 +57,10 @@ def extract(message: object, path: FieldPath) -> object:
             if part not in value:
                 raise KeyError(f"no field {part!r}; fields there: {', '.join(map(str, value))}")
             value = value[part]
+        elif isinstance(value, _PLAIN):
+            raise KeyError(
+                f"no field {part!r}: the value there is {type(value).__name__} {value!r:.30}"
+            )
         else:
             if not hasattr(value, part) or part.startswith("_"):
                 raise KeyError(f"no field {part!r}; fields there: {', '.join(field_names(value))}")
@@ -64,14 +68,20 @@ def extract(message: object, path: FieldPath) -> object:
     return value
 
 
+_PLAIN = (int, float, str, bytes, bool, list, tuple, type(None))
+"""Decoded values that are not messages: JSON numbers, strings, arrays, null."""
+
+
 def field_names(message: object) -> list[str]:
-    """Top-level field names of a decoded message."""
+    """Top-level field names of a decoded message (none for a plain value)."""
     if isinstance(message, Mapping):
         return [str(k) for k in message]
+    if isinstance(message, _PLAIN):
+        return []
     descriptor = getattr(message, "DESCRIPTOR", None)
     if descriptor is not None:  # protobuf
         return [f.name for f in descriptor.fields]
     slots = getattr(message, "__slots__", None)
     if slots:
         return [s for s in slots if not s.startswith("_")]
-    return [k for k in vars(message) if not k.startswith("_")]
+    return [k for k in getattr(message, "__dict__", {}) if not k.startswith("_")]

@@ -8,6 +8,8 @@ message at a time.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -21,7 +23,7 @@ from trfc.errors import ChannelError, LogFormatError
 from trfc.parsers.channels import ChannelMap, ChannelSpec
 from trfc.parsers.fieldpath import FieldPath, extract, field_names, format_field_path
 from trfc.parsers.mcap_records import MESSAGE_DATA, ByteArray, IntArray, gather
-from trfc.parsers.ros2_layout import NUMERIC, Definitions, FixedField
+from trfc.parsers.ros2_layout import NUMERIC, Definitions, FixedField, RecursiveSchemaError
 from trfc.parsers.signals import CANONICAL_SIGNALS
 from trfc.parsers.units import factor_to_si
 
@@ -31,8 +33,39 @@ DECODABLE = ("json", "cdr", "protobuf")
 SCALAR_NAMES = ("data", "value")
 """Field names taken as the value of a topic named after a canonical signal."""
 
-_ROS2 = Ros2DecoderFactory()
-_PROTOBUF = ProtobufDecoderFactory()
+
+class DecoderCache:
+    """Generic decoders of one file, keyed by what decides them: the schema's content.
+
+    A schema id names a schema only inside one file (and a hostile file may even reuse it),
+    so decoders are never shared between files or looked up by id: each read makes its own
+    cache, and each distinct (encoding, schema encoding, name, text) gets its own decoder.
+    """
+
+    def __init__(self) -> None:
+        """An empty cache."""
+        self._decoders: dict[tuple[str, str, str, bytes], Decoder] = {}
+
+    def get(self, encoding: str, schema: Schema | None) -> Decoder:
+        """The decoder of `encoding` messages with `schema`, made on first use.
+
+        Raises:
+            ValueError: the schema is missing or of the wrong kind for the encoding.
+            Exception: whatever the schema library raises on a malformed schema.
+        """
+        if encoding == "json":
+            return json.loads
+        key = (
+            encoding,
+            schema.encoding if schema else "",
+            schema.name if schema else "",
+            bytes(schema.data) if schema else b"",
+        )
+        decoder = self._decoders.get(key)
+        if decoder is None:
+            decoder = _new_decoder(encoding, schema)
+            self._decoders[key] = decoder
+        return decoder
 
 
 @dataclass
@@ -81,20 +114,15 @@ class ChannelPlan:
         """Decode the messages at `record_offsets` in `buf` (a decompressed chunk)."""
         self.times.append(log_times)
         data_offsets = record_offsets + MESSAGE_DATA
-        lengths = None
+        lengths = gather(buf, record_offsets + 1, "<u8").astype(np.int64) - (MESSAGE_DATA - 9)
         for target in self.targets:
-            if target.fixed is not None and _all_little_endian(buf, data_offsets):
-                if lengths is None:
-                    lengths = gather(buf, record_offsets + 1, "<u8").astype(np.int64)
-                    lengths -= MESSAGE_DATA - 9
+            if target.fixed is not None:
                 need = target.fixed.offset + np.dtype(target.fixed.dtype).itemsize
-                if np.all(lengths >= need):
+                # every payload long enough for the field (and so for the CDR header) first
+                if np.all(lengths >= need) and _all_little_endian(buf, data_offsets):
                     raw = gather(buf, data_offsets + target.fixed.offset, "<" + target.fixed.dtype)
                     target.values.append(raw.astype(np.float64) * target.scale)
                     continue
-            if lengths is None:
-                lengths = gather(buf, record_offsets + 1, "<u8").astype(np.int64)
-                lengths -= MESSAGE_DATA - 9
             payloads = [
                 buf[o : o + n].tobytes()
                 for o, n in zip(data_offsets.tolist(), lengths.tolist(), strict=True)
@@ -126,7 +154,7 @@ class ChannelPlan:
                 ) from None
             except Exception as err:  # decoders raise anything on a malformed payload
                 raise LogFormatError(
-                    f"{log}: a message of {topic} cannot be decoded as {self.kind}: {err}"
+                    f"{log}: a message of {topic} cannot be decoded as {self.kind}: {_reason(err)}"
                 ) from err
             out[k] = _number(value, topic=topic, path=target.path, log=log)
         return out * target.scale
@@ -139,8 +167,11 @@ def make_plan(
     *,
     channel_map: ChannelMap | None,
     log: str,
+    decoders: DecoderCache | None = None,
 ) -> ChannelPlan:
     """Decide which canonical signals `channel` carries, from its schema and first message.
+
+    `decoders` is the file's decoder cache (a fresh one when not given).
 
     Raises:
         LogFormatError: a mapped topic uses an encoding trfc cannot decode, or its schema is bad.
@@ -152,20 +183,24 @@ def make_plan(
     if encoding not in DECODABLE:
         if specs:
             raise LogFormatError(
-                f"{log}: {topic} uses message encoding {encoding!r}, which trfc cannot decode "
-                f"(it reads {', '.join(DECODABLE)}); map the signal to another topic"
+                f"{log}: {topic}{_entries(specs)} uses message encoding {encoding!r}, which trfc "
+                f"cannot decode (it reads {', '.join(DECODABLE)}); map the signal to another topic"
             )
         return ChannelPlan(channel, schema, [], None)
     try:
-        decoder = _decoder(encoding, schema)
+        definitions = _ros2_definitions(encoding, schema)
+        decoder = (decoders or DecoderCache()).get(encoding, schema)
         sample = decoder(first_payload)
-    except Exception as err:
+        if encoding == "json" and not isinstance(sample, dict):
+            msg = f"it is JSON {type(sample).__name__} {first_payload[:20]!r}, not an object"
+            raise ValueError(msg)  # noqa: TRY301 - one report for every undecodable first message
+    except Exception as err:  # decoders and schema parsers raise anything on bad input
         if specs:
             raise LogFormatError(
-                f"{log}: the first message of {topic} cannot be decoded: {err}"
+                f"{log}: the first message of {topic}{_entries(specs)} cannot be decoded: "
+                f"{_reason(err)}"
             ) from err
         return ChannelPlan(channel, schema, [], None)  # not needed: only counted
-    definitions = _ros2_definitions(encoding, schema)
     numeric = _numeric_fields(sample, definitions)
     if channel_map is not None:
         wanted = [(s, s.field or _sole_field(s, numeric, topic=topic, log=log)) for s in specs]
@@ -176,18 +211,30 @@ def make_plan(
         try:
             extract(sample, target.path)
         except (KeyError, IndexError) as err:
+            mapped = [s for s in specs if s.name == target.name]
             raise ChannelError(
                 f"{log}: field {format_field_path(target.path)!r} not in {topic} "
-                f"({schema.name if schema else 'no schema'}): {err.args[0]}"
+                f"({schema.name if schema else 'no schema'}){_entries(mapped)}: {err.args[0]}"
             ) from None
     return ChannelPlan(channel, schema, targets, decoder)
 
 
-def _decoder(encoding: str, schema: Schema | None) -> Decoder:
-    if encoding == "json":
-        return json.loads
-    factory = _ROS2 if encoding == "cdr" else _PROTOBUF
-    decoder = factory.decoder_for(encoding, schema)
+def _entries(specs: list[ChannelSpec]) -> str:
+    """`` (channel map x.toml, entry steer_speed)`` for the map entries that asked, or ``""``."""
+    return "".join(f" ({s.entry()})" for s in specs)
+
+
+def _reason(err: BaseException) -> str:
+    if isinstance(err, RecursionError):
+        return "its schema nests a type in itself without end"
+    return str(err) or type(err).__name__
+
+
+def _new_decoder(encoding: str, schema: Schema | None) -> Decoder:
+    """A decoder from a fresh factory: the libraries' factories cache by schema id."""
+    factory = Ros2DecoderFactory() if encoding == "cdr" else ProtobufDecoderFactory()
+    with contextlib.redirect_stderr(io.StringIO()):  # mcap_ros2 prints, then raises: one line
+        decoder = factory.decoder_for(encoding, schema)
     if decoder is None:
         expected = "ros2msg" if encoding == "cdr" else "protobuf"
         found = schema.encoding if schema else "none"
@@ -201,6 +248,8 @@ def _ros2_definitions(encoding: str, schema: Schema | None) -> Definitions | Non
         return None
     try:
         return Definitions(schema.name, schema.data.decode("utf-8"))
+    except RecursiveSchemaError:
+        raise  # no decoder can read it either
     except (ValueError, UnicodeDecodeError):
         return None  # the generic decoder still works
 

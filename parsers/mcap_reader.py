@@ -24,8 +24,8 @@ from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, DataEnd, Message, Metadata, Schema
 from trfc.errors import ChannelError, LogFormatError, reading
-from trfc.parsers.channels import ChannelMap
-from trfc.parsers.mcap_decode import ChannelPlan, make_plan
+from trfc.parsers.channels import ChannelMap, close_matches
+from trfc.parsers.mcap_decode import ChannelPlan, DecoderCache, make_plan
 from trfc.parsers.mcap_records import (
     OPCODE_CHANNEL,
     OPCODE_MESSAGE,
@@ -35,6 +35,7 @@ from trfc.parsers.mcap_records import (
 )
 from trfc.parsers.series import LogData, SourceStats, TimeSeries, source_stats
 from trfc.parsers.signals import CANONICAL_SIGNALS
+from trfc.parsers.timecheck import far_stamps
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -53,6 +54,8 @@ class _State:
     warnings: list[str] = field(default_factory=list)
     skipped_messages: int = 0
     data_end_seen: bool = False
+    decoders: DecoderCache = field(default_factory=DecoderCache)
+    """This file's decoders (never another file's: schema ids are per file)."""
 
 
 class McapReader:
@@ -174,7 +177,14 @@ def _plan(channel_id: int, payload: bytes, state: _State) -> ChannelPlan | None:
         if channel is None:
             return None  # message before its channel: not valid MCAP, counted as skipped
         schema = state.schemas.get(channel.schema_id)
-        plan = make_plan(channel, schema, payload, channel_map=state.channel_map, log=state.log)
+        plan = make_plan(
+            channel,
+            schema,
+            payload,
+            channel_map=state.channel_map,
+            log=state.log,
+            decoders=state.decoders,
+        )
         state.plans[channel_id] = plan
     return plan
 
@@ -226,29 +236,72 @@ def _inner_record(opcode: int, content: bytes, state: _State) -> None:
         state.channels[channel.id] = channel
 
 
+MAX_CHUNK_BYTES = 1 << 30
+"""Largest decompressed chunk read [bytes] (writers make chunks of a few MiB)."""
+MAX_EXPANSION = {"zstd": 32768, "lz4": 256}
+"""Most a compressed stream can expand: zstd's densest block is 4 bytes for 128 KiB, an lz4
+sequence adds at most 255 bytes per byte. A header claiming more is corrupt."""
+_PIECE = 1 << 20
+"""Decompressed bytes read at a time [bytes]."""
+
+
 def _decompress(chunk: Chunk, state: _State) -> bytes | None:
+    """The chunk's records, or None (with a warning) if they cannot be had within bounds.
+
+    The header's uncompressed size is checked before anything is allocated, and the stream
+    is inflated in pieces that stop one piece past that size: a 200-byte chunk claiming a
+    terabyte costs nothing.
+    """
+    claimed = chunk.uncompressed_size
+    compression = chunk.compression
+    if compression not in {"", *MAX_EXPANSION}:
+        _skip_chunk(chunk, state, f"its compression {compression!r} is unknown")
+        return None
+    limit = min(MAX_CHUNK_BYTES, len(chunk.data) * MAX_EXPANSION.get(compression, 1))
+    if claimed > limit:
+        _skip_chunk(
+            chunk,
+            state,
+            f"its header claims {claimed} bytes from {len(chunk.data)} stored, more than "
+            f"{compression or 'an uncompressed chunk'} can hold ({limit} bytes at most)",
+        )
+        return None
     try:
-        if chunk.compression == "zstd":
-            data = zstandard.ZstdDecompressor().decompress(
-                chunk.data, max_output_size=chunk.uncompressed_size
-            )
-        elif chunk.compression == "lz4":
-            data = lz4.frame.decompress(chunk.data)
-        elif chunk.compression == "":
-            data = chunk.data
-        else:
-            _skip_chunk(chunk, state, f"its compression {chunk.compression!r} is unknown")
-            return None
-    except (zstandard.ZstdError, RuntimeError, ValueError) as err:
+        data = _inflate(chunk.data, compression, claimed)
+    except (zstandard.ZstdError, RuntimeError, ValueError, MemoryError) as err:
         _skip_chunk(chunk, state, f"it does not decompress ({err})")
+        return None
+    if len(data) != claimed:
+        _skip_chunk(chunk, state, "its size differs from its header")
         return None
     if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
         _skip_chunk(chunk, state, "it fails its CRC check (corrupt bytes)")
         return None
-    if len(data) != chunk.uncompressed_size:
-        _skip_chunk(chunk, state, "its size differs from its header")
-        return None
     return bytes(data)
+
+
+def _inflate(data: bytes, compression: str, claimed: int) -> bytes:
+    """Decompress `data`, stopping once more than `claimed` bytes have come out."""
+    if compression == "":
+        return data
+    out = bytearray()
+    if compression == "zstd":
+        reader = zstandard.ZstdDecompressor().stream_reader(data, read_across_frames=True)
+        while len(out) <= claimed:
+            piece = reader.read(min(_PIECE, claimed + 1 - len(out)))
+            if not piece:
+                break
+            out += piece
+        return bytes(out)
+    decompressor = lz4.frame.LZ4FrameDecompressor()
+    rest = data
+    while len(out) <= claimed and not decompressor.eof:
+        piece = decompressor.decompress(rest, max_length=min(_PIECE, claimed + 1 - len(out)))
+        rest = b""
+        if not piece and decompressor.needs_input:
+            break
+        out += piece
+    return bytes(out)
 
 
 def _skip_chunk(chunk: Chunk, state: _State, reason: str) -> None:
@@ -283,13 +336,22 @@ def _finish(path: Path, state: _State) -> LogData:
             raise LogFormatError(f"{log}: no message could be read; {state.warnings[0]}")
         raise LogFormatError(f"{log}: the file holds no messages")
     times_ns = [_drain(p.times) for p in plans]  # pieces freed as they are joined
-    t0 = min(int(t.min()) for t in times_ns)
+    keeps = []
+    for plan, t_ns in zip(plans, times_ns, strict=True):
+        screened = far_stamps(t_ns / 1e9, what=f"{log}: {plan.channel.topic}")
+        keeps.append(None if screened.warning is None else screened.keep)
+        if screened.warning is not None:
+            state.warnings.append(screened.warning)
+    t0 = min(
+        int(t.min() if k is None else t[k].min()) for t, k in zip(times_ns, keeps, strict=True)
+    )
     sources: list[SourceStats] = []
     found: dict[str, list[TimeSeries]] = {}
-    for plan, t_ns in zip(plans, times_ns, strict=True):
-        time_s = (t_ns - t0) / 1e9
+    for plan, t_all, keep in zip(plans, times_ns, keeps, strict=True):
+        t_ns = t_all if keep is None else t_all[keep]
+        time_s = _seconds_since(t_ns, t0)
         sources.append(source_stats(plan.channel.topic, plan.kind, time_s))
-        for series in _plan_series(plan, t_ns, time_s):
+        for series in _plan_series(plan, t_ns, time_s, keep):
             found.setdefault(series.name, []).append(series)
     _check_map(state)
     signals: dict[str, TimeSeries] = {}
@@ -315,12 +377,23 @@ def _finish(path: Path, state: _State) -> LogData:
     )
 
 
-def _plan_series(plan: ChannelPlan, t_ns: np.ndarray, time_s: np.ndarray) -> list[TimeSeries]:
-    """The channel's signals, sorted by log time if the messages came out of order."""
+def _seconds_since(t_ns: np.ndarray, t0: int) -> np.ndarray:
+    """(t_ns - t0) [s], exact in integers unless the span overflows them."""
+    if int(t_ns.max()) - t0 < 1 << 62:
+        return np.asarray((t_ns - t0) / 1e9, dtype=np.float64)
+    return np.asarray((t_ns.astype(np.float64) - float(t0)) / 1e9, dtype=np.float64)
+
+
+def _plan_series(
+    plan: ChannelPlan, t_ns: np.ndarray, time_s: np.ndarray, keep: np.ndarray | None
+) -> list[TimeSeries]:
+    """The channel's signals (far-off stamps not `keep`-t), sorted by log time."""
     order = None if bool(np.all(np.diff(t_ns) >= 0)) else np.argsort(t_ns, kind="stable")
     out = []
     for target in plan.targets:
         values = _drain(target.values)
+        if keep is not None:
+            values = values[keep]
         out.append(
             TimeSeries(
                 name=target.name,
@@ -345,11 +418,11 @@ def _check_map(state: _State) -> None:
     for spec in (state.channel_map or {}).values():
         if spec.topic is None:
             raise ChannelError(
-                f"{state.log}: {spec.name} maps to CSV column {spec.column!r}; "
-                "an MCAP needs topic = ..."
+                f"{state.log}: {spec.name} maps to CSV column {spec.column!r} "
+                f"({spec.entry()}); an MCAP needs topic = ..."
             )
         if spec.topic not in topics:
             raise ChannelError(
-                f"{state.log}: topic {spec.topic!r} ({spec.name}) is not in the file; "
-                f"topics there: {', '.join(topics)}"
+                f"{state.log}: topic {spec.topic!r} ({spec.entry()}) is not in the file"
+                f"{close_matches(spec.topic, topics)}; topics there: {', '.join(topics)}"
             )

@@ -19,7 +19,9 @@ OPCODE_CHANNEL = 0x04
 OPCODE_MESSAGE = 0x05
 RECORD_HEADER = 9
 """Opcode and length bytes in front of every record's content."""
-MESSAGE_DATA = RECORD_HEADER + 2 + 4 + 8 + 8
+MESSAGE_HEADER = 2 + 4 + 8 + 8
+"""Bytes of a message record's content before its data (channel, sequence, two times)."""
+MESSAGE_DATA = RECORD_HEADER + MESSAGE_HEADER
 """Offset of a message's data from its record start."""
 
 
@@ -30,7 +32,8 @@ def record_offsets(buf: ByteArray) -> tuple[IntArray, NDArray[np.uint8], IntArra
     of equal-length records are confirmed in growing vectorised blocks.
 
     Raises:
-        ValueError: a record's length runs past the end of the buffer.
+        ValueError: a record's length runs past the end of the buffer, or a message record is
+            shorter than a message header.
     """
     n = buf.size
     raw = buf.tobytes()
@@ -57,7 +60,17 @@ def record_offsets(buf: ByteArray) -> tuple[IntArray, NDArray[np.uint8], IntArra
             streak = 0
     pieces.append(np.array(singles, dtype=np.int64))
     offsets = np.concatenate(pieces)
-    return offsets, buf[offsets], gather_u64(buf, offsets + 1).astype(np.int64)
+    opcodes = buf[offsets]
+    lengths = gather_u64(buf, offsets + 1).astype(np.int64)
+    short = (opcodes == OPCODE_MESSAGE) & (lengths < MESSAGE_HEADER)
+    if short.any():
+        k = int(np.argmax(short))
+        msg = (
+            f"message record at byte {int(offsets[k])} holds {int(lengths[k])} bytes, fewer than "
+            f"a message header ({MESSAGE_HEADER})"
+        )
+        raise ValueError(msg)
+    return offsets, opcodes, lengths
 
 
 _STREAK = 8

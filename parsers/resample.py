@@ -28,6 +28,11 @@ ANTI_ALIAS_ORDER = 6
 """Butterworth order (doubled by the forward-backward pass)."""
 DECIMATION_MARGIN = 1.25
 """A source faster than this times the target rate is low-passed first."""
+CLOCK_SAMPLES_PER_LOGGED = 1000
+"""At most this many clock samples per logged sample (of the longest signal): more means
+the stamps span far more time than the samples could cover."""
+CLOCK_SLACK = 100_000
+"""Clock samples always allowed, whatever the sample count (short logs, slow signals)."""
 
 
 @dataclass(frozen=True)
@@ -92,6 +97,14 @@ def to_uniform_clock(
         names = ", ".join(s.name for s in series)
         raise LogFormatError(f"the signals {names} do not overlap in time")
     n = math.floor((end - start) * rate_hz + 1e-9) + 1
+    logged = max(t.size for t, _ in cleaned)
+    if n > CLOCK_SAMPLES_PER_LOGGED * logged + CLOCK_SLACK:
+        names = " and ".join(s.name for s in series)
+        raise LogFormatError(
+            f"{names} span {end - start:.6g} s with {logged} samples at most; a clock at "
+            f"{rate_hz:g} Hz over that span would need {n} samples: the timestamps are "
+            "implausible for the sample count (a far-off stamp, or a unit other than seconds?)"
+        )
     clock = start + np.arange(n) / rate_hz
     values: dict[str, FloatArray] = {}
     gaps: list[Gap] = []
@@ -109,6 +122,11 @@ def to_uniform_clock(
 def _clean(s: TimeSeries) -> tuple[FloatArray, FloatArray]:
     """Finite samples, sorted, with repeated timestamps dropped (the first one kept)."""
     keep = np.isfinite(s.time_s) & np.isfinite(s.values)
+    if np.count_nonzero(keep) < 2:  # noqa: PLR2004
+        raise LogFormatError(
+            f"{s.name} has {np.count_nonzero(keep)} finite sample(s) of {s.values.size} "
+            f"(the others are NaN or ±inf); at least 2 are needed ({s.source})"
+        )
     t, v = s.time_s[keep], s.values[keep]
     order = np.argsort(t, kind="stable")
     t, v = t[order], v[order]

@@ -41,6 +41,10 @@ _CONSTANT = re.compile(r"^[A-Za-z_]\w*\s*=")
 _ARRAY = re.compile(r"^(?P<base>[^\[\]]+)(?:\[(?P<bound><=)?(?P<size>\d*)\])?$")
 
 
+class RecursiveSchemaError(ValueError):
+    """A message type contains itself, directly or through other types: no payload ends."""
+
+
 @dataclass(frozen=True)
 class MsgField:
     """One field of a message definition."""
@@ -84,6 +88,30 @@ class Definitions:
                 type_name = _normalise(lines[0][4:].strip(), package=None)
                 lines = lines[1:]
             self.types[type_name] = _parse_fields("\n".join(lines), package=type_name.split("/")[0])
+        self._check_acyclic()
+
+    def _check_acyclic(self) -> None:
+        """Raise `RecursiveSchemaError` if a type reaches itself through its fields.
+
+        ROS 2 forbids recursive messages; the layout walk and the decoders would recurse
+        without end on one, so it is refused here, with the cycle named.
+        """
+        done: set[str] = set()
+
+        def visit(name: str, path: list[str]) -> None:
+            if name in path:
+                cycle = " → ".join([*path[path.index(name) :], name])
+                msg = f"recursive message type: {cycle}"
+                raise RecursiveSchemaError(msg)
+            if name in done or name not in self.types:
+                return
+            for f in self.types[name]:
+                if f.base not in PRIMITIVES and f.base not in {"string", "wstring"}:
+                    visit(f.base, [*path, name])
+            done.add(name)
+
+        for name in list(self.types):
+            visit(name, [])
 
     def fields(self, type_name: str | None = None) -> list[MsgField]:
         """Fields of `type_name` (default: the schema's own type)."""

@@ -125,12 +125,13 @@ def test_channel_map_columns_with_scale(tmp_path):
     bad = {"steer_current": ChannelSpec("steer_current", column="Iq")}
     with pytest.raises(
         ChannelError,
-        match=r"a\.csv: column 'Iq' \(steer_current\) is not in the file; columns there: EPS_Iq, LenkWinkelGeschw",
+        match=r"a\.csv: column 'Iq' \(channel-map entry steer_current\) is not in the file; columns there: EPS_Iq, LenkWinkelGeschw",
     ):
         read_csv(path, channel_map=bad)
     topic = {"steer_current": ChannelSpec("steer_current", topic="/eps/motor")}
     with pytest.raises(
-        ChannelError, match=r"steer_current maps to topic '/eps/motor'; a CSV needs column"
+        ChannelError,
+        match=r"steer_current maps to topic '/eps/motor' \(channel-map entry steer_current\); a CSV needs column",
     ):
         read_csv(path, channel_map=topic)
 

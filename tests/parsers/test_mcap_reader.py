@@ -10,7 +10,7 @@ from mcap_ros2.decoder import DecoderFactory
 from numpy.testing import assert_allclose, assert_array_equal
 from trfc.errors import ChannelError, InputFileError, LogFormatError, TrfcError
 from trfc.parsers import mcap_decode
-from trfc.parsers.channels import ChannelSpec
+from trfc.parsers.channels import ChannelSpec, load_channel_map
 from trfc.parsers.fieldpath import parse_field_path
 from trfc.parsers.mcap_reader import read_mcap
 
@@ -250,8 +250,9 @@ def test_unknown_encoding_of_a_mapped_topic(tmp_path):
     spec = ChannelSpec("steer_speed", topic="/eps/steer_speed", field=("data",))
     with pytest.raises(
         LogFormatError,
-        match=r"^fb\.mcap: /eps/steer_speed uses message encoding 'flatbuffer', which trfc cannot "
-        r"decode \(it reads json, cdr, protobuf\); map the signal to another topic$",
+        match=r"^fb\.mcap: /eps/steer_speed \(channel-map entry steer_speed\) uses message encoding "
+        r"'flatbuffer', which trfc cannot decode \(it reads json, cdr, protobuf\); map the signal "
+        r"to another topic$",
     ):
         read_mcap(path, channel_map={"steer_speed": spec})
 
@@ -262,10 +263,25 @@ def test_missing_topic_names_the_topics_there(tmp_path):
     spec = ChannelSpec("steer_current", topic="/eps/motr", field=("data",))
     with pytest.raises(
         ChannelError,
-        match=r"^drive\.mcap: topic '/eps/motr' \(steer_current\) is not in the file; topics there: "
-        r"/eps/steer_current, /eps/steer_speed, /other/unrelated$",
+        match=r"^drive\.mcap: topic '/eps/motr' \(channel-map entry steer_current\) is not in the "
+        r"file; topics there: /eps/steer_current, /eps/steer_speed, /other/unrelated$",
     ):
         read_mcap(path, channel_map={"steer_current": spec})
+
+
+def test_missing_topic_from_a_map_file_names_the_file_the_entry_and_close_matches(tmp_path):
+    path = tmp_path / "drive.mcap"
+    write_json_mcap(path, _topics(20))
+    channels = tmp_path / "car.toml"
+    channels.write_text('[channels]\nsteer_current = { topic = "/eps/steer_curent" }\n')
+    with pytest.raises(
+        ChannelError,
+        match=r"^drive\.mcap: topic '/eps/steer_curent' \(channel map car\.toml, entry "
+        r"steer_current\) is not in the file; did you mean '/eps/steer_current' or '/eps/steer_speed'\?; "
+        r"topics there: "
+        r"/eps/steer_current, /eps/steer_speed, /other/unrelated$",
+    ):
+        read_mcap(path, channel_map=load_channel_map(channels))
 
 
 def test_missing_field_names_the_fields_there(tmp_path):
@@ -274,7 +290,7 @@ def test_missing_field_names_the_fields_there(tmp_path):
     spec = ChannelSpec("steer_speed", topic="/eps/column", field=("velocity", 3))
     with pytest.raises(
         ChannelError,
-        match=r"^ros2\.mcap: field 'velocity\[3\]' not in /eps/column \(sensor_msgs/msg/JointState\): index \[3\] beyond an array of 1$",
+        match=r"^ros2\.mcap: field 'velocity\[3\]' not in /eps/column \(sensor_msgs/msg/JointState\) \(channel-map entry steer_speed\): index \[3\] beyond an array of 1$",
     ):
         read_mcap(path, channel_map={"steer_speed": spec})
     spec = ChannelSpec("steer_speed", topic="/eps/column", field=("speed",))

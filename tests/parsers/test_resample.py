@@ -81,7 +81,9 @@ def test_bad_requests():
     with pytest.raises(UsageError, match=r"resampling rate 0\.0 Hz must be positive"):
         to_uniform_clock([s], 0.0)
     with pytest.raises(
-        LogFormatError, match=r"speed has 1 usable sample\(s\); at least 2 are needed"
+        LogFormatError,
+        match=r"^speed has 1 finite sample\(s\) of 2 \(the others are NaN or ±inf\); at least 2 "
+        r"are needed \(test\)$",
     ):
         to_uniform_clock([_series("speed", [0, 1], [0, np.nan])], 10.0)
     late = _series("steer_speed", [2, 3], [0, 1])

@@ -24,6 +24,12 @@ MU_RANGE = (0.0, 1.5)
 """Friction coefficients outside this range are flagged out of range."""
 ESTIMATES = {"steering": "lateral", "wheel": "longitudinal"}
 """Which μ each subsystem's frequency measures."""
+MIN_MU_SPREAD = 0.05
+"""Frictions closer than this cannot calibrate: their f0 differ by less than f0 scatters, so
+c would be set by noise (μ 0.5 and 0.5000001 give c = 3e7) [1]."""
+SLOPE_SIGMAS = 2.0
+"""c must exceed this many of its standard errors: a smaller f0 change over the calibrated μ
+range is below its own uncertainty (about 95 % confidence that f0 rises with μ at all)."""
 
 
 @dataclass(frozen=True)
@@ -129,6 +135,8 @@ def fit(points: list[CalibrationPoint], *, method: str) -> tuple[SubsystemCalibr
             f"a calibration needs logs of at least two frictions; got μ = "
             f"{', '.join(f'{m:g}' for m in np.unique(mus))} (e.g. snow 0.2 and cement 0.8)"
         )
+    for problem in point_problems(points):
+        raise UsageError(f"{method}: {problem}")
     f2 = np.array([p.f0_hz**2 for p in points])
     design = np.column_stack([mus, np.ones_like(mus)])
     (c, d), *_ = np.linalg.lstsq(design, f2, rcond=None)
@@ -146,11 +154,7 @@ def fit(points: list[CalibrationPoint], *, method: str) -> tuple[SubsystemCalibr
         )
         cov = gram_inv @ design.T @ np.diag(var_f2) @ design @ gram_inv
         r2 = None
-    warnings = []
-    if c <= 0:
-        warnings.append(
-            f"{method}: f0 does not rise with μ (c = {c:.3g} Hz²); check the μ of each log"
-        )
+    warnings: list[str] = []
     calibration = SubsystemCalibration(
         c=float(c),
         d=float(d),
@@ -161,7 +165,65 @@ def fit(points: list[CalibrationPoint], *, method: str) -> tuple[SubsystemCalibr
         method=method,
         points=tuple(points),
     )
+    for problem in line_problems(calibration):
+        raise UsageError(f"{method}: {problem}")
     return calibration, warnings
+
+
+def point_problems(points: tuple[CalibrationPoint, ...] | list[CalibrationPoint]) -> list[str]:
+    """What makes these points unfit to calibrate on: μ out of range, or too close together."""
+    out = [
+        f"{p.log}: μ {p.mu:g} ({p.mu_source}) is outside ({MU_RANGE[0]:g}, {MU_RANGE[1]:g}], "
+        "the range analyze accepts"
+        for p in points
+        if not MU_RANGE[0] < p.mu <= MU_RANGE[1]
+    ]
+    mus = sorted({p.mu for p in points})
+    if len(mus) > 1 and mus[-1] - mus[0] < MIN_MU_SPREAD:
+        out.append(
+            f"the frictions μ = {', '.join(f'{m:.9g}' for m in mus)} lie closer together than "
+            f"{MIN_MU_SPREAD:g}: their f0 cannot resolve the slope; calibrate on frictions "
+            "further apart (e.g. snow 0.2 and cement 0.8)"
+        )
+    return out
+
+
+def line_problems(sub: SubsystemCalibration) -> list[str]:
+    """What makes a calibration line unusable: c ≤ 0, negative errors, an unresolved slope."""
+    out = []
+    if not sub.c > 0:
+        out.append(
+            f"c = {sub.c:.3g} Hz² is not positive: f0 does not rise with μ, which no road does "
+            "(are the μ of the logs swapped?)"
+        )
+    out.extend(
+        f"{name} = {getattr(sub, name):g} is negative: a standard error cannot be"
+        for name in ("c_std", "d_std")
+        if getattr(sub, name) < 0
+    )
+    if sub.c > 0 and sub.c <= SLOPE_SIGMAS * sub.c_std:
+        out.append(
+            f"c = {sub.c:.3g} Hz² is within {SLOPE_SIGMAS:g} standard errors "
+            f"({sub.c_std:.3g} Hz²) of 0: the f0 change between the frictions is below its "
+            "uncertainty; calibrate on frictions further apart or on longer logs"
+        )
+    return out + point_problems(sub.points)
+
+
+def check_calibration(calibration: Calibration) -> None:
+    """Refuse a calibration (loaded or built in code) that would give confident wrong μ.
+
+    Raises:
+        LogFormatError: a subsystem's line or points fail `line_problems`.
+    """
+    for key in ("lateral", "longitudinal"):
+        sub = getattr(calibration, key)
+        problems = line_problems(sub) if sub is not None else []
+        if problems:
+            raise LogFormatError(
+                f"{Path(calibration.source).name}: {key}: {problems[0]}; recalibrate with "
+                "trfc calibrate"
+            )
 
 
 def to_json(calibration: Calibration) -> dict[str, Any]:
@@ -225,23 +287,58 @@ def _entry(raw: object, *, path: Path, key: str) -> SubsystemCalibration | None:
     values = {}
     for name in ("c", "d", "c_std", "d_std", "cov_cd"):
         value = raw.get(name, 0.0 if name.endswith(("_std", "_cd")) else None)
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not math.isfinite(value)
-        ):
-            raise LogFormatError(f"{path.name}: {key}.{name} = {value!r} is not a finite number")
-        values[name] = float(value)
+        values[name] = _finite(value, f"{path.name}: {key}.{name}")
     if values["c"] == 0:
         raise LogFormatError(f"{path.name}: {key}.c is 0: μ cannot be computed")
-    try:
-        points = tuple(CalibrationPoint(**p) for p in raw.get("points", []))
-    except TypeError as err:
-        raise LogFormatError(f"{path.name}: {key}.points are malformed: {err}") from err
+    points_raw = raw.get("points", [])
+    if not isinstance(points_raw, list):
+        raise LogFormatError(f"{path.name}: {key}.points must be a list")
+    points = tuple(_point(p, f"{path.name}: {key}.points[{k}]") for k, p in enumerate(points_raw))
     r2 = raw.get("r_squared")
-    return SubsystemCalibration(
+    sub = SubsystemCalibration(
         **values,
-        r_squared=float(r2) if isinstance(r2, int | float) else None,
+        r_squared=None if r2 is None else _finite(r2, f"{path.name}: {key}.r_squared"),
         method=str(raw.get("method", "")),
         points=points,
+    )
+    problems = line_problems(sub)
+    if problems:
+        raise LogFormatError(f"{path.name}: {key}: {problems[0]}; recalibrate with trfc calibrate")
+    return sub
+
+
+def _finite(value: object, where: str) -> float:
+    """`value` as a float, or a `LogFormatError` naming `where` (huge integers included)."""
+    number = math.nan
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        try:
+            number = float(value)
+        except OverflowError:  # an integer of hundreds of digits
+            number = math.inf
+    if not math.isfinite(number):
+        text = repr(value)
+        shown = text if len(text) <= 24 else f"{text[:12]}... ({len(text)} characters)"  # noqa: PLR2004
+        raise LogFormatError(f"{where} = {shown} is not a finite number")
+    return number
+
+
+_POINT_TEXT = ("log", "mu_source")
+_POINT_NUMBERS = ("mu", "f0_hz", "f0_spread_hz", "windows")
+
+
+def _point(raw: object, where: str) -> CalibrationPoint:
+    if not isinstance(raw, dict) or set(raw) != {*_POINT_TEXT, *_POINT_NUMBERS}:
+        fields = ", ".join((*_POINT_TEXT, *_POINT_NUMBERS))
+        raise LogFormatError(f"{where} is malformed: it needs exactly {fields}")
+    for name in _POINT_TEXT:
+        if not isinstance(raw[name], str):
+            raise LogFormatError(f"{where}.{name} = {raw[name]!r} must be text")
+    numbers = {name: _finite(raw[name], f"{where}.{name}") for name in _POINT_NUMBERS}
+    return CalibrationPoint(
+        log=raw["log"],
+        mu=numbers["mu"],
+        mu_source=raw["mu_source"],
+        f0_hz=numbers["f0_hz"],
+        f0_spread_hz=numbers["f0_spread_hz"],
+        windows=int(numbers["windows"]),
     )

@@ -7,8 +7,16 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from trfc.friction.agreement import DISAGREE_MODE, Disagreement, disagreement
 from trfc.friction.calibration import MU_RANGE, Calibration
-from trfc.friction.fusion import FusionSettings, Step, adaptive, complementary, detect_steps
+from trfc.friction.fusion import (
+    Fused,
+    FusionSettings,
+    Step,
+    adaptive,
+    complementary,
+    detect_steps,
+)
 from trfc.identification.ct import (
     SETTLING_TIME_CONSTANTS,
     fit_spans,
@@ -54,6 +62,8 @@ class FrictionEstimates:
     steering_track: ModeTrack | None = None
     """The steering f0 track μ_lateral was computed from, where it is not the main method's
     own (the lateral fit restarted after steps); None otherwise."""
+    warnings: tuple[str, ...] = ()
+    """What the agreement check found (`agreement`)."""
 
 
 def friction(
@@ -88,6 +98,18 @@ def friction(
     smart = adaptive(
         mu_y, sy, mu_x, sx, hop_s=hop, lateral_window_s=stale_s, settings=fusion, steps=steps
     )
+    split = _refuse_disagreement(
+        mu_y,
+        sy,
+        mu_x,
+        sx,
+        paper=paper,
+        paper_mode=paper_mode,
+        smart=smart,
+        steering=steering,
+        hop=hop,
+        fusion=fusion,
+    )
     chosen_is_paper = fusion.method == "paper"
     return FrictionEstimates(
         lateral=mu_y,
@@ -103,7 +125,39 @@ def friction(
         fused_adaptive=smart.mu,
         steps_s=identification.time_s[[s.onset for s in steps]],
         steering_track=restart,
+        warnings=() if split.warning is None else (split.warning,),
     )
+
+
+def _refuse_disagreement(
+    mu_y: FloatArray,
+    sy: FloatArray,
+    mu_x: FloatArray,
+    sx: FloatArray,
+    *,
+    paper: FloatArray,
+    paper_mode: list[str],
+    smart: Fused,
+    steering: SubsystemIdentification | None,
+    hop: float,
+    fusion: FusionSettings,
+) -> Disagreement:
+    """Empty both fused values where lateral and longitudinal μ disagree (`agreement`)."""
+    window_s = steering.settings.window_s if steering else 0.0
+    split = disagreement(
+        mu_y,
+        sy,
+        mu_x,
+        sx,
+        comparable=np.array([m != "after_step" for m in smart.mode], dtype=bool),
+        window=round(window_s / hop),
+        floor_mu=fusion.floor_mu,
+    )
+    for values in (paper, smart.mu, smart.std):
+        values[split.mask] = np.nan
+    for k in np.flatnonzero(split.mask).tolist():
+        paper_mode[k] = smart.mode[k] = DISAGREE_MODE
+    return split
 
 
 def _subsystem_mu(

@@ -8,16 +8,18 @@ the requested methods on the same windows.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from trfc.errors import UsageError
+from trfc.errors import LogFormatError, UsageError
 from trfc.identification.arx import arx_track
 from trfc.identification.ct import ct_track
 from trfc.identification.modes import Flag, FlagArray, ModeTrack
 from trfc.identification.rls import rls_track
+from trfc.identification.sanity import direction_problem, sample_rate_problem
 from trfc.identification.settings import METHODS, STEERING, WHEEL, SubsystemSettings
 from trfc.identification.spectral import WindowSpectra, spectral_track
 from trfc.identification.windows import Windows, estimate_times, make_windows
@@ -26,6 +28,11 @@ from trfc.parsers.series import LogData, TimeSeries
 
 FloatArray = NDArray[np.float64]
 ALL_METHODS = (*METHODS, "rls")
+ESTIMATES_PER_LOGGED = 100
+"""At most this many estimate times per logged sample of the longest signal: more means
+the stamps span far more time than the samples cover."""
+ESTIMATES_SLACK = 100_000
+"""Estimate times always allowed (short logs)."""
 
 
 @dataclass(frozen=True)
@@ -64,6 +71,8 @@ class Identification:
     """Identified subsystems by name."""
     missing: dict[str, str]
     """Subsystems that could not be identified, with the reason."""
+    warnings: tuple[str, ...] = ()
+    """What the sanity gates refused, and why (`sanity`)."""
 
 
 def identify(
@@ -77,7 +86,9 @@ def identify(
 
     Raises:
         UsageError: unknown method, or subsystems with different hops.
-        LogFormatError: signals that cannot be put on a clock (too short, no overlap).
+        LogFormatError: the signals span far more time than their samples cover. Signals of
+            one subsystem that cannot be put on a clock (too few finite samples, no overlap)
+            make it missing, with the reason.
     """
     unknown = [m for m in methods if m not in ALL_METHODS]
     if unknown:
@@ -103,17 +114,37 @@ def identify(
         for s in present
         for n in (s.input_signal, s.output_signal)
     ]
-    times = estimate_times(min(a for a, _ in spans), max(b for _, b in spans), hops.pop())
+    hop = hops.pop()
+    first, last = min(a for a, _ in spans), max(b for _, b in spans)
+    logged = max(
+        data.signals[n].time_s.size for s in present for n in (s.input_signal, s.output_signal)
+    )
+    if (last - first) / hop > ESTIMATES_PER_LOGGED * logged + ESTIMATES_SLACK:
+        raise LogFormatError(
+            f"{data.path.name}: the signals span {first:.6g}-{last:.6g} s with {logged} samples "
+            f"at most: the timestamps are implausible for the sample count (signals stamped by "
+            "different clocks, or a far-off stamp?)"
+        )
+    times = estimate_times(first, last, hop)
     out = {}
+    warnings: list[str] = []
     for s in present:
         if on_step:
             on_step(s.name)
-        out[s.name] = _identify_subsystem(data, s, times, methods)
-    return Identification(time_s=times, subsystems=out, missing=missing)
+        try:
+            out[s.name] = _identify_subsystem(data, s, times, methods, warnings)
+        except LogFormatError as err:  # this subsystem's signals cannot be used; others may
+            missing[s.name] = str(err)
+    missing = {s.name: missing[s.name] for s in subsystems if s.name in missing}
+    return Identification(time_s=times, subsystems=out, missing=missing, warnings=tuple(warnings))
 
 
 def _identify_subsystem(
-    data: LogData, settings: SubsystemSettings, times: FloatArray, methods: Sequence[str]
+    data: LogData,
+    settings: SubsystemSettings,
+    times: FloatArray,
+    methods: Sequence[str],
+    warnings: list[str],
 ) -> SubsystemIdentification:
     u_series, y_series = data.signals[settings.input_signal], data.signals[settings.output_signal]
     clock = to_uniform_clock([u_series, y_series], settings.rate_hz)
@@ -128,6 +159,10 @@ def _identify_subsystem(
     flags, input_std = _base_flags(
         u, y, windows, settings=settings, data=data, clock_s=clock.time_s
     )
+    too_slow = sample_rate_problem(u_series, y_series, settings)
+    if too_slow is not None:
+        warnings.append(too_slow)
+        flags |= Flag.LOW_RATE
     tracks: dict[str, ModeTrack] = {}
     spectra = None
     order = None
@@ -141,6 +176,13 @@ def _identify_subsystem(
         tracks["spectral"], spectra = spectral_track(u, y, windows, settings, flags)
     if "rls" in methods:
         tracks["rls"] = rls_track(u, y, windows, settings, flags)
+    sources = {"input": u_series.source, "output": y_series.source}
+    swapped = direction_problem(u, y, settings, tracks, sources=sources)
+    if swapped is not None:
+        warnings.append(swapped)
+        tracks = {
+            name: _refused(track, Flag.IMPLAUSIBLE_DIRECTION) for name, track in tracks.items()
+        }
     return SubsystemIdentification(
         settings=settings,
         tracks=tracks,
@@ -148,11 +190,18 @@ def _identify_subsystem(
         arx_order=order,
         input_std_a=input_std,
         gaps=clock.gaps,
-        sources={"input": u_series.source, "output": y_series.source},
+        sources=sources,
         clock_start_s=clock.start_s,
         current=u,
         speed=y,
     )
+
+
+def _refused(track: ModeTrack, flag: Flag) -> ModeTrack:
+    """`track` with every window refused for `flag`."""
+    flags = track.flags | flag
+    nan = np.full(flags.size, np.nan)
+    return dataclasses.replace(track, f0_hz=nan, f0_std_hz=nan.copy(), zeta=nan.copy(), flags=flags)
 
 
 def _base_flags(

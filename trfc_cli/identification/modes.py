@@ -41,6 +41,11 @@ class Flag(IntFlag):
     """The log does not have this subsystem's signals."""
     AFTER_STEP = 1024
     """A friction step was detected less than the restart time ago: too little data after it."""
+    LOW_RATE = 2048
+    """The current or speed is logged too slowly for the search band (`sanity`)."""
+    IMPLAUSIBLE_DIRECTION = 4096
+    """The speed/current response has no peak at f0 and the current explains little: the
+    signals look swapped, or are not this subsystem's (`sanity`)."""
 
 
 MIN_INPUT_SHARE = 0.2

@@ -35,6 +35,8 @@ class Windows:
 
     def frame(self, x: FloatArray) -> FloatArray:
         """The covered windows of `x` as rows, shape (covered windows, length) (a view)."""
+        if x.size < self.length:  # a log shorter than one window: no window is covered
+            return np.empty((0, self.length), dtype=np.float64)
         view = sliding_window_view(x, self.length)
         return view[self.start_index[self.covered]].astype(np.float64, copy=False)
 

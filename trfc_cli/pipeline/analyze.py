@@ -8,6 +8,7 @@ through the calibration, and the fused μ.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 from collections.abc import Callable
@@ -17,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from trfc.errors import LogFormatError, UsageError
-from trfc.friction.calibration import PAPER_DEFAULT, Calibration
+from trfc.friction.calibration import PAPER_DEFAULT, Calibration, check_calibration
 from trfc.friction.estimate import FrictionEstimates, friction
 from trfc.friction.evaluation import Segment, convergence_time, segments, steady_stats
 from trfc.friction.fusion import FusionSettings
@@ -62,7 +63,8 @@ class Analysis:
     """The result of analysing one log."""
 
     log: LogData
-    """What was read."""
+    """What was read; its warnings also hold what the sanity gates refused (`sanity`,
+    `agreement`), so that every report of warnings shows them."""
     input_sha256: str
     """SHA-256 of the log file."""
     identification: Identification
@@ -104,6 +106,7 @@ def analyze_log(
     methods = tuple(dict.fromkeys((settings.method, *settings.methods)))
     if settings.method not in ALL_METHODS:
         raise UsageError(f"unknown method {settings.method!r}; use one of {', '.join(ALL_METHODS)}")
+    check_calibration(settings.calibration)  # one built in code is checked as a loaded one is
     if on_step:
         on_step("reading")
     log = read_log(path, channel_map=channel_map, **settings.options)
@@ -120,6 +123,9 @@ def analyze_log(
     mu = friction(
         identification, settings.calibration, method=settings.method, fusion=settings.fusion
     )
+    noticed = (*identification.warnings, *mu.warnings)  # the sanity gates' refusals
+    if noticed:
+        log = dataclasses.replace(log, warnings=(*log.warnings, *noticed))
     mu_ref = reference_at(log, identification.time_s)
     table = results_table(identification, main_method=settings.method, mu=mu, mu_ref=mu_ref)
     return Analysis(

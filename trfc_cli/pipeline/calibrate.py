@@ -18,6 +18,7 @@ import numpy as np
 from trfc.errors import UsageError
 from trfc.friction.calibration import (
     ESTIMATES,
+    MU_RANGE,
     Calibration,
     CalibrationPoint,
     SubsystemCalibration,
@@ -60,13 +61,16 @@ def parse_log_spec(text: str) -> LogSpec:
     """``snow.csv:0.2`` → (snow.csv, 0.2); ``snow.csv`` → (snow.csv, None).
 
     Raises:
-        UsageError: the suffix is a number outside (0, 2].
+        UsageError: the suffix is a number outside (0, 1.5], the range analyze accepts.
     """
     head, sep, tail = text.rpartition(":")
     if sep and head and re.fullmatch(r"[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?", tail):
         mu = float(tail)
-        if not 0 < mu <= 2:  # noqa: PLR2004
-            raise UsageError(f"{text}: μ {mu:g} after ':' must be in (0, 2]")
+        if not MU_RANGE[0] < mu <= MU_RANGE[1]:
+            raise UsageError(
+                f"{text}: μ {mu:g} after ':' must be in ({MU_RANGE[0]:g}, {MU_RANGE[1]:g}], "
+                "the range analyze accepts"
+            )
         return LogSpec(Path(head), mu)
     return LogSpec(Path(text), None)
 

@@ -15,8 +15,11 @@ def inspect_lines(data: LogData) -> list[str]:
     count = sum(s.count for s in data.sources)
     start = ""
     if data.start_time_ns:
-        stamp = datetime.fromtimestamp(data.start_time_ns / 1e9, tz=UTC)
-        start = f" from {stamp.isoformat(timespec='milliseconds').replace('+00:00', 'Z')}"
+        try:
+            stamp = datetime.fromtimestamp(data.start_time_ns / 1e9, tz=UTC)
+            start = f" from {stamp.isoformat(timespec='milliseconds').replace('+00:00', 'Z')}"
+        except (ValueError, OverflowError, OSError):  # beyond the calendar: say the number
+            start = f" from {data.start_time_ns} ns (not a calendar date)"
     unit = "messages" if data.format == "mcap" else "values"
     lines = [
         (

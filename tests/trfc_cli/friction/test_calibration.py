@@ -59,13 +59,149 @@ def test_mu_uncertainty_propagates_f0_and_calibration():
     assert mu[0] == pytest.approx(0.8)
 
 
-def test_one_surface_cannot_be_fitted_and_falling_f0_warns():
+def test_one_surface_cannot_be_fitted_and_falling_f0_is_refused():
     with pytest.raises(
         UsageError, match=r"a calibration needs logs of at least two frictions; got μ = 0\.2"
     ):
         fit([_point(0.2, 1.0), _point(0.2, 1.1)], method="ct")
-    _, warnings = fit([_point(0.2, 2.0), _point(0.8, 1.0)], method="ct")
-    assert warnings == ["ct: f0 does not rise with μ (c = -5 Hz²); check the μ of each log"]
+    # swapped μ: an error, not a warning (a c < 0 file would be used by analyze)
+    with pytest.raises(
+        UsageError,
+        match=r"^ct: c = -5 Hz² is not positive: f0 does not rise with μ, which no road does "
+        r"\(are the μ of the logs swapped\?\)$",
+    ):
+        fit([_point(0.2, 2.0), _point(0.8, 1.0)], method="ct")
+
+
+def test_frictions_too_close_together_are_refused():
+    """μ 0.5 and 0.5000001 gave c = 3e7 without a word (issue 12)."""
+    with pytest.raises(
+        UsageError,
+        match=r"^ct: the frictions μ = 0\.5, 0\.5000001 lie closer together than 0\.05: their f0 "
+        r"cannot resolve the slope; calibrate on frictions further apart \(e\.g\. snow 0\.2 and "
+        r"cement 0\.8\)$",
+    ):
+        fit([_point(0.5, 1.6), _point(0.5000001, 2.0)], method="ct")
+
+
+def test_friction_outside_the_range_analyze_accepts_is_refused():
+    with pytest.raises(
+        UsageError,
+        match=r"^ct: ice\.mcap: μ 1\.8 \(test\) is outside \(0, 1\.5\], the range analyze accepts$",
+    ):
+        fit([_point(0.2, 1.6), _point(1.8, 2.0, log="ice.mcap")], method="ct")
+    with pytest.raises(UsageError, match=r"^x\.mcap:1\.8: μ 1\.8 after ':' must be in \(0, 1\.5\]"):
+        parse_log_spec("x.mcap:1.8")
+
+
+def test_slope_below_its_uncertainty_is_refused():
+    """f0 1.60 and 1.61 Hz, each scattering ±0.5 Hz over 4 windows: the slope is noise."""
+    with pytest.raises(
+        UsageError,
+        match=r"^ct: c = 0\.0535 Hz² is within 2 standard errors \(\d\.\d+ Hz²\) of 0: the f0 "
+        r"change between the frictions is below its uncertainty; calibrate on frictions further "
+        r"apart or on longer logs$",
+    ):
+        fit(
+            [_point(0.2, 1.60, spread=0.5, windows=4), _point(0.8, 1.61, spread=0.5, windows=4)],
+            method="ct",
+        )
+
+
+def _cal_file(tmp_path, lateral, points=None):
+    entry = {"c": 2.4, "d": 2.08, "c_std": 0.1, "d_std": 0.1, "cov_cd": 0.0, **lateral}
+    if points is not None:
+        entry["points"] = points
+    path = tmp_path / "cal.json"
+    path.write_text(
+        json.dumps({"format": "trfc-calibration", "version": 1, "lateral": entry}).replace(
+            '"HUGE"', "1" + "0" * 400
+        )
+    )
+    return path
+
+
+@pytest.mark.parametrize(
+    ("lateral", "message"),
+    [
+        (
+            {"c": "HUGE"},
+            r"^cal\.json: lateral\.c = 100000000000\.\.\. \(401 characters\) is not a finite number$",
+        ),
+        (
+            {"c": -2.4},
+            r"^cal\.json: lateral: c = -2\.4 Hz² is not positive: f0 does not rise with μ",
+        ),
+        (
+            {"c_std": -0.1},
+            r"^cal\.json: lateral: c_std = -0\.1 is negative: a standard error cannot be; recalibrate with trfc calibrate$",
+        ),
+        (
+            {"c_std": 2.0},
+            r"^cal\.json: lateral: c = 2\.4 Hz² is within 2 standard errors \(2 Hz²\) of 0",
+        ),
+        (
+            {"r_squared": "HUGE"},
+            r"^cal\.json: lateral\.r_squared = 100000000000\.\.\. \(401 characters\) is not a finite number$",
+        ),
+    ],
+)
+def test_loaded_calibration_is_checked_as_a_fit_is(tmp_path, lateral, message):
+    with pytest.raises(LogFormatError, match=message):
+        load_calibration(_cal_file(tmp_path, lateral))
+
+
+def _file_point(mu, **changes):
+    point = {
+        "log": "a.mcap",
+        "mu": mu,
+        "mu_source": "test",
+        "f0_hz": 1.6,
+        "f0_spread_hz": 0.01,
+        "windows": 10,
+    }
+    return point | changes
+
+
+@pytest.mark.parametrize(
+    ("points", "message"),
+    [
+        (
+            [_file_point(0.2), _file_point(1.8)],
+            r"^cal\.json: lateral: a\.mcap: μ 1\.8 \(test\) is outside \(0, 1\.5\]",
+        ),
+        (
+            [_file_point(0.5), _file_point(0.51)],
+            r"^cal\.json: lateral: the frictions μ = 0\.5, 0\.51 lie closer together than 0\.05",
+        ),
+        (
+            [_file_point(0.2, windows="many")],
+            r"^cal\.json: lateral\.points\[0\]\.windows = 'many' is not a finite number$",
+        ),
+        ([_file_point(0.2, log=3)], r"^cal\.json: lateral\.points\[0\]\.log = 3 must be text$"),
+        (
+            [{"mu": 0.2}],
+            r"^cal\.json: lateral\.points\[0\] is malformed: it needs exactly log, mu_source, mu, f0_hz, f0_spread_hz, windows$",
+        ),
+    ],
+)
+def test_loaded_calibration_points_are_checked(tmp_path, points, message):
+    with pytest.raises(LogFormatError, match=message):
+        load_calibration(_cal_file(tmp_path, {}, points))
+
+
+def test_analyze_refuses_a_calibration_built_in_code_with_c_below_zero(tmp_path):
+    from trfc.friction.calibration import SubsystemCalibration  # noqa: PLC0415
+    from trfc.pipeline.analyze import AnalysisSettings, analyze_log  # noqa: PLC0415
+
+    bad = SubsystemCalibration(
+        c=-2.4, d=2.08, c_std=0, d_std=0, cov_cd=0, r_squared=None, method="x"
+    )
+    settings = AnalysisSettings(calibration=Calibration(bad, None, "mine.json"))
+    with pytest.raises(
+        LogFormatError, match=r"^mine\.json: lateral: c = -2\.4 Hz² is not positive"
+    ):
+        analyze_log(tmp_path / "never-read.csv", settings=settings)
 
 
 def test_file_round_trip(tmp_path):
@@ -126,7 +262,7 @@ def test_log_specs_and_surfaces(tmp_path):
     assert parse_log_spec("snow.csv:0.2").mu == 0.2
     assert parse_log_spec("C:/logs/drive.mcap").mu is None  # a drive letter is not a μ
     assert parse_log_spec("drive.mcap").mu is None
-    with pytest.raises(UsageError, match=r"drive\.mcap:3: μ 3 after ':' must be in \(0, 2\]"):
+    with pytest.raises(UsageError, match=r"drive\.mcap:3: μ 3 after ':' must be in \(0, 1\.5\]"):
         parse_log_spec("drive.mcap:3")
     assert surface_mu(tmp_path / "2026-03_wet_asphalt_run2.csv") == (
         0.6,

@@ -179,7 +179,10 @@ def test_ros2_log_with_a_channel_map(tmp_path):
             "nothing",
             "trfc: error: x.csv: no subsystem can be identified (steering: no steer_current or steer_speed; wheel: no wheel_current or wheel_speed); signals found: speed. Map them with --channels (see trfc inspect)",
         ),
-        ("short", "trfc: error: steer_current has 1 usable sample(s); at least 2 are needed"),
+        (
+            "short",
+            "trfc: error: x.csv: no subsystem can be identified (steering: steer_current has 1 finite sample(s) of 1 (the others are NaN or ±inf); at least 2 are needed (steer_current); wheel: no wheel_current or wheel_speed); signals found: steer_current, steer_speed. Map them with --channels (see trfc inspect)",
+        ),
         (
             "badcal",
             "trfc: error: cal.json: not a JSON calibration file: Expecting value: line 1 column 1 (char 0)",
