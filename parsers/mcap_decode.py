@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -111,29 +112,38 @@ class ChannelPlan:
         return f"{name} ({self.channel.message_encoding or 'no encoding'})"
 
     def add(self, buf: ByteArray, record_offsets: IntArray, log_times: IntArray, log: str) -> None:
-        """Decode the messages at `record_offsets` in `buf` (a decompressed chunk)."""
-        self.times.append(log_times)
+        """Decode the messages at `record_offsets` in `buf` (a decompressed chunk).
+
+        All targets are decoded before anything is kept, so an error leaves the plan as it was.
+        """
         data_offsets = record_offsets + MESSAGE_DATA
         lengths = gather(buf, record_offsets + 1, "<u8").astype(np.int64) - (MESSAGE_DATA - 9)
+        decoded = []
         for target in self.targets:
             if target.fixed is not None:
                 need = target.fixed.offset + np.dtype(target.fixed.dtype).itemsize
                 # every payload long enough for the field (and so for the CDR header) first
                 if np.all(lengths >= need) and _all_little_endian(buf, data_offsets):
                     raw = gather(buf, data_offsets + target.fixed.offset, "<" + target.fixed.dtype)
-                    target.values.append(raw.astype(np.float64) * target.scale)
+                    decoded.append(raw.astype(np.float64) * target.scale)
                     continue
             payloads = [
                 buf[o : o + n].tobytes()
                 for o, n in zip(data_offsets.tolist(), lengths.tolist(), strict=True)
             ]
-            target.values.append(self._decode(target, payloads, log))
+            decoded.append(self._decode(target, payloads, log))
+        self._keep(log_times, decoded)
 
     def add_payloads(self, payloads: list[bytes], log_times: IntArray, log: str) -> None:
         """Decode messages given one by one (outside chunks)."""
+        self._keep(log_times, [self._decode(t, payloads, log) for t in self.targets])
+
+    def _keep(
+        self, log_times: IntArray, decoded: list[np.ndarray[Any, np.dtype[np.float64]]]
+    ) -> None:
         self.times.append(log_times)
-        for target in self.targets:
-            target.values.append(self._decode(target, payloads, log))
+        for target, values in zip(self.targets, decoded, strict=True):
+            target.values.append(values)
 
     def _decode(
         self, target: Target, payloads: list[bytes], log: str
@@ -325,4 +335,7 @@ def _number(value: object, *, topic: str, path: FieldPath, log: str) -> float:
             f"{log}: field {format_field_path(path)!r} of {topic} is {type(value).__name__} "
             f"{value!r:.40}, not a number"
         )
-    return float(value)
+    try:
+        return float(value)
+    except OverflowError:  # an integer of hundreds of digits: beyond any float, like 1e999
+        return math.inf if value > 0 else -math.inf

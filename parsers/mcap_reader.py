@@ -88,14 +88,17 @@ def read_mcap(path: Path, *, channel_map: ChannelMap | None = None) -> LogData:
     with path.open("rb") as stream:
         stream.seek(len(MAGIC))
         good = len(MAGIC)
-        try:
-            for record in _records(stream, size):
-                _dispatch(record, state)
-                good = stream.tell()
-        except (ChannelError, LogFormatError):
-            raise
-        except _STREAM_ERRORS as err:
-            state.warnings.append(_truncation_warning(state, good, size, err))
+        records = _records(stream, size)
+        while True:
+            try:  # only reading the record stream is salvaged; decoding errors are not
+                record = next(records)
+            except StopIteration:
+                break
+            except _STREAM_ERRORS as err:
+                state.warnings.append(_truncation_warning(state, good, size, err))
+                break
+            _dispatch(record, state)
+            good = stream.tell()
     return _finish(path, state)
 
 
@@ -207,8 +210,16 @@ def _chunk(chunk: Chunk, state: _State) -> None:
     except ValueError as err:
         _skip_chunk(chunk, state, f"its records are garbled ({err})")
         return
-    for k in np.flatnonzero(opcodes != OPCODE_MESSAGE).tolist():
-        _inner_record(int(opcodes[k]), data[offsets[k] + 9 : offsets[k] + 9 + lengths[k]], state)
+    try:
+        inner = [
+            _inner_record(int(opcodes[k]), data[offsets[k] + 9 : offsets[k] + 9 + lengths[k]])
+            for k in np.flatnonzero(opcodes != OPCODE_MESSAGE).tolist()
+        ]
+    except _STREAM_ERRORS as err:
+        _skip_chunk(chunk, state, f"a schema or channel record in it is garbled ({err})")
+        return
+    for record in inner:
+        _dispatch(record, state)
     messages = offsets[opcodes == OPCODE_MESSAGE]
     if messages.size == 0:
         return
@@ -226,14 +237,14 @@ def _chunk(chunk: Chunk, state: _State) -> None:
         plan.add(buf, rec, log_times[mine], state.log)
 
 
-def _inner_record(opcode: int, content: bytes, state: _State) -> None:
+def _inner_record(opcode: int, content: bytes) -> Schema | Channel | None:
     stream = ReadDataStream(io.BytesIO(content))
+    record: Schema | Channel | None = None
     if opcode == OPCODE_SCHEMA:
-        schema = Schema.read(stream)
-        state.schemas[schema.id] = schema
+        record = Schema.read(stream)
     elif opcode == OPCODE_CHANNEL:
-        channel = Channel.read(stream)
-        state.channels[channel.id] = channel
+        record = Channel.read(stream)
+    return record
 
 
 MAX_CHUNK_BYTES = 1 << 30

@@ -327,3 +327,20 @@ def test_clock_over_an_implausible_span_is_refused_before_allocating():
             ],
             50.0,
         )
+
+
+def test_json_integer_of_hundreds_of_digits_reads_as_infinite(tmp_path):
+    """Python's json gives an int no float holds; it reads as JSON's 1e999 does (inf)."""
+    records = [*json_speed_records(5), message(1, 10**8, b'{"data": ' + b"9" * 400 + b"}")]
+    speed = read_mcap(write_chunked(tmp_path / "huge.mcap", records)).signals["steer_speed"]
+    assert_array_equal(speed.values, [0.0, 1.0, 2.0, 3.0, 4.0, np.inf])
+
+
+def test_garbled_schema_inside_a_chunk_skips_that_chunk(tmp_path):
+    records = json_speed_records(5)
+    records[0] = record(3, b"\x01\x00\xff\xff\xff\x7f")  # a name length past the record's end
+    with pytest.raises(
+        LogFormatError,
+        match=r"^bad\.mcap: no message could be read; .*: a schema or channel record in it is garbled",
+    ):
+        read_mcap(write_chunked(tmp_path / "bad.mcap", records))
