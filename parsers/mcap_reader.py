@@ -31,6 +31,7 @@ from trfc.parsers.mcap_records import (
     OPCODE_MESSAGE,
     OPCODE_SCHEMA,
     gather,
+    log_times_ns,
     record_offsets,
 )
 from trfc.parsers.series import LogData, SourceStats, TimeSeries, source_stats
@@ -197,7 +198,8 @@ def _message(message: Message, state: _State) -> None:
     if plan is None:
         state.skipped_messages += 1
         return
-    plan.add_payloads([message.data], np.array([message.log_time], dtype=np.int64), state.log)
+    log_time = log_times_ns(np.array([message.log_time], dtype=np.uint64))
+    plan.add_payloads([message.data], log_time, state.log)
 
 
 def _chunk(chunk: Chunk, state: _State) -> None:
@@ -224,7 +226,7 @@ def _chunk(chunk: Chunk, state: _State) -> None:
     if messages.size == 0:
         return
     channel_ids = gather(buf, messages + 9, "<u2").astype(np.int64)
-    log_times = gather(buf, messages + 15, "<u8").astype(np.int64)
+    log_times = log_times_ns(np.asarray(gather(buf, messages + 15, "<u8"), dtype=np.uint64))
     for cid in np.unique(channel_ids).tolist():
         mine = channel_ids == cid
         rec = messages[mine]

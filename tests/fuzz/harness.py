@@ -160,7 +160,8 @@ def worker(
     warnings.simplefilter("ignore")  # numpy's RuntimeWarnings are not failures
     formats = load_plugins(plugins)
     seeds = read_seeds(formats, seeds_dir)
-    scratch = Path(tempfile.mkdtemp(prefix="trfc-fuzz-"))
+    scratch = seeds_dir / f"work-{os.getpid()}"  # inside the parent's folder: removed with it
+    scratch.mkdir()
     out = sys.stdout
     out.write(json.dumps({"ready": True}) + "\n")  # time limits start from here, not the imports
     out.flush()

@@ -95,3 +95,14 @@ def cdr_speed_records(n: int = 20, *, rate_hz: float = 100.0) -> list[bytes]:
             for k in range(n)
         ),
     ]
+
+
+def write_unchunked(path: Path, records: list[bytes]) -> Path:
+    """`records` at the top level, outside any chunk."""
+    head = RecordBuilder()
+    Header(profile="", library="trfc tests").write(head)
+    tail = RecordBuilder()
+    DataEnd(0).write(tail)
+    Footer(0, 0, 0).write(tail)
+    path.write_bytes(MAGIC + head.end() + b"".join(records) + tail.end() + MAGIC)
+    return path

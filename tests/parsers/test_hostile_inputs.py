@@ -30,6 +30,7 @@ from tests.parsers.raw_mcap import (
     record,
     schema,
     write_chunked,
+    write_unchunked,
 )
 
 
@@ -344,3 +345,12 @@ def test_garbled_schema_inside_a_chunk_skips_that_chunk(tmp_path):
         match=r"^bad\.mcap: no message could be read; .*: a schema or channel record in it is garbled",
     ):
         read_mcap(write_chunked(tmp_path / "bad.mcap", records))
+
+
+def test_log_time_past_two_to_the_63_outside_chunks_is_a_far_off_stamp(tmp_path):
+    records = [*json_speed_records(50), message(1, 2**64 - 1, b'{"data": 0}')]
+    data = read_mcap(write_unchunked(tmp_path / "wrap.mcap", records))
+    assert data.signals["steer_speed"].values.size == 50
+    assert data.warnings[0].startswith(
+        "wrap.mcap: /eps/steer_speed: dropped 1 sample(s) stamped far from the rest"
+    )

@@ -153,7 +153,10 @@ def calibrate_logs(
     for name, pts in points.items():
         distinct = {p.mu for p in pts}
         if len(distinct) >= 2:  # noqa: PLR2004
-            fitted[name], notes = fit(pts, method=settings.method)
+            try:
+                fitted[name], notes = fit(pts, method=settings.method)
+            except UsageError as err:  # say which subsystem's fit refused
+                raise UsageError(f"{ESTIMATES[name]}: {err}") from err
             warnings += [f"{ESTIMATES[name]}: {n}" for n in notes]
         else:
             fitted[name] = None

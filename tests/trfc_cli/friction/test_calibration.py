@@ -341,3 +341,17 @@ def test_mu_ref_splits_a_log_into_points(tmp_path):
     assert sorted(p.mu for p in cal.lateral.points) == [0.3, 0.9]
     assert {p.mu_source for p in cal.lateral.points} == {"mu_ref signal"}
     assert math.isfinite(cal.lateral.c)
+
+
+def test_trfc_calibrate_with_swapped_mu_is_an_error_not_a_warning(calibration_logs, monkeypatch):
+    """Snow called 0.8 and cement 0.2: f0 falls with μ; nothing is written (issue 12)."""
+    monkeypatch.chdir(calibration_logs)
+    result = runner.invoke(
+        app, ["calibrate", "snow.csv:0.8", "cement.csv:0.2", "-o", "swapped.json"]
+    )
+    assert result.exit_code == 2
+    assert result.stderr.startswith("trfc: error: lateral: ct: c = -")
+    assert result.stderr.endswith(
+        "Hz² is not positive: f0 does not rise with μ, which no road does (are the μ of the logs swapped?)\n"
+    )
+    assert not (calibration_logs / "swapped.json").exists()
