@@ -153,10 +153,7 @@ def calibrate_logs(
     for name, pts in points.items():
         distinct = {p.mu for p in pts}
         if len(distinct) >= 2:  # noqa: PLR2004
-            try:
-                fitted[name], notes = fit(pts, method=settings.method)
-            except UsageError as err:  # say which subsystem's fit refused
-                raise UsageError(f"{ESTIMATES[name]}: {err}") from err
+            fitted[name], notes = _fit(name, pts, settings.method)
             warnings += [f"{ESTIMATES[name]}: {n}" for n in notes]
         else:
             fitted[name] = None
@@ -173,6 +170,16 @@ def calibrate_logs(
         source="fitted",
         warnings=tuple(warnings),
     )
+
+
+def _fit(
+    name: str, points: list[CalibrationPoint], method: str
+) -> tuple[SubsystemCalibration, list[str]]:
+    """`fit`, its refusal naming the subsystem."""
+    try:
+        return fit(points, method=method)
+    except UsageError as err:
+        raise UsageError(f"{ESTIMATES[name]}: {err}") from err
 
 
 def _points(
