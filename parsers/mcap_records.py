@@ -107,7 +107,9 @@ def gather_u64(buf: ByteArray, offsets: IntArray) -> NDArray[np.uint64]:
 
 
 def log_times_ns(raw: NDArray[np.uint64]) -> IntArray:
-    """Log times as int64 [ns]; a stamp past 2^63 (not a time of this era) is clipped to the
-    largest, so that it stays far off instead of wrapping to a plausible negative one.
+    """Log times as int64 [ns], stamps past 2^63 clipped to the largest.
+
+    Such a stamp is no time of this era; clipped, it stays far off instead of wrapping to a
+    plausible negative one.
     """
     return np.minimum(raw, np.uint64(2**63 - 1)).astype(np.int64)
