@@ -1,6 +1,8 @@
 """analyze on hostile logs (issue 12): refused windows and warnings, never a crash."""
 
 import numpy as np
+import pytest
+from trfc.errors import LogFormatError
 from trfc.parsers.channels import ChannelSpec
 from trfc.pipeline.analyze import analyze_log
 from trfc.simulation.writers import write_drive
@@ -64,3 +66,17 @@ def test_swapped_channel_map_is_refused_with_a_warning(tmp_path):
         "current (/eps/steer_speed data) and speed (/eps/steer_current data) look swapped"
         in warning
     )
+
+
+def test_all_inf_speed_is_one_line_naming_the_file(tmp_path):
+    t = np.arange(500) * 0.01
+    rows = "\n".join(f"{float(x)!r},{np.sin(x)},inf" for x in t)
+    path = tmp_path / "inf.csv"
+    path.write_text("time,steer_current,steer_speed\n" + rows + "\n")
+    with pytest.raises(
+        LogFormatError,
+        match=r"^inf\.csv: no subsystem can be identified \(steering: steer_speed has 0 finite "
+        r"sample\(s\) of 500 \(the others are NaN or ±inf\); at least 2 are needed \(steer_speed\); "
+        r"wheel: no wheel_current or wheel_speed\)",
+    ):
+        analyze_log(path)
