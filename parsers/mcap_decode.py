@@ -286,8 +286,8 @@ def _sole_field(spec: ChannelSpec, numeric: list[str], *, topic: str, log: str) 
     if len(numeric) == 1:
         return (numeric[0],)
     raise ChannelError(
-        f"{log}: {spec.name} maps to {topic} without a field, and its messages have "
-        f'{len(numeric)} numeric fields ({", ".join(numeric) or "none"}); add field = "..."'
+        f"{log}: {spec.name} maps to {topic} without a field ({spec.entry()}), and its messages "
+        f'have {len(numeric)} numeric fields ({", ".join(numeric) or "none"}); add field = "..."'
     )
 
 

@@ -21,6 +21,7 @@ from trfc.parsers.series import LogData, TimeSeries
 from trfc.parsers.timecheck import far_stamps
 from trfc.pipeline.inspect import inspect_lines
 
+from tests.parsers.logs import write_ros2_mcap
 from tests.parsers.raw_mcap import (
     CDR_HEADER,
     cdr_speed_records,
@@ -354,3 +355,17 @@ def test_log_time_past_two_to_the_63_outside_chunks_is_a_far_off_stamp(tmp_path)
     assert data.warnings[0].startswith(
         "wrap.mcap: /eps/steer_speed: dropped 1 sample(s) stamped far from the rest"
     )
+
+
+def test_map_entry_without_a_field_on_a_message_of_many_names_the_entry(tmp_path):
+    path = tmp_path / "drive.mcap"
+    write_ros2_mcap(path, n=5)
+    channels = tmp_path / "car.toml"
+    channels.write_text('[channels]\nsteer_current = { topic = "/eps/motor" }\n')
+    with pytest.raises(
+        ChannelError,
+        match=r"^drive\.mcap: steer_current maps to /eps/motor without a field \(channel map "
+        r"car\.toml, entry steer_current\), and its messages have 3 numeric fields \(mode, "
+        r'current_q, current_d\); add field = "\.\.\."$',
+    ):
+        read_mcap(path, channel_map=load_channel_map(channels))
