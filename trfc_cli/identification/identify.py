@@ -135,6 +135,7 @@ def identify(
             out[s.name] = _identify_subsystem(data, s, times, methods, warnings)
         except LogFormatError as err:  # this subsystem's signals cannot be used; others may
             missing[s.name] = str(err)
+            warnings.append(f"{s.name}: not identified: {err}")
     missing = {s.name: missing[s.name] for s in subsystems if s.name in missing}
     return Identification(time_s=times, subsystems=out, missing=missing, warnings=tuple(warnings))
 

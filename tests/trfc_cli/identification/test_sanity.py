@@ -90,3 +90,19 @@ def test_rate_gate_names_the_slow_signal():
     assert sample_rate_problem(fast, fast, WHEEL).startswith(
         "wheel: steer_current is logged at 100 Hz"
     )
+
+
+def test_unusable_subsystem_beside_a_good_one_is_missing_with_a_warning(drive_08):
+    """The wheel speed all inf: the steering is still identified, and the reason is given."""
+    log, _ = drive_08
+    signals = dict(log.signals)
+    wheel = signals["wheel_speed"]
+    signals["wheel_speed"] = dataclasses.replace(wheel, values=np.full(wheel.values.size, np.inf))
+    result = identify(dataclasses.replace(log, signals=signals), methods=("ct",))
+    assert set(result.subsystems) == {"steering"}
+    reason = (
+        f"wheel_speed has 0 finite sample(s) of {wheel.values.size} (the others are NaN or ±inf); "
+        "at least 2 are needed (sim wheel_speed)"
+    )
+    assert result.missing == {"wheel": reason}
+    assert result.warnings == (f"wheel: not identified: {reason}",)
