@@ -225,6 +225,11 @@ def _time_seconds(
 ) -> tuple[np.ndarray[Any, np.dtype[np.float64]], int]:
     """Times [s] on the log's own axis, or from row 1 when they are an absolute epoch."""
     values = _numeric(series)
+    if values.dtype.kind == "b":
+        raise LogFormatError(
+            f"{log}: time column {col!r} holds true/false values, not times; name the time "
+            "column with --time-column"
+        )
     bad = _first_non_numeric(series, values.to_numpy(dtype=float), empty_is_bad=True)
     if bad is not None:
         cell = series.iloc[bad]

@@ -369,3 +369,14 @@ def test_map_entry_without_a_field_on_a_message_of_many_names_the_entry(tmp_path
         r'current_q, current_d\); add field = "\.\.\."$',
     ):
         read_mcap(path, channel_map=load_channel_map(channels))
+
+
+def test_csv_time_column_of_booleans(tmp_path):
+    path = tmp_path / "bool.csv"
+    path.write_text("time,steer_speed\nTRUE,1\nFALSE,2\n")
+    with pytest.raises(
+        LogFormatError,
+        match=r"^bool\.csv: time column 'time' holds true/false values, not times; name the time "
+        r"column with --time-column$",
+    ):
+        read_csv(path)
