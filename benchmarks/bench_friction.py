@@ -90,7 +90,7 @@ def _simulate(folder: Path, name: str, case: Case, profile, duration: float, see
 def run_case(case: Case, folder: Path, settings: AnalysisSettings, seed: int) -> list[dict]:
     snow = _simulate(folder, "snow", case, ((0.0, 0.2),), 20.0, seed + 1)
     cement = _simulate(folder, "cement", case, ((0.0, 0.8),), 20.0, seed + 2)
-    calibration = calibrate_logs([str(snow), str(cement)], settings=settings)
+    calibration = calibrate_logs([(snow, None), (cement, None)], settings=settings)
     log = _simulate(folder, "drive", case, case.profile, case.duration, seed)
     analysis = analyze_log(log, settings=dataclasses.replace(settings, calibration=calibration))
     t = analysis.identification.time_s

@@ -16,7 +16,7 @@ class TimeSeries:
     """One signal as logged: its own timestamps, values in SI units after scaling."""
 
     name: str
-    """Canonical name (DESIGN.md §5)."""
+    """Canonical name (docs/contracts.md)."""
     unit: str
     """SI unit of `values`."""
     time_s: FloatArray
@@ -57,10 +57,10 @@ GAP_PERIODS = 3.0
 class LogData:
     """Signals read from one log, with what was noticed on the way."""
 
-    path: Path
-    """The log file."""
+    path: Path | None
+    """The log file (None for a log made in memory, `trfc.parsers.memory`)."""
     format: str
-    """``mcap`` or ``csv``."""
+    """``mcap``, ``csv``, or ``memory``."""
     start_time_ns: int
     """Absolute time of t = 0 as the log states it [ns] (0 if the log has no epoch)."""
     signals: dict[str, TimeSeries]
@@ -71,6 +71,15 @@ class LogData:
     """Metadata records by name (MCAP) or the sidecar ``.meta.json`` flattened (CSV)."""
     warnings: tuple[str, ...] = ()
     """Problems that did not stop the read (salvaged truncation, skipped chunks, ...)."""
+    label: str = ""
+    """Name of a log made in memory (a file's log is named by its file)."""
+
+    @property
+    def name(self) -> str:
+        """What messages and summaries call the log: its file name, else its label."""
+        if self.path is not None:
+            return self.path.name
+        return self.label or "in-memory log"
 
     @property
     def duration_s(self) -> float:

@@ -1,68 +1,48 @@
 """A self-contained HTML report of an analysis folder: figures, segment table, provenance.
 
-Reads only what `trfc analyze` wrote (results.parquet, summary.json, spectra_*.parquet);
+Reads only what `trfc analyze` wrote, through `reports.results.read_results`;
 plotly.js is inlined once, so the file opens anywhere without a network.
 """
 
 from __future__ import annotations
 
 import html
-import json
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pandas as pd
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 from trfc.atomic import atomic_path
-from trfc.errors import InputFileError
+from trfc.defaults import COLOURS, METHOD_COLOURS, SUBSYSTEMS
 from trfc.identification.windows import runs
-from trfc.reports.spectra import Spectra, read_spectra
+from trfc.reports.results import REPORT_FILE, read_results
+from trfc.reports.spectra import Spectra
+from trfc.reports.summary import Summary
 
-COLOURS = {
-    "lateral": "#1f77b4",
-    "longitudinal": "#ff7f0e",
-    "fused": "#2ca02c",
-    "fused_paper": "#9467bd",
-    "reference": "#444444",
-}
-METHOD_COLOURS = {"ct": "#2ca02c", "arx": "#1f77b4", "spectral": "#ff7f0e", "rls": "#9467bd"}
 LAYOUT = {"template": "plotly_white", "height": 420, "margin": {"l": 70, "r": 30, "t": 60, "b": 60}}
-SUBSYSTEMS = {"steering": "steer", "wheel": "wheel"}
 
 
-def load_folder(folder: Path) -> tuple[pd.DataFrame, dict[str, Any], dict[str, Spectra]]:
-    """The results table, the summary and the spectra of an analysis folder.
+def load_folder(folder: Path) -> tuple[pd.DataFrame, Summary, dict[str, Spectra]]:
+    """The results table, the summary and the spectra of an analysis folder (`read_results`).
 
     Raises:
         InputFileError: the folder does not hold `trfc analyze` results.
     """
-    table_path, summary_path = folder / "results.parquet", folder / "summary.json"
-    if not table_path.is_file() or not summary_path.is_file():
-        raise InputFileError(
-            f"{folder}: no results.parquet and summary.json here; run trfc analyze LOG -o {folder}"
-        )
-    table = pd.read_parquet(table_path)
-    summary = json.loads(summary_path.read_text(encoding="utf-8"))
-    spectra = {
-        name: read_spectra(folder / f"spectra_{name}.parquet")
-        for name in SUBSYSTEMS
-        if (folder / f"spectra_{name}.parquet").is_file()
-    }
-    return table, summary, spectra
+    results = read_results(folder)
+    return results.table, results.summary, results.spectra
 
 
 def write_report(folder: Path, *, out: Path | None = None, force: bool = True) -> Path:
     """Render ``report.html`` (or `out`) for the analysis in `folder`."""
     table, summary, spectra = load_folder(folder)
-    path = out or folder / "report.html"
+    path = out or folder / REPORT_FILE
     with atomic_path(path, force=force) as tmp:
         tmp.write_text(render(table, summary, spectra), encoding="utf-8")
     return path
 
 
-def render(table: pd.DataFrame, summary: dict[str, Any], spectra: dict[str, Spectra]) -> str:
+def render(table: pd.DataFrame, summary: Summary, spectra: dict[str, Spectra]) -> str:
     """The report as one HTML string."""
     figures = [mu_figure(table), f0_figure(table)]
     for name, spec in spectra.items():
@@ -78,7 +58,7 @@ def render(table: pd.DataFrame, summary: dict[str, Any], spectra: dict[str, Spec
                 config={"displaylogo": False, "responsive": True},
             )
         )
-    title = f"trfc report: {summary['input']['file']}"
+    title = f"trfc report: {summary.input.file}"
     return _PAGE.format(
         title=html.escape(title),
         header=html.escape(title),
@@ -169,7 +149,7 @@ def f0_figure(table: pd.DataFrame) -> go.Figure:
         subplot_titles=("steering", "in-wheel motor"),
         vertical_spacing=0.12,
     )
-    for row, stem in ((1, "steer"), (2, "wheel")):
+    for row, stem in enumerate(SUBSYSTEMS.values(), start=1):
         for method, colour in METHOD_COLOURS.items():
             column = f"f0_{stem}_{method}_hz"
             if column not in table or not np.isfinite(table[column]).any():
@@ -291,7 +271,7 @@ def waterfall_figure(spec: Spectra, table: pd.DataFrame, name: str) -> go.Figure
     return fig
 
 
-def segment_table(summary: dict[str, Any]) -> str:
+def segment_table(summary: Summary) -> str:
     """Per-segment μ statistics as an HTML table."""
     head = (
         "<tr><th>segment [s]</th><th>μ ref</th>"
@@ -302,51 +282,45 @@ def segment_table(summary: dict[str, Any]) -> str:
         + "</tr>"
     )
     body = []
-    for seg in summary.get("segments", []):
-        cells = [f"{seg['start_s']:.2f}-{seg['end_s']:.2f}", _fmt(seg.get("mu_ref"), 2)]
-        for key in ("lateral", "longitudinal", "fused"):
-            stats = seg[key]
-            mean = _fmt(stats.get("mean"), 3)
-            std = _fmt(stats.get("std"), 3)
+    for seg in summary.segments:
+        cells = [f"{seg.start_s:.2f}-{seg.end_s:.2f}", _fmt(seg.mu_ref, 2)]
+        for stats in (seg.lateral, seg.longitudinal, seg.fused):
             cells += [
-                f"{mean} ± {std}",
-                _fmt(stats.get("rmse"), 3),
-                _fmt(stats.get("convergence_s"), 2),
+                f"{_fmt(stats.mean, 3)} ± {_fmt(stats.std, 3)}",
+                _fmt(stats.rmse, 3),
+                _fmt(stats.convergence_s, 2),
             ]
         body.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>")
     return f'<table id="segments">{head}{"".join(body)}</table>'
 
 
-def provenance_table(summary: dict[str, Any]) -> str:
+def provenance_table(summary: Summary) -> str:
     """Input, tool, calibration and settings as an HTML table."""
-    cal = summary.get("calibration", {})
+    cal = summary.calibration
     rows = [
-        ("input file", summary["input"]["file"]),
-        ("input SHA-256", summary["input"]["sha256"]),
-        ("duration [s]", f"{summary['input']['duration_s']:.3f}"),
-        ("tool", summary["tool"]),
-        ("f0 method", summary.get("main_method", "")),
-        ("calibration", cal.get("source", "")),
+        ("input file", summary.input.file),
+        ("input SHA-256", summary.input.sha256 or "- (a log made in memory)"),
+        ("duration [s]", f"{summary.input.duration_s:.3f}"),
+        ("tool", summary.tool),
+        ("f0 method", summary.main_method),
+        ("calibration", cal.source),
     ]
-    for key in ("lateral", "longitudinal"):
-        entry = cal.get(key)
+    for key, entry in (("lateral", cal.lateral), ("longitudinal", cal.longitudinal)):
         if entry:
-            rows.append(
-                (f"{key} calibration", f"f0² = {entry['c']:.4g} Hz² · μ + {entry['d']:.4g} Hz²")
-            )
-    fusion = summary.get("fusion", {})
-    rows.append(("fusion", f"{fusion.get('method', '')}, τ0 = {fusion.get('tau0_s', '')} s"))
+            rows.append((f"{key} calibration", f"f0² = {entry.c:.4g} Hz² · μ + {entry.d:.4g} Hz²"))
+    fusion = summary.fusion
+    rows.append(("fusion", f"{fusion.method}, τ0 = {fusion.tau0_s} s"))
     rows.extend(
         (
             name,
             (
-                f"{sub['input']} → {sub['output']}; band {sub['band_hz'][0]:g}-{sub['band_hz'][1]:g} Hz, "
-                f"{sub['window_s']:g} s windows every {sub['hop_s']:g} s at {sub['rate_hz']:g} Hz"
+                f"{sub.input} → {sub.output}; band {sub.band_hz[0]:g}-{sub.band_hz[1]:g} Hz, "
+                f"{sub.window_s:g} s windows every {sub.hop_s:g} s at {sub.rate_hz:g} Hz"
             ),
         )
-        for name, sub in summary.get("subsystems", {}).items()
+        for name, sub in summary.subsystems.items()
     )
-    rows.extend(("warning", w) for w in summary["input"].get("warnings", []))
+    rows.extend(("warning", w) for w in summary.input.warnings)
     cells = "".join(
         f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>" for k, v in rows
     )

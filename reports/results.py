@@ -1,30 +1,32 @@
-"""Write an analysis to its output folder: results, summary and per-window spectra.
+"""The analysis folder: the one module that writes it and reads it back.
 
-Files: results.csv, results.parquet, summary.json, and spectra_<subsystem>.parquet for the
-report and the dashboard.
+Files (docs/contracts.md): results.csv and results.parquet (one row per estimate time),
+summary.json (`Summary`), spectra_<subsystem>.parquet (`reports.spectra`), and with
+``report=True`` report.html (`reports.html`).
 
-Every file is written atomically (a temporary file beside it, then one rename), so a crash
-leaves the old file or the new one. Nothing is replaced unless asked (`force`), and a rerun
-on the same input gives byte-identical files: no wall-clock times are written.
+The set is written into a temporary folder beside the target and swapped into place at once
+(`trfc.atomic.AtomicFolder`), so a reader finds the old set or the new one, never a mix,
+and a run killed half-way leaves the old set and a temporary folder the next run removes.
+Nothing is replaced unless asked (`force`), and a rerun on the same input gives
+byte-identical files: no wall-clock times are written.
 """
 
 from __future__ import annotations
 
 import json
-import math
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.csv as pa_csv
-from trfc.atomic import atomic_path
-from trfc.errors import OutputExistsError
-from trfc.friction.calibration import to_json
-from trfc.pipeline.analyze import SHORT, Analysis
-from trfc.reports.spectra import write_spectra
-from trfc.version import __version__
+from trfc.atomic import AtomicFolder
+from trfc.defaults import SUBSYSTEMS
+from trfc.errors import InputFileError, LogFormatError, RunInterruptedError, reading, writing
+from trfc.pipeline.analyze import Analysis
+from trfc.reports.spectra import Spectra, read_spectra, write_spectra
+from trfc.reports.summary import Summary
 
 RESULT_FILES = (
     "results.csv",
@@ -33,36 +35,101 @@ RESULT_FILES = (
     "spectra_steering.parquet",
     "spectra_wheel.parquet",
 )
+"""What `write_results` writes (the spectra only for subsystems the spectral method ran on)."""
+REPORT_FILE = "report.html"
+"""The HTML report, written with ``report=True`` or by `trfc report`."""
+FOLDER_FILES = (*RESULT_FILES, REPORT_FILE)
+"""Everything an analysis folder may hold."""
 
 
-def write_results(analysis: Analysis, out_dir: Path, *, force: bool = False) -> list[Path]:
-    """Write the result files of `analysis` into `out_dir` (created if needed).
+@dataclass(frozen=True)
+class Results:
+    """An analysis folder, read back."""
+
+    folder: Path
+    """Where it is."""
+    table: pd.DataFrame
+    """results.parquet: one row per estimate time (columns in `summary.columns`)."""
+    summary: Summary
+    """summary.json."""
+    spectra: dict[str, Spectra]
+    """Per-window frequency responses by subsystem (those the spectral method ran on)."""
+
+
+def write_results(
+    analysis: Analysis, out_dir: Path | str, *, force: bool = False, report: bool = False
+) -> list[Path]:
+    """Write the result files of `analysis` as one set into `out_dir`; return their paths.
+
+    `out_dir` is created if needed; an existing one must hold only an earlier set.
+    ``report=True`` adds report.html (needs the reports extra, plotly).
 
     Raises:
-        OutputExistsError: a result file exists there and `force` is false.
+        OutputExistsError: `out_dir` holds results and `force` is false, or files trfc did
+            not write.
+        OutputError: a file where the folder should be, no permission, a full disk.
+        RunInterruptedError: Ctrl-C while writing; the message says what `out_dir` holds.
     """
-    existing = [out_dir / n for n in RESULT_FILES if (out_dir / n).exists()]
-    if existing and not force:
-        raise OutputExistsError(
-            f"{out_dir} already holds results ({', '.join(p.name for p in existing)}); "
-            "pass --force to replace them or choose another folder with -o"
-        )
-    out_dir.mkdir(parents=True, exist_ok=True)
-    written = []
+    out_dir = Path(out_dir)
+    kept = f"{out_dir} keeps its previous results" if out_dir.is_dir() else f"{out_dir} not created"
+    target = AtomicFolder(out_dir, names=FOLDER_FILES, force=force)
+    try:
+        with writing(out_dir), target as tmp:
+            names = _write_set(analysis, tmp, report=report)
+    except KeyboardInterrupt as err:
+        if target.replaced:
+            raise RunInterruptedError(
+                f"interrupted: {out_dir} holds the complete new results"
+            ) from err
+        raise RunInterruptedError(f"interrupted: nothing written, {kept}") from err
+    return [out_dir / name for name in names]
+
+
+def _write_set(analysis: Analysis, folder: Path, *, report: bool) -> list[str]:
     table = analysis.table
-    with atomic_path(out_dir / "results.csv", force=True) as tmp:
-        write_csv(table, tmp)
-    written.append(out_dir / "results.csv")
-    with atomic_path(out_dir / "results.parquet", force=True) as tmp:
-        table.to_parquet(tmp, index=False, compression="zstd")
-    written.append(out_dir / "results.parquet")
-    with atomic_path(out_dir / "summary.json", force=True) as tmp:
-        tmp.write_text(
-            json.dumps(summary(analysis), indent=2, sort_keys=True) + "\n", encoding="utf-8"
+    write_csv(table, folder / "results.csv")
+    table.to_parquet(folder / "results.parquet", index=False, compression="zstd")
+    summary = Summary.from_analysis(analysis)
+    (folder / "summary.json").write_text(
+        json.dumps(summary.to_json(), indent=2, sort_keys=True) + "\n", encoding="utf-8"
+    )
+    names = ["results.csv", "results.parquet", "summary.json"]
+    names += [p.name for p in write_spectra(analysis, folder)]
+    if report:
+        from trfc.reports.html import write_report  # noqa: PLC0415 - plotly: the reports extra
+
+        names.append(write_report(folder).name)
+    return names
+
+
+def read_results(folder: Path | str) -> Results:
+    """Read an analysis folder written by `write_results`.
+
+    Raises:
+        InputFileError: the folder does not hold trfc analyze results.
+        LogFormatError: summary.json is not one this trfc reads.
+    """
+    folder = Path(folder)
+    table_path, summary_path = folder / "results.parquet", folder / "summary.json"
+    if not table_path.is_file() or not summary_path.is_file():
+        raise InputFileError(
+            f"{folder}: no results.parquet and summary.json here; run trfc analyze LOG -o {folder}"
         )
-    written.append(out_dir / "summary.json")
-    written += write_spectra(analysis, out_dir)
-    return written
+    with reading(summary_path):
+        text = summary_path.read_text(encoding="utf-8")
+    try:
+        raw = json.loads(text)
+    except ValueError as err:
+        raise LogFormatError(f"{summary_path}: not JSON ({err}); rerun trfc analyze") from err
+    summary = Summary.from_json(raw, source=str(summary_path))
+    with reading(table_path):
+        table = pd.read_parquet(table_path)
+    spectra = {
+        name: read_spectra(folder / f"spectra_{name}.parquet")
+        for name in SUBSYSTEMS
+        if (folder / f"spectra_{name}.parquet").is_file()
+    }
+    return Results(folder=folder, table=table, summary=summary, spectra=spectra)
 
 
 CSV_DIGITS = 9
@@ -112,95 +179,3 @@ def significant(x: np.ndarray, digits: int) -> np.ndarray:
     r[~exact] = [float(f"{value:.{digits}g}") for value in v[~exact]]
     out[finite] = r
     return out
-
-
-def summary(analysis: Analysis) -> dict[str, Any]:
-    """Settings, provenance and per-subsystem statistics, as plain JSON data."""
-    ident = analysis.identification
-    subsystems: dict[str, Any] = {}
-    for name, sub in ident.subsystems.items():
-        s = sub.settings
-        methods = {}
-        for method, track in sub.tracks.items():
-            valid = track.valid
-            methods[method] = {
-                "valid_fraction": _num(float(valid.mean()) if valid.size else math.nan),
-                "f0_median_hz": _num(
-                    float(np.median(track.f0_hz[valid])) if valid.any() else math.nan
-                ),
-            }
-        subsystems[name] = {
-            "input": sub.sources["input"],
-            "output": sub.sources["output"],
-            "band_hz": list(s.band_hz),
-            "rate_hz": s.rate_hz,
-            "window_s": s.window_s,
-            "hop_s": s.hop_s,
-            "arx_order": sub.arx_order,
-            "gaps": [
-                {"signal": g.signal, "start_s": g.start_s, "end_s": g.end_s} for g in sub.gaps
-            ],
-            "methods": methods,
-        }
-    return {
-        "tool": f"trfc {__version__}",
-        "input": {
-            "file": analysis.log.path.name,
-            "sha256": analysis.input_sha256,
-            "format": analysis.log.format,
-            "duration_s": analysis.log.duration_s,
-            "warnings": list(analysis.log.warnings),
-        },
-        "main_method": analysis.settings.method,
-        "calibration": {
-            "source": analysis.settings.calibration.source,
-            **{
-                k: v
-                for k, v in to_json(analysis.settings.calibration).items()
-                if k in ("lateral", "longitudinal")
-            },
-        },
-        "fusion": {
-            "method": analysis.settings.fusion.method,
-            "tau0_s": analysis.settings.fusion.tau0_s,
-            "lateral_restart_s": analysis.settings.fusion.restart_s,
-            "steps_detected_s": [float(t) for t in analysis.friction.steps_s],
-        },
-        "segments": analysis.segments,
-        "subsystems": subsystems,
-        "missing": ident.missing,
-        "columns": {c: _column_doc(c) for c in analysis.table.columns},
-    }
-
-
-def _num(x: float) -> float | None:
-    return None if not math.isfinite(x) else x
-
-
-_COLUMN_DOCS = {
-    "f0_{stem}_hz": "{name} natural frequency, main method [Hz]",
-    "f0_{stem}_std_hz": "standard uncertainty of f0_{stem}_hz [Hz]",
-    "zeta_{stem}": "{name} damping ratio [1]",
-    "flags_{stem}": "why f0_{stem}_hz is empty: flag names joined by |",
-}
-
-
-_COLUMN_DOCS = {
-    "f0_{stem}_hz": "{name} natural frequency, main method [Hz]",
-    "f0_{stem}_std_hz": "standard uncertainty of f0_{stem}_hz [Hz]",
-    "zeta_{stem}": "{name} damping ratio [1]",
-    "flags_{stem}": "why f0_{stem}_hz is empty: flag names joined by |",
-}
-
-
-def _column_doc(column: str) -> str:
-    """What a results column holds, with its unit, for summary.json."""
-    docs = {"time_s": "estimate time: end of its window [s]"}
-    for name, stem in SHORT.items():
-        docs |= {
-            p.format(stem=stem): d.format(stem=stem, name=name) for p, d in _COLUMN_DOCS.items()
-        }
-        prefix = f"f0_{stem}_"
-        if column.startswith(prefix) and column.endswith("_hz") and column not in docs:
-            docs[column] = f"{name} natural frequency by the {column[len(prefix) : -3]} method [Hz]"
-    return docs.get(column, "")

@@ -16,7 +16,7 @@ PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
 PACKAGE_DIR = PYPROJECT["tool"]["setuptools"]["package-dir"]
 
 LAYERS = [
-    {"trfc.errors", "trfc.atomic", "trfc.version"},
+    {"trfc.errors", "trfc.atomic", "trfc.version", "trfc.defaults"},
     {"trfc.parsers"},
     {"trfc.identification", "trfc.simulation"},
     {"trfc.friction"},
@@ -60,6 +60,8 @@ def _imports(path: Path) -> set[str]:
     for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
         if isinstance(node, ast.Import):
             found |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module == "trfc" and node.level == 0:
+            found |= {f"trfc.{alias.name}" for alias in node.names}  # submodules of trfc
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             found.add(node.module)
     return {name for name in found if name == "trfc" or name.startswith("trfc.")}

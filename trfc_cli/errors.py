@@ -11,6 +11,7 @@ This module imports nothing from the project, so every layer (parsers included) 
 from __future__ import annotations
 
 import contextlib
+import errno
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -65,3 +66,35 @@ def reading(path: Path, what: str = "file", *, hint: str = "") -> Iterator[None]
         raise InputFileError(f"{path}: is a folder, not a {what}") from err
     except OSError as err:
         raise InputFileError(f"{path}: cannot read: {err.strerror}") from err
+
+
+class OutputError(TrfcError, OSError):
+    """An output cannot be written where it was asked for.
+
+    A file stands where a folder should be, no permission, a full disk.
+    """
+
+
+class RunInterruptedError(TrfcError, KeyboardInterrupt):
+    """The user stopped a run (Ctrl-C); the message says what was and was not written."""
+
+    exit_code = 130
+
+
+@contextlib.contextmanager
+def writing(path: Path, *, hint: str = "choose another output path") -> Iterator[None]:
+    """Turn the OS errors of writing `path` into an `OutputError` naming it and the fix."""
+    try:
+        yield
+    except TrfcError:
+        raise
+    except OSError as err:
+        if err.errno == errno.ENOSPC:
+            raise OutputError(f"{path}: no space left on the device; free some or {hint}") from err
+        if err.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+            raise OutputError(f"{path}: cannot write it ({err.strerror}); {hint}") from err
+        if err.errno == errno.ENOTDIR:
+            raise OutputError(
+                f"{path}: a part of this path is a file, not a folder; {hint}"
+            ) from err
+        raise OutputError(f"{path}: cannot write it ({err.strerror}); {hint}") from err

@@ -20,24 +20,17 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import viser
-from trfc.errors import InputFileError
-from trfc.reports.html import METHOD_COLOURS, REFITTED, load_folder, refitted_track
+from trfc.defaults import COLOURS, METHOD_COLOURS, SUBSYSTEMS
+from trfc.errors import TrfcError
+from trfc.reports.html import REFITTED, refitted_track
+from trfc.reports.results import read_results
 from trfc.reports.spectra import Spectra
 
 CURSOR_DELAY_S = 0.15
 """Quiet time after the last selector move before the time charts' cursors follow [s]."""
 MAX_CHART_POINTS = 3000
 """Points per series on the time charts."""
-COLOURS = {
-    "lateral": "#1f77b4",
-    "longitudinal": "#ff7f0e",
-    "fused": "#2ca02c",
-    "paper": "#9467bd",
-    "ref": "#444444",
-    "compare": "#d62728",
-    "cursor": "#000000",
-}
-STEMS = {"steering": "steer", "wheel": "wheel"}
+STEMS = SUBSYSTEMS
 WATERFALL_ROWS = 400
 """Windows drawn per waterfall (an overview: the spectrum panel shows every window)."""
 TRACK_POINTS = 300
@@ -59,9 +52,12 @@ class Results:
 
     @classmethod
     def load(cls, folder: Path) -> Results:
-        """Read an analysis folder (see `reports.html.load_folder`)."""
-        table, summary, spectra = load_folder(folder)
-        return cls(folder, table, summary, spectra)
+        """Read an analysis folder through `reports.results.read_results`.
+
+        The panels still index the summary's plain JSON data (`Summary.to_json`).
+        """
+        results = read_results(folder)
+        return cls(folder, results.table, results.summary.to_json(), results.spectra)
 
 
 def _series(label: str, colour: str, **extra: object) -> dict[str, Any]:
@@ -189,7 +185,7 @@ class Dashboard:
             ("mu_lateral", "lateral", COLOURS["lateral"]),
             ("mu_longitudinal", "longitudinal", COLOURS["longitudinal"]),
             ("mu_fused", "fused", COLOURS["fused"]),
-            ("mu_fused_paper", "fused eq. 26", COLOURS["paper"]),
+            ("mu_fused_paper", "fused eq. 26", COLOURS["fused_paper"]),
         ]
         data = [self.time]
         series: list[dict[str, Any]] = [{"label": "time [s]"}]
@@ -199,7 +195,7 @@ class Dashboard:
                 series.append(_series(label, colour))
         if "mu_ref" in t:
             data.append(t["mu_ref"].to_numpy()[self.rows])
-            series.append(_series("reference", COLOURS["ref"], dash=[6, 4]))
+            series.append(_series("reference", COLOURS["reference"], dash=[6, 4]))
         data.append(self._compare_on_grid("mu_fused"))
         series.append(_series("compare: fused", COLOURS["compare"], dash=[2, 3]))
         data.append(self._cursor("mu_fused"))
@@ -446,7 +442,7 @@ class Dashboard:
         """Overlay a second analysis folder's fused μ and spectra."""
         try:
             self.compare = Results.load(folder)
-        except InputFileError as err:
+        except TrfcError as err:
             self.compare_text.content = f"cannot load: {err}"
             return
         self.compare_text.content = (

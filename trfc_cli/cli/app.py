@@ -8,17 +8,20 @@ from __future__ import annotations
 
 import contextlib
 import sys
-from collections.abc import Iterator
-from enum import StrEnum
+from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any, cast
 
 import typer
-from trfc.errors import TrfcError, UsageError
+from trfc import defaults
+from trfc.cli.extras import needs_extra
+from trfc.errors import RunInterruptedError, TrfcError, UsageError
+from trfc.simulation.scenarios import SCENARIOS
 from trfc.version import __version__
 
 if TYPE_CHECKING:
     from trfc.friction.calibration import Calibration
+    from trfc.simulation.writers import Encoding
 
 app = typer.Typer(
     name="trfc",
@@ -30,14 +33,27 @@ app = typer.Typer(
 )
 
 
+INTERRUPTED = "every file written is complete; the rest was not written"
+"""What Ctrl-C leaves, unless a command says more."""
+
+
 @contextlib.contextmanager
-def user_errors() -> Iterator[None]:
-    """Turn a `TrfcError` into ``trfc: error: <message>`` on stderr and its exit code."""
+def user_errors(interrupted: str = INTERRUPTED) -> Iterator[None]:
+    """Turn a `TrfcError` into ``trfc: error: <message>`` on stderr and its exit code.
+
+    Ctrl-C gives ``trfc: interrupted: <what was and was not written>`` and exit code 130.
+    """
     try:
         yield
+    except RunInterruptedError as err:
+        typer.echo(f"trfc: {err}", err=True)
+        raise typer.Exit(err.exit_code) from None
     except TrfcError as err:
         typer.echo(f"trfc: error: {err}", err=True)
         raise typer.Exit(err.exit_code) from None
+    except KeyboardInterrupt:
+        typer.echo(f"trfc: interrupted: {interrupted}", err=True)
+        raise typer.Exit(RunInterruptedError.exit_code) from None
 
 
 def _version(value: bool) -> None:
@@ -69,20 +85,15 @@ TimeUnitOption = Annotated[
 ]
 
 
-class ScenarioName(StrEnum):
-    """Built-in scenarios (see `trfc_cli.simulation.scenarios`)."""
+def _choice(names: Sequence[str]) -> dict[str, Any]:
+    """Options of a `typer.Option` that takes one of `names` (--help lists them)."""
 
-    paper = "paper"
-    snow = "snow"
-    cement = "cement"
-    three_step = "three-step"
+    def parse(value: str) -> str:
+        if value not in names:
+            raise typer.BadParameter(f"{value!r} is not one of {', '.join(names)}")
+        return value
 
-
-class EncodingName(StrEnum):
-    """MCAP message encodings the simulator writes."""
-
-    json = "json"
-    ros2 = "ros2"
+    return {"parser": parse, "metavar": "[" + "|".join(names) + "]"}
 
 
 @app.command()
@@ -90,10 +101,12 @@ def simulate(
     out: Annotated[Path, typer.Argument(help="Output log: .mcap or .csv (by extension).")],
     *,
     scenario: Annotated[
-        ScenarioName | None,
+        str | None,
         typer.Option(
-            help="Named drive: paper (μ 0.8 → 0.2 at 9 s, 18 s), snow (μ 0.2), cement (μ 0.8), "
-            "three-step (0.9 → 0.15 → 0.4). Explicit options override its values."
+            **_choice(list(SCENARIOS)),
+            help="Named drive: "
+            + "; ".join(f"{s.name}: {s.description}" for s in SCENARIOS.values())
+            + ". Explicit options override its values.",
         ),
     ] = None,
     mu: Annotated[
@@ -104,46 +117,51 @@ def simulate(
         ),
     ] = None,
     duration: Annotated[
-        float | None, typer.Option(help="Drive length [s] (scenario's, else 20).")
+        float | None,
+        typer.Option(help=f"Drive length [s] (scenario's, else {defaults.DURATION_S:g})."),
     ] = None,
     speed: Annotated[
-        float | None, typer.Option(help="Vehicle speed vx [m/s] (scenario's, else 15).")
+        float | None,
+        typer.Option(help=f"Vehicle speed vx [m/s] (scenario's, else {defaults.SPEED_MPS:g})."),
     ] = None,
     vehicle: Annotated[
         str,
         typer.Option(
             help="Vehicle parameters: preset 'paper' or 'light-damping', or a .toml file."
         ),
-    ] = "paper",
+    ] = defaults.VEHICLE,
     seed: Annotated[int, typer.Option(help="Seed of every random draw.")] = 0,
     noise: Annotated[
         float,
         typer.Option(help="Speed-sensor noise, std relative to the noise-free signal's [1]."),
-    ] = 0.02,
+    ] = defaults.OUTPUT_NOISE,
     current_noise: Annotated[
         float, typer.Option(help="Current-sensor noise, std relative to the current's [1].")
-    ] = 0.01,
+    ] = defaults.CURRENT_NOISE,
     steer_rate: Annotated[
         float, typer.Option(help="Steering sensor rate (current, column speed) [Hz].")
-    ] = 250.0,
+    ] = defaults.STEER_RATE_HZ,
     wheel_rate: Annotated[
         float, typer.Option(help="Wheel sensor rate (current, wheel speed) [Hz].")
-    ] = 1000.0,
+    ] = defaults.WHEEL_RATE_HZ,
     jitter: Annotated[
         float, typer.Option(help="Timestamp jitter, std in sample periods [1].")
-    ] = 0.05,
+    ] = defaults.JITTER,
     csv_rate: Annotated[
         float | None,
         typer.Option(help="CSV only: the one clock all columns share [Hz] (default: wheel rate)."),
     ] = None,
     encoding: Annotated[
-        EncodingName,
-        typer.Option(help="MCAP message encoding: json, or ros2 (CDR, std_msgs/msg/Float64)."),
-    ] = EncodingName.json,
+        str,
+        typer.Option(
+            **_choice(defaults.ENCODINGS),
+            help="MCAP message encoding: json, or ros2 (CDR, std_msgs/msg/Float64).",
+        ),
+    ] = defaults.ENCODINGS[0],
     force: Annotated[bool, typer.Option("--force", help="Replace OUT if it exists.")] = False,
 ) -> None:
     """Simulate a drive log with known friction from the paper's steering and wheel models."""
-    from trfc.simulation.scenarios import SCENARIOS, parse_mu_profile  # noqa: PLC0415
+    from trfc.simulation.scenarios import parse_mu_profile  # noqa: PLC0415
     from trfc.simulation.simulate import (  # noqa: PLC0415
         SensorSettings,
         SimulationSettings,
@@ -153,7 +171,7 @@ def simulate(
     from trfc.simulation.writers import write_drive  # noqa: PLC0415
 
     with user_errors():
-        base = SCENARIOS[scenario.value] if scenario else None
+        base = SCENARIOS[scenario] if scenario else None
         if mu:
             profile = parse_mu_profile(mu)
         elif base:
@@ -170,8 +188,12 @@ def simulate(
         )
         settings = SimulationSettings(
             profile=profile,
-            duration_s=duration if duration is not None else (base.duration_s if base else 20.0),
-            speed_mps=speed if speed is not None else (base.speed_mps if base else 15.0),
+            duration_s=duration
+            if duration is not None
+            else (base.duration_s if base else defaults.DURATION_S),
+            speed_mps=speed
+            if speed is not None
+            else (base.speed_mps if base else defaults.SPEED_MPS),
             seed=seed,
             sensors=sensors,
         )
@@ -179,8 +201,8 @@ def simulate(
         written = write_drive(
             drive,
             out,
-            encoding=encoding.value,
-            scenario=scenario.value if scenario else None,
+            encoding=cast("Encoding", encoding),  # one of defaults.ENCODINGS: _choice checked
+            scenario=scenario,
             force=force,
         )
     typer.echo(f"wrote {', '.join(str(p) for p in written)}")
@@ -219,22 +241,6 @@ def inspect(
         typer.echo(line)
 
 
-class FusionName(StrEnum):
-    """Fusions of lateral and longitudinal μ."""
-
-    adaptive = "adaptive"
-    paper = "paper"
-
-
-class MethodName(StrEnum):
-    """Natural-frequency methods."""
-
-    ct = "ct"
-    arx = "arx"
-    spectral = "spectral"
-    rls = "rls"
-
-
 @app.command()
 def analyze(
     log: Annotated[Path, typer.Argument(help="Drive log: .mcap or .csv.")],
@@ -245,15 +251,18 @@ def analyze(
     ] = None,
     channels: ChannelsOption = None,
     method: Annotated[
-        MethodName,
-        typer.Option(help="Natural-frequency method for the main f0 columns and μ."),
-    ] = MethodName.ct,
+        str,
+        typer.Option(
+            **_choice(defaults.METHODS),
+            help="Natural-frequency method for the main f0 columns and μ.",
+        ),
+    ] = defaults.DEFAULT_METHOD,
     methods: Annotated[
         str,
         typer.Option(
-            help="Methods to run and write, comma-separated, from ct, arx, spectral, rls."
+            help=f"Methods to run and write, comma-separated, from {', '.join(defaults.METHODS)}."
         ),
-    ] = "ct,arx,spectral",
+    ] = ",".join(defaults.DEFAULT_METHODS),
     time_column: TimeColumnOption = None,
     time_unit: TimeUnitOption = None,
     calibration: Annotated[
@@ -264,19 +273,22 @@ def analyze(
         ),
     ] = None,
     fusion: Annotated[
-        FusionName,
-        typer.Option(help="Fusion for mu_fused: adaptive (step-aware) or paper (eq. 26)."),
-    ] = FusionName.adaptive,
+        str,
+        typer.Option(
+            **_choice(defaults.FUSIONS),
+            help="Fusion for mu_fused: adaptive (step-aware) or paper (eq. 26).",
+        ),
+    ] = defaults.DEFAULT_FUSION,
     tau0: Annotated[
         float, typer.Option(help="Time constant τ0 of eq. 26's complementary filters [s].")
-    ] = 0.5,
+    ] = defaults.TAU0_S,
     lateral_restart: Annotated[
         float,
         typer.Option(
             help="After a friction step the wheel estimate shows, refit the lateral μ from the "
             "step once this much data is in [s]; 0 keeps the paper's sliding steering windows."
         ),
-    ] = 0.6,
+    ] = defaults.LATERAL_RESTART_S,
     report: Annotated[
         bool, typer.Option("--report", help="Also write report.html (figures, no network needed).")
     ] = False,
@@ -296,7 +308,8 @@ def analyze(
     from trfc.reports.text import analysis_lines  # noqa: PLC0415
 
     out_dir = out or Path(f"trfc-{log.stem}")
-    with user_errors():
+    kept = f"{out_dir} keeps its previous results" if out_dir.is_dir() else f"{out_dir} not created"
+    with user_errors(f"nothing written, {kept}"):
         channel_map = load_channel_map(channels) if channels else None
         if not (tau0 > 0):
             raise UsageError(f"--tau0 {tau0:g}: the time constant must be positive")
@@ -305,27 +318,25 @@ def analyze(
                 f"--lateral-restart {lateral_restart:g}: give seconds ≥ 0 (0 turns it off)"
             )
         settings = AnalysisSettings(
-            method=method.value,
+            method=method,
             methods=tuple(m.strip() for m in methods.split(",") if m.strip()),
             options={"time_column": time_column, "time_unit": time_unit},
             calibration=_calibration(calibration),
-            fusion=FusionSettings(method=fusion.value, tau0_s=tau0, restart_s=lateral_restart),
+            fusion=FusionSettings(method=fusion, tau0_s=tau0, restart_s=lateral_restart),
         )
         with steps(["reading", "steering", "wheel"], label=log.name) as on_step:
             analysis = analyze_log(log, channel_map=channel_map, settings=settings, on_step=on_step)
-        written = write_results(analysis, out_dir, force=force)
-        if report:
-            from trfc.reports.html import write_report  # noqa: PLC0415
-
-            written.append(write_report(out_dir))
-    for warning in analysis.log.warnings:
-        typer.echo(f"trfc: warning: {warning}", err=True)
-    typer.echo(f"wrote {', '.join(str(p) for p in written)}")
-    for line in analysis_lines(analysis):
-        typer.echo(line)
+        with needs_extra("reports", "trfc analyze --report", enabled=report):
+            written = write_results(analysis, out_dir, force=force, report=report)
+    with user_errors(f"{out_dir} holds the complete new results; the summary was not printed"):
+        for warning in analysis.log.warnings:
+            typer.echo(f"trfc: warning: {warning}", err=True)
+        typer.echo(f"wrote {', '.join(str(p) for p in written)}")
+        for line in analysis_lines(analysis):
+            typer.echo(line)
     if view:
         with user_errors():
-            _serve(out_dir, host="127.0.0.1", port=8080, compare=None)
+            _serve(out_dir, host=defaults.HOST, port=defaults.PORT, compare=None)
 
 
 def _calibration(path: Path | None) -> Calibration:
@@ -353,8 +364,12 @@ def calibrate(
     ),
     channels: ChannelsOption = None,
     method: Annotated[
-        MethodName, typer.Option(help="Natural-frequency method (use the one analyze uses).")
-    ] = MethodName.ct,
+        str,
+        typer.Option(
+            **_choice(defaults.METHODS),
+            help="Natural-frequency method (use the one analyze uses).",
+        ),
+    ] = defaults.DEFAULT_METHOD,
     report: Annotated[
         bool, typer.Option("--report", help="Also write OUT with .html: f0² against μ, the fit.")
     ] = False,
@@ -362,6 +377,7 @@ def calibrate(
 ) -> None:
     """Fit f0² = c μ + d per subsystem from logs of known friction."""
     from trfc.atomic import check_writable  # noqa: PLC0415
+    from trfc.cli.arguments import parse_log_spec  # noqa: PLC0415
     from trfc.parsers.channels import load_channel_map  # noqa: PLC0415
     from trfc.pipeline.analyze import AnalysisSettings  # noqa: PLC0415
     from trfc.pipeline.calibrate import calibrate_logs  # noqa: PLC0415
@@ -371,14 +387,19 @@ def calibrate(
     with user_errors():
         check_writable(out, force=force)
         channel_map = load_channel_map(channels) if channels else None
+        specs = [parse_log_spec(text) for text in logs]
+        if report:
+            html_path = out.with_suffix(".html")
+            check_writable(html_path, force=force)
         cal = calibrate_logs(
-            logs, channel_map=channel_map, settings=AnalysisSettings(method=method.value)
+            specs, channel_map=channel_map, settings=AnalysisSettings(method=method)
         )
         write_calibration(cal, out, force=force)
         if report:
-            from trfc.reports.calibration_html import write_calibration_report  # noqa: PLC0415
+            with needs_extra("reports", "trfc calibrate --report"):
+                from trfc.reports.calibration_html import write_calibration_report  # noqa: PLC0415
 
-            html_path = write_calibration_report(cal, out.with_suffix(".html"), force=force)
+                write_calibration_report(cal, html_path, force=force)
     for warning in cal.warnings:
         typer.echo(f"trfc: warning: {warning}", err=True)
     typer.echo(f"wrote {out}" + (f", {html_path}" if report else ""))
@@ -395,9 +416,9 @@ def report(
     ] = None,
 ) -> None:
     """Write a self-contained HTML report (figures of μ, f0 and spectra) for an analysis."""
-    from trfc.reports.html import write_report  # noqa: PLC0415
+    with user_errors(), needs_extra("reports", "trfc report"):
+        from trfc.reports.html import write_report  # noqa: PLC0415
 
-    with user_errors():
         path = write_report(folder, out=out)
     typer.echo(f"wrote {path}")
 
@@ -408,8 +429,8 @@ def view(
     *,
     host: Annotated[
         str, typer.Option(help="Address to serve on (loopback by default).")
-    ] = "127.0.0.1",
-    port: Annotated[int, typer.Option(help="Port (the next free one if taken).")] = 8080,
+    ] = defaults.HOST,
+    port: Annotated[int, typer.Option(help="Port (the next free one if taken).")] = defaults.PORT,
     compare: Annotated[
         Path | None, typer.Option(help="A second analysis folder to overlay.")
     ] = None,
@@ -420,7 +441,8 @@ def view(
 
 
 def _serve(folder: Path, *, host: str, port: int, compare: Path | None) -> None:
-    from trfc.viewer.dashboard import serve  # noqa: PLC0415 - viser starts a server on import of use
+    with needs_extra("viewer", "trfc view"):
+        from trfc.viewer.dashboard import serve  # noqa: PLC0415 - viser: the viewer extra
 
     def ready(url: str) -> None:
         typer.echo(f"dashboard: {url} (Ctrl-C to stop)")
@@ -453,7 +475,11 @@ def demo(
         "calibrating",
         "analyzing paper",
     ]
-    with user_errors(), steps(names, label="demo") as on_step:
+    with (
+        user_errors(),
+        needs_extra("reports", "trfc demo"),
+        steps(names, label="demo") as on_step,
+    ):
         result = run_demo(folder, force=force, on_step=on_step)
     typer.echo(f"simulated {', '.join(str(p) for p in result.logs.values())}")
     typer.echo(f"calibrated on snow (μ 0.2) and cement (μ 0.8): {result.calibration_file}")
@@ -465,7 +491,7 @@ def demo(
     typer.echo(f"results: {', '.join(str(p) for p in result.results)}")
     if view:
         with user_errors():
-            _serve(result.folder / "paper", host="127.0.0.1", port=8080, compare=None)
+            _serve(result.folder / "paper", host=defaults.HOST, port=defaults.PORT, compare=None)
 
 
 def main() -> None:

@@ -17,7 +17,6 @@ from trfc.pipeline.analyze import Analysis, AnalysisSettings, analyze_log
 from trfc.pipeline.calibrate import calibrate_logs
 from trfc.reports.calibration_file import write_calibration
 from trfc.reports.calibration_html import write_calibration_report
-from trfc.reports.html import write_report
 from trfc.reports.results import write_results
 from trfc.simulation.scenarios import SCENARIOS
 from trfc.simulation.simulate import SimulationSettings, simulate_drive
@@ -75,13 +74,12 @@ def run_demo(
         logs[name] = path
     if on_step:
         on_step("calibrating")
-    calibration = calibrate_logs([str(logs["snow"]), str(logs["cement"])])
+    calibration = calibrate_logs([(logs["snow"], None), (logs["cement"], None)])
     cal_file = write_calibration(calibration, folder / "calibration.json", force=force)
     calibration = dataclasses.replace(calibration, source=str(cal_file))
     if on_step:
         on_step("analyzing paper")
     analysis = analyze_log(logs["paper"], settings=AnalysisSettings(calibration=calibration))
-    results = write_results(analysis, folder / "paper", force=force)
-    results.append(write_report(folder / "paper"))
+    results = write_results(analysis, folder / "paper", force=force, report=True)
     write_calibration_report(calibration, folder / "calibration.html", force=force)
     return Demo(folder, logs, cal_file, calibration, results, analysis)

@@ -187,13 +187,14 @@ def to_json(calibration: Calibration) -> dict[str, Any]:
     return out
 
 
-def load_calibration(path: Path) -> Calibration:
+def load_calibration(path: Path | str) -> Calibration:
     """Read a calibration file.
 
     Raises:
         InputFileError: missing or unreadable.
         LogFormatError: not JSON, not a trfc calibration, another version, or bad values.
     """
+    path = Path(path)
     try:
         with reading(path, "calibration file", hint="; make one with trfc calibrate"):
             text = path.read_text(encoding="utf-8")

@@ -63,8 +63,8 @@ class Analysis:
 
     log: LogData
     """What was read."""
-    input_sha256: str
-    """SHA-256 of the log file."""
+    input_sha256: str | None
+    """SHA-256 of the log file (None for a log made in memory)."""
     identification: Identification
     """Natural frequencies per subsystem and method."""
     table: pd.DataFrame
@@ -87,13 +87,15 @@ def file_sha256(path: Path) -> str:
 
 
 def analyze_log(
-    path: Path,
+    log: LogData | Path | str,
     *,
     channel_map: ChannelMap | None = None,
     settings: AnalysisSettings | None = None,
     on_step: Callable[[str], None] | None = None,
 ) -> Analysis:
-    """Read `path`, identify both subsystems, and tabulate the natural frequencies.
+    """Identify both subsystems of `log` (a file, or a log already read), estimate μ, tabulate.
+
+    `channel_map` and the reader options of `settings` apply when `log` is a file.
 
     Raises:
         UsageError: the main method is not among the methods run.
@@ -106,25 +108,29 @@ def analyze_log(
         raise UsageError(f"unknown method {settings.method!r}; use one of {', '.join(ALL_METHODS)}")
     if on_step:
         on_step("reading")
-    log = read_log(path, channel_map=channel_map, **settings.options)
+    if isinstance(log, LogData):
+        data, path = log, None
+    else:
+        path = Path(log)
+        data = read_log(path, channel_map=channel_map, **settings.options)
     identification = identify(
-        log, subsystems=(settings.steering, settings.wheel), methods=methods, on_step=on_step
+        data, subsystems=(settings.steering, settings.wheel), methods=methods, on_step=on_step
     )
     if not identification.subsystems:
         reasons = "; ".join(f"{k}: {v}" for k, v in identification.missing.items())
-        found = ", ".join(log.signals) or "none"
+        found = ", ".join(data.signals) or "none"
         raise LogFormatError(
-            f"{path.name}: no subsystem can be identified ({reasons}); signals found: {found}. "
+            f"{data.name}: no subsystem can be identified ({reasons}); signals found: {found}. "
             "Map them with --channels (see trfc inspect)"
         )
     mu = friction(
         identification, settings.calibration, method=settings.method, fusion=settings.fusion
     )
-    mu_ref = reference_at(log, identification.time_s)
+    mu_ref = reference_at(data, identification.time_s)
     table = results_table(identification, main_method=settings.method, mu=mu, mu_ref=mu_ref)
     return Analysis(
-        log=log,
-        input_sha256=file_sha256(path),
+        log=data,
+        input_sha256=file_sha256(path) if path is not None else None,
         identification=identification,
         table=table,
         friction=mu,

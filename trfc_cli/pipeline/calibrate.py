@@ -1,8 +1,8 @@
 """`trfc calibrate`: natural frequencies of logs with known μ → f0² = c μ + d per subsystem.
 
-The μ of each log comes, in this order, from a ``LOG:MU`` suffix, the log's metadata (a
-simulated log's segments), its mu_ref signal, or a surface named in its file name
-(`SURFACES`). A log holding several frictions gives one point per friction.
+The μ of each log comes, in this order, from the caller (the CLI's ``LOG:MU``), the log's
+metadata (a simulated log's segments), its mu_ref signal, or a surface named in its file
+name (`SURFACES`). A log holding several frictions gives one point per friction.
 """
 
 from __future__ import annotations
@@ -10,8 +10,7 @@ from __future__ import annotations
 import json
 import math
 import re
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -42,55 +41,35 @@ SURFACES: dict[str, float] = {
     "asphalt": 0.9,
 }
 """Friction of common surfaces named in file names (the paper: snow 0.2, cement 0.8)."""
+GIVEN = "given"
+"""Source of a μ the caller stated (the CLI's ``LOG:MU``)."""
 SETTLE_S = 1.0
 """Windows starting within this of a friction change are left out of the points [s]."""
 
 
-@dataclass(frozen=True)
-class LogSpec:
-    """A log given to calibrate, with its μ if the user stated it."""
-
-    path: Path
-    """The log file."""
-    mu: float | None
-    """μ from a ``:MU`` suffix."""
-
-
-def parse_log_spec(text: str) -> LogSpec:
-    """``snow.csv:0.2`` → (snow.csv, 0.2); ``snow.csv`` → (snow.csv, None).
-
-    Raises:
-        UsageError: the suffix is a number outside (0, 2].
-    """
-    head, sep, tail = text.rpartition(":")
-    if sep and head and re.fullmatch(r"[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?", tail):
-        mu = float(tail)
-        if not 0 < mu <= 2:  # noqa: PLR2004
-            raise UsageError(f"{text}: μ {mu:g} after ':' must be in (0, 2]")
-        return LogSpec(Path(head), mu)
-    return LogSpec(Path(text), None)
-
-
-def surface_mu(path: Path) -> tuple[float, str] | None:
-    """μ of a surface named in the file name (longest name first), and which one."""
-    stem = re.sub(r"[\s_.]+", "-", path.stem.lower())
-    for name in sorted(SURFACES, key=len, reverse=True):
-        if re.search(rf"(^|-){re.escape(name)}($|-|\d)", stem):
-            return SURFACES[name], f"surface '{name}' in the file name"
+def surface_mu(name: str) -> tuple[float, str] | None:
+    """μ of a surface named in a file name (longest name first), and which one."""
+    stem = re.sub(r"[\s_.]+", "-", Path(name).stem.lower())
+    for surface in sorted(SURFACES, key=len, reverse=True):
+        if re.search(rf"(^|-){re.escape(surface)}($|-|\d)", stem):
+            return SURFACES[surface], f"surface '{surface}' in the file name"
     return None
 
 
 def friction_groups(
-    log: LogData, spec: LogSpec, time_s: np.ndarray
+    log: LogData, mu: float | None, time_s: np.ndarray
 ) -> list[tuple[float, str, np.ndarray]]:
     """(μ, where it came from, mask of estimate times) for each friction the log holds.
+
+    `mu` is the friction the caller states; None looks in the log (metadata, mu_ref, the
+    file name).
 
     Raises:
         UsageError: the friction cannot be told.
     """
     everything = np.ones(time_s.size, dtype=bool)
-    if spec.mu is not None:
-        return [(spec.mu, "given after ':'", everything)]
+    if mu is not None:
+        return [(mu, GIVEN, everything)]
     meta = log.metadata.get("trfc.simulation", {})
     if "segments" in meta:
         segments = json.loads(meta["segments"])
@@ -103,44 +82,50 @@ def friction_groups(
         k = np.clip(np.searchsorted(ref.time_s, time_s, side="right") - 1, 0, None)
         at = ref.values[k]
         return [(float(m), "mu_ref signal", at == m) for m in np.unique(at[np.isfinite(at)])]
-    surface = surface_mu(spec.path)
+    surface = surface_mu(log.name)
     if surface is not None:
         return [(surface[0], surface[1], everything)]
     raise UsageError(
-        f"{spec.path.name}: cannot tell this log's friction; append it ({spec.path.name}:0.2), "
+        f"{log.name}: cannot tell this log's friction; append it ({log.name}:0.2), "
         f"log a mu_ref signal, or name the surface in the file name "
         f"({', '.join(sorted(SURFACES))})"
     )
 
 
 def calibrate_logs(
-    texts: list[str],
+    logs: Sequence[tuple[LogData | Path | str, float | None]],
     *,
     channel_map: ChannelMap | None = None,
     settings: AnalysisSettings | None = None,
     on_log: Callable[[str], None] | None = None,
 ) -> Calibration:
-    """Fit f0² = c μ + d per subsystem from the logs `texts` (``LOG`` or ``LOG:MU``).
+    """Fit f0² = c μ + d per subsystem from (log, μ) pairs.
+
+    A log is a file or a log already read; μ None takes it from the log (`friction_groups`).
+    `channel_map` and the reader options of `settings` apply to the files.
 
     Raises:
         UsageError: no log, a friction that cannot be told, or fewer than two frictions for
             the steering.
     """
-    if not texts:
+    if not logs:
         raise UsageError("give at least two logs of known friction, e.g. snow.csv cement.csv")
     settings = settings or AnalysisSettings()
     points: dict[str, list[CalibrationPoint]] = {"steering": [], "wheel": []}
-    for text in texts:
-        spec = parse_log_spec(text)
+    for given, mu in logs:
         if on_log:
-            on_log(spec.path.name)
-        log = read_log(spec.path, channel_map=channel_map, **settings.options)
+            on_log(given.name if isinstance(given, LogData) else Path(given).name)
+        log = (
+            given
+            if isinstance(given, LogData)
+            else read_log(Path(given), channel_map=channel_map, **settings.options)
+        )
         ident = identify(
             log, subsystems=(settings.steering, settings.wheel), methods=(settings.method,)
         )
-        for mu, source, mask in friction_groups(log, spec, ident.time_s):
+        for group_mu, source, mask in friction_groups(log, mu, ident.time_s):
             found = _points(
-                ident, spec.path.name, mu=mu, source=source, mask=mask, method=settings.method
+                ident, log.name, mu=group_mu, source=source, mask=mask, method=settings.method
             )
             for name, point in found:
                 points[name].append(point)

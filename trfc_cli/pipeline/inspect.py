@@ -20,7 +20,7 @@ def inspect_lines(data: LogData) -> list[str]:
     unit = "messages" if data.format == "mcap" else "values"
     lines = [
         (
-            f"{data.path.name}: {data.format.upper()}, {data.duration_s:.3f} s{start}, "
+            f"{data.name}: {data.format.upper()}, {data.duration_s:.3f} s{start}, "
             f"{len(data.sources)} {what}, {count} {unit}"
         ),
     ]

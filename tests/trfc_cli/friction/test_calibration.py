@@ -2,11 +2,13 @@
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 from trfc.cli.app import app
+from trfc.cli.arguments import parse_log_spec
 from trfc.errors import InputFileError, LogFormatError, UsageError
 from trfc.friction.calibration import (
     PAPER_DEFAULT,
@@ -16,7 +18,7 @@ from trfc.friction.calibration import (
     load_calibration,
     to_json,
 )
-from trfc.pipeline.calibrate import calibrate_logs, parse_log_spec, surface_mu
+from trfc.pipeline.calibrate import calibrate_logs, surface_mu
 from typer.testing import CliRunner
 
 runner = CliRunner()
@@ -122,19 +124,19 @@ def test_paper_default_is_eq_27():
     assert (PAPER_DEFAULT.lateral.c, PAPER_DEFAULT.lateral.d) == (2.4, 2.08)
 
 
-def test_log_specs_and_surfaces(tmp_path):
-    assert parse_log_spec("snow.csv:0.2").mu == 0.2
-    assert parse_log_spec("C:/logs/drive.mcap").mu is None  # a drive letter is not a μ
-    assert parse_log_spec("drive.mcap").mu is None
+def test_log_specs_and_surfaces():
+    assert parse_log_spec("snow.csv:0.2") == (Path("snow.csv"), 0.2)
+    assert parse_log_spec("C:/logs/drive.mcap")[1] is None  # a drive letter is not a μ
+    assert parse_log_spec("drive.mcap") == (Path("drive.mcap"), None)
     with pytest.raises(UsageError, match=r"drive\.mcap:3: μ 3 after ':' must be in \(0, 2\]"):
         parse_log_spec("drive.mcap:3")
-    assert surface_mu(tmp_path / "2026-03_wet_asphalt_run2.csv") == (
+    assert surface_mu("2026-03_wet_asphalt_run2.csv") == (
         0.6,
         "surface 'wet-asphalt' in the file name",
     )
-    assert surface_mu(tmp_path / "dry-asphalt.mcap")[0] == 0.9
-    assert surface_mu(tmp_path / "snowy-road.csv") is None  # 'snowy' is not 'snow'
-    assert surface_mu(tmp_path / "cement2.csv")[0] == 0.8
+    assert surface_mu("dry-asphalt.mcap")[0] == 0.9
+    assert surface_mu("snowy-road.csv") is None  # 'snowy' is not 'snow'
+    assert surface_mu("cement2.csv")[0] == 0.8
 
 
 @pytest.fixture(scope="module")
@@ -181,17 +183,19 @@ def test_mu_from_file_name_and_suffix(calibration_logs, tmp_path):
         frame = pd.read_csv(calibration_logs / f"{scenario}.csv").drop(columns=["mu_ref [1]"])
         frame.to_csv(tmp_path / name, index=False)
     cal = calibrate_logs(
-        [str(tmp_path / "run1_compacted_snow.csv"), f"{tmp_path / 'run2.csv'}:0.8"]
+        [(tmp_path / "run1_compacted_snow.csv", None), (str(tmp_path / "run2.csv"), 0.8)]
     )
     assert [p.mu_source for p in cal.lateral.points] == [
         "surface 'compacted-snow' in the file name",
-        "given after ':'",
+        "given",
     ]
     with pytest.raises(
         UsageError,
         match=r"^run2\.csv: cannot tell this log's friction; append it \(run2\.csv:0\.2\), log a mu_ref signal",
     ):
-        calibrate_logs([str(tmp_path / "run1_compacted_snow.csv"), str(tmp_path / "run2.csv")])
+        calibrate_logs(
+            [(tmp_path / "run1_compacted_snow.csv", None), (tmp_path / "run2.csv", None)]
+        )
 
 
 def test_mu_ref_splits_a_log_into_points(tmp_path):
@@ -201,7 +205,7 @@ def test_mu_ref_splits_a_log_into_points(tmp_path):
     )
     assert result.exit_code == 0
     (tmp_path / "two.meta.json").unlink()  # only the mu_ref column tells the frictions now
-    cal = calibrate_logs([str(tmp_path / "two.csv")])
+    cal = calibrate_logs([(tmp_path / "two.csv", None)])
     assert sorted(p.mu for p in cal.lateral.points) == [0.3, 0.9]
     assert {p.mu_source for p in cal.lateral.points} == {"mu_ref signal"}
     assert math.isfinite(cal.lateral.c)
