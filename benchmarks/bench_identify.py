@@ -21,6 +21,7 @@ import time
 import numpy as np
 import pandas as pd
 from scipy import signal
+from trfc.defaults import METHODS
 from trfc.identification.arx import decimate
 from trfc.identification.identify import identify
 from trfc.identification.modes import dominant_discrete_mode
@@ -29,7 +30,6 @@ from trfc.identification.settings import STEERING, WHEEL
 from benchmarks.common import median_time, pct, simulated, tiled
 
 TRUTH = {"steering": "f0_steer_hz", "wheel": "f0_wheel_hz"}
-METHODS = ("ct", "arx", "spectral", "rls")
 STEER_WINDOWS = (1.0, 1.5, 2.0, 3.0)
 WHEEL_WINDOWS = (0.15, 0.25, 0.5)
 

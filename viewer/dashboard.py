@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import viser
-from trfc.defaults import COLOURS, METHOD_COLOURS, SUBSYSTEMS
+from trfc.defaults import COLOURS, HOST, METHOD_COLOURS, PORT, SUBSYSTEMS
 from trfc.errors import TrfcError
 from trfc.reports.html import REFITTED, refitted_track
 from trfc.reports.results import read_results
@@ -75,8 +75,8 @@ class Dashboard:
         self,
         folder: Path,
         *,
-        host: str = "127.0.0.1",
-        port: int = 8080,
+        host: str = HOST,
+        port: int = PORT,
         compare: Path | None = None,
     ) -> None:
         """Load `folder` and start serving on `host`:`port` (the next free port if taken)."""

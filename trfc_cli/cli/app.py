@@ -293,7 +293,8 @@ def analyze(
         bool, typer.Option("--report", help="Also write report.html (figures, no network needed).")
     ] = False,
     view: Annotated[
-        bool, typer.Option("--view", help="Then open the dashboard on 127.0.0.1 (Ctrl-C stops).")
+        bool,
+        typer.Option("--view", help=f"Then open the dashboard on {defaults.HOST} (Ctrl-C stops)."),
     ] = False,
     force: Annotated[
         bool, typer.Option("--force", help="Replace results already in the output folder.")
@@ -460,7 +461,8 @@ def demo(
         bool, typer.Option("--force", help="Replace files of an earlier demo in FOLDER.")
     ] = False,
     view: Annotated[
-        bool, typer.Option("--view", help="End in the dashboard on 127.0.0.1 (Ctrl-C stops).")
+        bool,
+        typer.Option("--view", help=f"End in the dashboard on {defaults.HOST} (Ctrl-C stops)."),
     ] = False,
 ) -> None:
     """Simulate snow, cement and the paper's drive; calibrate; analyze; summarise."""

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from trfc.defaults import ESTIMATES
 from trfc.errors import LogFormatError, UsageError, reading
 
 FloatArray = NDArray[np.float64]
@@ -22,8 +23,6 @@ FORMAT = "trfc-calibration"
 VERSION = 1
 MU_RANGE = (0.0, 1.5)
 """Friction coefficients outside this range are flagged out of range."""
-ESTIMATES = {"steering": "lateral", "wheel": "longitudinal"}
-"""Which μ each subsystem's frequency measures."""
 
 
 @dataclass(frozen=True)
@@ -99,7 +98,7 @@ PAPER_DEFAULT = Calibration(
         c=2.4, d=2.08, c_std=0.0, d_std=0.0, cov_cd=0.0, r_squared=None, method="paper eq. 27"
     ),
     longitudinal=SubsystemCalibration(
-        # From the paper preset's wheel model (DESIGN.md §1-2): (R² · 1.25e5 / (J σx) μ +
+        # From the paper preset's wheel model (docs/parameters.md): (R² · 1.25e5 / (J σx) μ +
         # Bw vx / (J σx)) / 4π² at 15 m/s; the paper gives no longitudinal calibration.
         c=0.3**2 * 1.25e5 / (1.0 * 0.5) / (4 * math.pi**2),
         d=0.1 * 15.0 / (1.0 * 0.5) / (4 * math.pi**2),

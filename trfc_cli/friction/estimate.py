@@ -21,6 +21,8 @@ from trfc.identification.modes import Flag, FlagArray, ModeTrack
 from trfc.identification.settings import SubsystemSettings
 
 FloatArray = NDArray[np.float64]
+RESTART_METHOD = "ct"
+"""The method whose fit restarts after a step: its parameters are physical (`refit_stiffness`)."""
 
 
 @dataclass(frozen=True)
@@ -74,7 +76,7 @@ def friction(
     steps = detect_steps(mu_x, step_mu=fusion.step_mu, samples=fusion.step_samples)
     steering = identification.subsystems.get("steering")
     restart = None
-    if steering is not None and method == "ct" and fusion.restart_s > 0 and steps:
+    if steering is not None and method == RESTART_METHOD and fusion.restart_s > 0 and steps:
         wheel = identification.subsystems.get("wheel")
         margin = wheel.settings.window_s if wheel else 0.0
         restart = restart_lateral(
@@ -154,7 +156,7 @@ def restart_lateral(
     that one's parameters.
     """
     settings = steering.settings
-    track = steering.tracks["ct"]
+    track = steering.tracks[RESTART_METHOD]
     f0, std, flags = track.f0_hz.copy(), track.f0_std_hz.copy(), track.flags.copy()
     zeta, quality = track.zeta.copy(), track.quality.copy()
     rate, t0 = settings.rate_hz, steering.clock_start_s

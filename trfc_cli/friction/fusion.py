@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
+from trfc.defaults import DEFAULT_FUSION, LATERAL_RESTART_S, TAU0_S
 
 FloatArray = NDArray[np.float64]
 
@@ -31,9 +32,9 @@ MODES = ("none", "both", "lateral_only", "longitudinal_only", "after_step")
 class FusionSettings:
     """How μx and μy are fused."""
 
-    method: str = "adaptive"
+    method: str = DEFAULT_FUSION
     """``adaptive`` (uncertainty-weighted, step-aware) or ``paper`` (eq. 26)."""
-    tau0_s: float = 0.5
+    tau0_s: float = TAU0_S
     """Time constant of eq. 26's complementary filters [s] (the paper's 0.5 s)."""
     floor_mu: float = 0.02
     """Uncertainty floor added to each estimate's, for calibration error [1]."""
@@ -41,7 +42,7 @@ class FusionSettings:
     """A move of the fast estimate this large is a friction step [1]."""
     step_samples: int = 3
     """Estimates in a row that must show the move (against noise spikes)."""
-    restart_s: float = 0.6
+    restart_s: float = LATERAL_RESTART_S
     """After a detected step the lateral fit restarts from it, once this much data is in [s]
     (0 turns the restart off: windows then straddle the step until they have passed it)."""
 

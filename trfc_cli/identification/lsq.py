@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from trfc.identification.windows import Windows, span_sums
+from trfc.identification.windows import span_sums
 
 FloatArray = NDArray[np.float64]
 
@@ -98,7 +98,7 @@ def _inflation(residual: FloatArray) -> FloatArray:
 
 @dataclass(frozen=True)
 class WindowMoments:
-    """Sums of products of regressors and target over every covered window."""
+    """Sums of products of regressors and target over sample spans (windows)."""
 
     sums: FloatArray
     """Σ z_i z_j per window, shape (windows, columns, columns), in scaled units."""
@@ -108,15 +108,6 @@ class WindowMoments:
     """True for windows holding a NaN in any column."""
     rows: NDArray[np.int64]
     """Samples per window."""
-
-
-def window_moments(columns: FloatArray, windows: Windows) -> WindowMoments:
-    """Second moments of `columns` (samples, k) over each covered window, by prefix sums.
-
-    Cost O(samples · k²) however much the windows overlap, instead of O(windows · length · k²).
-    """
-    start = windows.start_index[windows.covered]
-    return span_moments(columns, start, start + windows.length)
 
 
 def span_moments(

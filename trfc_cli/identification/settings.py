@@ -133,6 +133,3 @@ WHEEL = SubsystemSettings(
     rls_memory_s=0.25,
 )
 """In-wheel motor: 10-30 Hz mode, fast but noisy."""
-
-METHODS = ("ct", "arx", "spectral")
-"""Identification methods: continuous-time fit, discrete ARX, Welch H1 with a parametric fit."""

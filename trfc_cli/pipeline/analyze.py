@@ -1,9 +1,9 @@
 """`trfc analyze`: a log in; natural frequencies, μ and fused μ per estimate time out.
 
 The table has one row per estimate time (the end of each window: estimates are causal). For
-each subsystem it carries the f0 of the method chosen to feed μ (`DEFAULT_METHOD`, picked
-by benchmarks/bench_identify.py) and, beside it, every method's f0; then μ per subsystem
-through the calibration, and the fused μ.
+each subsystem it carries the f0 of the method chosen to feed μ (`trfc.defaults.DEFAULT_METHOD`,
+picked by benchmarks/bench_identify.py) and, beside it, every method's f0; then μ per
+subsystem through the calibration, and the fused μ.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from trfc.defaults import DEFAULT_METHOD, DEFAULT_METHODS, SUBSYSTEMS
 from trfc.errors import LogFormatError, UsageError
 from trfc.friction.calibration import PAPER_DEFAULT, Calibration
 from trfc.friction.estimate import FrictionEstimates, friction
@@ -27,14 +28,6 @@ from trfc.identification.settings import STEERING, WHEEL, SubsystemSettings
 from trfc.parsers.channels import ChannelMap
 from trfc.parsers.registry import read_log
 from trfc.parsers.series import LogData
-
-DEFAULT_METHOD = "ct"
-"""The f0 method that feeds μ: the most accurate in the identification benchmark."""
-DEFAULT_METHODS = ("ct", "arx", "spectral")
-"""Methods `trfc analyze` runs unless told (rls on request: it adds a fifth of the run time
-and the same information as ct with a different memory)."""
-SHORT = {"steering": "steer", "wheel": "wheel"}
-"""Column-name stem of each subsystem."""
 
 
 @dataclass(frozen=True)
@@ -206,7 +199,7 @@ def results_table(
     """
     n = identification.time_s.size
     columns: dict[str, object] = {"time_s": identification.time_s}
-    for name, stem in SHORT.items():
+    for name, stem in SUBSYSTEMS.items():
         sub = identification.subsystems.get(name)
         if sub is None:
             empty = np.full(n, np.nan)

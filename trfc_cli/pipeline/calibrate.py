@@ -14,9 +14,9 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
+from trfc.defaults import ESTIMATES
 from trfc.errors import UsageError
 from trfc.friction.calibration import (
-    ESTIMATES,
     Calibration,
     CalibrationPoint,
     SubsystemCalibration,

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from trfc import defaults
 from trfc.errors import UsageError
 from trfc.parsers.signals import CANONICAL_SIGNALS
 from trfc.simulation.excitation import band_limited_noise
@@ -42,17 +43,17 @@ _STREAMS = (
 class SensorSettings:
     """Sampling and noise of the simulated sensors."""
 
-    steer_rate_hz: float = 250.0
+    steer_rate_hz: float = defaults.STEER_RATE_HZ
     """Sample rate of assist-motor current and column speed [Hz]."""
-    wheel_rate_hz: float = 1000.0
+    wheel_rate_hz: float = defaults.WHEEL_RATE_HZ
     """Sample rate of in-wheel-motor current and wheel speed [Hz]."""
-    vehicle_rate_hz: float = 100.0
+    vehicle_rate_hz: float = defaults.VEHICLE_RATE_HZ
     """Sample rate of vehicle speed, yaw rate and the friction reference [Hz]."""
-    jitter: float = 0.05
+    jitter: float = defaults.JITTER
     """Standard deviation of each timestamp's offset from its nominal instant [sample periods]."""
-    output_noise: float = 0.02
+    output_noise: float = defaults.OUTPUT_NOISE
     """Speed-sensor noise: standard deviation relative to the noise-free signal's [1]."""
-    current_noise: float = 0.01
+    current_noise: float = defaults.CURRENT_NOISE
     """Current-sensor noise: standard deviation relative to the true current's [1]."""
     common_clock_hz: float | None = None
     """If set, every signal is sampled on this one clock (a measurement-system raster) [Hz]."""
@@ -82,7 +83,7 @@ class SimulationSettings:
     """Friction steps, the first at 0 s."""
     duration_s: float
     """Length of the drive [s]."""
-    speed_mps: float = 15.0
+    speed_mps: float = defaults.SPEED_MPS
     """Constant vehicle speed vx [m/s]."""
     seed: int = 0
     """Seed of every random draw."""
@@ -103,7 +104,7 @@ class SampledSignal:
     """One sensor's samples, in the canonical name and unit."""
 
     name: str
-    """Canonical signal name (DESIGN.md §5)."""
+    """Canonical signal name (docs/contracts.md)."""
     unit: str
     """SI unit of `values`."""
     time_s: FloatArray
