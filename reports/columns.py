@@ -6,7 +6,12 @@ that every column a results table can have is documented in both.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from trfc.defaults import ESTIMATES, METHODS, SUBSYSTEMS
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 _PER_SUBSYSTEM = {
     "f0_{stem}_hz": "{name} natural frequency, main method [Hz]",
@@ -50,3 +55,21 @@ def column_docs() -> dict[str, str]:
 def column_doc(column: str) -> str:
     """What the results column `column` holds ("" for a column trfc does not write)."""
     return column_docs().get(column, "")
+
+
+REFITTED = "used for μ (refitted after steps)"
+"""Legend of the f0 track μ came from, where it is none of the methods' sliding windows."""
+
+
+def refitted_track(table: pd.DataFrame, stem: str) -> bool:
+    """Whether ``f0_<stem>_hz`` differs from every method's own column.
+
+    It does when the lateral fit restarted after detected steps: μ then came from a track
+    the methods' lines do not show.
+    """
+    main = table.get(f"f0_{stem}_hz")
+    if main is None:
+        return False
+    methods = [c for c in table.columns if c.startswith(f"f0_{stem}_") and c.endswith("_hz")]
+    methods = [c for c in methods if c not in (f"f0_{stem}_hz", f"f0_{stem}_std_hz")]
+    return not any(main.equals(table[c]) for c in methods)

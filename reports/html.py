@@ -16,6 +16,7 @@ from plotly.subplots import make_subplots
 from trfc.atomic import atomic_path
 from trfc.defaults import COLOURS, METHOD_COLOURS, SUBSYSTEMS
 from trfc.identification.windows import runs
+from trfc.reports.columns import REFITTED, refitted_track
 from trfc.reports.results import REPORT_FILE, read_results
 from trfc.reports.spectra import Spectra
 from trfc.reports.summary import Summary
@@ -120,24 +121,6 @@ def mu_figure(table: pd.DataFrame) -> go.Figure:
     )
     fig.update_yaxes(range=[0, 1.3])
     return fig
-
-
-REFITTED = "used for μ (refitted after steps)"
-"""Legend of the f0 track μ came from, where it is none of the methods' sliding windows."""
-
-
-def refitted_track(table: pd.DataFrame, stem: str) -> bool:
-    """Whether ``f0_<stem>_hz`` differs from every method's own column.
-
-    It does when the lateral fit restarted after detected steps: μ then came from a track
-    the methods' lines do not show.
-    """
-    main = table.get(f"f0_{stem}_hz")
-    if main is None:
-        return False
-    methods = [c for c in table.columns if c.startswith(f"f0_{stem}_") and c.endswith("_hz")]
-    methods = [c for c in methods if c not in (f"f0_{stem}_hz", f"f0_{stem}_std_hz")]
-    return not any(main.equals(table[c]) for c in methods)
 
 
 def f0_figure(table: pd.DataFrame) -> go.Figure:

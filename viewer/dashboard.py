@@ -22,7 +22,7 @@ import pandas as pd
 import viser
 from trfc.defaults import COLOURS, HOST, METHOD_COLOURS, PORT, SUBSYSTEMS
 from trfc.errors import TrfcError
-from trfc.reports.html import REFITTED, refitted_track
+from trfc.reports.columns import REFITTED, refitted_track
 from trfc.reports.results import read_results
 from trfc.reports.spectra import Spectra
 

@@ -301,16 +301,16 @@ def analyze(
     ] = False,
 ) -> None:
     """Estimate μ per window from the steering and wheel natural frequencies; write the results."""
-    from trfc.cli.progress import steps  # noqa: PLC0415
-    from trfc.friction.fusion import FusionSettings  # noqa: PLC0415
-    from trfc.parsers.channels import load_channel_map  # noqa: PLC0415
-    from trfc.pipeline.analyze import AnalysisSettings, analyze_log  # noqa: PLC0415
-    from trfc.reports.results import write_results  # noqa: PLC0415
-    from trfc.reports.text import analysis_lines  # noqa: PLC0415
-
     out_dir = out or Path(f"trfc-{log.stem}")
     kept = f"{out_dir} keeps its previous results" if out_dir.is_dir() else f"{out_dir} not created"
     with user_errors(f"nothing written, {kept}"):
+        from trfc.cli.progress import steps  # noqa: PLC0415
+        from trfc.friction.fusion import FusionSettings  # noqa: PLC0415
+        from trfc.parsers.channels import load_channel_map  # noqa: PLC0415
+        from trfc.pipeline.analyze import AnalysisSettings, analyze_log  # noqa: PLC0415
+        from trfc.reports.results import write_results  # noqa: PLC0415
+        from trfc.reports.text import analysis_lines  # noqa: PLC0415
+
         channel_map = load_channel_map(channels) if channels else None
         if not (tau0 > 0):
             raise UsageError(f"--tau0 {tau0:g}: the time constant must be positive")
@@ -466,7 +466,6 @@ def demo(
     ] = False,
 ) -> None:
     """Simulate snow, cement and the paper's drive; calibrate; analyze; summarise."""
-    from trfc.cli.demo import run_demo  # noqa: PLC0415
     from trfc.cli.progress import steps  # noqa: PLC0415
     from trfc.reports.text import analysis_lines, calibration_lines  # noqa: PLC0415
 
@@ -482,6 +481,8 @@ def demo(
         needs_extra("reports", "trfc demo"),
         steps(names, label="demo") as on_step,
     ):
+        from trfc.cli.demo import run_demo  # noqa: PLC0415 - writes reports: plotly
+
         result = run_demo(folder, force=force, on_step=on_step)
     typer.echo(f"simulated {', '.join(str(p) for p in result.logs.values())}")
     typer.echo(f"calibrated on snow (μ 0.2) and cement (μ 0.8): {result.calibration_file}")

@@ -159,34 +159,35 @@ def restart_lateral(
     track = steering.tracks[RESTART_METHOD]
     f0, std, flags = track.f0_hz.copy(), track.f0_std_hz.copy(), track.flags.copy()
     zeta, quality = track.zeta.copy(), track.quality.copy()
-    rate, t0 = settings.rate_hz, steering.clock_start_s
-    window = round(settings.window_s * rate)
+    clock = _Clock(steering.clock_start_s, settings.rate_hz)
+    window = round(settings.window_s * clock.rate_hz)  # samples
+    margin = math.ceil(onset_margin_s * clock.rate_hz)  # samples
+    # a window straddles the step while it, or the prefilter's memory of the data before its
+    # start (`settle`), reaches back past the onset
     settle = SETTLING_TIME_CONSTANTS / (2 * math.pi * settings.ct_prefilter_hz)
+    reach_s = settings.window_s + settle
     columns = regression_columns(steering.current, steering.speed, settings)
-    before: FloatArray | None = None
-    previous: int | None = None
+    held: FloatArray | None = None  # [a1, a0, b1, b0, c] from before the step
+    previous_onset: int | None = None
     for step in steps:
-        ts = float(time_s[step.onset])
-        first = math.ceil((ts - t0) * rate - 1e-9)
-        end = first - math.ceil(onset_margin_s * rate)
-        if previous is None or end - window >= previous:
-            before = _parameters_before(columns, end, window, settings)
-        previous = first  # a window reaching back past this step would mix two roads
-        if before is None:
+        onset_s = float(time_s[step.onset])
+        onset = clock.first_sample_at(onset_s)
+        held_until = onset - margin  # the step itself may lie up to a wheel window earlier
+        if previous_onset is None or held_until - window >= previous_onset:
+            held = _parameters_before(columns, held_until, window, settings)
+        previous_onset = onset  # a window reaching back past this step would mix two roads
+        if held is None:
             continue
-        # the prefilter remembers the pre-step data for `settle` seconds past a window's start
-        reach = settings.window_s + settle
-        inside = np.flatnonzero(
-            (time_s >= time_s[step.known]) & (time_s > ts) & (time_s - reach < ts)
-        )
-        early = inside[time_s[inside] - ts < restart_s]
+        after = time_s - onset_s
+        straddling = (time_s >= time_s[step.known]) & (after > 0) & (time_s - reach_s < onset_s)
+        early = np.flatnonzero(straddling & (after < restart_s))
         flags[early] |= Flag.AFTER_STEP
         f0[early] = std[early] = zeta[early] = np.nan
-        later = inside[time_s[inside] - ts >= restart_s]
-        stop = np.minimum(np.round((time_s[later] - t0) * rate).astype(np.int64), columns.shape[0])
-        if later.size == 0 or stop.max() <= first:
+        later = np.flatnonzero(straddling & (after >= restart_s))
+        stop = np.minimum(clock.samples_until(time_s[later]), columns.shape[0])
+        if later.size == 0 or stop.max() <= onset:
             continue
-        fits = refit_stiffness(columns, before, first, stop, settings)
+        fits = refit_stiffness(columns, held, onset, stop, settings)
         base = track.flags[later] & ~(Flag.NO_MODE | Flag.POOR_FIT | Flag.GAP)
         new_flags = base | judge(fits.f0_hz, fits.input_share, settings, fitted=~fits.spoiled)
         new_flags[fits.spoiled] |= Flag.GAP
@@ -197,6 +198,24 @@ def restart_lateral(
         zeta[later] = np.where(ok, fits.zeta, np.nan)
         quality[later] = fits.input_share
     return ModeTrack(track.method, f0, std, zeta, quality, flags)
+
+
+@dataclass(frozen=True)
+class _Clock:
+    """The analysis clock: times [s] to sample indices."""
+
+    start_s: float
+    """Time of sample 0 [s]."""
+    rate_hz: float
+    """Samples per second [Hz]."""
+
+    def first_sample_at(self, time_s: float) -> int:
+        """Index of the first sample at or after `time_s` (round-off forgiven)."""
+        return math.ceil((time_s - self.start_s) * self.rate_hz - 1e-9)
+
+    def samples_until(self, time_s: FloatArray) -> NDArray[np.int64]:
+        """Index one past the last sample of a window ending at each of `time_s`."""
+        return np.round((time_s - self.start_s) * self.rate_hz).astype(np.int64)
 
 
 def _parameters_before(

@@ -210,20 +210,22 @@ def refit_stiffness(
     speed. So they are held at `before` ([a1, a0, b1, b0, c] of a window before the step)
     and only a0, the offset and the prefilter's free responses (`free_response`)
     are fitted to the new data: one physical unknown instead of five, which is what lets
-    a fraction of a steering window pin f0 down. Spans are [step, stop) for each stop.
+    a fraction of a steering window pin f0 down. Spans are the samples [step, stop) for
+    each stop, all starting at the step.
     """
     a1, _, b1, b0, _ = before
-    seg = columns[step : int(stop.max())]
+    lengths = stop - step  # samples since the step of each span
+    seg = columns[step : step + int(lengths.max())]
     own = seg[:, 5] - a1 * seg[:, 0]  # s²Fy + a1 sFy = a0 Fy + b1 sFu + b0 Fu + c + free
     target = own - b1 * seg[:, 2] - b0 * seg[:, 3]
+    # z: regressors [Fy, 1, three free responses], then the target, then `own`
     z = np.column_stack([seg[:, 1], seg[:, 4], free_response(settings, seg.shape[0]), target, own])
-    start = np.zeros(stop.size, dtype=np.int64)
-    moments = span_moments(z, start, stop - step)
+    moments = span_moments(z, np.zeros(stop.size, dtype=np.int64), lengths)
     regressors = [0, 1, 2, 3, 4]
     full = solve_moments(moments, regressors, 5)
     alone = solve_moments(moments, regressors, 6)
-    longest = int(np.argmax(stop))
-    residual = z[: stop[longest] - step, 5] - z[: stop[longest] - step, :5] @ full.theta[longest]
+    # the residuals' colour, measured on the longest span (all of `seg`)
+    residual = z[:, 5] - z[:, :5] @ full.theta[int(np.argmax(lengths))]
     inflation = residual_inflation(residual[None, :]) if np.isfinite(residual).all() else 1.0
     with np.errstate(invalid="ignore", divide="ignore"):
         share = 1.0 - full.residual_variance / alone.residual_variance

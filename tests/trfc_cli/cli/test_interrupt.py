@@ -86,12 +86,14 @@ def test_signal_at_random_moments_leaves_old_or_new_set(logs):
         beside = [p.name for p in work.iterdir() if p.name != "out"]
         assert all(n.startswith(".out.") and n.endswith(PARTIAL) for n in beside), beside
         if sig == signal.SIGINT and proc.returncode == 130:
-            (line,) = stderr.splitlines()
-            expected = (
-                "trfc: interrupted: nothing written, " if found == old else "trfc: interrupted: "
-            )
-            assert line.startswith(expected), line
-        else:
+            (line,) = stderr.splitlines()  # one line, no traceback
+            if found == old:
+                assert line.startswith("trfc: interrupted: nothing written, "), line
+            else:
+                assert line.startswith(
+                    f"trfc: interrupted: {work / 'out'} holds the complete new results"
+                ), line
+        else:  # finished before the signal, or killed
             assert proc.returncode in (0, -signal.SIGKILL), (proc.returncode, stderr)
         outcomes.append("new" if found == new else "old")
         # the next run removes what the killed one left and writes the new set whole
