@@ -1,5 +1,5 @@
 """Log files in, canonical signals out.
 
-`parsers.signals` defines the canonical signal names and units of DESIGN.md §5. Readers for
+`parsers.signals` defines the canonical signal names and units of docs/contracts.md. Readers for
 MCAP and CSV logs, channel maps and uniform clocks live here as they are built.
 """

@@ -1,4 +1,4 @@
-"""Channel maps (DESIGN.md §5): where a log keeps each canonical signal.
+"""Channel maps (docs/contracts.md): where a log keeps each canonical signal.
 
 [channels]
 steer_current = { topic = "/eps/motor", field = "current_q" }

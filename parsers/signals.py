@@ -1,4 +1,4 @@
-"""Canonical signal names and their SI units (DESIGN.md §5).
+"""Canonical signal names and their SI units (docs/contracts.md).
 
 Every reader delivers signals under these names and in these units, whatever the log called
 them; everything downstream relies on nothing else.
@@ -35,4 +35,4 @@ CANONICAL_SIGNALS: dict[str, CanonicalSignal] = {
         CanonicalSignal("mu_ref", "1", "reference friction coefficient", "evaluation, optional"),
     )
 }
-"""Canonical signals by name, in the order of DESIGN.md §5."""
+"""Canonical signals by name, in the order of docs/contracts.md."""

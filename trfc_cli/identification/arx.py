@@ -2,7 +2,7 @@
 
     y[t] + a1 y[t-1] + ... + a_na y[t-na] = b0 u[t] + ... + b_na u[t-na] + c + e[t]
 
-Plain ARX(2, 2) on fast raw data is biased by output noise (DESIGN.md §4), so the signals
+Plain ARX(2, 2) on fast raw data is biased by output noise (docs/identification.md), so the signals
 are first decimated to `arx_rate_hz` (about 10x the mode) and the order is chosen by BIC
 over `arx_orders` on a sample of windows (one order per log: a per-window choice would add
 variance). The friction mode is the pole pair in the band nearest the model's own FRF peak

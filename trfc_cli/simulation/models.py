@@ -1,4 +1,4 @@
-"""The two linear models of DESIGN.md §1: state space, transfer function, natural frequency.
+"""The two linear models of docs/method.md: state space, transfer function, natural frequency.
 
 Steering states x = [θ, ω, Tα]: column angle [rad], column speed [rad/s] and aligning torque
 [N m], positive when it turns the column back to centre. Input: assist-motor current iq [A].
@@ -69,7 +69,7 @@ def steering_model(p: SteeringParameters, *, mu: float, speed_mps: float) -> Lin
     """Steering model at friction `mu` and vehicle speed `speed_mps`.
 
     Raises:
-        ParameterError: the model is unstable (the tire relaxation condition of DESIGN.md §1).
+        ParameterError: the model is unstable (the tire relaxation condition of docs/method.md).
     """
     _check_speed(speed_mps)
     tau = p.ry_m / speed_mps

@@ -1,6 +1,6 @@
 """Vehicle parameter sets: the paper's Table 1, a lightly damped variant, or a TOML file.
 
-Symbols follow DESIGN.md §2. Attribute docstrings give the units; angles are in radians.
+Symbols follow docs/parameters.md. Attribute docstrings give the units; angles are in radians.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from trfc.errors import ParameterError, reading
 
 @dataclass(frozen=True)
 class SteeringParameters:
-    """Column-assist steering system with a relaxed aligning torque (DESIGN.md §1)."""
+    """Column-assist steering system with a relaxed aligning torque (docs/method.md)."""
 
     gs: float
     """Steering ratio Gs, column angle over road-wheel angle [1]."""
@@ -43,7 +43,7 @@ class SteeringParameters:
 
 @dataclass(frozen=True)
 class WheelParameters:
-    """In-wheel-motor drive system with a relaxed longitudinal tire force (DESIGN.md §1)."""
+    """In-wheel-motor drive system with a relaxed longitudinal tire force (docs/method.md)."""
 
     radius_m: float
     """Wheel radius R [m]."""
@@ -103,7 +103,7 @@ _PAPER = VehicleParameters(
         kw_nm_per_a=1.5,  # not in the paper: a typical in-wheel-motor torque constant
         bw_nm_s_per_rad=0.1,  # not in the paper: small bearing and motor damping
         sigma_x_m=0.5,
-        cx_per_mu_n=1.25e5,  # DESIGN.md §2: fits the paper's Fig. 4 slip stiffness
+        cx_per_mu_n=1.25e5,  # docs/parameters.md: fits the paper's Fig. 4 slip stiffness
         cx_offset_n=0.0,
     ),
     mass_kg=1274.0,

@@ -1,4 +1,4 @@
-"""The models against DESIGN.md §1-2: transfer functions, natural frequencies, stability."""
+"""The models against docs/method.md and docs/parameters.md: transfer functions, natural frequencies, stability."""
 
 import math
 
@@ -16,7 +16,7 @@ PAPER = PRESETS["paper"]
 @pytest.mark.parametrize("preset", sorted(PRESETS))
 @pytest.mark.parametrize("mu", [0.15, 0.2, 0.5, 0.8, 1.0])
 def test_state_space_has_design_transfer_functions(preset, mu):
-    """The simulated state space and DESIGN.md's transfer function are the same system."""
+    """The simulated state space and docs/method.md's transfer function are the same system."""
     vehicle = PRESETS[preset]
     for model in (
         steering_model(vehicle.steering, mu=mu, speed_mps=15.0),
@@ -27,12 +27,12 @@ def test_state_space_has_design_transfer_functions(preset, mu):
         assert_allclose(den, model.den / model.den[0], rtol=1e-10)
         expected_num = np.concatenate([np.zeros(den.size - model.num.size), model.num])
         expected_num = expected_num / model.den[0]
-        # ss2tf leaves ~1e-14 of the largest coefficient where DESIGN.md has an exact zero.
+        # ss2tf leaves ~1e-14 of the largest coefficient where docs/method.md has an exact zero.
         assert_allclose(num[0], expected_num, rtol=1e-9, atol=1e-12 * np.abs(expected_num).max())
 
 
 def test_steering_design_formulas_by_hand():
-    """DESIGN.md writes ω/iq = Gm K s(τs+1) / (τJd s³ + (Jd+τBd) s² + Bd s + kα/Gs²)."""
+    """docs/method.md writes ω/iq = Gm K s(τs+1) / (τJd s³ + (Jd+τBd) s² + Bd s + kα/Gs²)."""
     p = PAPER.steering
     tau = p.ry_m / 15.0
     k_alpha = 0.8 / p.a_mu
@@ -43,12 +43,12 @@ def test_steering_design_formulas_by_hand():
 
 @pytest.mark.parametrize(
     ("mu", "f0_hz", "zeta"),
-    # DESIGN.md §2: "f0 = 1.00 Hz at μ = 0.2 (ζ ≈ 1.4) and 2.00 Hz at μ = 0.8 (ζ ≈ 0.7)".
+    # docs/parameters.md: "f0 = 1.00 Hz at μ = 0.2 (ζ ≈ 1.4) and 2.00 Hz at μ = 0.8 (ζ ≈ 0.7)".
     [(0.2, 1.00, 1.4), (0.8, 2.00, 0.7)],
 )
 def test_paper_steering_natural_frequency(mu, f0_hz, zeta):
     model = steering_model(PAPER.steering, mu=mu, speed_mps=15.0)
-    # DESIGN.md quotes two decimals; eq. 23 gives 1.0010 and 2.0019 Hz.
+    # docs/parameters.md quotes two decimals; eq. 23 gives 1.0010 and 2.0019 Hz.
     assert model.natural_frequency_hz == pytest.approx(f0_hz, abs=0.005)
     assert model.damping_ratio == pytest.approx(zeta, abs=0.05)
 
@@ -64,7 +64,7 @@ def test_natural_frequency_squared_is_linear_in_mu():
 
 
 def test_wheel_mode_is_in_the_design_range():
-    """DESIGN.md §1-2: fx ≈ R/(2π) sqrt(Cx/(σx J)), 16-21 Hz for 60-100 kN of slip stiffness."""
+    """docs/method.md and docs/parameters.md: fx ≈ R/(2π) sqrt(Cx/(σx J)), 16-21 Hz for 60-100 kN of slip stiffness."""
     w = PAPER.wheel
     for mu in (0.48, 0.8):
         model = wheel_model(w, mu=mu, speed_mps=15.0)
@@ -77,7 +77,7 @@ def test_wheel_mode_is_in_the_design_range():
 @pytest.mark.parametrize("preset", sorted(PRESETS))
 @pytest.mark.parametrize("mu", [0.2, 0.8])
 def test_frf_peak_sits_at_the_natural_frequency(preset, mu):
-    """The amplitude ratio peaks at f0; the relaxation zero moves it a little (DESIGN.md §1)."""
+    """The amplitude ratio peaks at f0; the relaxation zero moves it a little (docs/method.md)."""
     vehicle = PRESETS[preset]
     steer = steering_model(vehicle.steering, mu=mu, speed_mps=15.0)
     wheel = wheel_model(vehicle.wheel, mu=mu, speed_mps=15.0)
@@ -89,7 +89,7 @@ def test_frf_peak_sits_at_the_natural_frequency(preset, mu):
 
 
 def test_table1_damping_read_as_rad_is_refused():
-    """Bd = 0.03 N m s/rad (Table 1 misread) is unstable at μ = 0.8 (DESIGN.md §2)."""
+    """Bd = 0.03 N m s/rad (Table 1 misread) is unstable at μ = 0.8 (docs/parameters.md)."""
     wrong = SteeringParameters(**{**PAPER.steering.__dict__, "bd": 0.03})
     assert steering_model(wrong, mu=0.1, speed_mps=15.0).damping_ratio > 0  # stable at low μ
     with pytest.raises(
