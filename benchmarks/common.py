@@ -6,7 +6,6 @@ import dataclasses
 import statistics
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 from trfc.parsers.series import LogData, TimeSeries
@@ -33,7 +32,7 @@ def simulated(
     )
     drive = simulate_drive(PRESETS[preset], settings)
     signals = {n: TimeSeries(n, s.unit, s.time_s, s.values, n) for n, s in drive.signals.items()}
-    return LogData(Path(f"{preset}.sim"), "sim", 0, signals, ()), drive
+    return LogData(None, "memory", 0, signals, (), label=f"{preset} simulation"), drive
 
 
 def tiled(log: LogData, times: int, period_s: float) -> LogData:

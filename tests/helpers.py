@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from trfc.parsers.series import LogData, TimeSeries
 from trfc.simulation.scenarios import MuStep
 from trfc.simulation.simulate import (
@@ -41,5 +39,10 @@ def as_log(drive: SimulatedDrive) -> LogData:
         for name, s in drive.signals.items()
     }
     return LogData(
-        path=Path("simulated.mcap"), format="mcap", start_time_ns=0, signals=signals, sources=()
+        path=None,
+        format="memory",
+        start_time_ns=0,
+        signals=signals,
+        sources=(),
+        label="simulated",
     )

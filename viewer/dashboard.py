@@ -483,7 +483,7 @@ class Dashboard:
                 lines.append(f"- {key}: f0² = {entry['c']:.4g} Hz² · μ + {entry['d']:.4g} Hz²")
         lines += [
             "",
-            f"**input:** `{s['input']['file']}`, SHA-256 `{s['input']['sha256'][:16]}…`, {s['tool']}",
+            f"**input:** `{s['input']['file']}`, SHA-256 `{(s['input']['sha256'] or '-')[:16]}…`, {s['tool']}",
         ]
         return "\n".join(lines)
 

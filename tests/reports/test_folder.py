@@ -204,3 +204,24 @@ def test_calibration_output_errors(log_file, tmp_path):
         result.stderr
         == f"trfc: error: {out}: {tmp_path / 'file'} is a file, not a folder; choose another output path\n"
     )
+
+
+def test_folder_given_for_a_file_output(log_file, tmp_path):
+    result = runner.invoke(app, ["calibrate", f"{log_file}:0.8", "-o", str(tmp_path)])
+    assert result.exit_code == 1
+    assert result.stderr == f"trfc: error: {tmp_path}: is a folder, not a file; give a file name\n"
+
+
+def test_simulated_log_on_a_full_disk_leaves_nothing(tmp_path, monkeypatch):
+    def full(*_args, **_kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr("trfc.simulation.writers._write_mcap", full)
+    out = tmp_path / "log.mcap"
+    result = runner.invoke(app, ["simulate", "--mu", "0.8", "--duration", "2", str(out)])
+    assert result.exit_code == 1
+    assert (
+        result.stderr
+        == f"trfc: error: {out}: no space left on the device; free some or choose another output path\n"
+    )
+    assert _names(tmp_path) == []

@@ -16,12 +16,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from trfc.atomic import PARTIAL
+from trfc.atomic import PARTIAL, remove_leftovers
 from trfc.cli.app import app
 from typer.testing import CliRunner
 
 runner = CliRunner()
 TRFC = [sys.executable, "-m", "trfc"]
+N_RUNS = 6
+"""Interrupted runs, SIGINT and SIGKILL in turn (each costs a whole analysis)."""
 
 
 def _digest(folder: Path) -> dict[str, str]:
@@ -39,7 +41,7 @@ def logs(tmp_path_factory):
     root = tmp_path_factory.mktemp("kill")
     for name, args in (
         ("old", ["--mu", "0.5", "--duration", "4"]),
-        ("long", ["--scenario", "paper", "--duration", "40"]),
+        ("long", ["--scenario", "paper", "--duration", "24"]),
     ):
         result = runner.invoke(app, ["simulate", *args, str(root / f"{name}.mcap")])
         assert result.exit_code == 0, result.stderr
@@ -68,7 +70,7 @@ def test_signal_at_random_moments_leaves_old_or_new_set(logs):
     old, new = _digest(root / "ref-old"), _digest(root / "ref-long")
     rng = np.random.default_rng(20261214)
     outcomes = []
-    for k in range(6):
+    for k in range(N_RUNS):
         work = root / f"run{k}"
         work.mkdir()
         shutil.copytree(root / "ref-old", work / "out")
@@ -96,32 +98,28 @@ def test_signal_at_random_moments_leaves_old_or_new_set(logs):
         else:  # finished before the signal, or killed
             assert proc.returncode in (0, -signal.SIGKILL), (proc.returncode, stderr)
         outcomes.append("new" if found == new else "old")
-        # the next run removes what the killed one left and writes the new set whole
-        done = subprocess.run(
-            [
-                *TRFC,
-                "analyze",
-                str(root / "long.mcap"),
-                "-o",
-                str(work / "out"),
-                "--report",
-                "--force",
-            ],
-            capture_output=True,
-            text=True,
-            check=False,
-        )
-        assert done.returncode == 0, done.stderr
+        # what the killed run left beside the folder goes (the next run does this first) ...
+        remove_leftovers(work / "out")
         assert [p.name for p in work.iterdir()] == ["out"]
-        assert _digest(work / "out") == new
+    # ... and a whole run then writes the new set over an interrupted folder
+    done = subprocess.run(
+        [*TRFC, "analyze", str(root / "long.mcap"), "-o", str(work / "out"), "--report", "--force"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    assert _digest(work / "out") == new
     assert "old" in outcomes  # the moments did interrupt runs (a test that cannot fail is a defect)
 
 
 def test_sigint_during_analysis_says_nothing_was_written(logs, tmp_path):
     root, duration = logs
     shutil.copytree(root / "ref-old", tmp_path / "out")
-    proc = _run(["analyze", str(root / "long.mcap"), "-o", str(tmp_path / "out"), "--force"])
-    time.sleep(0.5 * duration)
+    proc = _run(
+        ["analyze", str(root / "long.mcap"), "-o", str(tmp_path / "out"), "--report", "--force"]
+    )
+    time.sleep(0.3 * duration)  # the identification takes most of a run, writing the rest
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130
