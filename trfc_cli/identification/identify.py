@@ -15,19 +15,18 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from trfc.errors import LogFormatError, UsageError
-from trfc.identification.arx import arx_track
-from trfc.identification.ct import ct_track
+from trfc.identification.methods import ESTIMATORS
 from trfc.identification.modes import Flag, FlagArray, ModeTrack
-from trfc.identification.rls import rls_track
 from trfc.identification.sanity import direction_problem, sample_rate_problem
-from trfc.identification.settings import METHODS, STEERING, WHEEL, SubsystemSettings
-from trfc.identification.spectral import WindowSpectra, spectral_track
+from trfc.identification.settings import STEERING, WHEEL, SubsystemSettings
+from trfc.identification.spectral import WindowSpectra
 from trfc.identification.windows import Windows, estimate_times, make_windows
 from trfc.parsers.resample import Gap, to_uniform_clock
 from trfc.parsers.series import LogData, TimeSeries
 
 FloatArray = NDArray[np.float64]
-ALL_METHODS = (*METHODS, "rls")
+ALL_METHODS = tuple(ESTIMATORS)
+"""Every method name (`trfc.defaults.METHODS`)."""
 ESTIMATES_PER_LOGGED = 100
 """At most this many estimate times per logged sample of the longest signal: more means
 the stamps span far more time than the samples cover."""
@@ -47,8 +46,6 @@ class SubsystemIdentification:
     """Per-window H1 and coherence (when the spectral method ran)."""
     arx_order: int | None
     """ARX order used (when ARX ran)."""
-    input_std_a: FloatArray
-    """Motor-current standard deviation per window [A]."""
     gaps: tuple[Gap, ...]
     """Gaps in this subsystem's signals."""
     sources: dict[str, str]
@@ -121,7 +118,7 @@ def identify(
     )
     if (last - first) / hop > ESTIMATES_PER_LOGGED * logged + ESTIMATES_SLACK:
         raise LogFormatError(
-            f"{data.path.name}: the signals span {first:.6g}-{last:.6g} s with {logged} samples "
+            f"{data.name}: the signals span {first:.6g}-{last:.6g} s with {logged} samples "
             f"at most: the timestamps are implausible for the sample count (signals stamped by "
             "different clocks, or a far-off stamp?)"
         )
@@ -157,9 +154,7 @@ def _identify_subsystem(
         n_samples=clock.n_samples,
         window_s=settings.window_s,
     )
-    flags, input_std = _base_flags(
-        u, y, windows, settings=settings, data=data, clock_s=clock.time_s
-    )
+    flags = _base_flags(u, y, windows, settings=settings, data=data, clock_s=clock.time_s)
     too_slow = sample_rate_problem(u_series, y_series, settings)
     if too_slow is not None:
         warnings.append(too_slow)
@@ -167,16 +162,12 @@ def _identify_subsystem(
     tracks: dict[str, ModeTrack] = {}
     spectra = None
     order = None
-    if "ct" in methods:
-        tracks["ct"] = ct_track(u, y, windows, settings, flags)
-    if "arx" in methods:
-        tracks["arx"], order = arx_track(
-            u, y, windows, settings, flags, clock_start_s=clock.start_s
-        )
-    if "spectral" in methods:
-        tracks["spectral"], spectra = spectral_track(u, y, windows, settings, flags)
-    if "rls" in methods:
-        tracks["rls"] = rls_track(u, y, windows, settings, flags)
+    for name, estimator in ESTIMATORS.items():  # registry order: the columns' order
+        if name in methods:
+            run = estimator(u, y, windows, settings, flags, clock_start_s=clock.start_s)
+            tracks[name] = run.track
+            spectra = run.spectra if run.spectra is not None else spectra
+            order = run.arx_order if run.arx_order is not None else order
     sources = {"input": u_series.source, "output": y_series.source}
     swapped = direction_problem(u, y, settings, tracks, sources=sources)
     if swapped is not None:
@@ -189,7 +180,6 @@ def _identify_subsystem(
         tracks=tracks,
         spectra=spectra,
         arx_order=order,
-        input_std_a=input_std,
         gaps=clock.gaps,
         sources=sources,
         clock_start_s=clock.start_s,
@@ -213,8 +203,8 @@ def _base_flags(
     settings: SubsystemSettings,
     data: LogData,
     clock_s: FloatArray,
-) -> tuple[FlagArray, FloatArray]:
-    """Flags every method shares, and the input standard deviation per window [A]."""
+) -> FlagArray:
+    """Flags every method shares."""
     n = windows.end_s.size
     flags = np.zeros(n, dtype=np.int64)
     flags[~windows.covered] |= Flag.NOT_COVERED
@@ -248,7 +238,7 @@ def _base_flags(
             np.abs(slope) > settings.max_acceleration_mps2
         )
         flags[cov & unsteady] |= Flag.SPEED_NOT_STEADY
-    return flags, input_std
+    return flags
 
 
 def _on_clock(series: TimeSeries | None, clock_s: FloatArray) -> FloatArray | None:

@@ -1,0 +1,33 @@
+"""Command-line argument syntax that only the `trfc` command has (``LOG:MU``)."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from trfc.errors import UsageError
+from trfc.friction.calibration import MU_RANGE
+
+MU_SUFFIX_RANGE = MU_RANGE
+"""A μ after ':' must be in (low, high] [1]: the range analyze accepts."""
+
+
+def parse_log_spec(text: str) -> tuple[Path, float | None]:
+    """``snow.csv:0.2`` → (snow.csv, 0.2); ``snow.csv`` → (snow.csv, None).
+
+    A suffix that is not a number belongs to the path (``C:/logs/drive.mcap``).
+
+    Raises:
+        UsageError: the suffix is a number outside (0, 1.5], the range analyze accepts.
+    """
+    head, sep, tail = text.rpartition(":")
+    if sep and head and re.fullmatch(r"[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?", tail):
+        mu = float(tail)
+        low, high = MU_SUFFIX_RANGE
+        if not low < mu <= high:
+            raise UsageError(
+                f"{text}: μ {mu:g} after ':' must be in ({low:g}, {high:g}], the range analyze "
+                "accepts"
+            )
+        return Path(head), mu
+    return Path(text), None
