@@ -106,3 +106,25 @@ def test_unusable_subsystem_beside_a_good_one_is_missing_with_a_warning(drive_08
     )
     assert result.missing == {"wheel": reason}
     assert result.warnings == (f"wheel: not identified: {reason}",)
+
+
+def test_signals_stamped_by_different_clocks_are_refused_before_allocating():
+    """Current from 0 s, speed from 1e9 s (boot time against epoch): 2e10 estimate times."""
+    from trfc.errors import LogFormatError  # noqa: PLC0415
+    from trfc.parsers.series import LogData  # noqa: PLC0415
+
+    t = np.arange(1000) / 100.0
+    signals = {
+        "steer_current": TimeSeries("steer_current", "A", t, np.sin(t), "a"),
+        "steer_speed": TimeSeries("steer_speed", "rad/s", t + 1e9, np.sin(t), "b"),
+    }
+    log = LogData(
+        path=None, format="mcap", start_time_ns=0, signals=signals, sources=(), label="clocks"
+    )
+    with pytest.raises(
+        LogFormatError,
+        match=r"^clocks: the signals span 0-1e\+09 s with 1000 samples at most: the timestamps are "
+        r"implausible for the sample count \(signals stamped by different clocks, or a far-off "
+        r"stamp\?\)$",
+    ):
+        identify(log, methods=("ct",))
