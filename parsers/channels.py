@@ -4,6 +4,15 @@
 steer_current = { topic = "/eps/motor", field = "current_q" }
 steer_speed   = { topic = "/eps/column", field = "velocity[0]", scale = 0.0174533 }
 wheel_speed   = { column = "wheel_fl_rad_s" }
+
+Automotive logs (MDF4, CAN with DBC files; `parsers.signal_kinds` reads these entries):
+
+[dbc]
+files = ["vehicle.dbc"]                      # relative to the map file
+[channels]
+steer_current = { message = "EPS_1", signal = "MotorCurrent", bus = 0 }
+steer_speed   = { derive = "rate", of = { channel = "SteerAngle", group = 3 }, smoothing_s = 0.02 }
+wheel_speed   = { derive = "mean", of = [{ message = "WHL", signal = "FL" }, { message = "WHL", signal = "FR" }] }
 """
 
 from __future__ import annotations
@@ -32,9 +41,39 @@ class ChannelSpec:
     """CSV column."""
     scale: float = 1.0
     """Factor from the logged unit to the canonical SI unit."""
+    channel: str | None = None
+    """MDF4 channel name."""
+    group: int | None = None
+    """MDF4 channel group index, where a channel name is in several groups."""
+    source: str | None = None
+    """MDF4 acquisition source (or group acquisition name), where a name is ambiguous."""
+    message: str | None = None
+    """CAN message name in the DBC files."""
+    signal: str | None = None
+    """Signal of `message`."""
+    bus: int | None = None
+    """CAN bus (channel) number; None takes the message from every bus."""
+    unit: str | None = None
+    """Unit of the logged values when the log's own unit is missing or wrong."""
+    file_unit: bool = True
+    """Convert the unit the log states (DBC, MDF) to SI; False when `scale` alone is the factor."""
+    derive: str | None = None
+    """``rate`` or ``mean`` for a derived channel (`inputs` hold its sources)."""
+    inputs: tuple[ChannelSpec, ...] = ()
+    """Sources of a derived channel."""
+    smoothing_s: float | None = None
+    """Savitzky-Golay window of a derived rate [s]."""
+    dbc: tuple[Path, ...] = ()
+    """DBC files of the map's ``[dbc]`` table."""
+    origin: str = ""
+    """File name of the map the entry came from, for messages."""
 
     def describe(self) -> str:
         """Where the signal is, in the channel-map notation."""
+        if self.derive is not None or self.message is not None or self.channel is not None:
+            from trfc.parsers.signal_kinds import describe  # noqa: PLC0415 - the kinds import us
+
+            return describe(self)
         where = self.column if self.column is not None else f"{self.topic}"
         if self.field:
             where += f" {format_field_path(self.field)}"
@@ -64,7 +103,15 @@ def load_channel_map(path: Path) -> ChannelMap:
             f"{path.name}: no [channels] table; write e.g. "
             '[channels] steer_current = { topic = "/eps/motor", field = "current_q" }'
         )
-    return {name: _spec(name, entry, source=path.name) for name, entry in table.items()}
+    from trfc.parsers.signal_kinds import KIND_KEYS, dbc_files, kind_spec  # noqa: PLC0415
+
+    dbc = dbc_files(raw, path)
+    return {
+        name: kind_spec(name, entry, source=path.name, dbc=dbc)
+        if isinstance(entry, dict) and set(entry) & KIND_KEYS
+        else _spec(name, entry, source=path.name)
+        for name, entry in table.items()
+    }
 
 
 def _spec(name: str, entry: object, *, source: str) -> ChannelSpec:

@@ -8,6 +8,8 @@ message at a time.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -157,8 +159,10 @@ def make_plan(
             )
         return ChannelPlan(channel, schema, [], None)
     try:
-        decoder = _decoder(encoding, schema)
-        sample = decoder(first_payload)
+        # mcap_ros2 prints the schemas it cannot parse (service events: "Error with: ... ---")
+        with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
+            decoder = _decoder(encoding, schema)
+            sample = decoder(first_payload)
     except Exception as err:
         if specs:
             raise LogFormatError(

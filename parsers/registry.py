@@ -10,9 +10,12 @@ from pathlib import Path
 from typing import Protocol
 
 from trfc.errors import InputFileError, LogFormatError
+from trfc.parsers.can_reader import CanReader
 from trfc.parsers.channels import ChannelMap
 from trfc.parsers.csv_reader import CsvReader
+from trfc.parsers.derive import read_with_derived
 from trfc.parsers.mcap_reader import McapReader
+from trfc.parsers.mdf_reader import MdfReader
 from trfc.parsers.series import LogData
 
 
@@ -43,6 +46,8 @@ def register(reader: LogReader) -> None:
 
 register(McapReader())
 register(CsvReader())
+register(MdfReader())
+register(CanReader())
 
 
 def read_log(
@@ -50,7 +55,9 @@ def read_log(
 ) -> LogData:
     """Read a log with the reader registered for its suffix.
 
-    Options (`time_column`, `time_unit`) go to readers that take them.
+    Options (`time_column`, `time_unit`; `dbc`: DBC paths joined with `os.pathsep`) go to
+    readers that take them. Derived channels of a map are resolved here for readers that do
+    not resolve them themselves (`parsers.derive`).
 
     Raises:
         InputFileError: the file does not exist.
@@ -64,4 +71,9 @@ def read_log(
         raise LogFormatError(
             f"{path.name}: trfc reads {known} logs, not {path.suffix or 'files without a suffix'!r}"
         )
+    if channel_map and not getattr(reader, "derives", False):
+        if any(spec.derive for spec in channel_map.values()):
+            return read_with_derived(
+                lambda m: reader.read(path, channel_map=m, **options), channel_map
+            )
     return reader.read(path, channel_map=channel_map, **options)

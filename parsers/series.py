@@ -47,6 +47,8 @@ class SourceStats:
     """Number of intervals longer than `GAP_PERIODS` median periods."""
     longest_gap_s: float
     """Longest interval between samples [s]."""
+    fields: tuple[str, ...] = ()
+    """Signals it carries with their units, e.g. ``EngineSpeed [rpm]`` (CAN messages, MDF4)."""
 
 
 GAP_PERIODS = 3.0
@@ -60,7 +62,7 @@ class LogData:
     path: Path
     """The log file."""
     format: str
-    """``mcap`` or ``csv``."""
+    """``mcap``, ``csv``, ``mdf`` or ``can``."""
     start_time_ns: int
     """Absolute time of t = 0 as the log states it [ns] (0 if the log has no epoch)."""
     signals: dict[str, TimeSeries]

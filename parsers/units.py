@@ -17,6 +17,7 @@ _FACTORS: dict[str, dict[str, float]] = {
     },
     "m/s": {"m/s": 1.0, "km/h": 1.0 / 3.6, "kph": 1.0 / 3.6, "mph": 0.44704},
     "1": {"1": 1.0, "": 1.0, "-": 1.0},
+    "rad": {"rad": 1.0, "deg": math.pi / 180.0, "°": math.pi / 180.0, "grad": math.pi / 180.0},
 }
 
 

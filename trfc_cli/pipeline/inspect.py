@@ -5,19 +5,44 @@ from __future__ import annotations
 import math
 from datetime import UTC, datetime
 
-from trfc.parsers.series import GAP_PERIODS, LogData
+from trfc.parsers.series import GAP_PERIODS, LogData, SourceStats
 from trfc.parsers.signals import CANONICAL_SIGNALS
+
+
+WORDS = {
+    "mcap": ("topics", "messages"),
+    "csv": ("columns", "values"),
+    "mdf": ("groups", "records"),
+    "can": ("messages", "frames"),
+}
+"""What a format's sources and their samples are called."""
+BURST_SPAN_S = 1e-3
+"""A source whose samples all lie within this span [s] is a burst: it has no rate."""
+BURSTY = 10.0
+"""Samples come in bursts when the mean interval is this many times the median one."""
+
+
+def rate_text(stats: SourceStats) -> str:
+    """The rate column [Hz]: median-interval rate, ``burst``, or ``~mean*`` for bursty sources."""
+    if stats.count < 2 or not math.isfinite(stats.rate_hz):  # noqa: PLR2004
+        return "-"
+    span = stats.end_s - stats.start_s
+    if span < BURST_SPAN_S:
+        return "burst"
+    mean_rate = (stats.count - 1) / span
+    if stats.rate_hz > BURSTY * mean_rate:
+        return f"~{mean_rate:.1f}*"
+    return f"{stats.rate_hz:.1f}"
 
 
 def inspect_lines(data: LogData) -> list[str]:
     """Lines describing `data`, for a terminal."""
-    what = "topics" if data.format == "mcap" else "columns"
+    what, unit = WORDS.get(data.format, ("sources", "samples"))
     count = sum(s.count for s in data.sources)
     start = ""
     if data.start_time_ns:
         stamp = datetime.fromtimestamp(data.start_time_ns / 1e9, tz=UTC)
         start = f" from {stamp.isoformat(timespec='milliseconds').replace('+00:00', 'Z')}"
-    unit = "messages" if data.format == "mcap" else "values"
     lines = [
         (
             f"{data.path.name}: {data.format.upper()}, {data.duration_s:.3f} s{start}, "
@@ -30,12 +55,20 @@ def inspect_lines(data: LogData) -> list[str]:
         f"  {what[:-1]:<{name_w}}  {'type':<{kind_w}}  {unit:>9}  {'rate [Hz]':>9}  "
         f"{'span [s]':>15}  gaps (> {GAP_PERIODS:g} periods, longest interval [s])"
     )
+    bursty = False
     for s in data.sources:
-        rate = f"{s.rate_hz:9.1f}" if math.isfinite(s.rate_hz) else f"{'-':>9}"
+        rate = f"{rate_text(s):>9}"
+        bursty = bursty or rate.endswith("*")
         span = f"{s.start_s:7.3f}-{s.end_s:<7.3f}" if s.count else f"{'-':>15}"
         gaps = f"{s.gaps} ({s.longest_gap_s:.4f})" if s.count > 1 else "-"
         lines.append(
             f"  {s.name:<{name_w}}  {s.kind:<{kind_w}}  {s.count:>9}  {rate}  {span}  {gaps}"
+        )
+        lines.extend(_fields(s.fields, indent=4 + name_w))
+    if bursty:
+        lines.append(
+            "  * in bursts (median interval far below the mean): the rate is count / span; "
+            "'burst': all within 1 ms"
         )
     lines.append("canonical signals:")
     for name, canon in CANONICAL_SIGNALS.items():
@@ -45,4 +78,17 @@ def inspect_lines(data: LogData) -> list[str]:
             lines.append(f"  {name:<14} {unit_text:<8} not found ({canon.needed_for})")
         else:
             lines.append(f"  {name:<14} {unit_text:<8} ← {sig.source}  ({sig.values.size} samples)")
+    return lines
+
+
+def _fields(fields: tuple[str, ...], *, indent: int, width: int = 100) -> list[str]:
+    """The signals of a message or group, wrapped."""
+    lines, line = [], ""
+    for f in fields:
+        if line and len(line) + len(f) + 2 > width - indent:
+            lines.append(" " * indent + line + ",")
+            line = ""
+        line = f"{line}, {f}" if line else f
+    if line:
+        lines.append(" " * indent + line)
     return lines

@@ -1,0 +1,290 @@
+"""CAN frames of a log file as arrays: candump -L, Vector ASC and BLF, PEAK TRC.
+
+Every format is read with python-can's reader for it. A regular ``candump -L`` file (one
+``(time) interface id#data`` frame per line) is parsed in bulk with numpy instead, which the
+test suite checks against python-can's `CanutilsLogReader` on the same files; any line the
+bulk parser does not recognise sends the whole file through python-can.
+
+Bus numbers are the ones the file shows: the digits of a candump interface (``can1`` → 1),
+the channel of an ASC, BLF or TRC file (1-based, as CANoe and PCAN-View count).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from trfc.errors import LogFormatError, reading
+from trfc.parsers.dbc import ByteMatrix, require_automotive
+
+CAN_SUFFIXES = (".log", ".asc", ".blf", ".trc")
+"""Suffixes of the CAN log formats."""
+_ONE_BASED = (".asc", ".blf")
+"""Formats whose python-can reader counts channels from 0 where the file counts from 1."""
+
+
+@dataclass(frozen=True)
+class FrameLog:
+    """The data frames of a log, one row per frame, in file order."""
+
+    time_s: NDArray[np.float64]
+    """Timestamps as the log states them [s] (an epoch or from the start of the log)."""
+    arbitration_id: NDArray[np.uint32]
+    """Identifiers (11 or 29 bits)."""
+    extended: NDArray[np.bool_]
+    """29-bit identifier."""
+    bus: NDArray[np.int64]
+    """Bus (channel) number as the file shows it; -1 when the log names none."""
+    length: NDArray[np.int64]
+    """Data bytes of each frame (0-8, CAN FD up to 64)."""
+    data: ByteMatrix
+    """Frame bytes, zero-padded to the longest frame."""
+    fd: NDArray[np.bool_]
+    """CAN FD frame."""
+    skipped: int = 0
+    """Remote and error frames, not decoded."""
+
+    @property
+    def count(self) -> int:
+        """Number of data frames."""
+        return int(self.time_s.size)
+
+    def take(self, rows: NDArray[np.bool_] | NDArray[np.int64]) -> FrameLog:
+        """The frames at `rows`."""
+        return FrameLog(
+            self.time_s[rows],
+            self.arbitration_id[rows],
+            self.extended[rows],
+            self.bus[rows],
+            self.length[rows],
+            self.data[rows],
+            self.fd[rows],
+        )
+
+
+def read_frames(path: Path) -> FrameLog:
+    """Read every data frame of a CAN log.
+
+    Raises:
+        UsageError: the automotive extra is missing.
+        InputFileError: the file cannot be read.
+        LogFormatError: python-can cannot parse the file, or it holds no data frame.
+    """
+    require_automotive()
+    suffix = path.suffix.lower()
+    frames = None
+    if suffix == ".log":
+        with reading(path, "CAN log"):
+            raw = path.read_bytes()
+        frames = parse_candump(raw)
+    if frames is None:
+        frames = _python_can(path, one_based=suffix in _ONE_BASED)
+    if frames.count == 0:
+        raise LogFormatError(
+            f"{path.name}: no CAN data frames in the file"
+            + (f" ({frames.skipped} remote or error frames)" if frames.skipped else "")
+        )
+    return frames
+
+
+def _python_can(path: Path, *, one_based: bool) -> FrameLog:
+    import can  # noqa: PLC0415 - optional dependency
+
+    times: list[float] = []
+    ids: list[int] = []
+    ext: list[bool] = []
+    buses: list[int] = []
+    fds: list[bool] = []
+    payloads: list[bytes] = []
+    skipped = 0
+    names: dict[object, int] = {}
+    try:
+        with reading(path, "CAN log"), can.LogReader(path) as reader:
+            for msg in reader:
+                if msg.is_remote_frame or msg.is_error_frame:
+                    skipped += 1
+                    continue
+                times.append(msg.timestamp)
+                ids.append(msg.arbitration_id)
+                ext.append(msg.is_extended_id)
+                channel = msg.channel
+                if channel not in names:
+                    names[channel] = _bus_number(channel, one_based=one_based)
+                buses.append(names[channel])
+                fds.append(msg.is_fd)
+                payloads.append(bytes(msg.data))
+    except (ValueError, IndexError, KeyError, EOFError, UnicodeDecodeError) as err:
+        raise LogFormatError(f"{path.name}: python-can cannot read it: {err}") from err
+    except can.CanError as err:
+        raise LogFormatError(f"{path.name}: python-can cannot read it: {err}") from err
+    lengths = np.array([len(p) for p in payloads], dtype=np.int64)
+    width = int(lengths.max()) if lengths.size else 8
+    data = np.zeros((len(payloads), max(width, 8)), dtype=np.uint8)
+    for n in np.unique(lengths).tolist():
+        rows = np.flatnonzero(lengths == n)
+        if n:
+            joined = b"".join(payloads[r] for r in rows.tolist())
+            data[rows, :n] = np.frombuffer(joined, dtype=np.uint8).reshape(rows.size, n)
+    return FrameLog(
+        np.array(times, dtype=np.float64),
+        np.array(ids, dtype=np.uint32),
+        np.array(ext, dtype=bool),
+        np.array(buses, dtype=np.int64),
+        lengths,
+        data,
+        np.array(fds, dtype=bool),
+        skipped,
+    )
+
+
+def _bus_number(channel: object, *, one_based: bool) -> int:
+    if isinstance(channel, int):
+        return channel + 1 if one_based else channel
+    digits = re.search(r"(\d+)$", str(channel or ""))
+    return int(digits.group(1)) if digits else -1
+
+
+_HEX = np.full(256, 255, dtype=np.uint8)
+for _k, _c in enumerate(b"0123456789abcdef"):
+    _HEX[_c] = _k
+for _k, _c in enumerate(b"ABCDEF"):
+    _HEX[_c] = 10 + _k
+_CHUNK = 1 << 17
+"""Lines parsed together (bounds the temporary index arrays)."""
+
+
+def parse_candump(raw: bytes) -> FrameLog | None:
+    """Frames of a ``candump -L`` file in bulk; None when a line is not the plain layout.
+
+    A line is ``(seconds) interface id#hexdata``, ``id##Fhexdata`` for CAN FD (F: flags),
+    optionally followed by `` R`` or `` T``. Remote frames (``id#R``) go to python-can.
+    """
+    buf = np.frombuffer(raw, dtype=np.uint8)
+    if buf.size == 0:
+        return None
+    ends = np.flatnonzero(buf == ord("\n"))
+    if ends.size == 0 or ends[-1] != buf.size - 1:
+        ends = np.append(ends, buf.size)
+    starts = np.concatenate(([0], ends[:-1] + 1))
+    nonempty = ends - starts > 1
+    starts, ends = starts[nonempty], ends[nonempty]
+    ends = ends - (buf[ends - 1] == ord("\r"))
+    parts = [_parse_lines(buf, starts[k : k + _CHUNK], ends[k : k + _CHUNK]) for k in range(0, starts.size, _CHUNK)]
+    if any(p is None for p in parts):
+        return None
+    pieces = [p for p in parts if p is not None]
+    width = max(p[5].shape[1] for p in pieces)
+    data = np.concatenate([np.pad(p[5], ((0, 0), (0, width - p[5].shape[1]))) for p in pieces])
+    names: dict[bytes, int] = {}
+    bus_names = np.concatenate([p[2] for p in pieces])
+    unique, inverse = np.unique(bus_names, return_inverse=True)
+    for name in unique.tolist():
+        names[name] = _bus_number(name.decode("ascii", "replace"), one_based=False)
+    buses = np.array([names[n] for n in unique.tolist()], dtype=np.int64)[inverse]
+    return FrameLog(
+        np.concatenate([p[0] for p in pieces]),
+        np.concatenate([p[1] for p in pieces]),
+        np.concatenate([p[3] for p in pieces]),
+        buses,
+        np.concatenate([p[4] for p in pieces]),
+        data,
+        np.concatenate([p[6] for p in pieces]),
+    )
+
+
+def _parse_lines(buf: NDArray[np.uint8], starts: NDArray[np.int64], ends: NDArray[np.int64]) -> Any:
+    """Fields of the lines [starts, ends) of `buf`, or None if one is not a plain frame."""
+    lo, hi = int(starts[0]), int(ends[-1])
+    seg = buf[lo:hi]
+    starts, ends = starts - lo, ends - lo
+    if not bool(np.all(seg[starts] == ord("("))):
+        return None
+    closes = np.flatnonzero(seg == ord(")"))
+    spaces = np.flatnonzero(seg == ord(" "))
+    hashes = np.flatnonzero(seg == ord("#"))
+    close = _next(closes, starts)
+    space1 = _next(spaces, close)
+    space2 = _next(spaces, space1 + 1)
+    hash1 = _next(hashes, space2)
+    if close is None or space1 is None or space2 is None or hash1 is None:
+        return None
+    space3 = _next(spaces, space2 + 1, default=hi - lo)
+    frame_end = np.minimum(ends, space3)
+    ok = (close < ends) & (space1 == close + 1) & (space2 < hash1) & (hash1 < frame_end)
+    if not bool(ok.all()):
+        return None
+    fd = seg[np.minimum(hash1 + 1, seg.size - 1)] == ord("#")
+    data_start = np.where(fd, hash1 + 3, hash1 + 1)
+    n_chars = frame_end - data_start
+    if bool(np.any(n_chars < 0)) or bool(np.any(n_chars % 2)):
+        return None  # remote frames (id#R) and odd lines: python-can decides
+    time_s = _fixed(seg, starts + 1, close - starts - 1).astype(np.float64)
+    names = _fixed(seg, space1 + 1, space2 - space1 - 1)
+    id_len = hash1 - space2 - 1
+    ids = _hex_number(seg, space2 + 1, id_len)
+    data = _hex_bytes(seg, data_start, n_chars // 2)
+    if ids is None or data is None:
+        return None
+    extended = (id_len > 3) | (ids > 0x7FF)  # noqa: PLR2004 - candump writes 8 digits for 29 bits
+    return time_s, ids.astype(np.uint32), names, extended, (n_chars // 2).astype(np.int64), data, fd
+
+
+def _next(
+    positions: NDArray[np.int64], after: NDArray[np.int64] | None, default: int | None = None
+) -> Any:
+    """The first of `positions` at or after each of `after` (None past the end)."""
+    if after is None:
+        return None
+    k = np.searchsorted(positions, after)
+    if default is not None:
+        padded = np.append(positions, default)
+        return padded[k]
+    if bool(np.any(k >= positions.size)):
+        return None
+    return positions[k]
+
+
+def _chars(seg: NDArray[np.uint8], start: NDArray[np.int64], length: NDArray[np.int64]) -> Any:
+    width = max(int(length.max()), 1)
+    index = start[:, None] + np.arange(width)
+    inside = np.arange(width) < length[:, None]
+    chars = seg[np.minimum(index, seg.size - 1)]
+    chars[~inside] = 0
+    return chars, inside
+
+
+def _fixed(seg: NDArray[np.uint8], start: NDArray[np.int64], length: NDArray[np.int64]) -> Any:
+    chars, _ = _chars(seg, start, length)
+    return np.ascontiguousarray(chars).view(f"S{chars.shape[1]}").ravel()
+
+
+def _hex_number(
+    seg: NDArray[np.uint8], start: NDArray[np.int64], length: NDArray[np.int64]
+) -> NDArray[np.uint64] | None:
+    chars, inside = _chars(seg, start, length)
+    nibbles = _HEX[chars]
+    if bool(np.any(nibbles[inside] == 255)) or bool(np.any(length > 8)):  # noqa: PLR2004
+        return None
+    power = np.clip(length[:, None] - 1 - np.arange(chars.shape[1]), 0, None).astype(np.uint64)
+    weights = np.where(inside, np.uint64(16) ** power, np.uint64(0))
+    return np.asarray((nibbles.astype(np.uint64) * weights).sum(axis=1), dtype=np.uint64)
+
+
+def _hex_bytes(
+    seg: NDArray[np.uint8], start: NDArray[np.int64], count: NDArray[np.int64]
+) -> ByteMatrix | None:
+    width = max(int(count.max()), 8)
+    out = np.zeros((start.size, width), dtype=np.uint8)
+    for n in np.unique(count).tolist():
+        if n == 0:
+            continue
+        rows = np.flatnonzero(count == n)
+        nibbles = _HEX[seg[start[rows, None] + np.arange(2 * n)]]
+        if bool(np.any(nibbles == 255)):  # noqa: PLR2004
+            return None
+        out[rows, :n] = (nibbles[:, 0::2] << 4) | nibbles[:, 1::2]
+    return out
