@@ -61,6 +61,10 @@ def _root(
 ChannelsOption = Annotated[
     Path | None, typer.Option(help="Channel map (TOML) saying where each canonical signal is.")
 ]
+DbcOption = Annotated[
+    list[Path] | None,
+    typer.Option(help="CAN and MDF4 bus logs: a DBC file that decodes the frames (repeatable)."),
+]
 TimeColumnOption = Annotated[
     str | None, typer.Option(help="CSV only: the time column (default: found by name).")
 ]
@@ -199,22 +203,43 @@ def simulate(
 
 @app.command()
 def inspect(
-    log: Annotated[Path, typer.Argument(help="Drive log: .mcap or .csv.")],
+    log: Annotated[
+        Path, typer.Argument(help="Drive log: .mcap, .csv, .mf4, or a CAN log .log/.asc/.blf/.trc.")
+    ],
     *,
     channels: ChannelsOption = None,
+    dbc: DbcOption = None,
+    suggest_map: Annotated[
+        bool,
+        typer.Option(
+            "--suggest-map",
+            help="Print a channel-map TOML draft (chosen by names, units, rates) instead.",
+        ),
+    ] = False,
     time_column: TimeColumnOption = None,
     time_unit: TimeUnitOption = None,
 ) -> None:
-    """List a log's topics or columns (counts, rates, gaps) and the canonical signals found."""
+    """List a log's topics, columns, groups or messages (counts, rates, gaps) and the signals found."""
+    from trfc.parsers.can_reader import join_paths  # noqa: PLC0415
     from trfc.parsers.channels import load_channel_map  # noqa: PLC0415
     from trfc.parsers.registry import read_log  # noqa: PLC0415
     from trfc.pipeline.inspect import inspect_lines  # noqa: PLC0415
+    from trfc.pipeline.suggest import suggest_map as draft  # noqa: PLC0415
 
     with user_errors():
         channel_map = load_channel_map(channels) if channels else None
-        data = read_log(log, channel_map=channel_map, time_column=time_column, time_unit=time_unit)
+        data = read_log(
+            log,
+            channel_map=channel_map,
+            time_column=time_column,
+            time_unit=time_unit,
+            dbc=join_paths(dbc),
+        )
     for warning in data.warnings:
         typer.echo(f"trfc: warning: {warning}", err=True)
+    if suggest_map:
+        typer.echo(draft(data, dbc=tuple(dbc or ())), nl=False)
+        return
     for line in inspect_lines(data):
         typer.echo(line)
 
@@ -244,6 +269,7 @@ def analyze(
         typer.Option("-o", "--out", help="Output folder (default: trfc-<log name> here)."),
     ] = None,
     channels: ChannelsOption = None,
+    dbc: DbcOption = None,
     method: Annotated[
         MethodName,
         typer.Option(help="Natural-frequency method for the main f0 columns and μ."),
@@ -307,7 +333,7 @@ def analyze(
         settings = AnalysisSettings(
             method=method.value,
             methods=tuple(m.strip() for m in methods.split(",") if m.strip()),
-            options={"time_column": time_column, "time_unit": time_unit},
+            options={"time_column": time_column, "time_unit": time_unit, "dbc": _dbc(dbc)},
             calibration=_calibration(calibration),
             fusion=FusionSettings(method=fusion.value, tau0_s=tau0, restart_s=lateral_restart),
         )
@@ -326,6 +352,13 @@ def analyze(
     if view:
         with user_errors():
             _serve(out_dir, host="127.0.0.1", port=8080, compare=None)
+
+
+def _dbc(paths: list[Path] | None) -> str | None:
+    """The reader option for --dbc files."""
+    from trfc.parsers.can_reader import join_paths  # noqa: PLC0415
+
+    return join_paths(paths)
 
 
 def _calibration(path: Path | None) -> Calibration:
@@ -352,6 +385,7 @@ def calibrate(
         "calibration.json"
     ),
     channels: ChannelsOption = None,
+    dbc: DbcOption = None,
     method: Annotated[
         MethodName, typer.Option(help="Natural-frequency method (use the one analyze uses).")
     ] = MethodName.ct,
@@ -372,7 +406,9 @@ def calibrate(
         check_writable(out, force=force)
         channel_map = load_channel_map(channels) if channels else None
         cal = calibrate_logs(
-            logs, channel_map=channel_map, settings=AnalysisSettings(method=method.value)
+            logs,
+            channel_map=channel_map,
+            settings=AnalysisSettings(method=method.value, options={"dbc": _dbc(dbc)}),
         )
         write_calibration(cal, out, force=force)
         if report:
