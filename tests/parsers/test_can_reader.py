@@ -1,0 +1,173 @@
+"""CAN logs in four formats, written with python-can, decoded with a DBC made in code."""
+
+import json
+
+import can
+import numpy as np
+import pytest
+from trfc.cli.app import app
+from trfc.errors import ChannelError, LogFormatError
+from trfc.parsers.can_frames import _python_can, parse_candump
+from trfc.parsers.channels import load_channel_map
+from trfc.parsers.registry import read_log
+from typer.testing import CliRunner
+
+from tests.parsers.can_logs import MAP, UNKNOWN_ID, drive_messages, simulated, write_can_log, write_dbc
+
+runner = CliRunner()
+FORMATS = [".log", ".asc", ".blf", ".trc"]
+
+
+@pytest.fixture(scope="module")
+def drive_logs(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("can")
+    write_dbc(folder / "vehicle.dbc")
+    (folder / "map.toml").write_text(MAP.format(dbc="vehicle.dbc"))
+    drive = simulated([(0.0, 0.8)], 4.0, seed=1)
+    messages = drive_messages(drive)
+    logs = {fmt: write_can_log(folder / f"drive{fmt}", messages) for fmt in FORMATS}
+    return folder, drive, logs
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_every_format_gives_the_simulated_signals(drive_logs, fmt):
+    folder, drive, logs = drive_logs
+    data = read_log(logs[fmt], channel_map=load_channel_map(folder / "map.toml"))
+    assert data.format == "can"
+    # the epoch of the first frame (ASC files state times from the start of the measurement)
+    assert abs(data.start_time_ns - 1_700_000_000 * 10**9) < 10**7 or fmt == ".asc"
+    # resolution of the DBC signals: half a step of each scale, in SI units
+    steps = {"steer_current": 0.0005, "steer_speed": np.radians(0.02), "wheel_current": 0.01,
+             "wheel_speed": 1e-4, "speed": 0.01 / 3.6, "mu_ref": 0.001}
+    for name, step in steps.items():
+        got, want = data.signals[name], drive.signals[name]
+        assert got.values.size == want.values.size, name
+        np.testing.assert_allclose(got.values, want.values, atol=step / 2 + 1e-9, err_msg=name)
+        # timestamps: microseconds in every format, from the first frame of the log; a
+        # message carries its signals at the times of its first one
+        clock = {"wheel_speed": "wheel_current", "speed": "mu_ref"}.get(name, name)
+        offset = drive.signals[clock].time_s - got.time_s
+        assert np.ptp(offset) < 2e-6, name
+    assert data.signals["steer_speed"].source == "EPS_COLUMN.ColumnSpeed"
+    assert data.warnings == (
+        f"drive{fmt}: {drive.signals['mu_ref'].values.size} frames of 1 identifiers the DBC files "
+        f"do not know: 0x{UNKNOWN_ID:03X}",
+    )
+    assert {s.name for s in data.sources} == {"EPS_CURRENT", "EPS_COLUMN", "WHEEL_MOTOR", "REFERENCE", "0x7F0"}
+
+
+def test_bulk_candump_parser_equals_python_can(tmp_path):
+    rng = np.random.default_rng(4)
+    path = tmp_path / "mixed.log"
+    with can.Logger(path) as writer:
+        for k in range(600):
+            fd = k % 5 == 0
+            n = 12 if fd else int(rng.integers(0, 9))
+            extended = k % 3 == 0
+            writer.on_message_received(
+                can.Message(
+                    timestamp=1.7e9 + k * 1e-3,
+                    arbitration_id=int(rng.integers(0, 1 << 29 if extended else 0x800)),
+                    is_extended_id=extended,
+                    is_fd=fd,
+                    data=rng.integers(0, 256, n, dtype=np.uint8).tobytes(),
+                    channel=f"vcan{k % 3}",
+                )
+            )
+    bulk = parse_candump(path.read_bytes())
+    assert bulk is not None
+    reference = _python_can(path, one_based=False)
+    for field in ("time_s", "arbitration_id", "extended", "bus", "length", "data", "fd"):
+        np.testing.assert_array_equal(getattr(bulk, field), getattr(reference, field), err_msg=field)
+
+
+def test_remote_frames_fall_back_to_python_can(tmp_path):
+    path = tmp_path / "remote.log"
+    path.write_text("(1.000000) can0 123#R\n(1.001000) can0 123#0102\n")
+    assert parse_candump(path.read_bytes()) is None
+    frames = _python_can(path, one_based=False)
+    assert frames.count == 1 and frames.skipped == 1
+
+
+def test_derived_rate_and_mean_from_a_can_log(drive_logs, tmp_path):
+    folder, drive, logs = drive_logs
+    path = tmp_path / "derived.toml"
+    path.write_text(
+        f'[dbc]\nfiles = ["{folder / "vehicle.dbc"}"]\n[channels]\n'
+        'wheel_speed = { derive = "mean", of = [{ message = "WHEEL_MOTOR", signal = "WheelRpm" }, '
+        '{ message = "WHEEL_MOTOR", signal = "WheelRpm", unit = "rpm" }] }\n'
+    )
+    data = read_log(logs[".log"], channel_map=load_channel_map(path))
+    np.testing.assert_allclose(
+        data.signals["wheel_speed"].values, drive.signals["wheel_speed"].values, atol=1e-4
+    )
+    assert data.signals["wheel_speed"].source.startswith("mean of WHEEL_MOTOR.WheelRpm, ")
+
+
+def _map(tmp_path, folder, entry):
+    path = tmp_path / "m.toml"
+    path.write_text(f'[dbc]\nfiles = ["{folder / "vehicle.dbc"}"]\n[channels]\n{entry}\n')
+    return load_channel_map(path)
+
+
+def test_errors_name_the_file_and_entry(drive_logs, tmp_path):
+    folder, _, logs = drive_logs
+    bad_signal = _map(tmp_path, folder, 'steer_current = { message = "EPS_CURRENT", signal = "Current" }')
+    with pytest.raises(ChannelError, match=r"^m\.toml steer_current: message 'EPS_CURRENT' in vehicle\.dbc has no signal 'Current'"):
+        read_log(logs[".log"], channel_map=bad_signal)
+    bad_bus = _map(tmp_path, folder, 'mu_ref = { message = "REFERENCE", signal = "Mu", bus = 5 }')
+    with pytest.raises(ChannelError, match=r"^drive\.log: message 'REFERENCE' \(m\.toml mu_ref\) is not on bus 5; it is on bus 2$"):
+        read_log(logs[".log"], channel_map=bad_bus)
+    with pytest.raises(ChannelError, match=r"no DBC file is given; pass --dbc FILE"):
+        read_log(logs[".log"], channel_map={"mu_ref": _map(tmp_path, folder, 'mu_ref = { message = "REFERENCE", signal = "Mu" }')["mu_ref"].__class__("mu_ref", message="REFERENCE", signal="Mu")})
+
+
+def test_a_log_with_none_of_the_mapped_frames(tmp_path):
+    write_dbc(tmp_path / "vehicle.dbc")
+    log = tmp_path / "other.log"
+    log.write_text("(1.000000) can0 555#0102030405060708\n(1.010000) can0 555#0102030405060708\n")
+    channel_map = _map(tmp_path, tmp_path, 'steer_current = { message = "EPS_CURRENT", signal = "MotorCurrent" }')
+    with pytest.raises(LogFormatError, match=r"^other\.log: none of the mapped messages \(EPS_CURRENT\) is in the log; messages there: none the DBC files know$"):
+        read_log(log, channel_map=channel_map)
+
+
+def test_cli_inspect_counts_unknown_frames_and_suggests_a_map(drive_logs, tmp_path):
+    folder, _, logs = drive_logs
+    dbc = str(folder / "vehicle.dbc")
+    result = runner.invoke(app, ["inspect", str(logs[".blf"]), "--dbc", dbc])
+    assert result.exit_code == 0, result.stderr
+    assert "frames of 1 identifiers the DBC files do not know: 0x7F0" in result.stderr
+    assert "WHEEL_MOTOR  CAN 0x18FF1001, 8 B, bus 1" in result.stdout
+    assert "WheelCurrent [A], WheelRpm [rpm]" in result.stdout
+    result = runner.invoke(app, ["inspect", str(logs[".blf"]), "--dbc", dbc, "--suggest-map"])
+    assert result.exit_code == 0, result.stderr
+    draft = tmp_path / "draft.toml"
+    draft.write_text(result.stdout)
+    suggested = load_channel_map(draft)
+    assert suggested["speed"].message == "REFERENCE" and suggested["speed"].signal == "VehSpeed"
+    assert suggested["steer_current"].signal == "MotorCurrent"
+    assert suggested["wheel_speed"].signal == "WheelRpm"
+    assert read_log(logs[".blf"], channel_map=suggested).signals.keys() == suggested.keys()
+
+
+def test_calibrate_and_analyze_a_candump_log_give_the_known_mu(tmp_path):
+    write_dbc(tmp_path / "vehicle.dbc")
+    (tmp_path / "map.toml").write_text(MAP.format(dbc="vehicle.dbc"))
+    logs = {}
+    for name, profile, duration in (
+        ("snow", [(0.0, 0.2)], 8.0),
+        ("cement", [(0.0, 0.8)], 8.0),
+        ("paper", [(0.0, 0.8), (9.0, 0.2)], 18.0),
+    ):
+        logs[name] = write_can_log(tmp_path / f"{name}.log", drive_messages(simulated(profile, duration, seed=2)))
+    cal = tmp_path / "cal.json"
+    result = runner.invoke(app, ["calibrate", f"{logs['snow']}:0.2", f"{logs['cement']}:0.8", "--channels", str(tmp_path / "map.toml"), "-o", str(cal)])
+    assert result.exit_code == 0, result.stderr
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["analyze", str(logs["paper"]), "--channels", str(tmp_path / "map.toml"), "--calibration", str(cal), "-o", str(out)])
+    assert result.exit_code == 0, result.stderr
+    segments = json.loads((out / "summary.json").read_text())["segments"]
+    assert [s["mu_ref"] for s in segments] == [0.8, 0.2]
+    for seg in segments:
+        # as the MCAP/CSV test (2 % noise, same vehicle): the DBC's quantisation adds < 0.1 %
+        assert abs(seg["fused"]["mean"] - seg["mu_ref"]) < 0.02
