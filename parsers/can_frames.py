@@ -222,7 +222,7 @@ def _parse_lines(buf: NDArray[np.uint8], starts: NDArray[np.int64], ends: NDArra
     n_chars = frame_end - data_start
     if bool(np.any(n_chars < 0)) or bool(np.any(n_chars % 2)):
         return None  # remote frames (id#R) and odd lines: python-can decides
-    time_s = _fixed(seg, starts + 1, close - starts - 1).astype(np.float64)
+    time_s = _seconds(seg, starts + 1, close - starts - 1)
     names = _fixed(seg, space1 + 1, space2 - space1 - 1)
     id_len = hash1 - space2 - 1
     ids = _hex_number(seg, space2 + 1, id_len)
@@ -248,8 +248,28 @@ def _next(
     return positions[k]
 
 
+def _seconds(seg: NDArray[np.uint8], start: NDArray[np.int64], length: NDArray[np.int64]) -> Any:
+    """``seconds.fraction`` fields as float: digit arithmetic when all have one layout."""
+    width = int(length[0])
+    if bool(np.all(length == width)) and 0 < width <= 24:  # noqa: PLR2004
+        chars = seg[start[:, None] + np.arange(width)]
+        dots = np.flatnonzero(chars[0] == ord("."))
+        if dots.size == 1 and bool(np.all(chars[:, dots[0]] == ord("."))):
+            dot = int(dots[0])
+            digits = chars.astype(np.int64) - ord("0")
+            digits[:, dot] = 0
+            if bool(np.all((digits >= 0) & (digits <= 9))):  # noqa: PLR2004
+                whole = digits[:, :dot] @ (10 ** np.arange(dot - 1, -1, -1, dtype=np.int64))
+                n_frac = width - dot - 1
+                frac = digits[:, dot + 1 :] @ (10 ** np.arange(n_frac - 1, -1, -1, dtype=np.int64))
+                return whole.astype(np.float64) + frac / 10.0**n_frac
+    return _fixed(seg, start, length).astype(np.float64)
+
+
 def _chars(seg: NDArray[np.uint8], start: NDArray[np.int64], length: NDArray[np.int64]) -> Any:
     width = max(int(length.max()), 1)
+    if bool(np.all(length == width)):
+        return seg[start[:, None] + np.arange(width)], np.ones((start.size, width), dtype=bool)
     index = start[:, None] + np.arange(width)
     inside = np.arange(width) < length[:, None]
     chars = seg[np.minimum(index, seg.size - 1)]
