@@ -125,7 +125,8 @@ def write_candump(path: Path, n_frames: int, seed: int = 0) -> None:
     times = 1_700_000_000.0 + np.arange(n_frames) * 250e-6
     with path.open("w") as f:
         f.writelines(
-            f"({t:.6f}) can0 {CAN_IDS[k % 4]}#{p}\n" for k, (t, p) in enumerate(zip(times.tolist(), payload, strict=True))
+            f"({t:.6f}) can0 {CAN_IDS[k % 4]}#{p}\n"
+            for k, (t, p) in enumerate(zip(times.tolist(), payload, strict=True))
         )
 
 
@@ -134,7 +135,11 @@ def can_baseline(path: Path, dbc_path: Path) -> dict[str, list[float]]:
     import cantools
 
     db = cantools.database.load_file(dbc_path)
-    wanted = {257: ("MotorCurrent",), 258: ("ColumnSpeed",), 0x18FF1001: ("WheelCurrent", "WheelRpm")}
+    wanted = {
+        257: ("MotorCurrent",),
+        258: ("ColumnSpeed",),
+        0x18FF1001: ("WheelCurrent", "WheelRpm"),
+    }
     out: dict[str, list[float]] = {s: [] for sigs in wanted.values() for s in sigs}
     times: dict[str, list[float]] = {s: [] for s in out}
     with can.LogReader(path) as reader:
@@ -161,17 +166,31 @@ def bench_can(n_frames: int, repeats: int) -> bool:
         channel_map = load_channel_map(folder / "map.toml")
         start = time.perf_counter()
         write_candump(log, n_frames)
-        print(f"wrote {n_frames} candump frames ({log.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - start:.1f} s")
+        print(
+            f"wrote {n_frames} candump frames ({log.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - start:.1f} s"
+        )
         t_base, ref = timed(lambda p: can_baseline(p, dbc), log, 1)
-        t_ours, got = timed(lambda p: read_can(p, channel_map=channel_map, dbc=(dbc,)), log, repeats)
-        np.testing.assert_allclose(got.signals["steer_current"].values, ref["MotorCurrent"], rtol=1e-12)
-        np.testing.assert_allclose(got.signals["wheel_speed"].values, np.array(ref["WheelRpm"]) * 2 * np.pi / 60, rtol=1e-12)
+        t_ours, got = timed(
+            lambda p: read_can(p, channel_map=channel_map, dbc=(dbc,)), log, repeats
+        )
+        np.testing.assert_allclose(
+            got.signals["steer_current"].values, ref["MotorCurrent"], rtol=1e-12
+        )
+        np.testing.assert_allclose(
+            got.signals["wheel_speed"].values,
+            np.array(ref["WheelRpm"]) * 2 * np.pi / 60,
+            rtol=1e-12,
+        )
     ratio = t_base / t_ours
     print()
     print("| CAN decoding (candump -L, 4 mapped signals) | median time [s] | frames/s | speed-up |")
     print("|---|---|---|---|")
-    print(f"| python-can LogReader + cantools decode_message (baseline, 1 run) | {t_base:.2f} | {n_frames / t_base:,.0f} | 1.0x |")
-    print(f"| trfc read_can ({repeats} runs) | {t_ours:.3f} | {n_frames / t_ours:,.0f} | {ratio:.1f}x |")
+    print(
+        f"| python-can LogReader + cantools decode_message (baseline, 1 run) | {t_base:.2f} | {n_frames / t_base:,.0f} | 1.0x |"
+    )
+    print(
+        f"| trfc read_can ({repeats} runs) | {t_ours:.3f} | {n_frames / t_ours:,.0f} | {ratio:.1f}x |"
+    )
     print(f"target (>= 10x faster): {'met' if ratio >= 10 else 'NOT met'}")
     return ratio >= 10
 
@@ -182,11 +201,16 @@ def write_mf4(path: Path, extra_groups: int, samples: int) -> None:
     rng = np.random.default_rng(1)
     t = np.arange(10_000) * 1e-3
     with MDF(version="4.10") as mdf:
-        mdf.append([Signal(rng.standard_normal(t.size), t, name="EPS_Iq", unit="A")], acq_name="EPS")
+        mdf.append(
+            [Signal(rng.standard_normal(t.size), t, name="EPS_Iq", unit="A")], acq_name="EPS"
+        )
         tt = np.arange(samples) * 1e-4
         for g in range(extra_groups):
             mdf.append(
-                [Signal(rng.standard_normal(samples), tt, name=f"unmapped_{g}_{c}", unit="V") for c in range(10)],
+                [
+                    Signal(rng.standard_normal(samples), tt, name=f"unmapped_{g}_{c}", unit="V")
+                    for c in range(10)
+                ],
                 acq_name=f"group{g}",
             )
         mdf.save(path, overwrite=True)
@@ -212,8 +236,12 @@ def bench_mdf(repeats: int) -> bool:
     print("| MDF4: one mapped channel of 10,000 samples | file [MB] | median time [s] |")
     print("|---|---|---|")
     print(f"| small file (1 group) | {sizes[0]:.2f} | {t_small:.4f} |")
-    print(f"| big file (+40 unmapped groups x 10 channels x 200,000 samples) | {sizes[1]:.0f} | {t_big:.4f} |")
-    print(f"time ratio big/small: {ratio:.2f} for a file {sizes[1] / sizes[0]:.0f}x larger (target: time follows the mapped data, ratio well below the size ratio)")
+    print(
+        f"| big file (+40 unmapped groups x 10 channels x 200,000 samples) | {sizes[1]:.0f} | {t_big:.4f} |"
+    )
+    print(
+        f"time ratio big/small: {ratio:.2f} for a file {sizes[1] / sizes[0]:.0f}x larger (target: time follows the mapped data, ratio well below the size ratio)"
+    )
     return ratio < 0.1 * sizes[1] / sizes[0]
 
 

@@ -21,6 +21,10 @@ from numpy.typing import NDArray
 from trfc.errors import LogFormatError, reading
 from trfc.parsers.dbc import ByteMatrix, require_automotive
 
+IntArray = NDArray[np.int64]
+_Fields = tuple[Any, ...]
+"""Times, ids, interface names, extended, lengths, data, FD flags of a block of lines."""
+
 CAN_SUFFIXES = (".log", ".asc", ".blf", ".trc")
 """Suffixes of the CAN log formats."""
 _ONE_BASED = (".asc", ".blf")
@@ -173,7 +177,10 @@ def parse_candump(raw: bytes) -> FrameLog | None:
     nonempty = ends - starts > 1
     starts, ends = starts[nonempty], ends[nonempty]
     ends = ends - (buf[ends - 1] == ord("\r"))
-    parts = [_parse_lines(buf, starts[k : k + _CHUNK], ends[k : k + _CHUNK]) for k in range(0, starts.size, _CHUNK)]
+    parts = [
+        _parse_lines(buf, starts[k : k + _CHUNK], ends[k : k + _CHUNK])
+        for k in range(0, starts.size, _CHUNK)
+    ]
     if any(p is None for p in parts):
         return None
     pieces = [p for p in parts if p is not None]
@@ -196,7 +203,9 @@ def parse_candump(raw: bytes) -> FrameLog | None:
     )
 
 
-def _parse_lines(buf: NDArray[np.uint8], starts: NDArray[np.int64], ends: NDArray[np.int64]) -> Any:
+def _parse_lines(
+    buf: NDArray[np.uint8], starts: NDArray[np.int64], ends: NDArray[np.int64]
+) -> _Fields | None:
     """Fields of the lines [starts, ends) of `buf`, or None if one is not a plain frame."""
     lo, hi = int(starts[0]), int(ends[-1])
     seg = buf[lo:hi]
@@ -208,11 +217,11 @@ def _parse_lines(buf: NDArray[np.uint8], starts: NDArray[np.int64], ends: NDArra
     hashes = np.flatnonzero(seg == ord("#"))
     close = _next(closes, starts)
     space1 = _next(spaces, close)
-    space2 = _next(spaces, space1 + 1)
+    space2 = _next(spaces, None if space1 is None else space1 + 1)
     hash1 = _next(hashes, space2)
     if close is None or space1 is None or space2 is None or hash1 is None:
         return None
-    space3 = _next(spaces, space2 + 1, default=hi - lo)
+    space3 = _next_or(spaces, space2 + 1, hi - lo)
     frame_end = np.minimum(ends, space3)
     ok = (close < ends) & (space1 == close + 1) & (space2 < hash1) & (hash1 < frame_end)
     if not bool(ok.all()):
@@ -233,22 +242,24 @@ def _parse_lines(buf: NDArray[np.uint8], starts: NDArray[np.int64], ends: NDArra
     return time_s, ids.astype(np.uint32), names, extended, (n_chars // 2).astype(np.int64), data, fd
 
 
-def _next(
-    positions: NDArray[np.int64], after: NDArray[np.int64] | None, default: int | None = None
-) -> Any:
+def _next(positions: IntArray, after: IntArray | None) -> IntArray | None:
     """The first of `positions` at or after each of `after` (None past the end)."""
     if after is None:
         return None
     k = np.searchsorted(positions, after)
-    if default is not None:
-        padded = np.append(positions, default)
-        return padded[k]
     if bool(np.any(k >= positions.size)):
         return None
     return positions[k]
 
 
-def _seconds(seg: NDArray[np.uint8], start: NDArray[np.int64], length: NDArray[np.int64]) -> Any:
+def _next_or(positions: IntArray, after: IntArray, default: int) -> IntArray:
+    """As `_next`, with `default` past the end."""
+    return np.append(positions, default)[np.searchsorted(positions, after)]
+
+
+def _seconds(
+    seg: NDArray[np.uint8], start: NDArray[np.int64], length: NDArray[np.int64]
+) -> NDArray[np.float64]:
     """``seconds.fraction`` fields as float: digit arithmetic when all have one layout."""
     width = int(length[0])
     if bool(np.all(length == width)) and 0 < width <= 24:  # noqa: PLR2004
@@ -262,11 +273,13 @@ def _seconds(seg: NDArray[np.uint8], start: NDArray[np.int64], length: NDArray[n
                 whole = digits[:, :dot] @ (10 ** np.arange(dot - 1, -1, -1, dtype=np.int64))
                 n_frac = width - dot - 1
                 frac = digits[:, dot + 1 :] @ (10 ** np.arange(n_frac - 1, -1, -1, dtype=np.int64))
-                return whole.astype(np.float64) + frac / 10.0**n_frac
+                return np.asarray(whole + frac / 10.0**n_frac, dtype=np.float64)
     return _fixed(seg, start, length).astype(np.float64)
 
 
-def _chars(seg: NDArray[np.uint8], start: NDArray[np.int64], length: NDArray[np.int64]) -> Any:
+def _chars(
+    seg: NDArray[np.uint8], start: NDArray[np.int64], length: NDArray[np.int64]
+) -> tuple[NDArray[np.uint8], NDArray[np.bool_]]:
     width = max(int(length.max()), 1)
     if bool(np.all(length == width)):
         return seg[start[:, None] + np.arange(width)], np.ones((start.size, width), dtype=bool)
@@ -277,7 +290,9 @@ def _chars(seg: NDArray[np.uint8], start: NDArray[np.int64], length: NDArray[np.
     return chars, inside
 
 
-def _fixed(seg: NDArray[np.uint8], start: NDArray[np.int64], length: NDArray[np.int64]) -> Any:
+def _fixed(
+    seg: NDArray[np.uint8], start: NDArray[np.int64], length: NDArray[np.int64]
+) -> NDArray[np.bytes_]:
     chars, _ = _chars(seg, start, length)
     return np.ascontiguousarray(chars).view(f"S{chars.shape[1]}").ravel()
 

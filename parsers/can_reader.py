@@ -114,7 +114,9 @@ class CanCatalog:
         ids = ", ".join(_id_text(i, e) for i, e in sorted(self.unknown)[:8])
         more = ", ..." if len(self.unknown) > 8 else ""  # noqa: PLR2004
         where = "the DBC files do not know" if self.database else "no DBC file decodes (give --dbc)"
-        return [f"{self.log}: {count} frames of {len(self.unknown)} identifiers {where}: {ids}{more}"]
+        return [
+            f"{self.log}: {count} frames of {len(self.unknown)} identifiers {where}: {ids}{more}"
+        ]
 
     def check(self, sources: list[ChannelSpec]) -> None:
         """Fail early on a message or signal not in the DBC files or not in the log.
@@ -188,7 +190,9 @@ def _sources(catalog: CanCatalog) -> list[SourceStats]:
         message = next(m for m in (database.messages if database else []) if m.name == name)
         buses = sorted(set(frames.bus[rows].tolist()))
         fd = " FD" if bool(frames.fd[rows].any()) else ""
-        kind = f"CAN{fd} {_id_text(message.frame_id, message.is_extended_frame)}, {message.length} B"
+        kind = (
+            f"CAN{fd} {_id_text(message.frame_id, message.is_extended_frame)}, {message.length} B"
+        )
         if len(buses) > 1 or buses[0] >= 0:
             kind += f", bus {'/'.join(map(str, buses))}"
         fields = tuple(f"{s.name} [{s.unit or '-'}]" for s in message.signals)
@@ -248,9 +252,9 @@ def _check_present(sources: list[ChannelSpec], catalog: CanCatalog, *, log: str)
     missing = [s for s in sources if s.message not in catalog.rows]
     if sources and len(missing) == len(sources):
         logged = ", ".join(list(catalog.rows)[:10]) or "none the DBC files know"
+        mapped = ", ".join(sorted({str(s.message) for s in sources}))
         raise LogFormatError(
-            f"{log}: none of the mapped messages ({', '.join(sorted({str(s.message) for s in sources}))}) "
-            f"is in the log; messages there: {logged}"
+            f"{log}: none of the mapped messages ({mapped}) is in the log; messages there: {logged}"
         )
     if missing:
         s = missing[0]

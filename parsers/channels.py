@@ -12,7 +12,8 @@ files = ["vehicle.dbc"]                      # relative to the map file
 [channels]
 steer_current = { message = "EPS_1", signal = "MotorCurrent", bus = 0 }
 steer_speed   = { derive = "rate", of = { channel = "SteerAngle", group = 3 }, smoothing_s = 0.02 }
-wheel_speed   = { derive = "mean", of = [{ message = "WHL", signal = "FL" }, { message = "WHL", signal = "FR" }] }
+wheel_speed   = { derive = "mean", of = [{ message = "WHL", signal = "FL" },
+                                         { message = "WHL", signal = "FR" }] }
 """
 
 from __future__ import annotations

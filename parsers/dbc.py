@@ -22,7 +22,8 @@ from trfc.errors import ChannelError, LogFormatError, UsageError, reading
 
 try:
     import cantools
-    from cantools.database.can import Database, Message, Signal
+    from cantools.database.can import Message, Signal
+    from cantools.errors import Error as CantoolsError
 except ImportError as _err:  # pragma: no cover - the automotive extra is part of test
     _MISSING: ImportError | None = _err
 else:
@@ -75,8 +76,7 @@ class DbcSet:
                     return message, path
         names = [m.name for m in self.messages]
         raise ChannelError(
-            f"{entry}: message {name!r} is not in {_file_list(self.files)}"
-            f"{_close(name, names)}"
+            f"{entry}: message {name!r} is not in {_file_list(self.files)}{_close(name, names)}"
         )
 
     def signal(self, message: Message, name: str, *, path: Path, entry: str) -> Signal:
@@ -120,7 +120,7 @@ def load_dbc(files: Sequence[Path]) -> DbcSet:
             text = path.read_text(encoding="cp1252", errors="replace")
         try:
             db = cantools.database.load_string(text, database_format="dbc", strict=False)
-        except (cantools.database.Error, ValueError, KeyError, IndexError) as err:
+        except (CantoolsError, ValueError, KeyError, IndexError) as err:
             reason = str(err).replace("\n", " ")
             raise LogFormatError(
                 f"{path.name}: not a DBC file cantools can read: {reason:.300}; "
@@ -130,20 +130,23 @@ def load_dbc(files: Sequence[Path]) -> DbcSet:
     return DbcSet(files=tuple(files), databases=tuple(databases))
 
 
-def j1939_pgn(arbitration_id: NDArray[np.uint32] | int) -> Any:
+def j1939_pgn(arbitration_id: NDArray[np.uint32] | int) -> NDArray[np.uint32]:
     """Parameter group number of 29-bit J1939 identifiers (priority and source dropped)."""
     ids = np.asarray(arbitration_id, dtype=np.uint32)
     pdu_format = (ids >> 16) & 0xFF
     pdu_specific = (ids >> 8) & 0xFF
     page = (ids >> 24) & 0x3
-    return (page << 16) | (pdu_format << 8) | np.where(pdu_format >= J1939_PDU2, pdu_specific, 0)
+    pgn = (page << 16) | (pdu_format << 8) | np.where(pdu_format >= J1939_PDU2, pdu_specific, 0)
+    return np.asarray(pgn, dtype=np.uint32)
 
 
 def matches(message: Message, ids: NDArray[np.uint32], extended: BoolArray) -> BoolArray:
     """Which frames (`ids`, `extended`) carry `message`; J1939 messages match by PGN."""
     if message.protocol == "j1939":
-        return extended & (j1939_pgn(ids) == j1939_pgn(message.frame_id))
-    return (ids == message.frame_id) & (extended == bool(message.is_extended_frame))
+        same = extended & (j1939_pgn(ids) == j1939_pgn(message.frame_id))
+    else:
+        same = (ids == message.frame_id) & (extended == bool(message.is_extended_frame))
+    return np.asarray(same, dtype=bool)
 
 
 def decode_signal(

@@ -96,7 +96,7 @@ def rate(
         raise ChannelError(f"{what}: the source's samples have no time between them")
     grid = time_s[0] + period * np.arange(int((time_s[-1] - time_s[0]) / period) + 1)
     uniform = np.interp(grid, time_s, values)
-    window = max(3, int(round(smoothing_s / period)) | 1)
+    window = max(3, round(smoothing_s / period) | 1)
     window = min(window, grid.size if grid.size % 2 else grid.size - 1)
     order = min(SAVGOL_ORDER, window - 1)
     derivative = savgol_filter(uniform, window, order, deriv=1, delta=period, mode="interp")
@@ -113,7 +113,9 @@ def mean(sources: list[tuple[FloatArray, FloatArray]]) -> tuple[FloatArray, Floa
     return time_s, stack.mean(axis=0)
 
 
-def read_with_derived(read: Callable[[ChannelMap | None], LogData], channel_map: ChannelMap) -> LogData:
+def read_with_derived(
+    read: Callable[[ChannelMap | None], LogData], channel_map: ChannelMap
+) -> LogData:
     """Read a log whose reader knows only plain entries, then add the derived channels.
 
     The plain entries are read in one pass; each source of a derived channel in one more (the

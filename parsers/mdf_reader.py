@@ -16,7 +16,7 @@ import io
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from trfc.errors import ChannelError, LogFormatError, reading
@@ -28,6 +28,9 @@ from trfc.parsers.derive import SourceSeries, build_signal
 from trfc.parsers.series import LogData, SourceStats, TimeSeries, source_stats
 from trfc.parsers.signal_kinds import describe_source
 from trfc.parsers.signals import CANONICAL_SIGNALS
+
+if TYPE_CHECKING:
+    from asammdf import MDF
 
 BUS_FRAME = "CAN_DataFrame"
 """Channel-group prefix of MDF4 raw CAN bus logging (ASAM MDF bus logging standard)."""
@@ -85,9 +88,11 @@ def read_mdf(
         specs = _wanted(channel_map, places)
         sources_needed = [s for spec in specs for s in sources_of(spec)]
         channel_specs = [s for s in sources_needed if s.message is None]
-        bus = _bus_catalog(mdf, database, log=log) if database is not None or any(
-            s.message for s in sources_needed
-        ) else None
+        bus = (
+            _bus_catalog(mdf, database, log=log)
+            if database is not None or any(s.message for s in sources_needed)
+            else None
+        )
         message_specs = [s for s in sources_needed if s.message is not None]
         if message_specs:
             if bus is None:
@@ -119,7 +124,7 @@ def read_mdf(
 
 
 @contextlib.contextmanager
-def _open(path: Path) -> Iterator[Any]:
+def _open(path: Path) -> Iterator[MDF]:
     from asammdf import MDF  # noqa: PLC0415 - optional dependency
 
     with reading(path, "MDF file"), path.open("rb") as f:
@@ -140,10 +145,11 @@ def _open(path: Path) -> Iterator[Any]:
         mdf.close()
 
 
-def _places(mdf: Any) -> dict[str, list[_Place]]:
+def _places(mdf: MDF) -> dict[str, list[_Place]]:
     """Where each channel name is: group, index, group name and source names."""
     out: dict[str, list[_Place]] = {}
-    for gi, group in enumerate(mdf.groups):
+    groups: list[Any] = list(mdf.groups)
+    for gi, group in enumerate(groups):
         cg = group.channel_group
         names = [str(getattr(cg, "acq_name", "") or "")]
         if getattr(cg, "acq_source", None) is not None:
@@ -161,9 +167,9 @@ def _wanted(channel_map: ChannelMap | None, places: dict[str, list[_Place]]) -> 
     if channel_map is not None:
         return list(channel_map.values())
     found = []
-    for name in places:
+    for name, spots in places.items():
         key = name.lower()
-        if key in CANONICAL_SIGNALS and len(places[name]) == 1:
+        if key in CANONICAL_SIGNALS and len(spots) == 1:
             found.append(ChannelSpec(key, channel=name))
     return found
 
@@ -180,7 +186,7 @@ def _place(spec: ChannelSpec, places: dict[str, list[_Place]], *, log: str) -> _
     if spec.channel is None:
         kind = "topic" if spec.topic is not None else "column"
         raise ChannelError(
-            f"{_entry(spec)}: maps to a {kind}; an MDF4 file needs channel = \"...\" "
+            f'{_entry(spec)}: maps to a {kind}; an MDF4 file needs channel = "..." '
             "(or message/signal for CAN bus logging)"
         )
     candidates = places.get(spec.channel, [])
@@ -207,13 +213,13 @@ def _place(spec: ChannelSpec, places: dict[str, list[_Place]], *, log: str) -> _
     if len(chosen) > 1:
         raise ChannelError(
             f"{log}: channel {spec.channel!r} ({_entry(spec)}) is in {len(chosen)} groups "
-            f"({where}); add group = N or source = \"...\" to the entry"
+            f'({where}); add group = N or source = "..." to the entry'
         )
     return chosen[0]
 
 
 def _select(
-    mdf: Any, specs: list[ChannelSpec], places: dict[str, list[_Place]], *, log: str
+    mdf: MDF, specs: list[ChannelSpec], places: dict[str, list[_Place]], *, log: str
 ) -> dict[tuple[str | None, int | None, str | None], SourceSeries]:
     """The mapped channels, read in one `select` (only their groups' data is touched)."""
     keys = list(dict.fromkeys(_key(s) for s in specs))
@@ -238,22 +244,25 @@ def _select(
     return out
 
 
-def _mapped_sources(loaded: dict[tuple[str | None, int | None, str | None], SourceSeries]) -> list[SourceStats]:
+def _mapped_sources(
+    loaded: dict[tuple[str | None, int | None, str | None], SourceSeries],
+) -> list[SourceStats]:
     return [
         source_stats(str(key[0]), f"MDF channel [{s.unit or '-'}]", s.time_s)
         for key, s in loaded.items()
     ]
 
 
-def _inventory(mdf: Any, places: dict[str, list[_Place]]) -> list[SourceStats]:
+def _inventory(mdf: MDF, places: dict[str, list[_Place]]) -> list[SourceStats]:
     """One entry per channel group, its rate from the first records, its channels and units."""
     fields: dict[int, list[str]] = {}
+    groups: list[Any] = list(mdf.groups)
     for name, spots in places.items():
         for p in spots:
-            unit = mdf.groups[p.group].channels[p.index].unit
+            unit = groups[p.group].channels[p.index].unit
             fields.setdefault(p.group, []).append(f"{name} [{unit or '-'}]")
     out = []
-    for gi, group in enumerate(mdf.groups):
+    for gi, group in enumerate(groups):
         cg = group.channel_group
         if gi not in fields or cg.cycles_nr == 0:
             continue
@@ -267,10 +276,11 @@ def _inventory(mdf: Any, places: dict[str, list[_Place]]) -> list[SourceStats]:
     return out
 
 
-def _bus_catalog(mdf: Any, database: DbcSet | None, *, log: str) -> CanCatalog | None:
+def _bus_catalog(mdf: MDF, database: DbcSet | None, *, log: str) -> CanCatalog | None:
     """CAN frames of every non-empty CAN_DataFrame group, as one catalog."""
     parts = []
-    for gi, group in enumerate(mdf.groups):
+    groups: list[Any] = list(mdf.groups)
+    for gi, group in enumerate(groups):
         names = [c.name for c in group.channels]
         if f"{BUS_FRAME}.DataBytes" not in names or group.channel_group.cycles_nr == 0:
             continue
@@ -278,7 +288,9 @@ def _bus_catalog(mdf: Any, database: DbcSet | None, *, log: str) -> CanCatalog |
             ["EDL"] if f"{BUS_FRAME}.EDL" in names else []
         )
         with contextlib.redirect_stdout(io.StringIO()):
-            signals = mdf.select([(f"{BUS_FRAME}.{n}", gi, names.index(f"{BUS_FRAME}.{n}")) for n in wanted])
+            signals = mdf.select(
+                [(f"{BUS_FRAME}.{n}", gi, names.index(f"{BUS_FRAME}.{n}")) for n in wanted]
+            )
         columns = {n: np.asarray(s.samples) for n, s in zip(wanted, signals, strict=True)}
         data = columns["DataBytes"]
         if data.ndim != 2:  # noqa: PLR2004
@@ -312,7 +324,7 @@ def _bus_catalog(mdf: Any, database: DbcSet | None, *, log: str) -> CanCatalog |
     return CanCatalog(frames, database, log=log, t0=0.0)
 
 
-def _start_ns(mdf: Any) -> int:
+def _start_ns(mdf: MDF) -> int:
     start = getattr(mdf.header, "start_time", None)
     try:
         return round(start.timestamp() * 1e9) if start is not None else 0

@@ -71,9 +71,7 @@ def read_log(
         raise LogFormatError(
             f"{path.name}: trfc reads {known} logs, not {path.suffix or 'files without a suffix'!r}"
         )
-    if channel_map and not getattr(reader, "derives", False):
-        if any(spec.derive for spec in channel_map.values()):
-            return read_with_derived(
-                lambda m: reader.read(path, channel_map=m, **options), channel_map
-            )
+    derived = channel_map and any(spec.derive for spec in channel_map.values())
+    if channel_map and derived and not getattr(reader, "derives", False):
+        return read_with_derived(lambda m: reader.read(path, channel_map=m, **options), channel_map)
     return reader.read(path, channel_map=channel_map, **options)

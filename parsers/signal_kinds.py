@@ -7,7 +7,8 @@
     speed         = { channel = "v_vehicle", group = 3 }              # MDF4 channel
     yaw_rate      = { channel = "yaw", source = "ESP", unit = "deg/s" }
     steer_current = { message = "EPS_1", signal = "Iq", bus = 0 }     # CAN signal (DBC)
-    steer_speed   = { derive = "rate", of = { message = "SAS", signal = "Angle" }, smoothing_s = 0.02 }
+    steer_speed   = { derive = "rate", of = { message = "SAS", signal = "Angle" },
+                      smoothing_s = 0.02 }
     wheel_speed   = { derive = "mean", of = [{ message = "WHL", signal = "FL" },
                                              { message = "WHL", signal = "FR" }] }
 
@@ -139,8 +140,10 @@ def _source(
         )
     text = {k: _text(entry[k], f"{where}.{k}", source=source) for k in entry if k in _TEXT_KEYS}
     if kind == "message" and "signal" not in text:
-        raise ChannelError(f'{source}: {where} names message {text["message"]!r} but no signal')
-    ints = {k: _int(entry[k], f"{where}.{k}", source=source) for k in ("bus", "group") if k in entry}
+        raise ChannelError(f"{source}: {where} names message {text['message']!r} but no signal")
+    ints = {
+        k: _int(entry[k], f"{where}.{k}", source=source) for k in ("bus", "group") if k in entry
+    }
     scale = _number(entry.get("scale", 1.0), f"{where}.scale", source=source, nonzero=True)
     if kind == "topic":
         from trfc.parsers.fieldpath import parse_field_path  # noqa: PLC0415
@@ -171,7 +174,9 @@ def _source(
     )
 
 
-_TEXT_KEYS = frozenset({"message", "signal", "channel", "source", "topic", "field", "column", "unit"})
+_TEXT_KEYS = frozenset(
+    {"message", "signal", "channel", "source", "topic", "field", "column", "unit"}
+)
 
 
 def _text(value: object, what: str, *, source: str) -> str:
@@ -202,7 +207,8 @@ def describe(spec: ChannelSpec) -> str:
     """Where a signal of these kinds is, in words, e.g. ``rate of SAS.Angle (SG 0.02 s)``."""
     scale = f" × {spec.scale:g}" if spec.scale != 1.0 else ""
     if spec.derive == "rate":
-        return f"rate of {describe_source(spec.inputs[0])} (Savitzky-Golay {spec.smoothing_s:g} s){scale}"
+        source = describe_source(spec.inputs[0])
+        return f"rate of {source} (Savitzky-Golay {spec.smoothing_s:g} s){scale}"
     if spec.derive == "mean":
         return f"mean of {', '.join(describe_source(s) for s in spec.inputs)}{scale}"
     return describe_source(spec) + scale

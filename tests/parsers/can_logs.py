@@ -9,9 +9,8 @@ import can
 import numpy as np
 from cantools.database.can import Database, Message, Signal
 from cantools.database.conversion import BaseConversion
-
-from trfc.simulation.simulate import SensorSettings, SimulationSettings, simulate_drive
 from trfc.simulation.scenarios import MuStep
+from trfc.simulation.simulate import SensorSettings, SimulationSettings, simulate_drive
 from trfc.simulation.vehicle import PRESETS
 
 T0 = 1_700_000_000.0
@@ -20,7 +19,9 @@ UNKNOWN_ID = 0x7F0
 """A frame on the bus that the DBC does not describe."""
 
 
-def _signal(name, start, length, scale, *, unit, signed=True, order="little_endian", is_float=False):
+def _signal(
+    name, start, length, scale, *, unit, signed=True, order="little_endian", is_float=False
+):
     conversion = BaseConversion.factory(scale=scale, offset=0, is_float=is_float)
     return Signal(
         name, start, length, byte_order=order, is_signed=signed, conversion=conversion, unit=unit

@@ -12,7 +12,14 @@ from trfc.parsers.channels import load_channel_map
 from trfc.parsers.registry import read_log
 from typer.testing import CliRunner
 
-from tests.parsers.can_logs import MAP, UNKNOWN_ID, drive_messages, simulated, write_can_log, write_dbc
+from tests.parsers.can_logs import (
+    MAP,
+    UNKNOWN_ID,
+    drive_messages,
+    simulated,
+    write_can_log,
+    write_dbc,
+)
 
 runner = CliRunner()
 FORMATS = [".log", ".asc", ".blf", ".trc"]
@@ -37,8 +44,14 @@ def test_every_format_gives_the_simulated_signals(drive_logs, fmt):
     # the epoch of the first frame (ASC files state times from the start of the measurement)
     assert abs(data.start_time_ns - 1_700_000_000 * 10**9) < 10**7 or fmt == ".asc"
     # resolution of the DBC signals: half a step of each scale, in SI units
-    steps = {"steer_current": 0.0005, "steer_speed": np.radians(0.02), "wheel_current": 0.01,
-             "wheel_speed": 1e-4, "speed": 0.01 / 3.6, "mu_ref": 0.001}
+    steps = {
+        "steer_current": 0.0005,
+        "steer_speed": np.radians(0.02),
+        "wheel_current": 0.01,
+        "wheel_speed": 1e-4,
+        "speed": 0.01 / 3.6,
+        "mu_ref": 0.001,
+    }
     for name, step in steps.items():
         got, want = data.signals[name], drive.signals[name]
         assert got.values.size == want.values.size, name
@@ -49,11 +62,17 @@ def test_every_format_gives_the_simulated_signals(drive_logs, fmt):
         offset = drive.signals[clock].time_s - got.time_s
         assert np.ptp(offset) < 2e-6, name
     assert data.signals["steer_speed"].source == "EPS_COLUMN.ColumnSpeed"
+    n_unknown = drive.signals["mu_ref"].values.size
     assert data.warnings == (
-        f"drive{fmt}: {drive.signals['mu_ref'].values.size} frames of 1 identifiers the DBC files "
-        f"do not know: 0x{UNKNOWN_ID:03X}",
+        f"drive{fmt}: {n_unknown} frames of 1 identifiers the DBC files do not know: 0x{UNKNOWN_ID:03X}",
     )
-    assert {s.name for s in data.sources} == {"EPS_CURRENT", "EPS_COLUMN", "WHEEL_MOTOR", "REFERENCE", "0x7F0"}
+    assert {s.name for s in data.sources} == {
+        "EPS_CURRENT",
+        "EPS_COLUMN",
+        "WHEEL_MOTOR",
+        "REFERENCE",
+        "0x7F0",
+    }
 
 
 def test_bulk_candump_parser_equals_python_can(tmp_path):
@@ -78,7 +97,9 @@ def test_bulk_candump_parser_equals_python_can(tmp_path):
     assert bulk is not None
     reference = _python_can(path, one_based=False)
     for field in ("time_s", "arbitration_id", "extended", "bus", "length", "data", "fd"):
-        np.testing.assert_array_equal(getattr(bulk, field), getattr(reference, field), err_msg=field)
+        np.testing.assert_array_equal(
+            getattr(bulk, field), getattr(reference, field), err_msg=field
+        )
 
 
 def test_remote_frames_fall_back_to_python_can(tmp_path):
@@ -112,22 +133,42 @@ def _map(tmp_path, folder, entry):
 
 def test_errors_name_the_file_and_entry(drive_logs, tmp_path):
     folder, _, logs = drive_logs
-    bad_signal = _map(tmp_path, folder, 'steer_current = { message = "EPS_CURRENT", signal = "Current" }')
-    with pytest.raises(ChannelError, match=r"^m\.toml steer_current: message 'EPS_CURRENT' in vehicle\.dbc has no signal 'Current'"):
+    bad_signal = _map(
+        tmp_path, folder, 'steer_current = { message = "EPS_CURRENT", signal = "Current" }'
+    )
+    with pytest.raises(
+        ChannelError,
+        match=r"^m\.toml steer_current: message 'EPS_CURRENT' in vehicle\.dbc has no signal 'Current'",
+    ):
         read_log(logs[".log"], channel_map=bad_signal)
     bad_bus = _map(tmp_path, folder, 'mu_ref = { message = "REFERENCE", signal = "Mu", bus = 5 }')
-    with pytest.raises(ChannelError, match=r"^drive\.log: message 'REFERENCE' \(m\.toml mu_ref\) is not on bus 5; it is on bus 2$"):
+    with pytest.raises(
+        ChannelError,
+        match=r"^drive\.log: message 'REFERENCE' \(m\.toml mu_ref\) is not on bus 5; it is on bus 2$",
+    ):
         read_log(logs[".log"], channel_map=bad_bus)
     with pytest.raises(ChannelError, match=r"no DBC file is given; pass --dbc FILE"):
-        read_log(logs[".log"], channel_map={"mu_ref": _map(tmp_path, folder, 'mu_ref = { message = "REFERENCE", signal = "Mu" }')["mu_ref"].__class__("mu_ref", message="REFERENCE", signal="Mu")})
+        read_log(
+            logs[".log"],
+            channel_map={
+                "mu_ref": _map(
+                    tmp_path, folder, 'mu_ref = { message = "REFERENCE", signal = "Mu" }'
+                )["mu_ref"].__class__("mu_ref", message="REFERENCE", signal="Mu")
+            },
+        )
 
 
 def test_a_log_with_none_of_the_mapped_frames(tmp_path):
     write_dbc(tmp_path / "vehicle.dbc")
     log = tmp_path / "other.log"
     log.write_text("(1.000000) can0 555#0102030405060708\n(1.010000) can0 555#0102030405060708\n")
-    channel_map = _map(tmp_path, tmp_path, 'steer_current = { message = "EPS_CURRENT", signal = "MotorCurrent" }')
-    with pytest.raises(LogFormatError, match=r"^other\.log: none of the mapped messages \(EPS_CURRENT\) is in the log; messages there: none the DBC files know$"):
+    channel_map = _map(
+        tmp_path, tmp_path, 'steer_current = { message = "EPS_CURRENT", signal = "MotorCurrent" }'
+    )
+    with pytest.raises(
+        LogFormatError,
+        match=r"^other\.log: none of the mapped messages \(EPS_CURRENT\) is in the log; messages there: none the DBC files know$",
+    ):
         read_log(log, channel_map=channel_map)
 
 
@@ -159,12 +200,37 @@ def test_calibrate_and_analyze_a_candump_log_give_the_known_mu(tmp_path):
         ("cement", [(0.0, 0.8)], 8.0),
         ("paper", [(0.0, 0.8), (9.0, 0.2)], 18.0),
     ):
-        logs[name] = write_can_log(tmp_path / f"{name}.log", drive_messages(simulated(profile, duration, seed=2)))
+        logs[name] = write_can_log(
+            tmp_path / f"{name}.log", drive_messages(simulated(profile, duration, seed=2))
+        )
     cal = tmp_path / "cal.json"
-    result = runner.invoke(app, ["calibrate", f"{logs['snow']}:0.2", f"{logs['cement']}:0.8", "--channels", str(tmp_path / "map.toml"), "-o", str(cal)])
+    result = runner.invoke(
+        app,
+        [
+            "calibrate",
+            f"{logs['snow']}:0.2",
+            f"{logs['cement']}:0.8",
+            "--channels",
+            str(tmp_path / "map.toml"),
+            "-o",
+            str(cal),
+        ],
+    )
     assert result.exit_code == 0, result.stderr
     out = tmp_path / "out"
-    result = runner.invoke(app, ["analyze", str(logs["paper"]), "--channels", str(tmp_path / "map.toml"), "--calibration", str(cal), "-o", str(out)])
+    result = runner.invoke(
+        app,
+        [
+            "analyze",
+            str(logs["paper"]),
+            "--channels",
+            str(tmp_path / "map.toml"),
+            "--calibration",
+            str(cal),
+            "-o",
+            str(out),
+        ],
+    )
     assert result.exit_code == 0, result.stderr
     segments = json.loads((out / "summary.json").read_text())["segments"]
     assert [s["mu_ref"] for s in segments] == [0.8, 0.2]

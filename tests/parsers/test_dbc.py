@@ -10,12 +10,28 @@ from trfc.parsers.dbc import decode_signal, j1939_pgn, load_dbc
 from tests.parsers.can_logs import write_dbc
 
 
-def _sig(name, start, length, *, order="little_endian", signed=False, scale=1.0, offset=0.0,
-         is_float=False, mux_ids=None, is_mux=False):
+def _sig(
+    name,
+    start,
+    length,
+    *,
+    order="little_endian",
+    signed=False,
+    scale=1.0,
+    offset=0.0,
+    is_float=False,
+    mux_ids=None,
+    is_mux=False,
+):
     return Signal(
-        name, start, length, byte_order=order, is_signed=signed,
+        name,
+        start,
+        length,
+        byte_order=order,
+        is_signed=signed,
         conversion=BaseConversion.factory(scale=scale, offset=offset, is_float=is_float),
-        multiplexer_ids=mux_ids, multiplexer_signal="Mode" if mux_ids else None,
+        multiplexer_ids=mux_ids,
+        multiplexer_signal="Mode" if mux_ids else None,
         is_multiplexer=is_mux,
     )
 
@@ -48,7 +64,9 @@ def test_vectorised_decoding_equals_cantools():
     data[:, 0] = (data[:, 0] & 0xFC) | rng.integers(0, 3, n, dtype=np.uint8)  # mux 0, 1, 2
     lengths = np.full(n, 16, dtype=np.int64)
     db = Database(messages=[MESSAGE], strict=False)
-    expected = [db.decode_message(MESSAGE.frame_id, bytes(row), decode_choices=False) for row in data]
+    expected = [
+        db.decode_message(MESSAGE.frame_id, bytes(row), decode_choices=False) for row in data
+    ]
     for signal in MESSAGE.signals:
         keep, values = decode_signal(MESSAGE, signal, data, lengths)
         present = np.array([signal.name in e for e in expected])
@@ -60,7 +78,9 @@ def test_vectorised_decoding_equals_cantools():
 
 def test_short_frames_are_left_out():
     data = np.zeros((3, 16), dtype=np.uint8)
-    keep, _ = decode_signal(MESSAGE, MESSAGE.get_signal_by_name("Float"), data, np.array([8, 12, 16]))
+    keep, _ = decode_signal(
+        MESSAGE, MESSAGE.get_signal_by_name("Float"), data, np.array([8, 12, 16])
+    )
     assert keep.tolist() == [False, True, True]
 
 
@@ -72,7 +92,9 @@ def test_j1939_pgn_drops_priority_and_source():
 def test_dbc_that_does_not_parse(tmp_path):
     bad = tmp_path / "broken.dbc"
     bad.write_text('BO_ 12 X: 8 Y\n SG_ bad : 0|8@1+ (1,0 [0|1] "" Z\n')
-    with pytest.raises(LogFormatError, match=r"^broken\.dbc: not a DBC file cantools can read: .*line 2"):
+    with pytest.raises(
+        LogFormatError, match=r"^broken\.dbc: not a DBC file cantools can read: .*line 2"
+    ):
         load_dbc([bad])
 
 

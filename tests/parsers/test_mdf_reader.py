@@ -36,7 +36,7 @@ def _map(tmp_path, text):
 
 
 def test_channels_units_and_rasters(mf4, tmp_path):
-    path, t_fast, angle_deg = mf4
+    path, _, _ = mf4
     channel_map = _map(
         tmp_path,
         'steer_current = { channel = "EPS_Iq" }\n'
@@ -65,11 +65,20 @@ def test_group_qualifier(mf4, tmp_path):
 
 def test_ambiguous_missing_and_unconvertible_channels(mf4, tmp_path):
     path, _, _ = mf4
-    with pytest.raises(ChannelError, match=r"^drive\.mf4: channel 'v' \(map\.toml speed\) is in 2 groups \(group 1 \(ESP\); group 2 \(GPS\)\); add group = N or source = \"\.\.\.\" to the entry$"):
+    with pytest.raises(
+        ChannelError,
+        match=r"^drive\.mf4: channel 'v' \(map\.toml speed\) is in 2 groups \(group 1 \(ESP\); group 2 \(GPS\)\); add group = N or source = \"\.\.\.\" to the entry$",
+    ):
         read_log(path, channel_map=_map(tmp_path, 'speed = { channel = "v" }\n'))
-    with pytest.raises(ChannelError, match=r"^drive\.mf4: channel 'SteerAngle' \(map\.toml steer_speed\) is not in the file; close matches: SteeringAngle$"):
+    with pytest.raises(
+        ChannelError,
+        match=r"^drive\.mf4: channel 'SteerAngle' \(map\.toml steer_speed\) is not in the file; close matches: SteeringAngle$",
+    ):
         read_log(path, channel_map=_map(tmp_path, 'steer_speed = { channel = "SteerAngle" }\n'))
-    with pytest.raises(ChannelError, match=r"drive\.mf4: SteeringAngle \(yaw_rate\) is in 'deg', which trfc cannot convert to rad/s"):
+    with pytest.raises(
+        ChannelError,
+        match=r"drive\.mf4: SteeringAngle \(yaw_rate\) is in 'deg', which trfc cannot convert to rad/s",
+    ):
         read_log(path, channel_map=_map(tmp_path, 'yaw_rate = { channel = "SteeringAngle" }\n'))
 
 

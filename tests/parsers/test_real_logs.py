@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from asammdf import MDF
 from trfc.cli.app import app
 from trfc.parsers.channels import load_channel_map
 from trfc.parsers.registry import read_log
@@ -14,7 +15,11 @@ ROOT = Path(__file__).resolve().parents[2]
 LOGS = ROOT.parent / "shared" / "logs"
 if not LOGS.is_dir():  # a worktree: the shared folder is two levels up
     LOGS = ROOT.parents[1] / "shared" / "logs"
-FILES = sorted(p for p in LOGS.rglob("*") if p.suffix.lower() in {".mcap", ".mf4"}) if LOGS.is_dir() else []
+FILES = (
+    sorted(p for p in LOGS.rglob("*") if p.suffix.lower() in {".mcap", ".mf4"})
+    if LOGS.is_dir()
+    else []
+)
 DBC = LOGS / "mf4" / "CSS-Electronics-SAE-J1939-DEMO.dbc"
 runner = CliRunner()
 pytestmark = pytest.mark.skipif(not FILES, reason=f"no shared logs at {LOGS}")
@@ -28,7 +33,9 @@ def test_all_shared_files_are_there():
 
 @pytest.mark.parametrize("path", FILES, ids=lambda p: str(p.relative_to(LOGS)))
 def test_inspect_every_real_log(path, capfd):
-    args = ["inspect", str(path)] + (["--dbc", str(DBC)] if path.name == "canedge_j1939.MF4" else [])
+    args = ["inspect", str(path)] + (
+        ["--dbc", str(DBC)] if path.name == "canedge_j1939.MF4" else []
+    )
     for extra in ([], ["--suggest-map"]):
         result = runner.invoke(app, args + extra)
         assert result.exit_code == 0, result.output
@@ -47,8 +54,6 @@ def test_burst_topics_have_no_rate():
 
 
 def test_canedge_bus_logging_decodes_like_asammdf(tmp_path):
-    from asammdf import MDF
-
     path = next(p for p in FILES if p.name == "canedge_j1939.MF4")
     map_file = tmp_path / "map.toml"
     map_file.write_text(
@@ -66,7 +71,10 @@ def test_canedge_bus_logging_decodes_like_asammdf(tmp_path):
 
 
 def test_suggested_maps_of_real_logs_read(tmp_path):
-    for name, expect in (("nissan_leaf_demo.mcap", {"steer_speed", "speed"}), ("canedge_j1939.MF4", {"speed"})):
+    for name, expect in (
+        ("nissan_leaf_demo.mcap", {"steer_speed", "speed"}),
+        ("canedge_j1939.MF4", {"speed"}),
+    ):
         path = next(p for p in FILES if p.name == name)
         result = runner.invoke(app, ["inspect", str(path), "--dbc", str(DBC), "--suggest-map"])
         draft = tmp_path / f"{name}.toml"

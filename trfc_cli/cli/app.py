@@ -219,7 +219,7 @@ def inspect(
     time_column: TimeColumnOption = None,
     time_unit: TimeUnitOption = None,
 ) -> None:
-    """List a log's topics, columns, groups or messages (counts, rates, gaps) and the signals found."""
+    """List a log's topics, columns, groups or messages (counts, rates, gaps) and signals found."""
     from trfc.parsers.can_reader import join_paths  # noqa: PLC0415
     from trfc.parsers.channels import load_channel_map  # noqa: PLC0415
     from trfc.parsers.registry import read_log  # noqa: PLC0415

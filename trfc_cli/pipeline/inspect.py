@@ -8,7 +8,6 @@ from datetime import UTC, datetime
 from trfc.parsers.series import GAP_PERIODS, LogData, SourceStats
 from trfc.parsers.signals import CANONICAL_SIGNALS
 
-
 WORDS = {
     "mcap": ("topics", "messages"),
     "csv": ("columns", "values"),

@@ -87,13 +87,15 @@ def suggest_map(data: LogData, *, dbc: tuple[Path, ...] = ()) -> str:
         if not ranked:
             lines.append(f"# {name} [{canon.unit}]: no candidate found ({canon.needed_for})")
             continue
-        (score, entry, reasons), *others = ranked
+        (_, entry, reasons), *others = ranked
         lines.append(f"# {name} [{canon.unit}]: {reasons}")
         lines.append(f"{name} = {entry}")
         found += 1
         lines.extend(f"# or: {name} = {e}  # {r}" for _, e, r in others[:2])
     if not found:
-        lines.append("# nothing in the log looks like a canonical signal: write the entries by hand")
+        lines.append(
+            "# nothing in the log looks like a canonical signal: write the entries by hand"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -138,11 +140,10 @@ def _mcap_fields(data: LogData, topic: str) -> list[str]:
 _SCHEMA_CACHE: dict[Path, dict[str, list[str]]] = {}
 
 
-def _mcap_schemas(path: Path) -> dict[str, list[str]]:
+def _mcap_schemas(path: Path) -> dict[str, list[str]]:  # noqa: C901 - three schema kinds
     if path in _SCHEMA_CACHE:
         return _SCHEMA_CACHE[path]
     from mcap.reader import make_reader  # noqa: PLC0415
-
     from trfc.parsers.ros2_layout import NUMERIC, Definitions  # noqa: PLC0415
 
     out: dict[str, list[str]] = {}
@@ -160,13 +161,13 @@ def _mcap_schemas(path: Path) -> dict[str, list[str]]:
             if schema.encoding == "ros2msg":
                 try:
                     defs = Definitions(schema.name, schema.data.decode("utf-8"))
-                    for f in defs.fields():
-                        if f.base in NUMERIC and f.array is None:
-                            fields.append(f.name)
-                        elif f.array is None and "/" in f.base:
+                    for item in defs.fields():
+                        if item.base in NUMERIC and item.array is None:
+                            fields.append(item.name)
+                        elif item.array is None and "/" in item.base:
                             fields += [
-                                f"{f.name}.{g.name}"
-                                for g in defs.fields(f.base)
+                                f"{item.name}.{g.name}"
+                                for g in defs.fields(item.base)
                                 if g.base in NUMERIC and g.array is None
                             ]
                 except (ValueError, KeyError, UnicodeDecodeError):
@@ -189,8 +190,7 @@ def _words(text: str) -> str:
 
 def _has(words: str, options: tuple[str, ...]) -> str | None:
     for w in options:
-        pattern = w if w.endswith("_") else w
-        if (f"_{pattern}" in words) if len(w) <= 3 else (w in words):  # noqa: PLR2004
+        if (f"_{w}" in words) if len(w) <= 3 else (w in words):  # noqa: PLR2004
             return w.strip("_")
     return None
 
