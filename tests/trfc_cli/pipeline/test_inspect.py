@@ -60,7 +60,7 @@ def test_inspect_ros2_log_with_a_channel_map(tmp_path):
         (
             {"log.bag": b"x"},
             ["log.bag"],
-            "trfc: error: log.bag: trfc reads .csv, .mcap, .tsv, .txt logs, not '.bag'",
+            "trfc: error: log.bag: trfc reads .asc, .blf, .csv, .log, .mcap, .mdf, .mf4, .trc, .tsv, .txt logs, not '.bag'",
         ),
         (
             {"e.mcap": b""},
