@@ -177,30 +177,149 @@ def parse_candump(raw: bytes) -> FrameLog | None:
     nonempty = ends - starts > 1
     starts, ends = starts[nonempty], ends[nonempty]
     ends = ends - (buf[ends - 1] == ord("\r"))
-    parts = [
-        _parse_lines(buf, starts[k : k + _CHUNK], ends[k : k + _CHUNK])
-        for k in range(0, starts.size, _CHUNK)
-    ]
-    if any(p is None for p in parts):
+    n = starts.size
+    out = _Columns(n)
+    rest: list[IntArray] = []
+    lengths = ends - starts
+    groups = np.unique(lengths)
+    for length in groups.tolist() if groups.size <= _MAX_LAYOUTS else []:
+        rows = np.flatnonzero(lengths == length)
+        windows = np.lib.stride_tricks.sliding_window_view(buf, length)  # rows copied whole
+        for k in range(0, rows.size, _CHUNK):
+            chunk = rows[k : k + _CHUNK]
+            lines = windows[starts[chunk]]
+            parsed = _same_layout(lines)
+            if parsed is None:
+                rest.append(chunk)
+                continue
+            ok, fields = parsed
+            out.put(chunk[ok], fields)
+            rest.append(chunk[~ok])
+    if groups.size > _MAX_LAYOUTS:
+        rest = [np.arange(n)]
+    left = np.concatenate(rest) if rest else np.zeros(0, dtype=np.int64)
+    left.sort()
+    for k in range(0, left.size, _CHUNK):
+        chunk = left[k : k + _CHUNK]
+        fields = _parse_lines(buf, starts[chunk], ends[chunk])
+        if fields is None:
+            return None
+        out.put(chunk, fields)
+    return out.frames()
+
+
+_MAX_LAYOUTS = 64
+"""Line lengths parsed by the fixed-layout path; more send every line to the general one."""
+
+
+class _Columns:
+    """Frame fields collected group by group, put back in file order."""
+
+    def __init__(self, n: int) -> None:
+        self.time_s = np.zeros(n)
+        self.ids = np.zeros(n, dtype=np.uint32)
+        self.extended = np.zeros(n, dtype=bool)
+        self.bus = np.zeros(n, dtype=np.int64)
+        self.length = np.zeros(n, dtype=np.int64)
+        self.fd = np.zeros(n, dtype=bool)
+        self.data: list[tuple[IntArray, ByteMatrix]] = []
+
+    def put(self, rows: IntArray, fields: _Fields) -> None:
+        if rows.size == 0:
+            return
+        time_s, ids, names, extended, length, data, fd = fields
+        self.time_s[rows] = time_s
+        self.ids[rows] = ids
+        self.extended[rows] = extended
+        unique, inverse = np.unique(names, return_inverse=True)
+        numbers = [
+            _bus_number(b.decode("ascii", "replace"), one_based=False) for b in unique.tolist()
+        ]
+        self.bus[rows] = np.array(numbers, dtype=np.int64)[inverse.ravel()]
+        self.length[rows] = length
+        self.fd[rows] = fd
+        self.data.append((rows, data))
+
+    def frames(self) -> FrameLog:
+        width = max([8, *(d.shape[1] for _, d in self.data)])
+        data = np.zeros((self.time_s.size, width), dtype=np.uint8)
+        for rows, block in self.data:
+            data[rows, : block.shape[1]] = block
+        return FrameLog(self.time_s, self.ids, self.extended, self.bus, self.length, data, self.fd)
+
+
+def _same_layout(lines: ByteMatrix) -> tuple[NDArray[np.bool_], _Fields] | None:
+    """Fields of lines of one length laid out like the first one (column slices, no search).
+
+    Returns which rows follow the first row's layout and their fields, or None when the first
+    row is not a plain frame.
+    """
+    first = lines[0]
+    close = np.flatnonzero(first == ord(")"))
+    spaces = np.flatnonzero(first == ord(" "))
+    if first[0] != ord("(") or close.size != 1 or spaces.size < 2:  # noqa: PLR2004
         return None
-    pieces = [p for p in parts if p is not None]
-    width = max(p[5].shape[1] for p in pieces)
-    data = np.concatenate([np.pad(p[5], ((0, 0), (0, width - p[5].shape[1]))) for p in pieces])
-    names: dict[bytes, int] = {}
-    bus_names = np.concatenate([p[2] for p in pieces])
-    unique, inverse = np.unique(bus_names, return_inverse=True)
-    for name in unique.tolist():
-        names[name] = _bus_number(name.decode("ascii", "replace"), one_based=False)
-    buses = np.array([names[n] for n in unique.tolist()], dtype=np.int64)[inverse]
-    return FrameLog(
-        np.concatenate([p[0] for p in pieces]),
-        np.concatenate([p[1] for p in pieces]),
-        np.concatenate([p[3] for p in pieces]),
-        buses,
-        np.concatenate([p[4] for p in pieces]),
-        data,
-        np.concatenate([p[6] for p in pieces]),
+    c, s1, s2 = int(close[0]), int(spaces[0]), int(spaces[1])
+    hashes = np.flatnonzero(first[s2:] == ord("#")) + s2
+    if s1 != c + 1 or hashes.size == 0:
+        return None
+    h = int(hashes[0])
+    fd = h + 1 < first.size and first[h + 1] == ord("#")
+    data_start = h + 3 if fd else h + 1
+    end = int(spaces[2]) if spaces.size > 2 else first.size  # noqa: PLR2004 - " R" / " T"
+    n_chars = end - data_start
+    if n_chars < 0 or n_chars % 2 or (h - s2 - 1) > 8 or h - s2 - 1 < 1:  # noqa: PLR2004
+        return None
+    ok = (lines[:, 0] == ord("(")) & (lines[:, c] == ord(")")) & (lines[:, s1] == ord(" "))
+    ok &= (lines[:, s2] == ord(" ")) & (lines[:, h] == ord("#"))
+    if fd:
+        ok &= lines[:, h + 1] == ord("#")
+    elif h + 1 < first.size:
+        ok &= lines[:, h + 1] != ord("#")
+    if end < first.size:
+        ok &= lines[:, end] == ord(" ")
+    id_nibbles = _HEX[lines[:, s2 + 1 : h]]
+    data_nibbles = _HEX[lines[:, data_start:end]]
+    ok &= np.all(id_nibbles != 255, axis=1) & np.all(data_nibbles != 255, axis=1)  # noqa: PLR2004
+    good = lines[ok]
+    time_s = _digits_seconds(good[:, 1:c])
+    if time_s is None:
+        return None
+    powers = np.uint64(16) ** np.arange(h - s2 - 2, -1, -1, dtype=np.uint64)
+    ids = (id_nibbles[ok].astype(np.uint64) * powers).sum(axis=1)
+    pairs = data_nibbles[ok]
+    data = (pairs[:, 0::2] << 4) | pairs[:, 1::2]
+    names = np.ascontiguousarray(good[:, s1 + 1 : s2]).view(f"S{s2 - s1 - 1}").ravel()
+    count = good.shape[0]
+    extended = np.full(count, h - s2 - 1 > 3) | (ids > 0x7FF)  # noqa: PLR2004
+    fields = (
+        time_s,
+        ids.astype(np.uint32),
+        names,
+        extended,
+        np.full(count, n_chars // 2, dtype=np.int64),
+        data.astype(np.uint8),
+        np.full(count, fd),
     )
+    return ok, fields
+
+
+def _digits_seconds(chars: ByteMatrix) -> NDArray[np.float64] | None:
+    """``seconds.fraction`` of equal width in each row, by digit arithmetic."""
+    dots = np.flatnonzero(chars[0] == ord("."))
+    if dots.size != 1 or not bool(np.all(chars[:, dots[0]] == ord("."))):
+        return None
+    dot, width = int(dots[0]), chars.shape[1]
+    digits = chars - np.uint8(ord("0"))
+    digits[:, dot] = 0
+    if bool(np.any(digits > 9)):  # noqa: PLR2004
+        return None
+    whole = digits[:, :dot] @ (10.0 ** np.arange(dot - 1, -1, -1))
+    n_frac = width - dot - 1
+    frac = digits[:, dot + 1 :].astype(np.int64) @ (
+        10 ** np.arange(n_frac - 1, -1, -1, dtype=np.int64)
+    )
+    return np.asarray(whole + frac / 10.0**n_frac, dtype=np.float64)
 
 
 def _parse_lines(
