@@ -231,11 +231,14 @@ class _Columns:
         self.time_s[rows] = time_s
         self.ids[rows] = ids
         self.extended[rows] = extended
-        unique, inverse = np.unique(names, return_inverse=True)
-        numbers = [
-            _bus_number(b.decode("ascii", "replace"), one_based=False) for b in unique.tolist()
-        ]
-        self.bus[rows] = np.array(numbers, dtype=np.int64)[inverse.ravel()]
+        if bool(np.all(names == names[0])):  # one interface: no sort needed
+            self.bus[rows] = _bus_number(names[0].decode("ascii", "replace"), one_based=False)
+        else:
+            unique, inverse = np.unique(names, return_inverse=True)
+            numbers = [
+                _bus_number(b.decode("ascii", "replace"), one_based=False) for b in unique.tolist()
+            ]
+            self.bus[rows] = np.array(numbers, dtype=np.int64)[inverse.ravel()]
         self.length[rows] = length
         self.fd[rows] = fd
         self.data.append((rows, data))
@@ -280,21 +283,25 @@ def _same_layout(lines: ByteMatrix) -> tuple[NDArray[np.bool_], _Fields] | None:
         ok &= lines[:, end] == ord(" ")
     id_nibbles = _HEX[lines[:, s2 + 1 : h]]
     data_nibbles = _HEX[lines[:, data_start:end]]
-    ok &= np.all(id_nibbles != 255, axis=1) & np.all(data_nibbles != 255, axis=1)  # noqa: PLR2004
-    good = lines[ok]
+    ok &= id_nibbles.max(axis=1) < 16  # noqa: PLR2004 - not a hex digit: 255
+    if n_chars:
+        ok &= data_nibbles.max(axis=1) < 16  # noqa: PLR2004
+    everything = bool(ok.all())
+    good = lines if everything else lines[ok]
     time_s = _digits_seconds(good[:, 1:c])
     if time_s is None:
         return None
-    powers = np.uint64(16) ** np.arange(h - s2 - 2, -1, -1, dtype=np.uint64)
-    ids = (id_nibbles[ok].astype(np.uint64) * powers).sum(axis=1)
-    pairs = data_nibbles[ok]
+    ids = np.zeros(good.shape[0], dtype=np.uint32)
+    for column in (id_nibbles if everything else id_nibbles[ok]).T:  # Horner, one digit a step
+        ids = (ids << np.uint32(4)) | column
+    pairs = data_nibbles if everything else data_nibbles[ok]
     data = (pairs[:, 0::2] << 4) | pairs[:, 1::2]
     names = np.ascontiguousarray(good[:, s1 + 1 : s2]).view(f"S{s2 - s1 - 1}").ravel()
     count = good.shape[0]
     extended = np.full(count, h - s2 - 1 > 3) | (ids > 0x7FF)  # noqa: PLR2004
     fields = (
         time_s,
-        ids.astype(np.uint32),
+        ids,
         names,
         extended,
         np.full(count, n_chars // 2, dtype=np.int64),
@@ -312,14 +319,15 @@ def _digits_seconds(chars: ByteMatrix) -> NDArray[np.float64] | None:
     dot, width = int(dots[0]), chars.shape[1]
     digits = chars - np.uint8(ord("0"))
     digits[:, dot] = 0
-    if bool(np.any(digits > 9)):  # noqa: PLR2004
+    if int(digits.max()) > 9:  # noqa: PLR2004
         return None
-    whole = digits[:, :dot] @ (10.0 ** np.arange(dot - 1, -1, -1))
-    n_frac = width - dot - 1
-    frac = digits[:, dot + 1 :].astype(np.int64) @ (
-        10 ** np.arange(n_frac - 1, -1, -1, dtype=np.int64)
-    )
-    return np.asarray(whole + frac / 10.0**n_frac, dtype=np.float64)
+    whole = np.zeros(chars.shape[0], dtype=np.int64)
+    frac = np.zeros(chars.shape[0], dtype=np.int64)
+    for k in range(dot):  # Horner over the columns: a few vector steps, exact in integers
+        whole = whole * 10 + digits[:, k]
+    for k in range(dot + 1, width):
+        frac = frac * 10 + digits[:, k]
+    return np.asarray(whole + frac / 10.0 ** (width - dot - 1), dtype=np.float64)
 
 
 def _parse_lines(
