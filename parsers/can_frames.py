@@ -201,10 +201,10 @@ def parse_candump(raw: bytes) -> FrameLog | None:
     left.sort()
     for k in range(0, left.size, _CHUNK):
         chunk = left[k : k + _CHUNK]
-        fields = _parse_lines(buf, starts[chunk], ends[chunk])
-        if fields is None:
+        general = _parse_lines(buf, starts[chunk], ends[chunk])
+        if general is None:
             return None
-        out.put(chunk, fields)
+        out.put(chunk, general)
     return out.frames()
 
 
@@ -251,7 +251,7 @@ class _Columns:
         return FrameLog(self.time_s, self.ids, self.extended, self.bus, self.length, data, self.fd)
 
 
-def _same_layout(lines: ByteMatrix) -> tuple[NDArray[np.bool_], _Fields] | None:
+def _same_layout(lines: ByteMatrix) -> tuple[NDArray[np.bool_], _Fields] | None:  # noqa: C901
     """Fields of lines of one length laid out like the first one (column slices, no search).
 
     Returns which rows follow the first row's layout and their fields, or None when the first
@@ -283,9 +283,9 @@ def _same_layout(lines: ByteMatrix) -> tuple[NDArray[np.bool_], _Fields] | None:
         ok &= lines[:, end] == ord(" ")
     id_nibbles = _HEX[lines[:, s2 + 1 : h]]
     data_nibbles = _HEX[lines[:, data_start:end]]
-    ok &= id_nibbles.max(axis=1) < 16  # noqa: PLR2004 - not a hex digit: 255
-    if n_chars:
-        ok &= data_nibbles.max(axis=1) < 16  # noqa: PLR2004
+    for nibbles in (id_nibbles, data_nibbles):  # a non-hex character looks up as 255
+        if nibbles.size and int(nibbles.max()) > 15:  # noqa: PLR2004 - rows checked only then
+            ok &= nibbles.max(axis=1) < 16  # noqa: PLR2004
     everything = bool(ok.all())
     good = lines if everything else lines[ok]
     time_s = _digits_seconds(good[:, 1:c])

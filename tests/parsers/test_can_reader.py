@@ -5,6 +5,7 @@ import json
 import can
 import numpy as np
 import pytest
+from cantools.database.can import Database, Message
 from trfc.cli.app import app
 from trfc.errors import ChannelError, LogFormatError
 from trfc.parsers.can_frames import _python_can, parse_candump
@@ -15,6 +16,7 @@ from typer.testing import CliRunner
 from tests.parsers.can_logs import (
     MAP,
     UNKNOWN_ID,
+    _signal,
     drive_messages,
     simulated,
     write_can_log,
@@ -237,3 +239,75 @@ def test_calibrate_and_analyze_a_candump_log_give_the_known_mu(tmp_path):
     for seg in segments:
         # as the MCAP/CSV test (2 % noise, same vehicle): the DBC's quantisation adds < 0.1 %
         assert abs(seg["fused"]["mean"] - seg["mu_ref"]) < 0.02
+
+
+def test_can_fd_extended_frames_in_blf_and_asc(tmp_path):
+    fd_message = Message(
+        0x1F000001,
+        "FD_MOTOR",
+        32,
+        [_signal("Torque", 200, 16, 0.01, unit="A")],
+        is_extended_frame=True,
+        is_fd=True,
+    )
+    (tmp_path / "fd.dbc").write_text(Database(messages=[fd_message]).as_dbc_string())
+    values = np.round(np.linspace(-5, 5, 40), 2)
+    messages = [
+        can.Message(
+            timestamp=10 + k * 0.01,
+            arbitration_id=0x1F000001,
+            is_extended_id=True,
+            is_fd=True,
+            data=fd_message.encode({"Torque": v}),
+            channel=0,
+        )
+        for k, v in enumerate(values)
+    ]
+    for suffix in (".blf", ".asc", ".log"):
+        path = tmp_path / f"fd{suffix}"
+        with can.Logger(path) as writer:
+            for m in messages:
+                writer.on_message_received(m)
+        channel_map = load_channel_map_from(
+            tmp_path, 'steer_current = { message = "FD_MOTOR", signal = "Torque" }', "fd.dbc"
+        )
+        data = read_log(path, channel_map=channel_map)
+        np.testing.assert_allclose(
+            data.signals["steer_current"].values, values, atol=1e-9, err_msg=suffix
+        )
+        assert data.sources[0].kind.startswith("CAN FD 0x1F000001, 32 B")
+
+
+def load_channel_map_from(tmp_path, entry, dbc):
+    path = tmp_path / "fd.toml"
+    path.write_text(f'[dbc]\nfiles = ["{dbc}"]\n[channels]\n{entry}\n')
+    return load_channel_map(path)
+
+
+def test_suggest_map_for_a_csv(tmp_path):
+    t = np.arange(0, 1, 0.01)
+    csv = tmp_path / "export.csv"
+    csv.write_text(
+        "time [s],EPS_MotorCurrent [A],SteeringWheelAngle [deg],VehicleSpeed [km/h]\n"
+        + "\n".join(f"{x:.2f},{np.sin(x):.4f},{10 * np.cos(x):.4f},{50 + x:.3f}" for x in t)
+    )
+    result = runner.invoke(app, ["inspect", str(csv), "--suggest-map"])
+    assert result.exit_code == 0, result.stderr
+    draft = tmp_path / "draft.toml"
+    draft.write_text(result.stdout)
+    suggested = load_channel_map(draft)
+    assert suggested["steer_current"].column == "EPS_MotorCurrent [A]"
+    assert suggested["steer_speed"].derive == "rate"
+    assert suggested["speed"].column == "VehicleSpeed [km/h]"
+    assert (
+        "# steer_speed [rad/s]: rate of SteeringWheelAngle: name has 'steer' and 'angle' (an angle), unit deg"
+        in result.stdout
+    )
+    data = read_log(csv, channel_map=suggested)
+    assert set(data.signals) == {"steer_current", "steer_speed", "speed"}
+    assert data.signals["speed"].values[0] == pytest.approx(50 / 3.6)  # scale from [km/h]
+    np.testing.assert_allclose(  # rate of 10 cos(t) deg, in rad/s (100 Hz, 5-sample window)
+        data.signals["steer_speed"].values[5:-5],
+        np.radians(-10 * np.sin(data.signals["steer_speed"].time_s[5:-5])),
+        atol=2e-3,
+    )

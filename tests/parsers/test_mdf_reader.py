@@ -1,12 +1,20 @@
 """MDF4 files written in code with asammdf: channels by name, group and source qualifiers,
 units from the file, each channel on its own raster, derived rates."""
 
+import json
+
 import numpy as np
 import pytest
 from asammdf import MDF, Signal
+from trfc.cli.app import app
 from trfc.errors import ChannelError, LogFormatError
 from trfc.parsers.channels import load_channel_map
 from trfc.parsers.registry import read_log
+from typer.testing import CliRunner
+
+from tests.parsers.can_logs import simulated
+
+runner = CliRunner()
 
 
 @pytest.fixture(scope="module")
@@ -95,3 +103,94 @@ def test_not_an_mdf_file(tmp_path):
     path.write_bytes(b"PK\x03\x04 not mdf")
     with pytest.raises(LogFormatError, match=r"^fake\.mf4: not an MDF file"):
         read_log(path)
+
+
+def _write_drive_mf4(path, drive):
+    """Each signal in its own group (its own raster), in the units a measurement system uses."""
+    s = drive.signals
+    groups = [
+        ("EPS", [("EPS_Iq", s["steer_current"].time_s, s["steer_current"].values, "A")]),
+        (
+            "SAS",
+            [
+                (
+                    "ColumnSpeed",
+                    s["steer_speed"].time_s,
+                    np.degrees(s["steer_speed"].values),
+                    "deg/s",
+                )
+            ],
+        ),
+        ("IWM_I", [("WheelCurrent", s["wheel_current"].time_s, s["wheel_current"].values, "A")]),
+        (
+            "IWM_N",
+            [
+                (
+                    "WheelSpeed",
+                    s["wheel_speed"].time_s,
+                    s["wheel_speed"].values * 60 / (2 * np.pi),
+                    "rpm",
+                )
+            ],
+        ),
+        ("REF", [("mu", s["mu_ref"].time_s, s["mu_ref"].values, "")]),
+    ]
+    with MDF(version="4.10") as mdf:
+        for acq, signals in groups:
+            mdf.append([Signal(v, t, name=n, unit=u) for n, t, v, u in signals], acq_name=acq)
+        mdf.save(path, overwrite=True)
+    return path
+
+
+DRIVE_MAP = """[channels]
+steer_current = { channel = "EPS_Iq" }
+steer_speed = { channel = "ColumnSpeed" }
+wheel_current = { channel = "WheelCurrent" }
+wheel_speed = { channel = "WheelSpeed" }
+mu_ref = { channel = "mu" }
+"""
+
+
+def test_calibrate_and_analyze_mdf4_give_the_known_mu(tmp_path):
+    (tmp_path / "map.toml").write_text(DRIVE_MAP)
+    logs = {
+        name: _write_drive_mf4(tmp_path / f"{name}.mf4", simulated(profile, duration, seed=3))
+        for name, profile, duration in (
+            ("snow", [(0.0, 0.2)], 8.0),
+            ("cement", [(0.0, 0.8)], 8.0),
+            ("paper", [(0.0, 0.8), (9.0, 0.2)], 18.0),
+        )
+    }
+    cal, out, channels = tmp_path / "cal.json", tmp_path / "out", str(tmp_path / "map.toml")
+    result = runner.invoke(
+        app,
+        [
+            "calibrate",
+            str(logs["snow"]),
+            str(logs["cement"]),
+            "--channels",
+            channels,
+            "-o",
+            str(cal),
+        ],
+    )
+    assert result.exit_code == 0, result.stderr  # μ from each file's mu_ref channel
+    result = runner.invoke(
+        app,
+        [
+            "analyze",
+            str(logs["paper"]),
+            "--channels",
+            channels,
+            "--calibration",
+            str(cal),
+            "-o",
+            str(out),
+        ],
+    )
+    assert result.exit_code == 0, result.stderr
+    segments = json.loads((out / "summary.json").read_text())["segments"]
+    assert [s["mu_ref"] for s in segments] == [0.8, 0.2]
+    for seg in segments:
+        # float64 channels: the same data as the MCAP/CSV test, so its tolerance (2 % noise)
+        assert abs(seg["fused"]["mean"] - seg["mu_ref"]) < 0.02

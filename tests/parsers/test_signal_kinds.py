@@ -36,18 +36,45 @@ def test_entries_of_every_kind(tmp_path):
 @pytest.mark.parametrize(
     ("entry", "message"),
     [
-        ('steer_torque = { message = "A", signal = "B" }', r"'steer_torque' is not a canonical signal"),
-        ('speed = { derive = "integral", of = { column = "a" } }', r"speed\.derive = 'integral'; use one of rate, mean$"),
-        ('speed = { derive = "mean", of = { column = "a" }, window = 2 }', r"speed has unknown key 'window'; a derived channel has derive, of, smoothing_s, scale$"),
+        (
+            'steer_torque = { message = "A", signal = "B" }',
+            r"'steer_torque' is not a canonical signal",
+        ),
+        (
+            'speed = { derive = "integral", of = { column = "a" } }',
+            r"speed\.derive = 'integral'; use one of rate, mean$",
+        ),
+        (
+            'speed = { derive = "mean", of = { column = "a" }, window = 2 }',
+            r"speed has unknown key 'window'; a derived channel has derive, of, smoothing_s, scale$",
+        ),
         ('speed = { derive = "mean", of = 3 }', r"speed\.of must be a source table like"),
-        ('speed = { derive = "rate", of = [{ column = "a" }, { column = "b" }] }', r"speed: a rate is of one source, not 2$"),
-        ('speed = { derive = "mean", of = [{ column = "a" }], smoothing_s = 0.1 }', r"speed: smoothing_s applies to derive = 'rate'$"),
-        ('speed = { derive = "rate", of = { column = "a" }, smoothing_s = -1 }', r"speed\.smoothing_s = -1 must be positive$"),
-        ('speed = { derive = "rate", of = { column = "a", channel = "b" } }', r"speed\.of\[0\] needs one of message \(CAN, with signal\), channel \(MDF4\), topic \(MCAP\) or column \(CSV\)$"),
-        ('speed = { channel = "v", bus = 1 }', r"speed has unknown key 'bus'; with channel the keys are channel, group, scale, source, unit$"),
+        (
+            'speed = { derive = "rate", of = [{ column = "a" }, { column = "b" }] }',
+            r"speed: a rate is of one source, not 2$",
+        ),
+        (
+            'speed = { derive = "mean", of = [{ column = "a" }], smoothing_s = 0.1 }',
+            r"speed: smoothing_s applies to derive = 'rate'$",
+        ),
+        (
+            'speed = { derive = "rate", of = { column = "a" }, smoothing_s = -1 }',
+            r"speed\.smoothing_s = -1 must be positive$",
+        ),
+        (
+            'speed = { derive = "rate", of = { column = "a", channel = "b" } }',
+            r"speed\.of\[0\] needs one of message \(CAN, with signal\), channel \(MDF4\), topic \(MCAP\) or column \(CSV\)$",
+        ),
+        (
+            'speed = { channel = "v", bus = 1 }',
+            r"speed has unknown key 'bus'; with channel the keys are channel, group, scale, source, unit$",
+        ),
         ('speed = { message = "VEH" }', r"speed names message 'VEH' but no signal$"),
         ('speed = { message = 5, signal = "v" }', r"speed\.message = 5 must be a string$"),
-        ('speed = { message = "A", signal = "v", bus = -1 }', r"speed\.bus = -1 must be a whole number ≥ 0$"),
+        (
+            'speed = { message = "A", signal = "v", bus = -1 }',
+            r"speed\.bus = -1 must be a whole number ≥ 0$",
+        ),
         ('speed = { channel = "v", scale = 0 }', r"speed\.scale must not be 0$"),
         ('speed = { channel = "v", scale = "x" }', r"speed\.scale = 'x' must be a finite number$"),
     ],
@@ -58,7 +85,9 @@ def test_bad_entries(tmp_path, entry, message):
 
 
 def test_bad_dbc_table(tmp_path):
-    with pytest.raises(ChannelError, match=r'^map\.toml: \[dbc\] must hold files = \["vehicle\.dbc", \.\.\.\]'):
+    with pytest.raises(
+        ChannelError, match=r'^map\.toml: \[dbc\] must hold files = \["vehicle\.dbc", \.\.\.\]'
+    ):
         _load(tmp_path, '[dbc]\nfiles = "a.dbc"\n[channels]\nspeed = { channel = "v" }\n')
 
 
@@ -71,7 +100,9 @@ def test_rate_of_a_sampled_sine_and_its_errors():
     # 0.2 % of the amplitude; the first and last samples come from an edge fit (≈ 0.4 %)
     np.testing.assert_allclose(speed[2:-2], truth[2:-2], atol=3e-3 * np.abs(truth).max())
     np.testing.assert_allclose(speed, truth, atol=5e-3 * np.abs(truth).max())
-    with pytest.raises(ChannelError, match=r"^x: a rate needs at least 3 samples, the source has 2$"):
+    with pytest.raises(
+        ChannelError, match=r"^x: a rate needs at least 3 samples, the source has 2$"
+    ):
         rate((t[:2], angle[:2]), smoothing_s=0.02, what="x")
     with pytest.raises(ChannelError, match=r"^x: the source's samples have no time between them$"):
         rate((np.zeros(5), angle[:5]), smoothing_s=0.02, what="x")
@@ -81,7 +112,10 @@ def test_derived_rate_from_a_csv_column(tmp_path):
     t = np.arange(0, 3, 0.002)
     deg = 20 * np.sin(2 * np.pi * 1.0 * t)
     csv = tmp_path / "drive.csv"
-    csv.write_text("time_s,SteeringWheelAngle\n" + "\n".join(f"{a:.6f},{b:.9f}" for a, b in zip(t, deg, strict=True)))
+    csv.write_text(
+        "time_s,SteeringWheelAngle\n"
+        + "\n".join(f"{a:.6f},{b:.9f}" for a, b in zip(t, deg, strict=True))
+    )
     channel_map = _load(
         tmp_path,
         '[channels]\nsteer_speed = { derive = "rate", of = { column = "SteeringWheelAngle", unit = "deg" }, smoothing_s = 0.01 }\n',
@@ -93,6 +127,11 @@ def test_derived_rate_from_a_csv_column(tmp_path):
 
 
 def test_missing_extra_is_one_line(monkeypatch):
-    monkeypatch.setattr(dbc_module, "_MISSING", ImportError("No module named 'cantools'", name="cantools"))
-    with pytest.raises(UsageError, match=r"^MDF4 and CAN logs need the automotive extra \(cantools\): pip install 'trfc\[automotive\]'$"):
+    monkeypatch.setattr(
+        dbc_module, "_MISSING", ImportError("No module named 'cantools'", name="cantools")
+    )
+    with pytest.raises(
+        UsageError,
+        match=r"^MDF4 and CAN logs need the automotive extra \(cantools\): pip install 'trfc\[automotive\]'$",
+    ):
         dbc_module.require_automotive()

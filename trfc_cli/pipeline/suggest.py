@@ -67,6 +67,8 @@ class Candidate:
     """Unit the log states."""
     rate_hz: float
     """Its source's median rate [Hz]."""
+    stated_in_file: bool = True
+    """The reader converts the stated unit itself (DBC, MDF4); False for CSV headers, MCAP."""
 
 
 def suggest_map(data: LogData, *, dbc: tuple[Path, ...] = ()) -> str:
@@ -109,7 +111,8 @@ def _candidates(data: LogData) -> list[Candidate]:
         rate = source.rate_hz if math.isfinite(source.rate_hz) else 0.0
         if data.format == "csv":
             column, unit = split_unit(source.name)
-            out.append(Candidate(f"{{ column = {json.dumps(source.name)} }}", column, unit, rate))
+            entry = f"{{ column = {json.dumps(source.name)} }}"
+            out.append(Candidate(entry, column, unit, rate, stated_in_file=False))
             continue
         for text in source.fields or _mcap_fields(data, source.name):
             field, unit = split_unit(text)
@@ -125,7 +128,7 @@ def _candidates(data: LogData) -> list[Candidate]:
             else:
                 entry = f"{{ topic = {json.dumps(source.name)}, field = {json.dumps(field)} }}"
                 label = f"{source.name} {field}"
-            out.append(Candidate(entry, label, unit, rate))
+            out.append(Candidate(entry, label, unit, rate, stated_in_file=data.format != "mcap"))
     return out
 
 
@@ -219,11 +222,11 @@ def _ranked(name: str, candidates: list[Candidate]) -> list[tuple[float, str, st
         unit_text = f"unit {c.unit}" if c.unit else "no unit stated"
         if who and what:
             score = 4.0 + 2.0 * _converts(c.unit, canonical)
-            entry = c.entry
+            entry = _scaled(c, canonical)
             reasons = f"{c.label}: name has {who!r} and {what!r}, {unit_text}, {rate_text}"
         elif who and canonical == "rad/s" and name == "steer_speed" and (angle or not what):
             score = (3.0 if angle else 2.5) + 2.0 * _converts(c.unit, "rad")
-            unit_key = "" if c.unit else ', unit = "rad"'
+            unit_key = "" if c.unit and c.stated_in_file else f', unit = "{c.unit or "rad"}"'
             inner = c.entry[:-2] + unit_key + " }"
             entry = f'{{ derive = "rate", of = {inner}, smoothing_s = 0.02 }}'
             reasons = (
@@ -235,7 +238,7 @@ def _ranked(name: str, candidates: list[Candidate]) -> list[tuple[float, str, st
             )
         elif c.unit and _converts(c.unit, canonical) and canonical not in {"1", "A"} and who:
             score = 2.0
-            entry = c.entry
+            entry = _scaled(c, canonical)
             reasons = f"{c.label}: name has {who!r}, {unit_text}, {rate_text}"
         else:
             continue
@@ -243,3 +246,11 @@ def _ranked(name: str, candidates: list[Candidate]) -> list[tuple[float, str, st
         ranked.append((score, entry, reasons))
     ranked.sort(key=lambda r: -r[0])
     return ranked
+
+
+def _scaled(c: Candidate, canonical: str) -> str:
+    """The entry, with the factor of a unit the reader would not convert itself."""
+    if c.stated_in_file or not _converts(c.unit, canonical):
+        return c.entry
+    factor = factor_to_si(c.unit, canonical, what="")
+    return c.entry if factor == 1.0 else c.entry[:-2] + f", scale = {factor:.9g} }}"
