@@ -8,7 +8,8 @@ import pytest
 from cantools.database.can import Database, Message
 from trfc.cli.app import app
 from trfc.errors import ChannelError, LogFormatError
-from trfc.parsers.can_frames import _python_can, parse_candump
+from trfc.parsers.can_frames import _python_can
+from trfc.parsers.candump import parse_candump
 from trfc.parsers.channels import load_channel_map
 from trfc.parsers.registry import read_log
 from typer.testing import CliRunner
@@ -311,3 +312,19 @@ def test_suggest_map_for_a_csv(tmp_path):
         np.radians(-10 * np.sin(data.signals["steer_speed"].time_s[5:-5])),
         atol=2e-3,
     )
+
+
+def test_lines_of_one_length_in_other_layouts_take_the_general_pass(tmp_path):
+    path = tmp_path / "layouts.log"
+    path.write_text(
+        "(1.000000) can0 123#0102030405060708\n"
+        "(1.001000) can10 12#0102030405060708\n"  # same length, fields elsewhere
+        "(10.00200) can0 1A5#0102030405060708 R\n"
+        "(1.004000) can2 18FEF100##1AABBCCDDEEFF0011\n"
+    )
+    bulk = parse_candump(path.read_bytes())
+    assert bulk is not None
+    reference = _python_can(path, one_based=False)
+    for field in ("time_s", "arbitration_id", "extended", "bus", "length", "data", "fd"):
+        np.testing.assert_array_equal(getattr(bulk, field), getattr(reference, field), err_msg=field)
+    assert bulk.bus.tolist() == [0, 10, 0, 2]
