@@ -12,6 +12,7 @@ mapped channel read from a small file and from one with many unmapped groups; th
 ratio should stay near 1 (time follows the mapped data, not the file).
 
     python benchmarks/bench_ingest.py [--messages N] [--repeats K] [--part mcap|can|mdf|all]
+        [--can-frames N] [--can-format .log|.blf|.asc|.trc]
 """
 
 from __future__ import annotations
@@ -154,7 +155,18 @@ def can_baseline(path: Path, dbc_path: Path) -> dict[str, list[float]]:
     return out
 
 
-def bench_can(n_frames: int, repeats: int) -> bool:
+def convert(log: Path, suffix: str) -> Path:
+    """The candump log rewritten with python-can's writer for `suffix` (.blf, .asc, .trc)."""
+    import can
+
+    out = log.with_suffix(suffix)
+    with can.LogReader(log) as reader, can.Logger(out) as writer:
+        for msg in reader:
+            writer.on_message_received(msg)
+    return out
+
+
+def bench_can(n_frames: int, repeats: int, fmt: str = ".log") -> bool:
     from trfc.parsers.can_reader import read_can
     from trfc.parsers.channels import load_channel_map
 
@@ -166,8 +178,10 @@ def bench_can(n_frames: int, repeats: int) -> bool:
         channel_map = load_channel_map(folder / "map.toml")
         start = time.perf_counter()
         write_candump(log, n_frames)
+        if fmt != ".log":
+            log = convert(log, fmt)
         print(
-            f"wrote {n_frames} candump frames ({log.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - start:.1f} s"
+            f"wrote {n_frames} {fmt} frames ({log.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - start:.1f} s"
         )
         t_base, ref = timed(lambda p: can_baseline(p, dbc), log, 1)
         t_ours, got = timed(
@@ -183,7 +197,7 @@ def bench_can(n_frames: int, repeats: int) -> bool:
         )
     ratio = t_base / t_ours
     print()
-    print("| CAN decoding (candump -L, 4 mapped signals) | median time [s] | frames/s | speed-up |")
+    print(f"| CAN decoding ({fmt}, 4 mapped signals) | median time [s] | frames/s | speed-up |")
     print("|---|---|---|---|")
     print(
         f"| python-can LogReader + cantools decode_message (baseline, 1 run) | {t_base:.2f} | {n_frames / t_base:,.0f} | 1.0x |"
@@ -191,6 +205,9 @@ def bench_can(n_frames: int, repeats: int) -> bool:
     print(
         f"| trfc read_can ({repeats} runs) | {t_ours:.3f} | {n_frames / t_ours:,.0f} | {ratio:.1f}x |"
     )
+    if fmt != ".log":  # python-can reads these frame by frame in both runs: no target
+        print("(python-can's reader in both: the decoding alone is vectorised)")
+        return True
     print(f"target (>= 10x faster): {'met' if ratio >= 10 else 'NOT met'}")
     return ratio >= 10
 
@@ -252,10 +269,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--baseline-repeats", type=int, default=3)
     parser.add_argument("--can-frames", type=int, default=1_000_000)
     parser.add_argument("--part", choices=["mcap", "can", "mdf", "all"], default="all")
+    parser.add_argument("--can-format", choices=[".log", ".blf", ".asc", ".trc"], default=".log")
     args = parser.parse_args(argv)
     ok = True
     if args.part in {"can", "all"}:
-        ok = bench_can(args.can_frames, args.repeats) and ok
+        ok = bench_can(args.can_frames, args.repeats, args.can_format) and ok
     if args.part in {"mdf", "all"}:
         ok = bench_mdf(args.repeats) and ok
     if args.part in {"mcap", "all"}:
