@@ -3,7 +3,8 @@
 Every format is read with python-can's reader for it. A regular ``candump -L`` file (one
 ``(time) interface id#data`` frame per line) is parsed in bulk with numpy instead, which the
 test suite checks against python-can's `CanutilsLogReader` on the same files
-(`parsers.candump`); a file it cannot parse goes through python-can.
+(`parsers.candump`), and so is a BLF file of classic CAN frames (`parsers.blf`); a file
+either cannot parse goes through python-can.
 
 Bus numbers are the ones the file shows: the digits of a candump interface (``can1`` → 1),
 the channel of an ASC, BLF or TRC file (1-based, as CANoe and PCAN-View count).
@@ -82,6 +83,12 @@ def read_frames(path: Path) -> FrameLog:
         with reading(path, "CAN log"):
             raw = path.read_bytes()
         frames = parse_candump(raw)
+    elif suffix == ".blf":
+        from trfc.parsers.blf import parse_blf  # noqa: PLC0415 - it builds FrameLogs
+
+        with reading(path, "CAN log"):
+            raw = path.read_bytes()
+        frames = parse_blf(raw)
     if frames is None:
         frames = _python_can(path, one_based=suffix in _ONE_BASED)
     if frames.count == 0:

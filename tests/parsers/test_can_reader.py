@@ -8,6 +8,7 @@ import pytest
 from cantools.database.can import Database, Message
 from trfc.cli.app import app
 from trfc.errors import ChannelError, LogFormatError
+from trfc.parsers.blf import parse_blf
 from trfc.parsers.can_frames import _python_can
 from trfc.parsers.candump import parse_candump
 from trfc.parsers.channels import load_channel_map
@@ -326,5 +327,55 @@ def test_lines_of_one_length_in_other_layouts_take_the_general_pass(tmp_path):
     assert bulk is not None
     reference = _python_can(path, one_based=False)
     for field in ("time_s", "arbitration_id", "extended", "bus", "length", "data", "fd"):
-        np.testing.assert_array_equal(getattr(bulk, field), getattr(reference, field), err_msg=field)
+        np.testing.assert_array_equal(
+            getattr(bulk, field), getattr(reference, field), err_msg=field
+        )
     assert bulk.bus.tolist() == [0, 10, 0, 2]
+
+
+def _random_messages(n, *, seed, fd_every=0):
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        extended = k % 3 == 0
+        fd = bool(fd_every) and k % fd_every == 0
+        out.append(
+            can.Message(
+                timestamp=1.7e9 + k * 1e-3 + rng.uniform(0, 1e-4),
+                arbitration_id=int(rng.integers(0, 1 << 29 if extended else 0x800)),
+                is_extended_id=extended,
+                is_fd=fd,
+                is_remote_frame=not fd and k % 97 == 0,
+                data=b""
+                if not fd and k % 97 == 0
+                else rng.integers(
+                    0, 256, 12 if fd else int(rng.integers(0, 9)), dtype=np.uint8
+                ).tobytes(),
+                channel=k % 3,
+            )
+        )
+    return out
+
+
+def test_bulk_blf_reader_equals_python_can(tmp_path):
+    path = tmp_path / "classic.blf"
+    with can.Logger(path) as writer:  # zlib containers; objects span container boundaries
+        for m in _random_messages(20_000, seed=6):
+            writer.on_message_received(m)
+    bulk = parse_blf(path.read_bytes())
+    assert bulk is not None
+    reference = _python_can(path, one_based=True)
+    for field in ("time_s", "arbitration_id", "extended", "bus", "length", "data", "fd"):
+        np.testing.assert_array_equal(
+            getattr(bulk, field), getattr(reference, field), err_msg=field
+        )
+    assert bulk.skipped == reference.skipped == 207  # remote frames, counted, not decoded
+
+
+def test_blf_with_can_fd_goes_through_python_can(tmp_path):
+    path = tmp_path / "fd.blf"
+    with can.Logger(path) as writer:
+        for m in _random_messages(50, seed=7, fd_every=5):
+            writer.on_message_received(m)
+    assert parse_blf(path.read_bytes()) is None
+    assert parse_blf(b"not a blf") is None
