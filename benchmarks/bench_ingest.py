@@ -5,9 +5,10 @@ chunks. Baseline, in the same run on the same file: the mcap library's own
 `iter_decoded_messages` loop with the mcap_ros2 decoder, collecting per-topic arrays.
 Target: >= 10x faster than the baseline, peak memory <= 3x the decoded arrays.
 
-CAN (issue #14): a candump -L log of >= 1,000,000 frames (four messages, one unknown
-identifier) decoded into four mapped signals by `read_can`, against a loop of python-can's
-`LogReader` and cantools' `decode_message` in the same run; target >= 10x. MDF4: the same
+CAN (issue #14): a candump -L log (or, with --can-format, BLF, ASC, TRC written by python-can
+from it) of >= 1,000,000 frames (four messages, one unknown identifier) decoded into four
+mapped signals by `read_can`, against a loop of python-can's `LogReader` and cantools'
+`decode_message` in the same run; target >= 10x for candump and BLF (read in bulk). MDF4: the same
 mapped channel read from a small file and from one with many unmapped groups; the time
 ratio should stay near 1 (time follows the mapped data, not the file).
 
@@ -205,7 +206,7 @@ def bench_can(n_frames: int, repeats: int, fmt: str = ".log") -> bool:
     print(
         f"| trfc read_can ({repeats} runs) | {t_ours:.3f} | {n_frames / t_ours:,.0f} | {ratio:.1f}x |"
     )
-    if fmt != ".log":  # python-can reads these frame by frame in both runs: no target
+    if fmt in {".asc", ".trc"}:  # python-can reads these frame by frame in both runs: no target
         print("(python-can's reader in both: the decoding alone is vectorised)")
         return True
     print(f"target (>= 10x faster): {'met' if ratio >= 10 else 'NOT met'}")
