@@ -98,6 +98,7 @@ class CanCatalog:
         self.t0 = float(frames.time_s[0]) if t0 is None else t0
         self.rows: dict[str, np.ndarray] = {}
         self.unknown: dict[tuple[int, bool], int] = {}
+        self.unknown_rows: dict[tuple[int, bool], np.ndarray] = {}
         _fill(self)
 
     @property
@@ -168,19 +169,25 @@ def _id_text(arbitration_id: int, extended: bool) -> str:
 
 
 def _fill(catalog: CanCatalog) -> None:
+    """Rows of each DBC message and of each unknown identifier, matched per distinct identifier."""
     frames, database = catalog.frames, catalog.database
-    claimed = np.zeros(frames.count, dtype=bool)
+    keys = frames.arbitration_id.astype(np.int64) * 2 + frames.extended
+    unique, inverse = np.unique(keys, return_inverse=True)
+    order = np.argsort(inverse.ravel(), kind="stable")
+    bounds = np.searchsorted(inverse.ravel()[order], np.arange(unique.size + 1))
+    ids = (unique // 2).astype(np.uint32)
+    extended = (unique % 2).astype(bool)
+    claimed = np.zeros(unique.size, dtype=bool)
     for message in database.messages if database else []:
-        rows = matches(message, frames.arbitration_id, frames.extended) & ~claimed
-        if rows.any():
-            catalog.rows[message.name] = np.flatnonzero(rows)
-            claimed |= rows
-    free = ~claimed
-    keys = frames.arbitration_id[free].astype(np.int64) * 2 + frames.extended[free]
-    unique, counts = np.unique(keys, return_counts=True)
-    catalog.unknown = {
-        (int(k) // 2, bool(k % 2)): int(c) for k, c in zip(unique, counts, strict=True)
-    }
+        hit = np.flatnonzero(matches(message, ids, extended) & ~claimed)
+        if hit.size:
+            rows = np.concatenate([order[bounds[j] : bounds[j + 1]] for j in hit.tolist()])
+            catalog.rows[message.name] = np.sort(rows)
+            claimed[hit] = True
+    for j in np.flatnonzero(~claimed).tolist():
+        key = (int(ids[j]), bool(extended[j]))
+        catalog.unknown_rows[key] = order[bounds[j] : bounds[j + 1]]
+        catalog.unknown[key] = int(bounds[j + 1] - bounds[j])
 
 
 def _sources(catalog: CanCatalog) -> list[SourceStats]:
@@ -198,12 +205,10 @@ def _sources(catalog: CanCatalog) -> list[SourceStats]:
         fields = tuple(f"{s.name} [{s.unit or '-'}]" for s in message.signals)
         stats = source_stats(name, kind, frames.time_s[rows] - catalog.t0)
         out.append(_with_fields(stats, fields))
-    for (arbitration_id, extended), _ in sorted(catalog.unknown.items()):
-        mine = (frames.arbitration_id == arbitration_id) & (frames.extended == extended)
-        what = "not in the DBC files" if database else "no DBC"
-        out.append(
-            source_stats(_id_text(arbitration_id, extended), what, frames.time_s[mine] - catalog.t0)
-        )
+    what = "not in the DBC files" if database else "no DBC"
+    for (arbitration_id, extended), rows in sorted(catalog.unknown_rows.items()):
+        times = frames.time_s[rows] - catalog.t0
+        out.append(source_stats(_id_text(arbitration_id, extended), what, times))
     return out
 
 
