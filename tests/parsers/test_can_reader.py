@@ -5,7 +5,7 @@ import json
 import can
 import numpy as np
 import pytest
-from cantools.database.can import Database, Message
+from cantools.database.can import Database, Message, Signal
 from trfc.cli.app import app
 from trfc.errors import ChannelError, LogFormatError
 from trfc.parsers.blf import parse_blf
@@ -379,3 +379,63 @@ def test_blf_with_can_fd_goes_through_python_can(tmp_path):
             writer.on_message_received(m)
     assert parse_blf(path.read_bytes()) is None
     assert parse_blf(b"not a blf") is None
+
+
+def test_more_error_branches(drive_logs, tmp_path):
+    folder, _, logs = drive_logs
+    topic = _map(tmp_path, folder, 'speed = { derive = "mean", of = [{ topic = "/v" }] }')
+    with pytest.raises(
+        ChannelError,
+        match=r"^m\.toml speed: maps to a topic; a CAN log needs message = \"\.\.\.\", signal = \"\.\.\.\"",
+    ):
+        read_log(logs[".log"], channel_map=topic)
+    partly = _map(
+        tmp_path,
+        folder,
+        'speed = { message = "REFERENCE", signal = "VehSpeed" }\n'
+        'steer_current = { message = "EPS_CURRENT", signal = "MotorCurrent" }',
+    )
+    only_reference = tmp_path / "reference.log"
+    only_reference.write_text(
+        "(1.000000) can2 300#0100020000000000\n(1.010000) can2 300#0100020000000000\n"
+    )
+    with pytest.raises(
+        ChannelError,
+        match=r"^reference\.log: message 'EPS_CURRENT' \(m\.toml steer_current\) has no frames in the log; messages there: REFERENCE$",
+    ):
+        read_log(only_reference, channel_map=partly)
+    empty = tmp_path / "empty.log"
+    empty.write_text("(1.000000) can0 123#R\n")
+    with pytest.raises(
+        LogFormatError,
+        match=r"^empty\.log: no CAN data frames in the file \(1 remote or error frames\)$",
+    ):
+        read_log(empty)
+    garbled = tmp_path / "garbled.log"
+    garbled.write_text("this is not a candump line\n")
+    with pytest.raises(LogFormatError, match=r"^garbled\.log: python-can cannot read it: "):
+        read_log(garbled)
+
+
+def test_multiplexer_that_never_selects_the_signal(tmp_path):
+    mux = Message(
+        0x200,
+        "MUXED",
+        8,
+        [
+            Signal("Page", 0, 8, is_multiplexer=True),
+            Signal("Value", 8, 16, multiplexer_ids=[1], multiplexer_signal="Page"),
+        ],
+        strict=False,
+    )
+    (tmp_path / "mux.dbc").write_text(Database(messages=[mux]).as_dbc_string())
+    log = tmp_path / "mux.log"
+    log.write_text("(1.000000) can0 200#0005000000000000\n(1.010000) can0 200#0006000000000000\n")
+    channel_map = load_channel_map_from(
+        tmp_path, 'mu_ref = { message = "MUXED", signal = "Value" }', "mux.dbc"
+    )
+    with pytest.raises(
+        ChannelError,
+        match=r"^mux\.log: no frame of 'MUXED' carries 'Value' \(fd\.toml mu_ref\): the frames are too short or the multiplexer never selects it$",
+    ):
+        read_log(log, channel_map=channel_map)

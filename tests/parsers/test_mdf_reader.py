@@ -194,3 +194,29 @@ def test_calibrate_and_analyze_mdf4_give_the_known_mu(tmp_path):
     for seg in segments:
         # float64 channels: the same data as the MCAP/CSV test, so its tolerance (2 % noise)
         assert abs(seg["fused"]["mean"] - seg["mu_ref"]) < 0.02
+
+
+def test_mdf_error_branches(mf4, tmp_path):
+    path, _, _ = mf4
+    with pytest.raises(
+        ChannelError,
+        match=r"^map\.toml speed: maps to a topic; an MDF4 file needs channel = \"\.\.\.\"",
+    ):
+        read_log(
+            path,
+            channel_map=_map(tmp_path, 'speed = { derive = "mean", of = [{ topic = "/v" }] }\n'),
+        )
+    with pytest.raises(
+        ChannelError,
+        match=r"^drive\.mf4: channel v \(group 0\) \(map\.toml speed\) is not there; 'v' is in group 1 \(ESP\); group 2 \(GPS\)$",
+    ):
+        read_log(path, channel_map=_map(tmp_path, 'speed = { channel = "v", group = 0 }\n'))
+    with pytest.raises(
+        ChannelError,
+        match=r"^drive\.mf4: speed maps to message 'CCVS1', but the file has no CAN_DataFrame bus logging$",
+    ):
+        read_log(path, channel_map=_map(tmp_path, 'speed = { message = "CCVS1", signal = "V" }\n'))
+    broken = tmp_path / "broken.mf4"
+    broken.write_bytes(b"MDF     4.10    " + bytes(48))
+    with pytest.raises(LogFormatError, match=r"^broken\.mf4: asammdf cannot open it: "):
+        read_log(broken)

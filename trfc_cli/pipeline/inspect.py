@@ -59,7 +59,9 @@ def inspect_lines(data: LogData) -> list[str]:
         rate = f"{rate_text(s):>9}"
         bursty = bursty or rate.endswith("*")
         span = f"{s.start_s:7.3f}-{s.end_s:<7.3f}" if s.count else f"{'-':>15}"
-        gaps = f"{s.gaps} ({s.longest_gap_s:.4f})" if s.count > 1 else "-"
+        gaps = (
+            f"{s.gaps} ({s.longest_gap_s:.4f})" if s.count > 1 and rate.strip() != "burst" else "-"
+        )
         lines.append(
             f"  {s.name:<{name_w}}  {s.kind:<{kind_w}}  {s.count:>9}  {rate}  {span}  {gaps}"
         )
