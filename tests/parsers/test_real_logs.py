@@ -74,6 +74,7 @@ def test_suggested_maps_of_real_logs_read(tmp_path):
     for name, expect in (
         ("nissan_leaf_demo.mcap", {"steer_speed", "speed"}),
         ("canedge_j1939.MF4", {"speed"}),
+        ("ASAP2_Demo_V171.mf4", {"speed"}),  # by its unit m/s alone, as its comment says
     ):
         path = next(p for p in FILES if p.name == name)
         result = runner.invoke(app, ["inspect", str(path), "--dbc", str(DBC), "--suggest-map"])

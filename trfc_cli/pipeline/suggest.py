@@ -240,6 +240,10 @@ def _ranked(name: str, candidates: list[Candidate]) -> list[tuple[float, str, st
             score = 2.0
             entry = _scaled(c, canonical)
             reasons = f"{c.label}: name has {who!r}, {unit_text}, {rate_text}"
+        elif name == "speed" and _converts(c.unit, canonical):
+            score = 1.0  # a speed unit says "speed", not whose: the lowest rank
+            entry = _scaled(c, canonical)
+            reasons = f"{c.label}: only its unit {c.unit} says speed, {rate_text}: check it"
         else:
             continue
         score += min(math.log10(1.0 + c.rate_hz), 3.0) / 3.0
