@@ -133,5 +133,5 @@ def read_with_derived(
             series = read({name: inner}).signals[name]
             return SourceSeries(series.time_s, series.values, None)
 
-        signals[name] = build_signal(spec, fetch, log=data.path.name)
+        signals[name] = build_signal(spec, fetch, log=data.name)
     return dataclasses.replace(data, signals=signals)

@@ -44,7 +44,7 @@ def inspect_lines(data: LogData) -> list[str]:
         start = f" from {stamp.isoformat(timespec='milliseconds').replace('+00:00', 'Z')}"
     lines = [
         (
-            f"{data.path.name}: {data.format.upper()}, {data.duration_s:.3f} s{start}, "
+            f"{data.name}: {data.format.upper()}, {data.duration_s:.3f} s{start}, "
             f"{len(data.sources)} {what}, {count} {unit}"
         ),
     ]

@@ -75,7 +75,7 @@ def suggest_map(data: LogData, *, dbc: tuple[Path, ...] = ()) -> str:
     """A channel-map TOML draft for `data` (see the module docstring)."""
     candidates = _candidates(data)
     lines = [
-        f"# Channel map drafted by trfc inspect --suggest-map from {data.path.name}.",
+        f"# Channel map drafted by trfc inspect --suggest-map from {data.name}.",
         "# Chosen by names, units and rates: check every entry before use.",
         "",
     ]
@@ -134,7 +134,7 @@ def _candidates(data: LogData) -> list[Candidate]:
 
 def _mcap_fields(data: LogData, topic: str) -> list[str]:
     """Numeric fields of an MCAP topic from its schema (ROS 2 msg or JSON schema)."""
-    if data.format != "mcap":
+    if data.format != "mcap" or data.path is None:
         return []
     schemas = _mcap_schemas(data.path)
     return schemas.get(topic, [])
