@@ -11,23 +11,21 @@ one of the signal's values. `tests/parsers/test_dbc.py` checks the result agains
 from __future__ import annotations
 
 import difflib
+import importlib.util
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 from trfc.errors import ChannelError, LogFormatError, UsageError, reading
 
-try:
-    import cantools
+if TYPE_CHECKING:
     from cantools.database.can import Message, Signal
-    from cantools.errors import Error as CantoolsError
-except ImportError as _err:  # pragma: no cover - the automotive extra is part of test
-    _MISSING: ImportError | None = _err
-else:
-    _MISSING = None
+
+AUTOMOTIVE_MODULES = ("cantools", "can", "asammdf")
+"""What the ``automotive`` extra installs (imported only when an MDF4 or CAN log is read)."""
 
 BoolArray = NDArray[np.bool_]
 FloatArray = NDArray[np.float64]
@@ -37,15 +35,21 @@ J1939_PDU2 = 240
 """PDU format from which the PDU-specific byte is part of a J1939 PGN (broadcast)."""
 
 
+def missing_module() -> str | None:
+    """The first module of the automotive extra that is not installed, if any."""
+    return next((m for m in AUTOMOTIVE_MODULES if importlib.util.find_spec(m) is None), None)
+
+
 def require_automotive() -> None:
     """Raise a one-line error when the ``automotive`` extra is not installed.
 
     Raises:
         UsageError: asammdf, python-can or cantools cannot be imported.
     """
-    if _MISSING is not None:
+    missing = missing_module()
+    if missing is not None:
         raise UsageError(
-            f"MDF4 and CAN logs need the automotive extra ({_MISSING.name or _MISSING}): "
+            f"MDF4 and CAN logs need the automotive extra ({missing}): "
             "pip install 'trfc[automotive]'"
         )
 
@@ -114,6 +118,9 @@ def load_dbc(files: Sequence[Path]) -> DbcSet:
         LogFormatError: a file does not parse as a DBC.
     """
     require_automotive()
+    import cantools  # noqa: PLC0415 - optional dependency, slow to import
+    from cantools.errors import Error as CantoolsError  # noqa: PLC0415
+
     databases = []
     for path in files:
         with reading(path, "DBC file"):

@@ -15,7 +15,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import savgol_filter
 from trfc.errors import ChannelError
 from trfc.parsers.channels import ChannelMap, ChannelSpec
 from trfc.parsers.series import FloatArray, LogData, TimeSeries
@@ -88,6 +87,8 @@ def rate(
     Raises:
         ChannelError: fewer than three samples, or no time between them.
     """
+    from scipy.signal import savgol_filter  # noqa: PLC0415 - scipy.signal takes seconds to import
+
     time_s, values = series
     if time_s.size < 3:  # noqa: PLR2004
         raise ChannelError(f"{what}: a rate needs at least 3 samples, the source has {time_s.size}")

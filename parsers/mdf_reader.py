@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import contextlib
 import difflib
+import gc
 import io
+import sys
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -134,15 +136,31 @@ def _open(path: Path) -> Iterator[MDF]:
             f"{path.name}: not an MDF file (it does not start with 'MDF'); "
             "export the measurement as MDF 4 (.mf4)"
         )
-    try:
-        with contextlib.redirect_stdout(io.StringIO()):
-            mdf = MDF(path)
-    except Exception as err:  # asammdf raises anything on a damaged file
-        raise LogFormatError(f"{path.name}: asammdf cannot open it: {err}") from err
+    failure = None
+    with _quiet_destructors():  # a half-built MDF object's __del__ raises on a damaged file
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):
+                mdf = MDF(path)
+        except Exception as err:  # noqa: BLE001 - asammdf raises anything on a damaged file
+            failure = str(err) or type(err).__name__
+    if failure is not None:
+        raise LogFormatError(f"{path.name}: asammdf cannot open it: {failure}")
     try:
         yield mdf
     finally:
         mdf.close()
+
+
+@contextlib.contextmanager
+def _quiet_destructors() -> Iterator[None]:
+    """Drop what destructors raise meanwhile (asammdf's MDF4.__del__ after a failed open)."""
+    previous = sys.unraisablehook
+    sys.unraisablehook = lambda _: None
+    try:
+        yield
+    finally:
+        gc.collect()
+        sys.unraisablehook = previous
 
 
 def _places(mdf: MDF) -> dict[str, list[_Place]]:

@@ -127,9 +127,7 @@ def test_derived_rate_from_a_csv_column(tmp_path):
 
 
 def test_missing_extra_is_one_line(monkeypatch):
-    monkeypatch.setattr(
-        dbc_module, "_MISSING", ImportError("No module named 'cantools'", name="cantools")
-    )
+    monkeypatch.setattr(dbc_module, "missing_module", lambda: "cantools")
     with pytest.raises(
         UsageError,
         match=r"^MDF4 and CAN logs need the automotive extra \(cantools\): pip install 'trfc\[automotive\]'$",
