@@ -199,8 +199,10 @@ def make_plan(
         return ChannelPlan(channel, schema, [], None)
     try:
         definitions = _ros2_definitions(encoding, schema)
-        decoder = (decoders or DecoderCache()).get(encoding, schema)
-        sample = decoder(first_payload)
+        # mcap_ros2 prints the schemas it cannot parse (service events: "Error with: ... ---")
+        with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
+            decoder = (decoders or DecoderCache()).get(encoding, schema)
+            sample = decoder(first_payload)
         if encoding == "json" and not isinstance(sample, dict):
             msg = f"it is JSON {type(sample).__name__} {first_payload[:20]!r}, not an object"
             raise ValueError(msg)  # noqa: TRY301 - one report for every undecodable first message

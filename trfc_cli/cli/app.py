@@ -77,6 +77,10 @@ def _root(
 ChannelsOption = Annotated[
     Path | None, typer.Option(help="Channel map (TOML) saying where each canonical signal is.")
 ]
+DbcOption = Annotated[
+    list[Path] | None,
+    typer.Option(help="CAN and MDF4 bus logs: a DBC file that decodes the frames (repeatable)."),
+]
 TimeColumnOption = Annotated[
     str | None, typer.Option(help="CSV only: the time column (default: found by name).")
 ]
@@ -221,22 +225,43 @@ def simulate(
 
 @app.command()
 def inspect(
-    log: Annotated[Path, typer.Argument(help="Drive log: .mcap or .csv.")],
+    log: Annotated[
+        Path, typer.Argument(help="Drive log: .mcap, .csv, .mf4, or a CAN log .log/.asc/.blf/.trc.")
+    ],
     *,
     channels: ChannelsOption = None,
+    dbc: DbcOption = None,
+    suggest_map: Annotated[
+        bool,
+        typer.Option(
+            "--suggest-map",
+            help="Print a channel-map TOML draft (chosen by names, units, rates) instead.",
+        ),
+    ] = False,
     time_column: TimeColumnOption = None,
     time_unit: TimeUnitOption = None,
 ) -> None:
-    """List a log's topics or columns (counts, rates, gaps) and the canonical signals found."""
+    """List a log's topics, columns, groups or messages (counts, rates, gaps) and signals found."""
+    from trfc.parsers.can_reader import join_paths  # noqa: PLC0415
     from trfc.parsers.channels import load_channel_map  # noqa: PLC0415
     from trfc.parsers.registry import read_log  # noqa: PLC0415
     from trfc.pipeline.inspect import inspect_lines  # noqa: PLC0415
+    from trfc.pipeline.suggest import suggest_map as draft  # noqa: PLC0415
 
     with user_errors():
         channel_map = load_channel_map(channels) if channels else None
-        data = read_log(log, channel_map=channel_map, time_column=time_column, time_unit=time_unit)
+        data = read_log(
+            log,
+            channel_map=channel_map,
+            time_column=time_column,
+            time_unit=time_unit,
+            dbc=join_paths(dbc),
+        )
     for warning in data.warnings:
         typer.echo(f"trfc: warning: {warning}", err=True)
+    if suggest_map:
+        typer.echo(draft(data, dbc=tuple(dbc or ())), nl=False)
+        return
     for line in inspect_lines(data):
         typer.echo(line)
 
@@ -250,6 +275,7 @@ def analyze(
         typer.Option("-o", "--out", help="Output folder (default: trfc-<log name> here)."),
     ] = None,
     channels: ChannelsOption = None,
+    dbc: DbcOption = None,
     method: Annotated[
         str,
         typer.Option(
@@ -321,7 +347,7 @@ def analyze(
         settings = AnalysisSettings(
             method=method,
             methods=tuple(m.strip() for m in methods.split(",") if m.strip()),
-            options={"time_column": time_column, "time_unit": time_unit},
+            options={"time_column": time_column, "time_unit": time_unit, "dbc": _dbc(dbc)},
             calibration=_calibration(calibration),
             fusion=FusionSettings(method=fusion, tau0_s=tau0, restart_s=lateral_restart),
         )
@@ -338,6 +364,13 @@ def analyze(
     if view:
         with user_errors():
             _serve(out_dir, host=defaults.HOST, port=defaults.PORT, compare=None)
+
+
+def _dbc(paths: list[Path] | None) -> str | None:
+    """The reader option for --dbc files."""
+    from trfc.parsers.can_reader import join_paths  # noqa: PLC0415
+
+    return join_paths(paths)
 
 
 def _calibration(path: Path | None) -> Calibration:
@@ -364,6 +397,7 @@ def calibrate(
         "calibration.json"
     ),
     channels: ChannelsOption = None,
+    dbc: DbcOption = None,
     method: Annotated[
         str,
         typer.Option(
@@ -393,7 +427,9 @@ def calibrate(
             html_path = out.with_suffix(".html")
             check_writable(html_path, force=force)
         cal = calibrate_logs(
-            specs, channel_map=channel_map, settings=AnalysisSettings(method=method)
+            specs,
+            channel_map=channel_map,
+            settings=AnalysisSettings(method=method, options={"dbc": _dbc(dbc)}),
         )
         write_calibration(cal, out, force=force)
         if report:
