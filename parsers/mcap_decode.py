@@ -20,6 +20,7 @@ from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 from trfc.errors import ChannelError, LogFormatError
 from trfc.parsers.channels import ChannelMap, ChannelSpec
 from trfc.parsers.fieldpath import FieldPath, extract, field_names, format_field_path
+from trfc.parsers.mcap_json import json_columns, json_columns_in
 from trfc.parsers.mcap_records import MESSAGE_DATA, ByteArray, IntArray, gather
 from trfc.parsers.ros2_layout import NUMERIC, Definitions, FixedField
 from trfc.parsers.signals import CANONICAL_SIGNALS
@@ -82,6 +83,12 @@ class ChannelPlan:
         self.times.append(log_times)
         data_offsets = record_offsets + MESSAGE_DATA
         lengths = None
+        if self._json_paths():  # JSON in bulk (mcap_json); None: the generic loop below
+            lengths = gather(buf, record_offsets + 1, "<u8").astype(np.int64) - (MESSAGE_DATA - 9)
+            bulk = json_columns_in(buf, data_offsets, lengths, self._json_paths())
+            if bulk is not None:
+                self._append(bulk)
+                return
         for target in self.targets:
             if target.fixed is not None and _all_little_endian(buf, data_offsets):
                 if lengths is None:
@@ -104,8 +111,22 @@ class ChannelPlan:
     def add_payloads(self, payloads: list[bytes], log_times: IntArray, log: str) -> None:
         """Decode messages given one by one (outside chunks)."""
         self.times.append(log_times)
+        bulk = json_columns(payloads, self._json_paths()) if self._json_paths() else None
+        if bulk is not None:
+            self._append(bulk)
+            return
         for target in self.targets:
             target.values.append(self._decode(target, payloads, log))
+
+    def _json_paths(self) -> list[FieldPath]:
+        """The targets' paths when the channel is JSON (read in bulk by `mcap_json`)."""
+        if self.channel.message_encoding != "json":
+            return []
+        return [t.path for t in self.targets]
+
+    def _append(self, columns: list[np.ndarray[Any, np.dtype[np.float64]]]) -> None:
+        for target, values in zip(self.targets, columns, strict=True):
+            target.values.append(values * target.scale)
 
     def _decode(
         self, target: Target, payloads: list[bytes], log: str

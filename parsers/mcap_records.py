@@ -27,7 +27,9 @@ def record_offsets(buf: ByteArray) -> tuple[IntArray, NDArray[np.uint8], IntArra
     """Start offsets, opcodes and content lengths of all records in `buf`.
 
     Records are walked one by one until eight in a row have the same length; from there runs
-    of equal-length records are confirmed in growing vectorised blocks.
+    of equal-length records are confirmed in growing vectorised blocks. When the first
+    `_GUESS_AFTER` records show no such run (JSON messages vary in length),
+    `chained_offsets` finds all starts at once.
 
     Raises:
         ValueError: a record's length runs past the end of the buffer.
@@ -50,6 +52,10 @@ def record_offsets(buf: ByteArray) -> tuple[IntArray, NDArray[np.uint8], IntArra
         last_length = length
         singles.append(pos)
         pos += step
+        if len(singles) == _GUESS_AFTER and not pieces:  # no equal-length runs: guess instead
+            chained = chained_offsets(buf)
+            if chained is not None:
+                return chained, buf[chained], gather_u64(buf, chained + 1).astype(np.int64)
         if streak >= _STREAK:
             pieces.append(np.array(singles, dtype=np.int64))
             singles = []
@@ -59,6 +65,49 @@ def record_offsets(buf: ByteArray) -> tuple[IntArray, NDArray[np.uint8], IntArra
     offsets = np.concatenate(pieces)
     return offsets, buf[offsets], gather_u64(buf, offsets + 1).astype(np.int64)
 
+
+def chained_offsets(buf: ByteArray) -> IntArray | None:
+    """Record starts of `buf` found without a walk, or None when the guess does not hold.
+
+    Variable-length records (JSON messages) defeat the equal-length runs of
+    `record_offsets`; walking them one by one costs half a microsecond each. Instead every
+    byte that could be an opcode of a chunk record (schema, channel, message) is a
+    candidate; candidates whose successor (start + header + length) is neither a candidate
+    nor the end are dropped until none is. The result is then checked to be an exact chain:
+    it starts at 0, each record ends where the next begins and the last ends at the end of
+    `buf`. A false start inside a real record cannot pass that check (the real record would
+    have to end inside itself), so a returned array is the walk's answer; None leaves the
+    walk (and its error messages) to `record_offsets`.
+    """
+    n = buf.size
+    if n < RECORD_HEADER:
+        return None
+    starts = np.flatnonzero(
+        (buf[: n - RECORD_HEADER + 1] >= OPCODE_SCHEMA)
+        & (buf[: n - RECORD_HEADER + 1] <= OPCODE_MESSAGE)
+    )
+    if starts.size == 0 or starts[0] != 0:
+        return None
+    lengths = gather_u64(buf, starts + 1)
+    fits = lengths <= np.uint64(n) - (starts + RECORD_HEADER).astype(np.uint64)
+    starts = starts[fits]
+    ends = starts + RECORD_HEADER + lengths[fits].astype(np.int64)
+    for _ in range(_PRUNE_ROUNDS):
+        k = np.minimum(np.searchsorted(starts, ends), starts.size - 1)
+        linked = (starts[k] == ends) | (ends == n)
+        if bool(linked.all()):
+            break
+        starts, ends = starts[linked], ends[linked]
+        if starts.size == 0:
+            return None
+    exact = starts[0] == 0 and ends[-1] == n and bool(np.array_equal(starts[1:], ends[:-1]))
+    return starts if exact else None
+
+
+_GUESS_AFTER = 64
+"""Records walked without an equal-length run before `chained_offsets` is tried."""
+_PRUNE_ROUNDS = 4
+"""Rounds of dropping unlinked candidates before the chain check decides."""
 
 _STREAK = 8
 """Equal-length records in a row before a vectorised run is tried."""
@@ -84,8 +133,8 @@ def _equal_run(buf: ByteArray, pos: int, step: int, pieces: list[IntArray]) -> i
 def gather(buf: ByteArray, offsets: IntArray, dtype: str) -> NDArray[np.generic]:
     """Values of `dtype` (with byte order, e.g. ``<f8``) starting at each of `offsets`."""
     size = np.dtype(dtype).itemsize
-    index = offsets[:, None] + np.arange(size, dtype=np.int64)
-    return np.ascontiguousarray(buf[index]).view(dtype).reshape(offsets.size)
+    rows = np.lib.stride_tricks.sliding_window_view(buf, size)  # a view: row k = buf[k : k+size]
+    return np.ascontiguousarray(rows[offsets]).view(dtype).reshape(offsets.size)
 
 
 def gather_u64(buf: ByteArray, offsets: IntArray) -> NDArray[np.uint64]:
