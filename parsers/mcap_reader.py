@@ -33,6 +33,7 @@ from trfc.parsers.mcap_records import (
     gather,
     record_offsets,
 )
+from trfc.parsers.mcap_select import read_selected, select, skipped_sources
 from trfc.parsers.series import LogData, SourceStats, TimeSeries, source_stats
 from trfc.parsers.signals import CANONICAL_SIGNALS
 
@@ -81,6 +82,9 @@ def read_mcap(path: Path, *, channel_map: ChannelMap | None = None) -> LogData:
     """
     log = path.name
     size = _check_file(path)
+    partial = _read_selected(path, size, channel_map, log)  # mcap_select; None: read it all
+    if partial is not None:
+        return partial
     state = _State(log=log, channel_map=channel_map)
     with path.open("rb") as stream:
         stream.seek(len(MAGIC))
@@ -94,6 +98,25 @@ def read_mcap(path: Path, *, channel_map: ChannelMap | None = None) -> LogData:
         except _STREAM_ERRORS as err:
             state.warnings.append(_truncation_warning(state, good, size, err))
     return _finish(path, state)
+
+
+def _read_selected(
+    path: Path, size: int, channel_map: ChannelMap | None, log: str
+) -> LogData | None:
+    """Only the chunks holding needed channels (`mcap_select`), or None to read the whole file."""
+    state = _State(log=log, channel_map=channel_map)
+    with path.open("rb") as stream:
+        selection = select(stream, size, channel_map)
+        if selection is None:
+            return None
+        try:
+            partial = read_selected(stream, size, selection, lambda r: _dispatch(r, state))
+        except (ChannelError, LogFormatError):
+            raise
+        except _STREAM_ERRORS:
+            return None  # the summary promised more than the file holds: read it linearly
+    data = _finish(path, state)
+    return skipped_sources(data, selection, partial)
 
 
 _PARSED: dict[int, Any] = {

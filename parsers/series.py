@@ -54,6 +54,24 @@ GAP_PERIODS = 3.0
 
 
 @dataclass(frozen=True)
+class PartialRead:
+    """Identity of a log read in part (an MCAP whose unneeded chunks were skipped)."""
+
+    sha256: str
+    """SHA-256 of the bytes in `ranges`, concatenated in file order."""
+    ranges: tuple[tuple[int, int], ...]
+    """Byte ranges read, [start, end) offsets from the start of the file, merged when adjacent."""
+    bytes_read: int
+    """Total bytes in `ranges`."""
+    file_size: int
+    """Size of the file [bytes]."""
+    data_section_crc: int
+    """CRC-32 of the whole data section as the writer recorded it in DataEnd (0: none)."""
+    skipped_topics: tuple[str, ...]
+    """Topics whose chunks were not read."""
+
+
+@dataclass(frozen=True)
 class LogData:
     """Signals read from one log, with what was noticed on the way."""
 
@@ -71,6 +89,8 @@ class LogData:
     """Metadata records by name (MCAP) or the sidecar ``.meta.json`` flattened (CSV)."""
     warnings: tuple[str, ...] = ()
     """Problems that did not stop the read (salvaged truncation, skipped chunks, ...)."""
+    partial_read: PartialRead | None = None
+    """What was read when not the whole file (None: the whole file was read)."""
 
     @property
     def duration_s(self) -> float:

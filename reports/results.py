@@ -22,7 +22,7 @@ import pyarrow.csv as pa_csv
 from trfc.atomic import atomic_path
 from trfc.errors import OutputExistsError
 from trfc.friction.calibration import to_json
-from trfc.pipeline.analyze import SHORT, Analysis
+from trfc.pipeline.analyze import SHORT, Analysis, input_identity
 from trfc.reports.spectra import write_spectra
 from trfc.version import __version__
 
@@ -150,6 +150,7 @@ def summary(analysis: Analysis) -> dict[str, Any]:
             "format": analysis.log.format,
             "duration_s": analysis.log.duration_s,
             "warnings": list(analysis.log.warnings),
+            **input_identity(analysis),  # partial_read of a bag read selectively (issue 16)
         },
         "main_method": analysis.settings.method,
         "calibration": {

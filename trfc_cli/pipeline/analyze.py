@@ -63,8 +63,8 @@ class Analysis:
 
     log: LogData
     """What was read."""
-    input_sha256: str
-    """SHA-256 of the log file."""
+    input_sha256: str | None
+    """SHA-256 of the log file; None when only part of it was read (see `input_identity`)."""
     identification: Identification
     """Natural frequencies per subsystem and method."""
     table: pd.DataFrame
@@ -84,6 +84,31 @@ def file_sha256(path: Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             digest.update(block)
     return digest.hexdigest()
+
+
+def input_identity(analysis: Analysis) -> dict[str, object]:
+    """Entries of summary.json's "input" for a log read in part (none for a whole read).
+
+    ``partial_read.sha256`` is the SHA-256 of the bytes at ``ranges`` ([start, end) byte
+    offsets, merged when adjacent), concatenated in file order: the MCAP magic, the chunks
+    holding the channels used, the metadata records and everything from the summary section
+    to the end of the file. ``data_section_crc32`` is the CRC the writer recorded for the
+    whole data section (not checked: that would read the skipped bytes).
+    """
+    partial = analysis.log.partial_read
+    if partial is None:
+        return {}
+    return {
+        "partial_read": {
+            "sha256": partial.sha256,
+            "covers": "SHA-256 of the bytes in ranges, concatenated in file order",
+            "ranges": [list(r) for r in partial.ranges],
+            "bytes_read": partial.bytes_read,
+            "file_size": partial.file_size,
+            "data_section_crc32": partial.data_section_crc,
+            "skipped_topics": list(partial.skipped_topics),
+        }
+    }
 
 
 def analyze_log(
@@ -124,7 +149,7 @@ def analyze_log(
     table = results_table(identification, main_method=settings.method, mu=mu, mu_ref=mu_ref)
     return Analysis(
         log=log,
-        input_sha256=file_sha256(path),
+        input_sha256=file_sha256(path) if log.partial_read is None else None,
         identification=identification,
         table=table,
         friction=mu,

@@ -1,0 +1,268 @@
+"""Selective MCAP reading: only the chunks that hold channels trfc needs, found in the summary.
+
+A bag with a camera topic is mostly camera bytes that trfc never decodes. When the file
+has an intact summary (its CRC checks) with chunk indexes that list each chunk's channels,
+the chunks holding none of the needed channels are not read at all. Needed are the mapped
+topics with a channel map; without one, every channel except those that cannot carry a
+canonical signal (an encoding trfc does not decode, or a ROS 2 schema with no numeric field
+named like a canonical signal on a topic not named like one).
+
+The input identity of such a read (`PartialRead`) is the SHA-256 of the bytes read, with
+the byte ranges it covers, the file size and the data-section CRC the writer recorded.
+Anything unexpected (no summary, a damaged one, no chunk indexes, nothing to skip) returns
+None and `read_mcap` does its linear pass over the whole file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import io
+import math
+import struct
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import IO, Any
+
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, ChunkIndex, Metadata, MetadataIndex, Schema, Statistics
+from trfc.parsers.channels import ChannelMap
+from trfc.parsers.mcap_decode import DECODABLE
+from trfc.parsers.ros2_layout import NUMERIC, Definitions
+from trfc.parsers.series import LogData, PartialRead, SourceStats
+from trfc.parsers.signals import CANONICAL_SIGNALS
+
+MAGIC_SIZE = 8
+FOOTER_SIZE = 9 + 8 + 8 + 4
+"""Footer record: opcode, length, summary_start, summary_offset_start, summary_crc."""
+DATA_END_SIZE = 9 + 4
+_SUMMARY_RECORDS: dict[int, Any] = {
+    Opcode.SCHEMA: Schema,
+    Opcode.CHANNEL: Channel,
+    Opcode.CHUNK_INDEX: ChunkIndex,
+    Opcode.METADATA_INDEX: MetadataIndex,
+    Opcode.STATISTICS: Statistics,
+}
+
+
+@dataclass(frozen=True)
+class Summary:
+    """What the summary section says, with the bytes it was read from."""
+
+    schemas: dict[int, Schema]
+    """Schemas by id."""
+    channels: dict[int, Channel]
+    """Channels by id."""
+    chunks: list[ChunkIndex]
+    """Chunk indexes, in file order."""
+    metadata: list[MetadataIndex]
+    """Metadata record locations."""
+    statistics: Statistics | None
+    """Message counts, if written."""
+    start: int
+    """Offset of the summary section [bytes]."""
+    data_section_crc: int
+    """CRC-32 of the data section recorded in DataEnd (0: not recorded)."""
+
+
+@dataclass(frozen=True)
+class Selection:
+    """The chunks to read and the channels left out."""
+
+    summary: Summary
+    """The file's summary."""
+    chunks: list[ChunkIndex]
+    """Chunks holding a needed channel, in file order."""
+    skipped_channels: list[int]
+    """Channel ids not read."""
+
+
+def select(stream: IO[bytes], size: int, channel_map: ChannelMap | None) -> Selection | None:
+    """The chunks of the file in `stream` that hold needed channels, or None to read it all."""
+    summary = read_summary(stream, size)
+    if summary is None or not summary.chunks:
+        return None
+    if any(not c.message_index_offsets for c in summary.chunks):
+        return None  # a chunk without message indexes: its channels are unknown
+    listed = {cid for c in summary.chunks for cid in c.message_index_offsets}
+    schemas = {c.schema_id for c in summary.channels.values()} - {0}
+    if listed - set(summary.channels) or schemas - set(summary.schemas):
+        return None  # channels or schemas only in the data section: read it all
+    needed = _needed(summary, channel_map)
+    if needed is None:
+        return None
+    chunks = [c for c in summary.chunks if needed & set(c.message_index_offsets)]
+    if not chunks or len(chunks) == len(summary.chunks):
+        return None  # nothing to read or nothing to skip: the linear pass says what is there
+    skipped = sorted(set(summary.channels) - needed)
+    return Selection(summary, sorted(chunks, key=lambda c: c.chunk_start_offset), skipped)
+
+
+def read_selected(
+    stream: IO[bytes],
+    size: int,
+    selection: Selection,
+    dispatch: Callable[[object], None],
+) -> PartialRead:
+    """Feed the summary's schemas and channels, then the selected chunks, to `dispatch`.
+
+    Raises:
+        ValueError, struct.error, McapError: a selected chunk record is garbled (the caller
+            then reads the file linearly).
+    """
+    summary = selection.summary
+    ranges: list[tuple[int, int]] = []
+    digest = hashlib.sha256()
+
+    def read(start: int, length: int) -> bytes:
+        if start < 0 or length < 0 or start + length > size:
+            msg = f"a summary entry points outside the file (bytes {start}-{start + length})"
+            raise ValueError(msg)
+        stream.seek(start)
+        data = stream.read(length)
+        digest.update(data)
+        if ranges and ranges[-1][1] == start:
+            ranges[-1] = (ranges[-1][0], start + length)
+        else:
+            ranges.append((start, start + length))
+        return data
+
+    read(0, MAGIC_SIZE)
+    for schema in summary.schemas.values():
+        dispatch(schema)
+    for channel in summary.channels.values():
+        dispatch(channel)
+    places = sorted(
+        [(c.chunk_start_offset, c.chunk_length, Chunk) for c in selection.chunks]
+        + [(m.offset, m.length, Metadata) for m in summary.metadata]
+    )
+    for offset, length, kind in places:
+        record = read(offset, length)
+        opcode, body = record[0], int.from_bytes(record[1:9], "little")
+        expected = Opcode.CHUNK if kind is Chunk else Opcode.METADATA
+        if opcode != expected or body != length - 9:
+            msg = f"the summary points at a record that is not there (byte {offset})"
+            raise ValueError(msg)
+        dispatch(kind.read(ReadDataStream(io.BytesIO(record[9:]))))
+    read(summary.start, size - summary.start)
+    return PartialRead(
+        sha256=digest.hexdigest(),
+        ranges=tuple(ranges),
+        bytes_read=sum(b - a for a, b in ranges),
+        file_size=size,
+        data_section_crc=summary.data_section_crc,
+        skipped_topics=tuple(
+            sorted({summary.channels[c].topic for c in selection.skipped_channels})
+        ),
+    )
+
+
+def read_summary(stream: IO[bytes], size: int) -> Summary | None:
+    """The summary section, or None when there is none or it does not check out."""
+    if size < 2 * MAGIC_SIZE + FOOTER_SIZE:
+        return None
+    stream.seek(size - MAGIC_SIZE - FOOTER_SIZE)
+    footer = stream.read(FOOTER_SIZE + MAGIC_SIZE)
+    if footer[0] != Opcode.FOOTER or footer[-MAGIC_SIZE:] != b"\x89MCAP0\r\n":
+        return None
+    start, _, crc = struct.unpack("<QQI", footer[9:FOOTER_SIZE])
+    end = size - MAGIC_SIZE - FOOTER_SIZE
+    if not MAGIC_SIZE < start <= end:
+        return None
+    stream.seek(start)
+    section = stream.read(end - start)
+    if crc and zlib.crc32(footer[: -MAGIC_SIZE - 4], zlib.crc32(section)) != crc:
+        return None  # damaged: the linear pass reads the data section itself
+    records = _summary_records(section)
+    if records is None:
+        return None
+    return Summary(
+        schemas={r.id: r for r in records if isinstance(r, Schema)},
+        channels={r.id: r for r in records if isinstance(r, Channel)},
+        chunks=[r for r in records if isinstance(r, ChunkIndex)],
+        metadata=[r for r in records if isinstance(r, MetadataIndex)],
+        statistics=next((r for r in records if isinstance(r, Statistics)), None),
+        start=start,
+        data_section_crc=_data_section_crc(stream, start),
+    )
+
+
+def _summary_records(section: bytes) -> list[object] | None:
+    out: list[object] = []
+    pos = 0
+    try:
+        while pos < len(section):
+            opcode, length = struct.unpack_from("<BQ", section, pos)
+            body = section[pos + 9 : pos + 9 + length]
+            if len(body) != length:
+                return None
+            kind = _SUMMARY_RECORDS.get(opcode)
+            if kind is not None:
+                out.append(kind.read(ReadDataStream(io.BytesIO(body))))
+            pos += 9 + length
+    except (struct.error, ValueError, UnicodeDecodeError, EOFError):
+        return None
+    return out
+
+
+def _data_section_crc(stream: IO[bytes], summary_start: int) -> int:
+    stream.seek(summary_start - DATA_END_SIZE)
+    record = stream.read(DATA_END_SIZE)
+    if record[0] != Opcode.DATA_END or int.from_bytes(record[1:9], "little") != 4:  # noqa: PLR2004
+        return 0
+    return int.from_bytes(record[9:13], "little")
+
+
+def _needed(summary: Summary, channel_map: ChannelMap | None) -> set[int] | None:
+    """Channel ids to read; None when a mapped topic is not in the summary (let the pass say so)."""
+    if channel_map is not None:
+        topics = {s.topic for s in channel_map.values()}
+        needed = {cid for cid, c in summary.channels.items() if c.topic in topics}
+        if topics - {summary.channels[c].topic for c in needed}:
+            return None
+        return needed
+    return {cid for cid, c in summary.channels.items() if _may_carry_a_signal(c, summary)}
+
+
+def _may_carry_a_signal(channel: Channel, summary: Summary) -> bool:
+    """False only when the channel provably carries no canonical signal for discovery."""
+    if channel.message_encoding not in DECODABLE:
+        return False
+    leaf = channel.topic.rstrip("/").rsplit("/", 1)[-1]
+    if leaf in CANONICAL_SIGNALS:
+        return True
+    schema = summary.schemas.get(channel.schema_id)
+    if channel.message_encoding != "cdr" or schema is None or schema.encoding != "ros2msg":
+        return True  # JSON and protobuf fields are known only from a message
+    try:
+        fields = Definitions(schema.name, schema.data.decode("utf-8")).fields()
+    except (ValueError, UnicodeDecodeError, KeyError):
+        return True
+    numeric = {f.name for f in fields if f.base in NUMERIC and f.array is None}
+    return bool(numeric & set(CANONICAL_SIGNALS))
+
+
+def skipped_sources(data: LogData, selection: Selection, partial: PartialRead) -> LogData:
+    """`data` with the skipped channels in its inventory (counts from the summary) and `partial`."""
+    summary = selection.summary
+    counts = summary.statistics.channel_message_counts if summary.statistics else {}
+    extra = []
+    for cid in selection.skipped_channels:
+        channel = summary.channels[cid]
+        times = [
+            (c.message_start_time, c.message_end_time)
+            for c in summary.chunks
+            if cid in c.message_index_offsets
+        ]
+        schema = summary.schemas.get(channel.schema_id)
+        kind = f"{schema.name if schema and schema.name else 'no schema'} "
+        kind += f"({channel.message_encoding or 'no encoding'}), not read"
+        start = (min(t for t, _ in times) - data.start_time_ns) / 1e9 if times else math.nan
+        end = (max(t for _, t in times) - data.start_time_ns) / 1e9 if times else math.nan
+        extra.append(
+            SourceStats(channel.topic, kind, counts.get(cid, 0), start, end, math.nan, 0, math.nan)
+        )
+    sources = tuple(sorted((*data.sources, *extra), key=lambda s: s.name))
+    return dataclasses.replace(data, sources=sources, partial_read=partial)
