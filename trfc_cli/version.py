@@ -1,12 +1,11 @@
-"""The installed version of trfc (from the package metadata)."""
+"""The version of trfc: the one place it is written (pyproject.toml reads it from here).
+
+A literal, not `importlib.metadata.version`: importing the metadata machinery costs a
+third of `trfc --help`'s start-up.
+"""
 
 from __future__ import annotations
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("trfc")
-except PackageNotFoundError:  # pragma: no cover - only when run from a bare source tree
-    __version__ = "0+unknown"
+__version__ = "0.1.0"
 
 __all__ = ["__version__"]

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import math
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -132,9 +133,12 @@ def analyze_log(
     if on_step:
         on_step("reading")
     log = read_log(path, channel_map=channel_map, **settings.options)
-    identification = identify(
-        log, subsystems=(settings.steering, settings.wheel), methods=methods, on_step=on_step
-    )
+    with ThreadPoolExecutor(max_workers=1) as pool:  # hashlib and reads release the GIL
+        digest = pool.submit(file_sha256, path) if log.partial_read is None else None
+        identification = identify(
+            log, subsystems=(settings.steering, settings.wheel), methods=methods, on_step=on_step
+        )
+        input_sha256 = digest.result() if digest is not None else None
     if not identification.subsystems:
         reasons = "; ".join(f"{k}: {v}" for k, v in identification.missing.items())
         found = ", ".join(log.signals) or "none"
@@ -149,7 +153,7 @@ def analyze_log(
     table = results_table(identification, main_method=settings.method, mu=mu, mu_ref=mu_ref)
     return Analysis(
         log=log,
-        input_sha256=file_sha256(path) if log.partial_read is None else None,
+        input_sha256=input_sha256,
         identification=identification,
         table=table,
         friction=mu,
