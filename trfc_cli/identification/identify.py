@@ -8,8 +8,12 @@ the requested methods on the same windows.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import contextlib
+import os
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,11 +25,12 @@ from trfc.identification.rls import rls_track
 from trfc.identification.settings import METHODS, STEERING, WHEEL, SubsystemSettings
 from trfc.identification.spectral import WindowSpectra, spectral_track
 from trfc.identification.windows import Windows, estimate_times, make_windows
-from trfc.parsers.resample import Gap, to_uniform_clock
+from trfc.parsers.resample import Gap, UniformSignals, to_uniform_clock
 from trfc.parsers.series import LogData, TimeSeries
 
 FloatArray = NDArray[np.float64]
 ALL_METHODS = (*METHODS, "rls")
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -72,8 +77,12 @@ def identify(
     subsystems: Sequence[SubsystemSettings] = (STEERING, WHEEL),
     methods: Sequence[str] = ALL_METHODS,
     on_step: Callable[[str], None] | None = None,
+    workers: int | None = None,
 ) -> Identification:
     """Identify the natural frequency of every subsystem the log has signals for.
+
+    Subsystems, then their methods, run side by side on `workers` threads (default: one
+    per core; see `parallel`); the results do not depend on it.
 
     Raises:
         UsageError: unknown method, or subsystems with different hops.
@@ -104,17 +113,81 @@ def identify(
         for n in (s.input_signal, s.output_signal)
     ]
     times = estimate_times(min(a for a, _ in spans), max(b for _, b in spans), hops.pop())
-    out = {}
-    for s in present:
-        if on_step:
-            on_step(s.name)
-        out[s.name] = _identify_subsystem(data, s, times, methods)
+    with parallel(workers) as pool:
+        prepared = list(pool.map(lambda s: _prepare(data, s, times), present))
+        runs = {
+            (p.settings.name, m): pool.submit(_run_method, p, m)
+            for p in prepared
+            for m in RUN_ORDER
+            if m in methods
+        }
+        out = {}
+        for p in prepared:
+            if on_step:
+                on_step(p.settings.name)
+            results = {m: runs[(p.settings.name, m)].result() for m in RUN_ORDER if m in methods}
+            out[p.settings.name] = _assemble(p, results)
     return Identification(time_s=times, subsystems=out, missing=missing)
 
 
-def _identify_subsystem(
-    data: LogData, settings: SubsystemSettings, times: FloatArray, methods: Sequence[str]
-) -> SubsystemIdentification:
+RUN_ORDER = ("ct", "arx", "spectral", "rls")
+"""Methods in the order their tracks are listed."""
+
+
+@contextlib.contextmanager
+def parallel(workers: int | None) -> Iterator[Executor]:
+    """A pool for independent work, with BLAS held to one thread meanwhile.
+
+    The work is many small matrices (window solves, ARX fits, segment FFTs), where
+    OpenBLAS's own threads contend with the caller instead of helping; the cores are used
+    by running subsystems and methods side by side (numpy and scipy release the GIL).
+    `workers` defaults to the number of cores; 1 runs everything in the calling thread.
+    """
+    from threadpoolctl import threadpool_limits  # noqa: PLC0415 - only when identifying
+
+    count = workers if workers is not None else (os.cpu_count() or 1)
+    with threadpool_limits(limits=1, user_api="blas"):
+        if count <= 1:
+            yield _Serial()
+        else:
+            with ThreadPoolExecutor(max_workers=count, thread_name_prefix="trfc") as pool:
+                yield pool
+
+
+class _Serial(Executor):
+    """An executor that runs each call at once in the caller's thread."""
+
+    def submit(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> Future[T]:  # noqa: ANN401
+        future: Future[T] = Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as err:  # noqa: BLE001 - handed to the caller by result()
+            future.set_exception(err)
+        return future
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    """One subsystem on its analysis clock, cut into windows, with the shared flags."""
+
+    settings: SubsystemSettings
+    u_series: TimeSeries
+    y_series: TimeSeries
+    clock: UniformSignals
+    windows: Windows
+    flags: FlagArray
+    input_std: FloatArray
+
+    @property
+    def u(self) -> FloatArray:
+        return self.clock.values[self.settings.input_signal]
+
+    @property
+    def y(self) -> FloatArray:
+        return self.clock.values[self.settings.output_signal]
+
+
+def _prepare(data: LogData, settings: SubsystemSettings, times: FloatArray) -> _Prepared:
     u_series, y_series = data.signals[settings.input_signal], data.signals[settings.output_signal]
     clock = to_uniform_clock([u_series, y_series], settings.rate_hz)
     u, y = clock.values[settings.input_signal], clock.values[settings.output_signal]
@@ -128,30 +201,43 @@ def _identify_subsystem(
     flags, input_std = _base_flags(
         u, y, windows, settings=settings, data=data, clock_s=clock.time_s
     )
+    return _Prepared(settings, u_series, y_series, clock, windows, flags, input_std)
+
+
+def _run_method(p: _Prepared, method: str) -> object:
+    """One method's track (with what else it returns) on a prepared subsystem."""
+    u, y, windows, settings, flags = p.u, p.y, p.windows, p.settings, p.flags
+    if method == "ct":
+        return ct_track(u, y, windows, settings, flags)
+    if method == "arx":
+        return arx_track(u, y, windows, settings, flags, clock_start_s=p.clock.start_s)
+    if method == "spectral":
+        return spectral_track(u, y, windows, settings, flags)
+    return rls_track(u, y, windows, settings, flags)
+
+
+def _assemble(p: _Prepared, results: dict[str, Any]) -> SubsystemIdentification:
     tracks: dict[str, ModeTrack] = {}
     spectra = None
     order = None
-    if "ct" in methods:
-        tracks["ct"] = ct_track(u, y, windows, settings, flags)
-    if "arx" in methods:
-        tracks["arx"], order = arx_track(
-            u, y, windows, settings, flags, clock_start_s=clock.start_s
-        )
-    if "spectral" in methods:
-        tracks["spectral"], spectra = spectral_track(u, y, windows, settings, flags)
-    if "rls" in methods:
-        tracks["rls"] = rls_track(u, y, windows, settings, flags)
+    for method, result in results.items():
+        if method == "arx":
+            tracks["arx"], order = result
+        elif method == "spectral":
+            tracks["spectral"], spectra = result
+        else:
+            tracks[method] = result
     return SubsystemIdentification(
-        settings=settings,
+        settings=p.settings,
         tracks=tracks,
         spectra=spectra,
         arx_order=order,
-        input_std_a=input_std,
-        gaps=clock.gaps,
-        sources={"input": u_series.source, "output": y_series.source},
-        clock_start_s=clock.start_s,
-        current=u,
-        speed=y,
+        input_std_a=p.input_std,
+        gaps=p.clock.gaps,
+        sources={"input": p.u_series.source, "output": p.y_series.source},
+        clock_start_s=p.clock.start_s,
+        current=p.u,
+        speed=p.y,
     )
 
 
