@@ -21,8 +21,11 @@ medians, and only the ratios measured in the same run mean much.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import io
 import os
+import resource
+import shutil
 import statistics
 import subprocess
 import sys
@@ -38,11 +41,16 @@ import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import Chunk
+from mcap.writer import CompressionType, Writer
+from trfc.identification import identify as identify_module
 from trfc.parsers import mcap_decode, mcap_records
 from trfc.parsers.mcap_reader import read_mcap
+from trfc.parsers.mcap_select import read_summary
+from trfc.parsers.series import LogData, TimeSeries
+from trfc.pipeline.analyze import analyze_log
 from trfc.simulation.writers import write_drive
 
-from benchmarks.common import hour_like_drive
+from benchmarks.common import hour_like_drive, tiled
 
 
 def load() -> str:
@@ -62,14 +70,14 @@ def medians(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, flo
 
 def generic_read(path: Path):
     """read_mcap as before issue 16: json.loads per message, records walked one by one."""
-    saved = (mcap_decode.json_columns_in, mcap_decode.json_columns, mcap_records._GUESS_AFTER)
+    saved = (mcap_decode.json_columns_in, mcap_decode.json_columns, mcap_records._GUESS_AFTER)  # noqa: SLF001
     mcap_decode.json_columns_in = lambda *_: None
     mcap_decode.json_columns = lambda *_: None
-    mcap_records._GUESS_AFTER = -1
+    mcap_records._GUESS_AFTER = -1  # noqa: SLF001
     try:
         return read_mcap(path)
     finally:
-        mcap_decode.json_columns_in, mcap_decode.json_columns, mcap_records._GUESS_AFTER = saved
+        mcap_decode.json_columns_in, mcap_decode.json_columns, mcap_records._GUESS_AFTER = saved  # noqa: SLF001
 
 
 def json_floor(path: Path) -> dict[int, np.ndarray]:
@@ -96,7 +104,16 @@ def json_floor(path: Path) -> dict[int, np.ndarray]:
                 buf = np.frombuffer(data, np.uint8)
                 lengths = mcap_records.gather(buf, offsets + 1, "<u8").astype(np.int64) - 22
                 starts = offsets + mcap_records.MESSAGE_DATA
-                text = b"[" + b",".join([data[s : s + n] for s, n in zip(starts.tolist(), lengths.tolist(), strict=True)]) + b"]"
+                text = (
+                    b"["
+                    + b",".join(
+                        [
+                            data[s : s + n]
+                            for s, n in zip(starts.tolist(), lengths.tolist(), strict=True)
+                        ]
+                    )
+                    + b"]"
+                )
                 out.setdefault(cid, []).append(np.array([m.data for m in decode(text)]))
     return {cid: np.concatenate(v) for cid, v in out.items()}
 
@@ -110,21 +127,312 @@ def bench_json(tmp: Path, minutes: int, repeats: int) -> None:
     n = sum(s.values.size for s in ours.signals.values())
     for name, series in ours.signals.items():
         np.testing.assert_array_equal(series.values, generic.signals[name].values)
-    print(f"{n} messages, {path.stat().st_size / 1e6:.0f} MB; values identical to the generic path; {load()}\n")
+    print(
+        f"{n} messages, {path.stat().st_size / 1e6:.0f} MB; values identical to the generic path; {load()}\n"
+    )
     t = medians(
-        {"generic": lambda: generic_read(path), "ours": lambda: read_mcap(path), "floor": lambda: json_floor(path)},
+        {
+            "generic": lambda: generic_read(path),
+            "ours": lambda: read_mcap(path),
+            "floor": lambda: json_floor(path),
+        },
         repeats,
     )
     print("| reader | median [s] | messages/s | ours / it |")
     print("|---|---|---|---|")
-    for name, label in (("generic", "generic path (before)"), ("ours", "trfc read_mcap"), ("floor", "floor")):
+    for name, label in (
+        ("generic", "generic path (before)"),
+        ("ours", "trfc read_mcap"),
+        ("floor", "floor"),
+    ):
         print(f"| {label} | {t[name]:.2f} | {n / t[name]:,.0f} | {t['ours'] / t[name]:.2f} |")
     speedup, to_floor = t["generic"] / t["ours"], t["ours"] / t["floor"]
     ok = speedup >= 5 and to_floor <= 1.5
-    print(f"\nspeed-up {speedup:.1f}x (target >= 5x), {to_floor:.2f}x the floor (target <= 1.5x): {'met' if ok else 'NOT met'}\n")
+    print(
+        f"\nspeed-up {speedup:.1f}x (target >= 5x), {to_floor:.2f}x the floor (target <= 1.5x): {'met' if ok else 'NOT met'}\n"
+    )
 
 
-SECTIONS = {"json": bench_json}
+IMAGE = b"uint32 height\nuint32 width\nstring encoding\nuint8[] data\n"
+
+
+def heavy_bag(
+    light: Path, heavy: Path, *, own_chunks: bool, frame_bytes: int, rate_hz: float
+) -> None:
+    """`light`'s messages and a ROS 2 camera topic of incompressible frames at `rate_hz`.
+
+    own_chunks: each frame in a chunk of its own (the writer's chunk closed around it), or
+    appended to the chunk being filled, as the mcap library's and ROS 2's writers do.
+    """
+    rng = np.random.default_rng(0)
+    frame = b"\x00\x01\x00\x00" + rng.integers(0, 256, frame_bytes, dtype=np.uint8).tobytes()
+    with light.open("rb") as f, heavy.open("wb") as out:
+        reader = make_reader(f)
+        writer = Writer(out, compression=CompressionType.ZSTD)
+        writer.start(profile="ros2", library="bench_speed")
+        summary = reader.get_summary()
+        schemas = {
+            sid: writer.register_schema(s.name, s.encoding, s.data)
+            for sid, s in summary.schemas.items()
+        }
+        channels = {
+            cid: writer.register_channel(
+                c.topic, c.message_encoding, schemas.get(c.schema_id, 0), c.metadata
+            )
+            for cid, c in summary.channels.items()
+        }
+        camera = writer.register_channel(
+            "/camera/image",
+            "cdr",
+            writer.register_schema("sensor_msgs/msg/Image", "ros2msg", IMAGE),
+        )
+        next_frame = None
+        for _, channel, message in reader.iter_messages():
+            if next_frame is None:
+                next_frame = message.log_time
+            while message.log_time >= next_frame:
+                if own_chunks:
+                    writer._Writer__finalize_chunk()  # noqa: SLF001
+                writer.add_message(camera, log_time=next_frame, data=frame, publish_time=next_frame)
+                if own_chunks:
+                    writer._Writer__finalize_chunk()  # noqa: SLF001
+                next_frame += round(1e9 / rate_hz)
+            writer.add_message(
+                channels[channel.id],
+                log_time=message.log_time,
+                data=message.data,
+                publish_time=message.publish_time,
+            )
+        for record in reader.iter_metadata():
+            writer.add_metadata(record.name, record.metadata)
+        writer.finish()
+
+
+def selective_floor(path: Path, topics: set[str]) -> int:
+    """Summary, then only the chunks that hold `topics`, read and decompressed: no decoding."""
+    total = 0
+    with path.open("rb") as f:
+        summary = read_summary(f, path.stat().st_size)
+        wanted = {cid for cid, c in summary.channels.items() if c.topic in topics}
+        for index in summary.chunks:
+            if wanted & set(index.message_index_offsets):
+                f.seek(index.chunk_start_offset + 9)
+                chunk = Chunk.read(ReadDataStream(io.BytesIO(f.read(index.chunk_length - 9))))
+                data = zstandard.ZstdDecompressor().decompress(
+                    chunk.data, max_output_size=chunk.uncompressed_size
+                )
+                total += len(data)
+    return total
+
+
+def bench_selective(tmp: Path, minutes: int, repeats: int) -> None:
+    minutes = max(1, minutes // 5)
+    print(
+        f"## 2. Selective reading: a {minutes}-minute ROS 2 drive with and without a camera topic\n"
+    )
+    light = tmp / f"light-{minutes}min.mcap"
+    if not light.exists():
+        write_drive(hour_like_drive(minutes), light, encoding="ros2", scenario=None)
+    bags = {"light": light}
+    for layout, own in (("own", True), ("mixed", False)):
+        bags[layout] = tmp / f"heavy-{layout}-{minutes}min.mcap"
+        if not bags[layout].exists():
+            heavy_bag(light, bags[layout], own_chunks=own, frame_bytes=400_000, rate_hz=10.0)
+    topics = {c.topic for c in make_reader(light.open("rb")).get_summary().channels.values()}
+    reference = analyze_log(light).table
+    for name in ("own", "mixed"):
+        np.testing.assert_array_equal(
+            analyze_log(bags[name]).table.to_numpy(), reference.to_numpy()
+        )
+    print("results of analyze identical for the three bags; " + load() + "\n")
+    fns: dict[str, Callable[[], object]] = {}
+    for name, path in bags.items():
+        fns[f"read {name}"] = lambda p=path: read_mcap(p)
+        fns[f"analyze {name}"] = lambda p=path: analyze_log(p)
+        fns[f"floor {name}"] = lambda p=path: selective_floor(p, topics)
+    t = medians(fns, repeats)
+    print(
+        "| bag | size [MB] | read [s] | selective floor [s] | read / floor | analyze [s] | analyze / light |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for name, label in (
+        ("light", "light (no camera)"),
+        ("own", "camera, frames in chunks of their own"),
+        ("mixed", "camera, frames in the chunks of the signals"),
+    ):
+        size = bags[name].stat().st_size / 1e6
+        print(
+            f"| {label} | {size:.0f} | {t['read ' + name]:.2f} | {t['floor ' + name]:.2f} | {t['read ' + name] / t['floor ' + name]:.2f} "
+            f"| {t['analyze ' + name]:.2f} | {t['analyze ' + name] / t['analyze light']:.2f} |"
+        )
+    partial = read_mcap(bags["own"]).partial_read
+    print(
+        f"\nframes in chunks of their own: read {partial.bytes_read / 1e6:.1f} of {partial.file_size / 1e6:.0f} MB, identity = SHA-256 of those bytes"
+    )
+    ok = t["read own"] / t["floor own"] <= 1.5 and t["analyze own"] / t["analyze light"] <= 1.2
+    print(
+        f"targets (read <= 1.5x floor, analyze heavy <= 1.2x light), frames in their own chunks: {'met' if ok else 'NOT met'}"
+    )
+    print(
+        "frames in the signals' chunks: every chunk holds mapped channels, so all are read and decompressed\n"
+    )
+
+
+def run_cli(args: list[str]) -> tuple[float, float]:
+    """Wall and CPU time [s] of `trfc ARGS` as a subprocess."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
+    subprocess.run(  # noqa: S603 - our own command
+        [str(Path(sys.executable).with_name("trfc")), *args], check=True, capture_output=True
+    )
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def bench_startup(tmp: Path, minutes: int, repeats: int) -> None:
+    del minutes
+    print("## 3. Start-up\n")
+    log = tmp / "short-60s.mcap"
+    if not log.exists():
+        write_drive(hour_like_drive(1), log, encoding="ros2", scenario=None)
+    out = tmp / "short-out"
+    cases = {
+        "trfc --help": ["--help"],
+        "trfc analyze (60 s ROS 2 MCAP)": ["analyze", str(log), "-o", str(out), "--force"],
+        "python -c pass": None,
+    }
+    rows = {}
+    print(load() + "\n")
+    for label, args in cases.items():
+        walls, cpus = [], []
+        for _ in range(max(repeats, 3)):
+            if args is None:
+                before = resource.getrusage(resource.RUSAGE_CHILDREN)
+                start = time.perf_counter()
+                subprocess.run([sys.executable, "-c", "pass"], check=True)
+                walls.append(time.perf_counter() - start)
+                after = resource.getrusage(resource.RUSAGE_CHILDREN)
+                cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+            else:
+                wall, cpu = run_cli(args)
+                walls.append(wall)
+                cpus.append(cpu)
+        rows[label] = (statistics.median(walls), statistics.median(cpus))
+    print("| command | wall [s] | CPU [s] | target |")
+    print("|---|---|---|---|")
+    targets = {"trfc --help": 0.2, "trfc analyze (60 s ROS 2 MCAP)": 0.8}
+    for label, (wall, cpu) in rows.items():
+        print(f"| {label} | {wall:.2f} | {cpu:.2f} | {targets.get(label, '-')} |")
+    imports = {}
+    for module in ("typer", "numpy", "scipy.signal", "pandas", "pyarrow.parquet"):
+        code = (
+            f"import time; t = time.perf_counter(); import {module}; print(time.perf_counter() - t)"
+        )
+        imports[module] = statistics.median(
+            float(
+                subprocess.run(  # noqa: S603 - our own interpreter
+                    [sys.executable, "-c", code], check=True, capture_output=True, text=True
+                ).stdout
+            )
+            for _ in range(3)
+        )
+    print(
+        "\nimport times [s] (each alone, fresh interpreter): "
+        + ", ".join(f"{m} {v:.2f}" for m, v in imports.items())
+    )
+    shutil.rmtree(out, ignore_errors=True)
+    print()
+
+
+def bench_threads(tmp: Path, minutes: int, repeats: int) -> None:
+    del tmp
+    print(
+        f"## 4. BLAS threads and the thread pool: identify() on a {minutes}-minute 1 kHz log, default methods\n"
+    )
+
+    drive = hour_like_drive(1)
+    one = LogData(
+        Path("sim"),
+        "sim",
+        0,
+        {n: TimeSeries(n, s.unit, s.time_s, s.values, n) for n, s in drive.signals.items()},
+        (),
+    )
+    log = tiled(one, minutes, 60.0)
+    methods = ("ct", "arx", "spectral")
+
+    @contextlib.contextmanager
+    def default_blas(workers):
+        del workers
+        yield identify_module._Serial()  # noqa: SLF001 - the code before issue 16
+
+    def before():
+        saved = identify_module.parallel
+        identify_module.parallel = default_blas
+        try:
+            return identify_module.identify(log, methods=methods)
+        finally:
+            identify_module.parallel = saved
+
+    runs = {
+        "serial, BLAS default threads (before)": before,
+        "serial, BLAS 1 thread": lambda: identify_module.identify(log, methods=methods, workers=1),
+        "pool of 2, BLAS 1 thread (now)": lambda: identify_module.identify(
+            log, methods=methods, workers=2
+        ),
+    }
+    results = {k: fn() for k, fn in runs.items()}
+    reference = results["serial, BLAS 1 thread"]
+    identical = {}
+    for k, r in results.items():
+        identical[k] = all(
+            np.array_equal(
+                r.subsystems[s].tracks[m].f0_hz,
+                reference.subsystems[s].tracks[m].f0_hz,
+                equal_nan=True,
+            )
+            for s in reference.subsystems
+            for m in methods
+        )
+    print(load() + "\n")
+    t = medians(runs, repeats)
+    base = t["serial, BLAS default threads (before)"]
+    print("| run | median [s] | speed-up | f0 tracks bit-identical to serial BLAS-1 |")
+    print("|---|---|---|---|")
+    for k in runs:
+        print(f"| {k} | {t[k]:.2f} | {base / t[k]:.2f}x | {identical[k]} |")
+    print()
+
+
+def bench_pipeline(tmp: Path, minutes: int, repeats: int) -> None:
+    print(
+        f"## 5. Whole analyze, default methods, a {minutes}-minute 1 kHz log (target >= 1000x real time)\n"
+    )
+    drive = hour_like_drive(minutes)
+    paths = {
+        "CSV": tmp / f"drive-{minutes}min.csv",
+        "ROS 2 MCAP": tmp / f"drive-{minutes}min-ros2.mcap",
+    }
+    for path in paths.values():
+        if not path.exists():
+            write_drive(drive, path, encoding="ros2", scenario=None)
+    print(load() + "\n")
+    t = medians({k: lambda p=p: analyze_log(p) for k, p in paths.items()}, repeats)
+    print("| log | analyze [s] | x real time |")
+    print("|---|---|---|")
+    for kind in paths:
+        print(f"| {kind} | {t[kind]:.2f} | {60 * minutes / t[kind]:.0f} |")
+    print()
+
+
+SECTIONS = {
+    "json": bench_json,
+    "selective": bench_selective,
+    "startup": bench_startup,
+    "threads": bench_threads,
+    "pipeline": bench_pipeline,
+}
 
 
 def main(argv: list[str] | None = None) -> int:
