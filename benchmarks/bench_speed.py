@@ -37,6 +37,7 @@ from pathlib import Path
 
 import msgspec
 import numpy as np
+import pandas as pd
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
@@ -165,7 +166,10 @@ def heavy_bag(
     appended to the chunk being filled, as the mcap library's and ROS 2's writers do.
     """
     rng = np.random.default_rng(0)
-    frame = b"\x00\x01\x00\x00" + rng.integers(0, 256, frame_bytes, dtype=np.uint8).tobytes()
+
+    def frame() -> bytes:  # each frame different: compressed images do not repeat
+        return b"\x00\x01\x00\x00" + rng.bytes(frame_bytes)
+
     with light.open("rb") as f, heavy.open("wb") as out:
         reader = make_reader(f)
         writer = Writer(out, compression=CompressionType.ZSTD)
@@ -193,7 +197,7 @@ def heavy_bag(
             while message.log_time >= next_frame:
                 if own_chunks:
                     writer._Writer__finalize_chunk()  # noqa: SLF001
-                writer.add_message(camera, log_time=next_frame, data=frame, publish_time=next_frame)
+                writer.add_message(camera, log_time=next_frame, data=frame(), publish_time=next_frame)
                 if own_chunks:
                     writer._Writer__finalize_chunk()  # noqa: SLF001
                 next_frame += round(1e9 / rate_hz)
@@ -241,9 +245,7 @@ def bench_selective(tmp: Path, minutes: int, repeats: int) -> None:
     topics = {c.topic for c in make_reader(light.open("rb")).get_summary().channels.values()}
     reference = analyze_log(light).table
     for name in ("own", "mixed"):
-        np.testing.assert_array_equal(
-            analyze_log(bags[name]).table.to_numpy(), reference.to_numpy()
-        )
+        pd.testing.assert_frame_equal(analyze_log(bags[name]).table, reference)
     print("results of analyze identical for the three bags; " + load() + "\n")
     fns: dict[str, Callable[[], object]] = {}
     for name, path in bags.items():

@@ -133,8 +133,10 @@ def _equal_run(buf: ByteArray, pos: int, step: int, pieces: list[IntArray]) -> i
 def gather(buf: ByteArray, offsets: IntArray, dtype: str) -> NDArray[np.generic]:
     """Values of `dtype` (with byte order, e.g. ``<f8``) starting at each of `offsets`."""
     size = np.dtype(dtype).itemsize
-    rows = np.lib.stride_tricks.sliding_window_view(buf, size)  # a view: row k = buf[k : k+size]
-    return np.ascontiguousarray(rows[offsets]).view(dtype).reshape(offsets.size)
+    flat = np.ascontiguousarray(buf)
+    # a view whose row k is flat[k : k + size]: one fancy index takes every value's bytes
+    rows = np.ndarray((max(flat.size - size + 1, 0), size), np.uint8, buffer=flat, strides=(1, 1))
+    return rows[offsets].view(dtype).reshape(offsets.size)
 
 
 def gather_u64(buf: ByteArray, offsets: IntArray) -> NDArray[np.uint64]:
