@@ -25,6 +25,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import IO, Any
 
+import lz4.frame
+import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, ChunkIndex, Metadata, MetadataIndex, Schema, Statistics
@@ -138,6 +140,7 @@ def read_selected(
         [(c.chunk_start_offset, c.chunk_length, Chunk) for c in selection.chunks]
         + [(m.offset, m.length, Metadata) for m in summary.metadata]
     )
+    batch = _Batch(dispatch)
     for offset, length, kind in places:
         record = read(offset, length)
         opcode, body = record[0], int.from_bytes(record[1:9], "little")
@@ -145,7 +148,13 @@ def read_selected(
         if opcode != expected or body != length - 9:
             msg = f"the summary points at a record that is not there (byte {offset})"
             raise ValueError(msg)
-        dispatch(kind.read(ReadDataStream(io.BytesIO(record[9:]))))
+        parsed = kind.read(ReadDataStream(io.BytesIO(record[9:])))
+        if isinstance(parsed, Chunk):
+            batch.add(parsed)
+        else:
+            batch.flush()
+            dispatch(parsed)
+    batch.flush()
     read(summary.start, size - summary.start)
     return PartialRead(
         sha256=digest.hexdigest(),
@@ -157,6 +166,77 @@ def read_selected(
             sorted({summary.channels[c].topic for c in selection.skipped_channels})
         ),
     )
+
+
+class _Batch:
+    """Selected chunks decompressed and checked here, joined into one for the reader.
+
+    A bag whose camera frames close the writer's chunks leaves many small chunks of
+    signals; the reader's cost per chunk (record walk, per-channel gathers) then outweighs
+    their content. Records are self-delimiting, so consecutive chunks' records joined are
+    the records of one uncompressed chunk. A chunk that does not decompress or check is
+    handed over as it is, and the reader skips it with its usual warning.
+    """
+
+    def __init__(self, dispatch: Callable[[object], None]) -> None:
+        self.dispatch = dispatch
+        self.pieces: list[bytes] = []
+        self.chunks: list[Chunk] = []
+        self.size = 0
+
+    def add(self, chunk: Chunk) -> None:
+        data = _decompressed(chunk)
+        if data is None:
+            self.flush()
+            self.dispatch(chunk)
+            return
+        self.pieces.append(data)
+        self.chunks.append(chunk)
+        self.size += len(data)
+        if self.size >= BATCH_BYTES:
+            self.flush()
+
+    def flush(self) -> None:
+        if not self.chunks:
+            return
+        joined = b"".join(self.pieces)
+        self.dispatch(
+            Chunk(
+                message_start_time=min(c.message_start_time for c in self.chunks),
+                message_end_time=max(c.message_end_time for c in self.chunks),
+                uncompressed_size=len(joined),
+                uncompressed_crc=0,  # each piece was checked against its own CRC
+                compression="",
+                data=joined,
+            )
+        )
+        self.pieces, self.chunks, self.size = [], [], 0
+
+
+BATCH_BYTES = 4 << 20
+"""Uncompressed bytes of selected chunks handed to the reader at once."""
+
+
+def _decompressed(chunk: Chunk) -> bytes | None:
+    """The chunk's records if they decompress to the stated size and match the CRC."""
+    try:
+        if chunk.compression == "zstd":
+            data = zstandard.ZstdDecompressor().decompress(
+                chunk.data, max_output_size=chunk.uncompressed_size
+            )
+        elif chunk.compression == "lz4":
+            data = lz4.frame.decompress(chunk.data)
+        elif chunk.compression == "":
+            data = bytes(chunk.data)
+        else:
+            return None
+    except (zstandard.ZstdError, RuntimeError, ValueError):
+        return None
+    if len(data) != chunk.uncompressed_size:
+        return None
+    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        return None
+    return data
 
 
 def read_summary(stream: IO[bytes], size: int) -> Summary | None:

@@ -147,3 +147,31 @@ def test_summary_json_states_what_the_partial_read_covers(tmp_path):
     )
     assert partial["covers"] == "SHA-256 of the bytes in ranges, concatenated in file order"
     assert partial["file_size"] == len(blob) and partial["skipped_topics"] == ["/camera/image"]
+
+
+def test_a_corrupt_selected_chunk_is_skipped_as_the_linear_pass_skips_it(tmp_path, monkeypatch):
+    path = tmp_path / "bag.mcap"
+    write_bag(path)
+    with path.open("rb") as f:
+        summary = mcap_select.read_summary(f, path.stat().st_size)
+    camera = next(c for c, ch in summary.channels.items() if ch.topic == "/camera/image")
+    signal_chunk = [c for c in summary.chunks if camera not in c.message_index_offsets][5]
+    blob = bytearray(path.read_bytes())
+    blob[signal_chunk.chunk_start_offset + signal_chunk.chunk_length - 10] ^= 0x55
+    path.write_bytes(bytes(blob))
+    selective = read_mcap(path)
+    linear = _linear(monkeypatch, path)
+    assert selective.partial_read is not None
+    assert len(selective.warnings) == 1 and "skipped a chunk" in selective.warnings[0]
+    assert selective.warnings == linear.warnings
+    for name in ("steer_current", "steer_speed"):
+        assert_array_equal(selective.signals[name].values, linear.signals[name].values)
+        assert selective.signals[name].values.size < 400  # that chunk's messages are lost
+
+
+def test_chunks_are_handed_over_in_batches(tmp_path, monkeypatch):
+    path = tmp_path / "bag.mcap"
+    values = write_bag(path)
+    monkeypatch.setattr(mcap_select, "BATCH_BYTES", 10_000)  # several batches of small chunks
+    data = read_mcap(path)
+    assert_array_equal(data.signals["steer_speed"].values, values["/eps/steer_speed"])
