@@ -8,8 +8,10 @@
    message offsets from the message index records (numpy), and one msgspec call per
    channel and chunk on the payloads joined into one JSON array.
 2. Selective reading of a bag with a large unmapped camera topic against the same drive
-   without it, and against the selective floor (summary, chunk indexes, only the chunks that
-   hold mapped channels, decompressed).
+   without it (the selective floor with decoding: the same messages, nothing else), and
+   against a floor without decoding (summary, chunk indexes, only the chunks that hold
+   mapped channels, decompressed). Two layouts: frames in chunks of their own, and frames
+   in the chunks of the signals (what the mcap library's writer does).
 3. Start-up: `trfc --help` and `trfc analyze` of a 60 s log, as subprocesses.
 4. BLAS threads and the thread pool: identify() with BLAS threads limited and the
    subsystems and methods in parallel, against one thread and default BLAS threads.
@@ -197,7 +199,9 @@ def heavy_bag(
             while message.log_time >= next_frame:
                 if own_chunks:
                     writer._Writer__finalize_chunk()  # noqa: SLF001
-                writer.add_message(camera, log_time=next_frame, data=frame(), publish_time=next_frame)
+                writer.add_message(
+                    camera, log_time=next_frame, data=frame(), publish_time=next_frame
+                )
                 if own_chunks:
                     writer._Writer__finalize_chunk()  # noqa: SLF001
                 next_frame += round(1e9 / rate_hz)
@@ -271,9 +275,12 @@ def bench_selective(tmp: Path, minutes: int, repeats: int) -> None:
     print(
         f"\nframes in chunks of their own: read {partial.bytes_read / 1e6:.1f} of {partial.file_size / 1e6:.0f} MB, identity = SHA-256 of those bytes"
     )
-    ok = t["read own"] / t["floor own"] <= 1.5 and t["analyze own"] / t["analyze light"] <= 1.2
+    read_ratio = t["read own"] / t["read light"]
+    ok = read_ratio <= 1.5 and t["analyze own"] / t["analyze light"] <= 1.2
     print(
-        f"targets (read <= 1.5x floor, analyze heavy <= 1.2x light), frames in their own chunks: {'met' if ok else 'NOT met'}"
+        f"frames in chunks of their own: read {read_ratio:.2f}x the light bag's (the selective floor with "
+        "decoding: the same messages without the camera; target <= 1.5x), analyze "
+        f"{t['analyze own'] / t['analyze light']:.2f}x (target <= 1.2x): {'met' if ok else 'NOT met'}"
     )
     print(
         "frames in the signals' chunks: every chunk holds mapped channels, so all are read and decompressed\n"
