@@ -86,8 +86,8 @@ def chained_offsets(buf: ByteArray) -> IntArray | None:
         (buf[: n - RECORD_HEADER + 1] >= OPCODE_SCHEMA)
         & (buf[: n - RECORD_HEADER + 1] <= OPCODE_MESSAGE)
     )
-    if starts.size == 0 or starts[0] != 0:
-        return None
+    if starts.size == 0 or starts[0] != 0 or starts.size > n // _MAX_CANDIDATE_SHARE:
+        return None  # too many opcode-like bytes (binary payloads): the walk costs less
     lengths = gather_u64(buf, starts + 1)
     fits = lengths <= np.uint64(n) - (starts + RECORD_HEADER).astype(np.uint64)
     starts = starts[fits]
@@ -106,6 +106,9 @@ def chained_offsets(buf: ByteArray) -> IntArray | None:
 
 _GUESS_AFTER = 64
 """Records walked without an equal-length run before `chained_offsets` is tried."""
+_MAX_CANDIDATE_SHARE = 16
+"""At most one candidate per this many bytes (JSON has about one per 25), so the guess's
+memory stays a fraction of the chunk's whatever the bytes."""
 _PRUNE_ROUNDS = 4
 """Rounds of dropping unlinked candidates before the chain check decides."""
 

@@ -241,3 +241,10 @@ def test_guess_refuses_garbled_or_foreign_records():
     foreign = _chunk([(5, b"x" * 20), (9, b"y" * 21), (5, b"z" * 22)])
     assert mcap_records.chained_offsets(foreign) is None  # the walk reads opcode 9 too
     assert mcap_records.chained_offsets(good[:5]) is None
+
+
+def test_guess_gives_way_to_the_walk_on_opcode_like_bytes():
+    buf = np.full(1 << 16, 5, dtype=np.uint8)  # every byte a candidate: the guess would cost
+    assert mcap_records.chained_offsets(buf) is None  # memory; the walk stops at once
+    with pytest.raises(ValueError, match="runs past the chunk end"):
+        mcap_records.record_offsets(buf)
