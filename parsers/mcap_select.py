@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from typing import IO, Any
 
 import lz4.frame
+import numpy as np
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
@@ -79,6 +80,8 @@ class Selection:
     """Chunks holding a needed channel, in file order."""
     skipped_channels: list[int]
     """Channel ids not read."""
+    needed: set[int]
+    """Channel ids read."""
 
 
 def select(stream: IO[bytes], size: int, channel_map: ChannelMap | None) -> Selection | None:
@@ -96,10 +99,11 @@ def select(stream: IO[bytes], size: int, channel_map: ChannelMap | None) -> Sele
     if needed is None:
         return None
     chunks = [c for c in summary.chunks if needed & set(c.message_index_offsets)]
-    if not chunks or len(chunks) == len(summary.chunks):
-        return None  # nothing to read or nothing to skip: the linear pass says what is there
     skipped = sorted(set(summary.channels) - needed)
-    return Selection(summary, sorted(chunks, key=lambda c: c.chunk_start_offset), skipped)
+    mixed = any(set(c.message_index_offsets) - needed for c in chunks)
+    if not chunks or (len(chunks) == len(summary.chunks) and not mixed):
+        return None  # nothing to read or nothing to skip: the linear pass says what is there
+    return Selection(summary, sorted(chunks, key=lambda c: c.chunk_start_offset), skipped, needed)
 
 
 def read_selected(
@@ -115,57 +119,77 @@ def read_selected(
             then reads the file linearly).
     """
     summary = selection.summary
-    ranges: list[tuple[int, int]] = []
-    digest = hashlib.sha256()
-
-    def read(start: int, length: int) -> bytes:
-        if start < 0 or length < 0 or start + length > size:
-            msg = f"a summary entry points outside the file (bytes {start}-{start + length})"
-            raise ValueError(msg)
-        stream.seek(start)
-        data = stream.read(length)
-        digest.update(data)
-        if ranges and ranges[-1][1] == start:
-            ranges[-1] = (ranges[-1][0], start + length)
-        else:
-            ranges.append((start, start + length))
-        return data
-
-    read(0, MAGIC_SIZE)
+    reader = _HashingReader(stream, size)
+    reader.read(0, MAGIC_SIZE)
     for schema in summary.schemas.values():
         dispatch(schema)
     for channel in summary.channels.values():
         dispatch(channel)
     places = sorted(
-        [(c.chunk_start_offset, c.chunk_length, Chunk) for c in selection.chunks]
-        + [(m.offset, m.length, Metadata) for m in summary.metadata]
+        [(c.chunk_start_offset, c.chunk_length, k) for k, c in enumerate(selection.chunks)]
+        + [(m.offset, m.length, -1) for m in summary.metadata]
     )
     batch = _Batch(dispatch)
-    for offset, length, kind in places:
-        record = read(offset, length)
-        opcode, body = record[0], int.from_bytes(record[1:9], "little")
-        expected = Opcode.CHUNK if kind is Chunk else Opcode.METADATA
-        if opcode != expected or body != length - 9:
-            msg = f"the summary points at a record that is not there (byte {offset})"
-            raise ValueError(msg)
-        parsed = kind.read(ReadDataStream(io.BytesIO(record[9:])))
+    unchecked = 0
+    for offset, length, k in places:
+        index = selection.chunks[k] if k >= 0 else None
+        if index is not None and set(index.message_index_offsets) - selection.needed:
+            prefix = _needed_prefix(index, selection.needed, reader.read)
+            if prefix is not None:  # the part holding the needed messages, decompressed
+                batch.add(prefix)
+                unchecked += 1
+                continue
+        parsed = _record(reader, offset, length, Chunk if index is not None else Metadata)
         if isinstance(parsed, Chunk):
             batch.add(parsed)
         else:
             batch.flush()
             dispatch(parsed)
     batch.flush()
-    read(summary.start, size - summary.start)
+    reader.read(summary.start, size - summary.start)
     return PartialRead(
-        sha256=digest.hexdigest(),
-        ranges=tuple(ranges),
-        bytes_read=sum(b - a for a, b in ranges),
+        sha256=reader.digest.hexdigest(),
+        ranges=tuple(reader.ranges),
+        bytes_read=sum(b - a for a, b in reader.ranges),
         file_size=size,
         data_section_crc=summary.data_section_crc,
         skipped_topics=tuple(
             sorted({summary.channels[c].topic for c in selection.skipped_channels})
         ),
+        partly_read_chunks=unchecked,
     )
+
+
+class _HashingReader:
+    """Reads byte ranges of the file, hashing them and noting where they were, in that order."""
+
+    def __init__(self, stream: IO[bytes], size: int) -> None:
+        self.stream, self.size = stream, size
+        self.digest = hashlib.sha256()
+        self.ranges: list[tuple[int, int]] = []
+
+    def read(self, start: int, length: int) -> bytes:
+        if start < 0 or length < 0 or start + length > self.size:
+            msg = f"a summary entry points outside the file (bytes {start}-{start + length})"
+            raise ValueError(msg)
+        self.stream.seek(start)
+        data = self.stream.read(length)
+        self.digest.update(data)
+        if self.ranges and self.ranges[-1][1] == start:
+            self.ranges[-1] = (self.ranges[-1][0], start + length)
+        else:
+            self.ranges.append((start, start + length))
+        return data
+
+
+def _record(reader: _HashingReader, offset: int, length: int, kind: Any) -> object:  # noqa: ANN401
+    record = reader.read(offset, length)
+    opcode, body = record[0], int.from_bytes(record[1:9], "little")
+    expected = Opcode.CHUNK if kind is Chunk else Opcode.METADATA
+    if opcode != expected or body != length - 9:
+        msg = f"the summary points at a record that is not there (byte {offset})"
+        raise ValueError(msg)
+    return kind.read(ReadDataStream(io.BytesIO(record[9:])))
 
 
 class _Batch:
@@ -185,7 +209,8 @@ class _Batch:
         self.size = 0
 
     def add(self, chunk: Chunk) -> None:
-        data = _decompressed(chunk)
+        data = chunk.data if chunk.compression == "" and not chunk.uncompressed_crc else None
+        data = data if data is not None else _decompressed(chunk)
         if data is None:
             self.flush()
             self.dispatch(chunk)
@@ -212,6 +237,87 @@ class _Batch:
         )
         self.pieces, self.chunks, self.size = [], [], 0
 
+
+def _needed_prefix(
+    index: ChunkIndex, needed: set[int], read: Callable[[int, int], bytes]
+) -> Chunk | None:
+    """The start of a chunk up to its last needed message, decompressed, or None to read it all.
+
+    A camera frame usually closes the writer's chunk: the signals come first, the frame
+    last. The message indexes of the needed channels give the offset of the last needed
+    message; the compressed data is then read and decompressed only until that message
+    ends. The chunk's CRC covers all of its data, so it cannot be checked for such a part
+    (`PartialRead.partly_read_chunks` counts them).
+    """
+    header_length = 8 + 8 + 8 + 4
+    start = index.chunk_start_offset + 9
+    fixed = read(start, header_length + 4)
+    name_length = int.from_bytes(fixed[-4:], "little")
+    compression = read(start + header_length + 4, name_length).decode("utf-8", "replace")
+    data_start = start + header_length + 4 + name_length + 8
+    data_length = int.from_bytes(read(data_start - 8, 8), "little")
+    if compression not in ("", "zstd"):
+        return None
+    last = -1
+    for cid in needed & set(index.message_index_offsets):
+        at = index.message_index_offsets[cid]
+        head = read(at, 9 + 2 + 4)
+        count = int.from_bytes(head[11:15], "little") // 16
+        pairs = np.frombuffer(read(at + 15, 16 * count), "<u8")
+        if pairs.size:
+            last = max(last, int(pairs[1::2].max()))
+    if last < 0 or last + 9 > PREFIX_SHARE * index.uncompressed_size:
+        return None  # most of the chunk is needed anyway: read it whole and check its CRC
+    source = _Source(read, data_start, data_length, compression)
+    data = source.take(last + 9)
+    if data is None:
+        return None
+    end = last + 9 + int.from_bytes(data[last + 1 : last + 9], "little")
+    if end > index.uncompressed_size:
+        return None
+    data = source.take(end)
+    if data is None:
+        return None
+    chunk_start = fixed[:16]
+    return Chunk(
+        message_start_time=int.from_bytes(chunk_start[:8], "little"),
+        message_end_time=int.from_bytes(chunk_start[8:16], "little"),
+        uncompressed_size=len(data),
+        uncompressed_crc=0,
+        compression="",
+        data=data,
+    )
+
+
+PREFIX_SHARE = 0.5
+"""A chunk whose needed part is longer than this share of it is read whole."""
+
+
+class _Source:
+    """The decompressed start of a chunk's data, read from the file as far as needed."""
+
+    def __init__(
+        self, read: Callable[[int, int], bytes], start: int, length: int, compression: str
+    ) -> None:
+        self.read, self.pos, self.end = read, start, start + length
+        self.zstd = zstandard.ZstdDecompressor().decompressobj() if compression else None
+        self.out = bytearray()
+
+    def take(self, size: int) -> bytes | None:
+        """The first `size` bytes, or None if the data ends (or fails to decompress) before."""
+        while len(self.out) < size and self.pos < self.end:
+            step = min(_READ_STEP, self.end - self.pos)
+            piece = self.read(self.pos, step)
+            self.pos += step
+            try:
+                self.out += self.zstd.decompress(piece) if self.zstd else piece
+            except zstandard.ZstdError:
+                return None
+        return bytes(self.out[:size]) if len(self.out) >= size else None
+
+
+_READ_STEP = 1 << 14
+"""Compressed bytes read at a time while looking for a chunk's needed part."""
 
 BATCH_BYTES = 4 << 20
 """Uncompressed bytes of selected chunks handed to the reader at once."""

@@ -58,9 +58,9 @@ class PartialRead:
     """Identity of a log read in part (an MCAP whose unneeded chunks were skipped)."""
 
     sha256: str
-    """SHA-256 of the bytes in `ranges`, concatenated in file order."""
+    """SHA-256 of the bytes in `ranges`, concatenated in the order listed."""
     ranges: tuple[tuple[int, int], ...]
-    """Byte ranges read, [start, end) offsets from the start of the file, merged when adjacent."""
+    """Byte ranges in the order read, [start, end) offsets in the file, merged when adjacent."""
     bytes_read: int
     """Total bytes in `ranges`."""
     file_size: int
@@ -69,6 +69,9 @@ class PartialRead:
     """CRC-32 of the whole data section as the writer recorded it in DataEnd (0: none)."""
     skipped_topics: tuple[str, ...]
     """Topics whose chunks were not read."""
+    partly_read_chunks: int = 0
+    """Chunks read only up to their last needed message (their CRC, over all of a chunk's
+    data, could not be checked)."""
 
 
 @dataclass(frozen=True)

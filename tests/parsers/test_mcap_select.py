@@ -17,9 +17,10 @@ from tests.parsers.logs import T0_NS
 IMAGE = "uint32 height\nuint32 width\nstring encoding\nuint8[] data\n"
 
 
-def write_bag(path, *, frames=True, n=400, frame_bytes=50_000, seed=0):
+def write_bag(path, *, frames=True, n=400, frame_bytes=50_000, seed=0, own_chunks=True):
     """JSON steering signals at 100 Hz and, if `frames`, a ROS 2 camera topic at 10 Hz whose
-    frames sit in chunks of their own (the writer's chunk is closed around each frame)."""
+    frames sit in chunks of their own (the writer's chunk is closed around each frame) or,
+    not `own_chunks`, close the chunk of the signals before them (as writers do)."""
     rng = np.random.default_rng(seed)
     values = {
         "/eps/steer_current": rng.standard_normal(n),
@@ -38,13 +39,14 @@ def write_bag(path, *, frames=True, n=400, frame_bytes=50_000, seed=0):
                     cids[topic], log_time=t, data=b'{"data": %r}' % float(v[k]), publish_time=t
                 )
             if frames and k % 10 == 0:
-                writer._Writer__finalize_chunk()  # frames in chunks of their own
+                if own_chunks:
+                    writer._Writer__finalize_chunk()  # frames in chunks of their own
                 frame = (
                     b"\x00\x01\x00\x00"
                     + rng.integers(0, 256, frame_bytes).astype(np.uint8).tobytes()
                 )
                 writer.add_message(camera, log_time=t + 1, data=frame, publish_time=t + 1)
-                writer._Writer__finalize_chunk()
+                writer._Writer__finalize_chunk()  # the frame closes the chunk
         writer.finish()
     return values
 
@@ -145,7 +147,7 @@ def test_summary_json_states_what_the_partial_read_covers(tmp_path):
         partial["sha256"]
         == hashlib.sha256(b"".join(blob[a:b] for a, b in partial["ranges"])).hexdigest()
     )
-    assert partial["covers"] == "SHA-256 of the bytes in ranges, concatenated in file order"
+    assert partial["covers"] == "SHA-256 of the bytes in ranges, concatenated in the order listed"
     assert partial["file_size"] == len(blob) and partial["skipped_topics"] == ["/camera/image"]
 
 
@@ -175,3 +177,54 @@ def test_chunks_are_handed_over_in_batches(tmp_path, monkeypatch):
     monkeypatch.setattr(mcap_select, "BATCH_BYTES", 10_000)  # several batches of small chunks
     data = read_mcap(path)
     assert_array_equal(data.signals["steer_speed"].values, values["/eps/steer_speed"])
+
+
+@pytest.mark.parametrize("compression", [CompressionType.ZSTD, CompressionType.NONE])
+def test_chunks_closed_by_a_frame_are_read_up_to_the_frame(tmp_path, monkeypatch, compression):
+    path = tmp_path / "mixed.mcap"
+    monkeypatch.setattr(Writer, "__init__", _with_compression(compression))
+    values = write_bag(path, own_chunks=False, n=100, frame_bytes=300_000)  # zstd blocks: 128 kB
+    selective = read_mcap(path)
+    linear = _linear(monkeypatch, path)
+    for name in ("steer_current", "steer_speed"):
+        assert_array_equal(selective.signals[name].values, values[f"/eps/{name}"])
+        assert_array_equal(selective.signals[name].time_s, linear.signals[name].time_s)
+    partial = selective.partial_read
+    assert partial.partly_read_chunks == 10  # every chunk ends with a frame
+    assert partial.bytes_read < 0.5 * partial.file_size
+    blob = path.read_bytes()
+    assert (
+        partial.sha256 == hashlib.sha256(b"".join(blob[a:b] for a, b in partial.ranges)).hexdigest()
+    )
+
+
+def test_a_frame_before_most_of_the_signals_means_the_whole_chunk_is_read(tmp_path):
+    path = tmp_path / "early.mcap"
+    with path.open("wb") as stream:
+        writer = Writer(stream, compression=CompressionType.ZSTD, chunk_size=10**6)
+        writer.start()
+        schema = writer.register_schema("sensor_msgs/msg/Image", "ros2msg", IMAGE.encode())
+        camera = writer.register_channel("/camera/image", "cdr", schema)
+        speed = writer.register_channel("/eps/steer_speed", "json", 0)
+        writer.add_message(speed, log_time=T0_NS, data=b'{"data": 0.5}', publish_time=T0_NS)
+        writer.add_message(camera, log_time=T0_NS + 1, data=bytes(1000), publish_time=T0_NS)
+        for k in range(1, 300):  # the needed part runs past the frame to the chunk's end
+            t = T0_NS + k * 10**7
+            writer.add_message(speed, log_time=t, data=b'{"data": %d}' % k, publish_time=t)
+        writer._Writer__finalize_chunk()
+        t = T0_NS + 10**10
+        writer.add_message(camera, log_time=t, data=bytes(1000), publish_time=t)
+        writer.finish()
+    data = read_mcap(path)
+    assert data.partial_read is not None and data.partial_read.partly_read_chunks == 0
+    assert_array_equal(data.signals["steer_speed"].values, [0.5, *range(1, 300)])
+
+
+def _with_compression(compression):
+    original = Writer.__init__
+
+    def init(self, stream, **kwargs):
+        kwargs["compression"] = compression
+        original(self, stream, **kwargs)
+
+    return init

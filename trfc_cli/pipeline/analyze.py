@@ -91,10 +91,14 @@ def input_identity(analysis: Analysis) -> dict[str, object]:
     """Entries of summary.json's "input" for a log read in part (none for a whole read).
 
     ``partial_read.sha256`` is the SHA-256 of the bytes at ``ranges`` ([start, end) byte
-    offsets, merged when adjacent), concatenated in file order: the MCAP magic, the chunks
-    holding the channels used, the metadata records and everything from the summary section
-    to the end of the file. ``data_section_crc32`` is the CRC the writer recorded for the
-    whole data section (not checked: that would read the skipped bytes).
+    offsets, merged when adjacent), concatenated in the order listed, which is the order they
+    were read: the MCAP magic, the chunks holding the channels used (of a chunk that also
+    holds a camera frame or the like after them: its header, the message indexes of the
+    channels used and its data up to their last message), the metadata records, and
+    everything from the summary section to the end of the file. ``data_section_crc32`` is
+    the CRC the writer recorded for the whole data section (not checked: that would read
+    the skipped bytes); ``partly_read_chunks`` counts the chunks read in part, whose own CRC
+    could not be checked either.
     """
     partial = analysis.log.partial_read
     if partial is None:
@@ -102,12 +106,13 @@ def input_identity(analysis: Analysis) -> dict[str, object]:
     return {
         "partial_read": {
             "sha256": partial.sha256,
-            "covers": "SHA-256 of the bytes in ranges, concatenated in file order",
+            "covers": "SHA-256 of the bytes in ranges, concatenated in the order listed",
             "ranges": [list(r) for r in partial.ranges],
             "bytes_read": partial.bytes_read,
             "file_size": partial.file_size,
             "data_section_crc32": partial.data_section_crc,
             "skipped_topics": list(partial.skipped_topics),
+            "partly_read_chunks": partial.partly_read_chunks,
         }
     }
 
