@@ -159,13 +159,13 @@ def bench_json(tmp: Path, minutes: int, repeats: int) -> None:
 IMAGE = b"uint32 height\nuint32 width\nstring encoding\nuint8[] data\n"
 
 
-def heavy_bag(
-    light: Path, heavy: Path, *, own_chunks: bool, frame_bytes: int, rate_hz: float
-) -> None:
+def heavy_bag(light: Path, heavy: Path, *, layout: str, frame_bytes: int, rate_hz: float) -> None:
     """`light`'s messages and a ROS 2 camera topic of incompressible frames at `rate_hz`.
 
-    own_chunks: each frame in a chunk of its own (the writer's chunk closed around it), or
-    appended to the chunk being filled, as the mcap library's and ROS 2's writers do.
+    layout: "own", each frame in a chunk of its own (the writer's chunk closed around it);
+    "closing", each frame closes the chunk of the signals before it (a writer whose chunk
+    size is below a frame's); "mixed", frames appended to the chunk being filled, several
+    per chunk (the mcap library's 1 MiB chunks with 400 kB frames).
     """
     rng = np.random.default_rng(0)
 
@@ -197,12 +197,12 @@ def heavy_bag(
             if next_frame is None:
                 next_frame = message.log_time
             while message.log_time >= next_frame:
-                if own_chunks:
+                if layout == "own":
                     writer._Writer__finalize_chunk()  # noqa: SLF001
                 writer.add_message(
                     camera, log_time=next_frame, data=frame(), publish_time=next_frame
                 )
-                if own_chunks:
+                if layout in ("own", "closing"):
                     writer._Writer__finalize_chunk()  # noqa: SLF001
                 next_frame += round(1e9 / rate_hz)
             writer.add_message(
@@ -242,13 +242,13 @@ def bench_selective(tmp: Path, minutes: int, repeats: int) -> None:
     if not light.exists():
         write_drive(hour_like_drive(minutes), light, encoding="ros2", scenario=None)
     bags = {"light": light}
-    for layout, own in (("own", True), ("mixed", False)):
+    for layout in ("own", "closing", "mixed"):
         bags[layout] = tmp / f"heavy-{layout}-{minutes}min.mcap"
         if not bags[layout].exists():
-            heavy_bag(light, bags[layout], own_chunks=own, frame_bytes=400_000, rate_hz=10.0)
+            heavy_bag(light, bags[layout], layout=layout, frame_bytes=400_000, rate_hz=10.0)
     topics = {c.topic for c in make_reader(light.open("rb")).get_summary().channels.values()}
     reference = analyze_log(light).table
-    for name in ("own", "mixed"):
+    for name in ("own", "closing", "mixed"):
         pd.testing.assert_frame_equal(analyze_log(bags[name]).table, reference)
     print("results of analyze identical for the three bags; " + load() + "\n")
     fns: dict[str, Callable[[], object]] = {}
@@ -264,27 +264,34 @@ def bench_selective(tmp: Path, minutes: int, repeats: int) -> None:
     for name, label in (
         ("light", "light (no camera)"),
         ("own", "camera, frames in chunks of their own"),
-        ("mixed", "camera, frames in the chunks of the signals"),
+        ("closing", "camera, each frame closing the chunk of the signals before it"),
+        ("mixed", "camera, several frames amid the signals in each chunk"),
     ):
         size = bags[name].stat().st_size / 1e6
         print(
             f"| {label} | {size:.0f} | {t['read ' + name]:.2f} | {t['floor ' + name]:.2f} | {t['read ' + name] / t['floor ' + name]:.2f} "
             f"| {t['analyze ' + name]:.2f} | {t['analyze ' + name] / t['analyze light']:.2f} |"
         )
-    partial = read_mcap(bags["own"]).partial_read
-    print(
-        f"\nframes in chunks of their own: read {partial.bytes_read / 1e6:.1f} of {partial.file_size / 1e6:.0f} MB, identity = SHA-256 of those bytes"
-    )
-    read_ratio = t["read own"] / t["read light"]
-    ok = read_ratio <= 1.5 and t["analyze own"] / t["analyze light"] <= 1.2
-    print(
-        f"frames in chunks of their own: read {read_ratio:.2f}x the light bag's (the selective floor with "
-        "decoding: the same messages without the camera; target <= 1.5x), analyze "
-        f"{t['analyze own'] / t['analyze light']:.2f}x (target <= 1.2x): {'met' if ok else 'NOT met'}"
-    )
-    print(
-        "frames in the signals' chunks: every chunk holds mapped channels, so all are read and decompressed\n"
-    )
+    print()
+    for name in ("own", "closing", "mixed"):
+        partial = read_mcap(bags[name]).partial_read
+        if partial is None:
+            print(f"{name}: read whole")
+            continue
+        print(
+            f"{name}: read {partial.bytes_read / 1e6:.1f} of {partial.file_size / 1e6:.0f} MB "
+            f"({partial.partly_read_chunks} chunks in part); identity = SHA-256 of those bytes"
+        )
+    for name in ("own", "closing", "mixed"):
+        read_ratio = t[f"read {name}"] / t["read light"]
+        analyze_ratio = t[f"analyze {name}"] / t["analyze light"]
+        ok = read_ratio <= 1.5 and analyze_ratio <= 1.2
+        print(
+            f"{name}: read {read_ratio:.2f}x the light bag's (the selective floor with decoding: "
+            f"the same messages without the camera; target <= 1.5x), analyze {analyze_ratio:.2f}x "
+            f"(target <= 1.2x): {'met' if ok else 'NOT met'}"
+        )
+    print()
 
 
 def run_cli(args: list[str]) -> tuple[float, float]:

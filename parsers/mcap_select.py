@@ -450,5 +450,11 @@ def skipped_sources(data: LogData, selection: Selection, partial: PartialRead) -
         extra.append(
             SourceStats(channel.topic, kind, counts.get(cid, 0), start, end, math.nan, 0, math.nan)
         )
-    sources = tuple(sorted((*data.sources, *extra), key=lambda s: s.name))
+    # A skipped channel's messages in chunks read in part were seen by the reader, not all
+    # of them: the summary's count replaces its entry (kept only without statistics).
+    replaced = {e.name for e in extra} if summary.statistics else set()
+    seen = {s.name for s in data.sources}
+    extra = [e for e in extra if e.name in replaced or e.name not in seen]
+    kept = [s for s in data.sources if s.name not in replaced]
+    sources = tuple(sorted((*kept, *extra), key=lambda s: s.name))
     return dataclasses.replace(data, sources=sources, partial_read=partial)

@@ -190,6 +190,9 @@ def test_chunks_closed_by_a_frame_are_read_up_to_the_frame(tmp_path, monkeypatch
         assert_array_equal(selective.signals[name].values, values[f"/eps/{name}"])
         assert_array_equal(selective.signals[name].time_s, linear.signals[name].time_s)
     partial = selective.partial_read
+    assert [(s.name, s.count) for s in selective.sources if "camera" in s.name] == [
+        ("/camera/image", 10)
+    ]
     assert partial.partly_read_chunks == 10  # every chunk ends with a frame
     assert partial.bytes_read < 0.5 * partial.file_size
     blob = path.read_bytes()
@@ -218,6 +221,8 @@ def test_a_frame_before_most_of_the_signals_means_the_whole_chunk_is_read(tmp_pa
     data = read_mcap(path)
     assert data.partial_read is not None and data.partial_read.partly_read_chunks == 0
     assert_array_equal(data.signals["steer_speed"].values, [0.5, *range(1, 300)])
+    camera = [s for s in data.sources if s.name == "/camera/image"]
+    assert len(camera) == 1 and camera[0].count == 2  # from the summary, not the one frame seen
 
 
 def _with_compression(compression):
