@@ -100,10 +100,26 @@ def select(stream: IO[bytes], size: int, channel_map: ChannelMap | None) -> Sele
         return None
     chunks = [c for c in summary.chunks if needed & set(c.message_index_offsets)]
     skipped = sorted(set(summary.channels) - needed)
-    mixed = any(set(c.message_index_offsets) - needed for c in chunks)
-    if not chunks or (len(chunks) == len(summary.chunks) and not mixed):
+    if not chunks or (
+        len(chunks) == len(summary.chunks) and not any(_in_part(c, needed, stream) for c in chunks)
+    ):
         return None  # nothing to read or nothing to skip: the linear pass says what is there
     return Selection(summary, sorted(chunks, key=lambda c: c.chunk_start_offset), skipped, needed)
+
+
+def _in_part(index: ChunkIndex, needed: set[int], stream: IO[bytes]) -> bool:
+    """Whether the chunk can be read in part (it holds other channels after the needed ones)."""
+    if not set(index.message_index_offsets) - needed:
+        return False
+
+    def read(start: int, length: int) -> bytes:
+        stream.seek(start)
+        return stream.read(length)
+
+    try:
+        return _last_needed(index, needed, read) is not None
+    except ValueError:
+        return False
 
 
 def read_selected(
@@ -258,15 +274,8 @@ def _needed_prefix(
     data_length = int.from_bytes(read(data_start - 8, 8), "little")
     if compression not in ("", "zstd"):
         return None
-    last = -1
-    for cid in needed & set(index.message_index_offsets):
-        at = index.message_index_offsets[cid]
-        head = read(at, 9 + 2 + 4)
-        count = int.from_bytes(head[11:15], "little") // 16
-        pairs = np.frombuffer(read(at + 15, 16 * count), "<u8")
-        if pairs.size:
-            last = max(last, int(pairs[1::2].max()))
-    if last < 0 or last + 9 > PREFIX_SHARE * index.uncompressed_size:
+    last = _last_needed(index, needed, read)
+    if last is None:
         return None  # most of the chunk is needed anyway: read it whole and check its CRC
     source = _Source(read, data_start, data_length, compression)
     data = source.take(last + 9)
@@ -287,6 +296,23 @@ def _needed_prefix(
         compression="",
         data=data,
     )
+
+
+def _last_needed(
+    index: ChunkIndex, needed: set[int], read: Callable[[int, int], bytes]
+) -> int | None:
+    """Offset of the chunk's last needed message, if it lies in the first `PREFIX_SHARE`."""
+    last = -1
+    for cid in needed & set(index.message_index_offsets):
+        at = index.message_index_offsets[cid]
+        head = read(at, 9 + 2 + 4)
+        count = int.from_bytes(head[11:15], "little") // 16
+        pairs = np.frombuffer(read(at + 15, 16 * count), "<u8")
+        if pairs.size:
+            last = max(last, int(pairs[1::2].max()))
+    if last < 0 or last + 9 > PREFIX_SHARE * index.uncompressed_size:
+        return None
+    return last
 
 
 PREFIX_SHARE = 0.5
