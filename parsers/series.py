@@ -16,7 +16,7 @@ class TimeSeries:
     """One signal as logged: its own timestamps, values in SI units after scaling."""
 
     name: str
-    """Canonical name (DESIGN.md §5)."""
+    """Canonical name (docs/contracts.md)."""
     unit: str
     """SI unit of `values`."""
     time_s: FloatArray
@@ -78,10 +78,10 @@ class PartialRead:
 class LogData:
     """Signals read from one log, with what was noticed on the way."""
 
-    path: Path
-    """The log file."""
+    path: Path | None
+    """The log file (None for a log made in memory, `trfc.parsers.memory`)."""
     format: str
-    """``mcap`` or ``csv``."""
+    """``mcap``, ``csv``, or ``memory``."""
     start_time_ns: int
     """Absolute time of t = 0 as the log states it [ns] (0 if the log has no epoch)."""
     signals: dict[str, TimeSeries]
@@ -94,6 +94,15 @@ class LogData:
     """Problems that did not stop the read (salvaged truncation, skipped chunks, ...)."""
     partial_read: PartialRead | None = None
     """What was read when not the whole file (None: the whole file was read)."""
+    label: str = ""
+    """Name of a log made in memory (a file's log is named by its file)."""
+
+    @property
+    def name(self) -> str:
+        """What messages and summaries call the log: its file name, else its label."""
+        if self.path is not None:
+            return self.path.name
+        return self.label or "in-memory log"
 
     @property
     def duration_s(self) -> float:

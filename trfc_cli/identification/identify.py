@@ -18,18 +18,17 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 from trfc.errors import UsageError
-from trfc.identification.arx import arx_track
-from trfc.identification.ct import ct_track
+from trfc.identification.methods import ESTIMATORS, MethodRun
 from trfc.identification.modes import Flag, FlagArray, ModeTrack
-from trfc.identification.rls import rls_track
-from trfc.identification.settings import METHODS, STEERING, WHEEL, SubsystemSettings
-from trfc.identification.spectral import WindowSpectra, spectral_track
+from trfc.identification.settings import STEERING, WHEEL, SubsystemSettings
+from trfc.identification.spectral import WindowSpectra
 from trfc.identification.windows import Windows, estimate_times, make_windows
 from trfc.parsers.resample import Gap, UniformSignals, to_uniform_clock
 from trfc.parsers.series import LogData, TimeSeries
 
 FloatArray = NDArray[np.float64]
-ALL_METHODS = (*METHODS, "rls")
+ALL_METHODS = tuple(ESTIMATORS)
+"""Every method name (`trfc.defaults.METHODS`)."""
 T = TypeVar("T")
 
 
@@ -45,8 +44,6 @@ class SubsystemIdentification:
     """Per-window H1 and coherence (when the spectral method ran)."""
     arx_order: int | None
     """ARX order used (when ARX ran)."""
-    input_std_a: FloatArray
-    """Motor-current standard deviation per window [A]."""
     gaps: tuple[Gap, ...]
     """Gaps in this subsystem's signals."""
     sources: dict[str, str]
@@ -113,25 +110,21 @@ def identify(
         for n in (s.input_signal, s.output_signal)
     ]
     times = estimate_times(min(a for a, _ in spans), max(b for _, b in spans), hops.pop())
+    runs_in_order = [name for name in ESTIMATORS if name in methods]  # the columns' order
     with parallel(workers) as pool:
         prepared = list(pool.map(lambda s: _prepare(data, s, times), present))
         runs = {
-            (p.settings.name, m): pool.submit(_run_method, p, m)
+            (p.settings.name, name): pool.submit(_run, p, name)
             for p in prepared
-            for m in RUN_ORDER
-            if m in methods
+            for name in runs_in_order
         }
         out = {}
         for p in prepared:
             if on_step:
                 on_step(p.settings.name)
-            results = {m: runs[(p.settings.name, m)].result() for m in RUN_ORDER if m in methods}
+            results = {name: runs[(p.settings.name, name)].result() for name in runs_in_order}
             out[p.settings.name] = _assemble(p, results)
     return Identification(time_s=times, subsystems=out, missing=missing)
-
-
-RUN_ORDER = ("ct", "arx", "spectral", "rls")
-"""Methods in the order their tracks are listed."""
 
 
 @contextlib.contextmanager
@@ -176,7 +169,6 @@ class _Prepared:
     clock: UniformSignals
     windows: Windows
     flags: FlagArray
-    input_std: FloatArray
 
     @property
     def u(self) -> FloatArray:
@@ -198,41 +190,28 @@ def _prepare(data: LogData, settings: SubsystemSettings, times: FloatArray) -> _
         n_samples=clock.n_samples,
         window_s=settings.window_s,
     )
-    flags, input_std = _base_flags(
-        u, y, windows, settings=settings, data=data, clock_s=clock.time_s
-    )
-    return _Prepared(settings, u_series, y_series, clock, windows, flags, input_std)
+    flags = _base_flags(u, y, windows, settings=settings, data=data, clock_s=clock.time_s)
+    return _Prepared(settings, u_series, y_series, clock, windows, flags)
 
 
-def _run_method(p: _Prepared, method: str) -> object:
-    """One method's track (with what else it returns) on a prepared subsystem."""
-    u, y, windows, settings, flags = p.u, p.y, p.windows, p.settings, p.flags
-    if method == "ct":
-        return ct_track(u, y, windows, settings, flags)
-    if method == "arx":
-        return arx_track(u, y, windows, settings, flags, clock_start_s=p.clock.start_s)
-    if method == "spectral":
-        return spectral_track(u, y, windows, settings, flags)
-    return rls_track(u, y, windows, settings, flags)
+def _run(p: _Prepared, name: str) -> MethodRun:
+    """One method on a prepared subsystem."""
+    return ESTIMATORS[name](p.u, p.y, p.windows, p.settings, p.flags, clock_start_s=p.clock.start_s)
 
 
-def _assemble(p: _Prepared, results: dict[str, Any]) -> SubsystemIdentification:
+def _assemble(p: _Prepared, results: dict[str, MethodRun]) -> SubsystemIdentification:
     tracks: dict[str, ModeTrack] = {}
     spectra = None
     order = None
-    for method, result in results.items():
-        if method == "arx":
-            tracks["arx"], order = result
-        elif method == "spectral":
-            tracks["spectral"], spectra = result
-        else:
-            tracks[method] = result
+    for name, run in results.items():
+        tracks[name] = run.track
+        spectra = run.spectra if run.spectra is not None else spectra
+        order = run.arx_order if run.arx_order is not None else order
     return SubsystemIdentification(
         settings=p.settings,
         tracks=tracks,
         spectra=spectra,
         arx_order=order,
-        input_std_a=p.input_std,
         gaps=p.clock.gaps,
         sources={"input": p.u_series.source, "output": p.y_series.source},
         clock_start_s=p.clock.start_s,
@@ -249,8 +228,8 @@ def _base_flags(
     settings: SubsystemSettings,
     data: LogData,
     clock_s: FloatArray,
-) -> tuple[FlagArray, FloatArray]:
-    """Flags every method shares, and the input standard deviation per window [A]."""
+) -> FlagArray:
+    """Flags every method shares."""
     n = windows.end_s.size
     flags = np.zeros(n, dtype=np.int64)
     flags[~windows.covered] |= Flag.NOT_COVERED
@@ -284,7 +263,7 @@ def _base_flags(
             np.abs(slope) > settings.max_acceleration_mps2
         )
         flags[cov & unsteady] |= Flag.SPEED_NOT_STEADY
-    return flags, input_std
+    return flags
 
 
 def _on_clock(series: TimeSeries | None, clock_s: FloatArray) -> FloatArray | None:

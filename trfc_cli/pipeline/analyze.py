@@ -1,9 +1,9 @@
 """`trfc analyze`: a log in; natural frequencies, μ and fused μ per estimate time out.
 
 The table has one row per estimate time (the end of each window: estimates are causal). For
-each subsystem it carries the f0 of the method chosen to feed μ (`DEFAULT_METHOD`, picked
-by benchmarks/bench_identify.py) and, beside it, every method's f0; then μ per subsystem
-through the calibration, and the fused μ.
+each subsystem it carries the f0 of the method chosen to feed μ (`trfc.defaults.DEFAULT_METHOD`,
+picked by benchmarks/bench_identify.py) and, beside it, every method's f0; then μ per
+subsystem through the calibration, and the fused μ.
 """
 
 from __future__ import annotations
@@ -14,9 +14,11 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
+from trfc.defaults import DEFAULT_METHOD, DEFAULT_METHODS, SUBSYSTEMS
 from trfc.errors import LogFormatError, UsageError
 from trfc.friction.calibration import PAPER_DEFAULT, Calibration
 from trfc.friction.estimate import FrictionEstimates, friction
@@ -28,14 +30,6 @@ from trfc.identification.settings import STEERING, WHEEL, SubsystemSettings
 from trfc.parsers.channels import ChannelMap
 from trfc.parsers.registry import read_log
 from trfc.parsers.series import LogData
-
-DEFAULT_METHOD = "ct"
-"""The f0 method that feeds μ: the most accurate in the identification benchmark."""
-DEFAULT_METHODS = ("ct", "arx", "spectral")
-"""Methods `trfc analyze` runs unless told (rls on request: it adds a fifth of the run time
-and the same information as ct with a different memory)."""
-SHORT = {"steering": "steer", "wheel": "wheel"}
-"""Column-name stem of each subsystem."""
 
 
 @dataclass(frozen=True)
@@ -65,7 +59,8 @@ class Analysis:
     log: LogData
     """What was read."""
     input_sha256: str | None
-    """SHA-256 of the log file; None when only part of it was read (see `input_identity`)."""
+    """SHA-256 of the log file (None for a log made in memory, or when only part of the file
+    was read: see `input_identity`)."""
     identification: Identification
     """Natural frequencies per subsystem and method."""
     table: pd.DataFrame
@@ -87,7 +82,7 @@ def file_sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def input_identity(analysis: Analysis) -> dict[str, object]:
+def input_identity(analysis: Analysis) -> dict[str, dict[str, Any]]:
     """Entries of summary.json's "input" for a log read in part (none for a whole read).
 
     ``partial_read.sha256`` is the SHA-256 of the bytes at ``ranges`` ([start, end) byte
@@ -118,13 +113,15 @@ def input_identity(analysis: Analysis) -> dict[str, object]:
 
 
 def analyze_log(
-    path: Path,
+    log: LogData | Path | str,
     *,
     channel_map: ChannelMap | None = None,
     settings: AnalysisSettings | None = None,
     on_step: Callable[[str], None] | None = None,
 ) -> Analysis:
-    """Read `path`, identify both subsystems, and tabulate the natural frequencies.
+    """Identify both subsystems of `log` (a file, or a log already read), estimate μ, tabulate.
+
+    `channel_map` and the reader options of `settings` apply when `log` is a file.
 
     Raises:
         UsageError: the main method is not among the methods run.
@@ -137,27 +134,32 @@ def analyze_log(
         raise UsageError(f"unknown method {settings.method!r}; use one of {', '.join(ALL_METHODS)}")
     if on_step:
         on_step("reading")
-    log = read_log(path, channel_map=channel_map, **settings.options)
+    if isinstance(log, LogData):
+        data, path = log, None
+    else:
+        path = Path(log)
+        data = read_log(path, channel_map=channel_map, **settings.options)
+    whole = path is not None and data.partial_read is None
     with ThreadPoolExecutor(max_workers=1) as pool:  # hashlib and reads release the GIL
-        digest = pool.submit(file_sha256, path) if log.partial_read is None else None
+        digest = pool.submit(file_sha256, path) if whole and path is not None else None
         identification = identify(
-            log, subsystems=(settings.steering, settings.wheel), methods=methods, on_step=on_step
+            data, subsystems=(settings.steering, settings.wheel), methods=methods, on_step=on_step
         )
         input_sha256 = digest.result() if digest is not None else None
     if not identification.subsystems:
         reasons = "; ".join(f"{k}: {v}" for k, v in identification.missing.items())
-        found = ", ".join(log.signals) or "none"
+        found = ", ".join(data.signals) or "none"
         raise LogFormatError(
-            f"{path.name}: no subsystem can be identified ({reasons}); signals found: {found}. "
+            f"{data.name}: no subsystem can be identified ({reasons}); signals found: {found}. "
             "Map them with --channels (see trfc inspect)"
         )
     mu = friction(
         identification, settings.calibration, method=settings.method, fusion=settings.fusion
     )
-    mu_ref = reference_at(log, identification.time_s)
+    mu_ref = reference_at(data, identification.time_s)
     table = results_table(identification, main_method=settings.method, mu=mu, mu_ref=mu_ref)
     return Analysis(
-        log=log,
+        log=data,
         input_sha256=input_sha256,
         identification=identification,
         table=table,
@@ -234,7 +236,7 @@ def results_table(
     """
     n = identification.time_s.size
     columns: dict[str, object] = {"time_s": identification.time_s}
-    for name, stem in SHORT.items():
+    for name, stem in SUBSYSTEMS.items():
         sub = identification.subsystems.get(name)
         if sub is None:
             empty = np.full(n, np.nan)
