@@ -50,6 +50,7 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks.bench_identify
 	$(BIN)/python -m benchmarks.bench_friction
 	$(BIN)/python -m benchmarks.bench_viewer
+	$(BIN)/python -m benchmarks.bench_speed
 
 ## fuzz: the long fuzz campaign of the readers (100,000 inputs; tests/fuzz)
 fuzz: $(STAMP)

@@ -23,6 +23,7 @@ from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 from trfc.errors import ChannelError, LogFormatError
 from trfc.parsers.channels import ChannelMap, ChannelSpec
 from trfc.parsers.fieldpath import FieldPath, extract, field_names, format_field_path
+from trfc.parsers.mcap_json import json_columns, json_columns_in
 from trfc.parsers.mcap_records import MESSAGE_DATA, ByteArray, IntArray, gather
 from trfc.parsers.ros2_layout import NUMERIC, Definitions, FixedField, RecursiveSchemaError
 from trfc.parsers.signals import CANONICAL_SIGNALS
@@ -118,6 +119,11 @@ class ChannelPlan:
         """
         data_offsets = record_offsets + MESSAGE_DATA
         lengths = gather(buf, record_offsets + 1, "<u8").astype(np.int64) - (MESSAGE_DATA - 9)
+        if self._json_paths():  # JSON in bulk (mcap_json); None: the generic loop below
+            bulk = json_columns_in(buf, data_offsets, lengths, self._json_paths())
+            if bulk is not None:
+                self._keep(log_times, self._scaled(bulk))
+                return
         decoded = []
         for target in self.targets:
             if target.fixed is not None:
@@ -136,6 +142,10 @@ class ChannelPlan:
 
     def add_payloads(self, payloads: list[bytes], log_times: IntArray, log: str) -> None:
         """Decode messages given one by one (outside chunks)."""
+        bulk = json_columns(payloads, self._json_paths()) if self._json_paths() else None
+        if bulk is not None:
+            self._keep(log_times, self._scaled(bulk))
+            return
         self._keep(log_times, [self._decode(t, payloads, log) for t in self.targets])
 
     def _keep(
@@ -144,6 +154,17 @@ class ChannelPlan:
         self.times.append(log_times)
         for target, values in zip(self.targets, decoded, strict=True):
             target.values.append(values)
+
+    def _json_paths(self) -> list[FieldPath]:
+        """The targets' paths when the channel is JSON (read in bulk by `mcap_json`)."""
+        if self.channel.message_encoding != "json":
+            return []
+        return [t.path for t in self.targets]
+
+    def _scaled(
+        self, columns: list[np.ndarray[Any, np.dtype[np.float64]]]
+    ) -> list[np.ndarray[Any, np.dtype[np.float64]]]:
+        return [values * t.scale for t, values in zip(self.targets, columns, strict=True)]
 
     def _decode(
         self, target: Target, payloads: list[bytes], log: str

@@ -56,6 +56,27 @@ GAP_PERIODS = 3.0
 
 
 @dataclass(frozen=True)
+class PartialRead:
+    """Identity of a log read in part (an MCAP whose unneeded chunks were skipped)."""
+
+    sha256: str
+    """SHA-256 of the bytes in `ranges`, concatenated in the order listed."""
+    ranges: tuple[tuple[int, int], ...]
+    """Byte ranges in the order read, [start, end) offsets in the file, merged when adjacent."""
+    bytes_read: int
+    """Total bytes in `ranges`."""
+    file_size: int
+    """Size of the file [bytes]."""
+    data_section_crc: int
+    """CRC-32 of the whole data section as the writer recorded it in DataEnd (0: none)."""
+    skipped_topics: tuple[str, ...]
+    """Topics whose chunks were not read."""
+    partly_read_chunks: int = 0
+    """Chunks read only up to their last needed message (their CRC, over all of a chunk's
+    data, could not be checked)."""
+
+
+@dataclass(frozen=True)
 class LogData:
     """Signals read from one log, with what was noticed on the way."""
 
@@ -73,6 +94,8 @@ class LogData:
     """Metadata records by name (MCAP) or the sidecar ``.meta.json`` flattened (CSV)."""
     warnings: tuple[str, ...] = ()
     """Problems that did not stop the read (salvaged truncation, skipped chunks, ...)."""
+    partial_read: PartialRead | None = None
+    """What was read when not the whole file (None: the whole file was read)."""
     label: str = ""
     """Name of a log made in memory (a file's log is named by its file)."""
 

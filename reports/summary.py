@@ -15,7 +15,7 @@ import numpy as np
 from trfc.errors import LogFormatError
 from trfc.friction.calibration import CalibrationPoint, SubsystemCalibration
 from trfc.identification.identify import SubsystemIdentification
-from trfc.pipeline.analyze import ESTIMATORS, Analysis
+from trfc.pipeline.analyze import ESTIMATORS, Analysis, input_identity
 from trfc.reports.columns import column_doc
 from trfc.version import __version__
 
@@ -72,6 +72,8 @@ class InputSummary:
     """First to last sample of any source [s]."""
     warnings: tuple[str, ...]
     """What the reader noticed and salvaged."""
+    partial_read: dict[str, Any] | None = None
+    """For a bag read in part, what was read and its hash (`pipeline.analyze.input_identity`)."""
 
 
 @dataclass(frozen=True)
@@ -181,6 +183,7 @@ class Summary:
                 format=analysis.log.format,
                 duration_s=analysis.log.duration_s,
                 warnings=tuple(analysis.log.warnings),
+                partial_read=input_identity(analysis).get("partial_read"),  # issue 16
             ),
             main_method=settings.method,
             calibration=CalibrationSummary(
@@ -205,6 +208,8 @@ class Summary:
     def to_json(self) -> dict[str, Any]:
         """Plain data for summary.json."""
         data = asdict(self)
+        if data["input"]["partial_read"] is None:  # a file read whole: its sha256 says it
+            del data["input"]["partial_read"]
         cal = data["calibration"]
         for key in ("lateral", "longitudinal"):
             if cal[key] is not None:

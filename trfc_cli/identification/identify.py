@@ -8,20 +8,24 @@ the requested methods on the same windows.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
-from collections.abc import Callable, Sequence
+import os
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 from trfc.errors import LogFormatError, UsageError
-from trfc.identification.methods import ESTIMATORS
+from trfc.identification.methods import ESTIMATORS, MethodRun
 from trfc.identification.modes import Flag, FlagArray, ModeTrack
 from trfc.identification.sanity import direction_problem, sample_rate_problem
 from trfc.identification.settings import STEERING, WHEEL, SubsystemSettings
 from trfc.identification.spectral import WindowSpectra
 from trfc.identification.windows import Windows, estimate_times, make_windows
-from trfc.parsers.resample import Gap, to_uniform_clock
+from trfc.parsers.resample import Gap, UniformSignals, to_uniform_clock
 from trfc.parsers.series import LogData, TimeSeries
 
 FloatArray = NDArray[np.float64]
@@ -32,6 +36,7 @@ ESTIMATES_PER_LOGGED = 100
 the stamps span far more time than the samples cover."""
 ESTIMATES_SLACK = 100_000
 """Estimate times always allowed (short logs)."""
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -78,8 +83,12 @@ def identify(
     subsystems: Sequence[SubsystemSettings] = (STEERING, WHEEL),
     methods: Sequence[str] = ALL_METHODS,
     on_step: Callable[[str], None] | None = None,
+    workers: int | None = None,
 ) -> Identification:
     """Identify the natural frequency of every subsystem the log has signals for.
+
+    Subsystems, then their methods, run side by side on `workers` threads (default: one
+    per core; see `parallel`); the results do not depend on it.
 
     Raises:
         UsageError: unknown method, or subsystems with different hops.
@@ -123,27 +132,88 @@ def identify(
             "different clocks, or a far-off stamp?)"
         )
     times = estimate_times(first, last, hop)
-    out = {}
+    runs_in_order = [name for name in ESTIMATORS if name in methods]  # the columns' order
     warnings: list[str] = []
-    for s in present:
-        if on_step:
-            on_step(s.name)
-        try:
-            out[s.name] = _identify_subsystem(data, s, times, methods, warnings)
-        except LogFormatError as err:  # this subsystem's signals cannot be used; others may
-            missing[s.name] = str(err)
-            warnings.append(f"{s.name}: not identified: {err}")
+    out = {}
+    with parallel(workers) as pool:
+        preparing = [(s, pool.submit(_prepare, data, s, times)) for s in present]
+        prepared = []
+        for s, future in preparing:
+            try:
+                prepared.append(future.result())
+            except LogFormatError as err:  # this subsystem's signals cannot be used; others may
+                missing[s.name] = str(err)
+                warnings.append(f"{s.name}: not identified: {err}")
+        runs = {
+            (p.settings.name, name): pool.submit(_run, p, name)
+            for p in prepared
+            for name in runs_in_order
+        }
+        for p in prepared:
+            if on_step:
+                on_step(p.settings.name)
+            results = {name: runs[(p.settings.name, name)].result() for name in runs_in_order}
+            warnings.extend(p.warnings)
+            out[p.settings.name] = _assemble(p, results, warnings)
     missing = {s.name: missing[s.name] for s in subsystems if s.name in missing}
     return Identification(time_s=times, subsystems=out, missing=missing, warnings=tuple(warnings))
 
 
-def _identify_subsystem(
-    data: LogData,
-    settings: SubsystemSettings,
-    times: FloatArray,
-    methods: Sequence[str],
-    warnings: list[str],
-) -> SubsystemIdentification:
+@contextlib.contextmanager
+def parallel(workers: int | None) -> Iterator[Executor]:
+    """A pool for independent work, with BLAS held to one thread meanwhile.
+
+    The work is many small matrices (window solves, ARX fits, segment FFTs), where
+    OpenBLAS's own threads contend with the caller instead of helping; the cores are used
+    by running subsystems and methods side by side (numpy and scipy release the GIL).
+    `workers` defaults to the number of cores; 1 runs everything in the calling thread.
+    """
+    from threadpoolctl import threadpool_limits  # noqa: PLC0415 - only when identifying
+
+    count = workers if workers is not None else (os.cpu_count() or 1)
+    with threadpool_limits(limits=1, user_api="blas"):
+        if count <= 1:
+            yield _Serial()
+        else:
+            with ThreadPoolExecutor(max_workers=count, thread_name_prefix="trfc") as pool:
+                yield pool
+
+
+class _Serial(Executor):
+    """An executor that runs each call at once in the caller's thread."""
+
+    def submit(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> Future[T]:  # noqa: ANN401
+        future: Future[T] = Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as err:  # noqa: BLE001 - handed to the caller by result()
+            future.set_exception(err)
+        return future
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    """One subsystem on its analysis clock, cut into windows, with the shared flags."""
+
+    settings: SubsystemSettings
+    u_series: TimeSeries
+    y_series: TimeSeries
+    clock: UniformSignals
+    windows: Windows
+    flags: FlagArray
+    warnings: tuple[str, ...]
+    """What the sample-rate gate refused (`sanity.sample_rate_problem`)."""
+
+    @property
+    def u(self) -> FloatArray:
+        return self.clock.values[self.settings.input_signal]
+
+    @property
+    def y(self) -> FloatArray:
+        return self.clock.values[self.settings.output_signal]
+
+
+def _prepare(data: LogData, settings: SubsystemSettings, times: FloatArray) -> _Prepared:
     u_series, y_series = data.signals[settings.input_signal], data.signals[settings.output_signal]
     clock = to_uniform_clock([u_series, y_series], settings.rate_hz)
     u, y = clock.values[settings.input_signal], clock.values[settings.output_signal]
@@ -157,34 +227,43 @@ def _identify_subsystem(
     flags = _base_flags(u, y, windows, settings=settings, data=data, clock_s=clock.time_s)
     too_slow = sample_rate_problem(u_series, y_series, settings)
     if too_slow is not None:
-        warnings.append(too_slow)
         flags |= Flag.LOW_RATE
+    warnings = () if too_slow is None else (too_slow,)
+    return _Prepared(settings, u_series, y_series, clock, windows, flags, warnings)
+
+
+def _run(p: _Prepared, name: str) -> MethodRun:
+    """One method on a prepared subsystem."""
+    return ESTIMATORS[name](p.u, p.y, p.windows, p.settings, p.flags, clock_start_s=p.clock.start_s)
+
+
+def _assemble(
+    p: _Prepared, results: dict[str, MethodRun], warnings: list[str]
+) -> SubsystemIdentification:
     tracks: dict[str, ModeTrack] = {}
     spectra = None
     order = None
-    for name, estimator in ESTIMATORS.items():  # registry order: the columns' order
-        if name in methods:
-            run = estimator(u, y, windows, settings, flags, clock_start_s=clock.start_s)
-            tracks[name] = run.track
-            spectra = run.spectra if run.spectra is not None else spectra
-            order = run.arx_order if run.arx_order is not None else order
-    sources = {"input": u_series.source, "output": y_series.source}
-    swapped = direction_problem(u, y, settings, tracks, sources=sources)
+    for name, run in results.items():
+        tracks[name] = run.track
+        spectra = run.spectra if run.spectra is not None else spectra
+        order = run.arx_order if run.arx_order is not None else order
+    sources = {"input": p.u_series.source, "output": p.y_series.source}
+    swapped = direction_problem(p.u, p.y, p.settings, tracks, sources=sources)
     if swapped is not None:
         warnings.append(swapped)
         tracks = {
             name: _refused(track, Flag.IMPLAUSIBLE_DIRECTION) for name, track in tracks.items()
         }
     return SubsystemIdentification(
-        settings=settings,
+        settings=p.settings,
         tracks=tracks,
         spectra=spectra,
         arx_order=order,
-        gaps=clock.gaps,
+        gaps=p.clock.gaps,
         sources=sources,
-        clock_start_s=clock.start_s,
-        current=u,
-        speed=y,
+        clock_start_s=p.clock.start_s,
+        current=p.u,
+        speed=p.y,
     )
 
 

@@ -12,8 +12,10 @@ import dataclasses
 import hashlib
 import math
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -59,7 +61,8 @@ class Analysis:
     """What was read; its warnings also hold what the sanity gates refused (`sanity`,
     `agreement`), so that every report of warnings shows them."""
     input_sha256: str | None
-    """SHA-256 of the log file (None for a log made in memory)."""
+    """SHA-256 of the log file (None for a log made in memory, or when only part of the file
+    was read: see `input_identity`)."""
     identification: Identification
     """Natural frequencies per subsystem and method."""
     table: pd.DataFrame
@@ -79,6 +82,36 @@ def file_sha256(path: Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             digest.update(block)
     return digest.hexdigest()
+
+
+def input_identity(analysis: Analysis) -> dict[str, dict[str, Any]]:
+    """Entries of summary.json's "input" for a log read in part (none for a whole read).
+
+    ``partial_read.sha256`` is the SHA-256 of the bytes at ``ranges`` ([start, end) byte
+    offsets, merged when adjacent), concatenated in the order listed, which is the order they
+    were read: the MCAP magic, the chunks holding the channels used (of a chunk that also
+    holds a camera frame or the like after them: its header, the message indexes of the
+    channels used and its data up to their last message), the metadata records, and
+    everything from the summary section to the end of the file. ``data_section_crc32`` is
+    the CRC the writer recorded for the whole data section (not checked: that would read
+    the skipped bytes); ``partly_read_chunks`` counts the chunks read in part, whose own CRC
+    could not be checked either.
+    """
+    partial = analysis.log.partial_read
+    if partial is None:
+        return {}
+    return {
+        "partial_read": {
+            "sha256": partial.sha256,
+            "covers": "SHA-256 of the bytes in ranges, concatenated in the order listed",
+            "ranges": [list(r) for r in partial.ranges],
+            "bytes_read": partial.bytes_read,
+            "file_size": partial.file_size,
+            "data_section_crc32": partial.data_section_crc,
+            "skipped_topics": list(partial.skipped_topics),
+            "partly_read_chunks": partial.partly_read_chunks,
+        }
+    }
 
 
 def analyze_log(
@@ -109,9 +142,13 @@ def analyze_log(
     else:
         path = Path(log)
         data = read_log(path, channel_map=channel_map, **settings.options)
-    identification = identify(
-        data, subsystems=(settings.steering, settings.wheel), methods=methods, on_step=on_step
-    )
+    whole = path is not None and data.partial_read is None
+    with ThreadPoolExecutor(max_workers=1) as pool:  # hashlib and reads release the GIL
+        digest = pool.submit(file_sha256, path) if whole and path is not None else None
+        identification = identify(
+            data, subsystems=(settings.steering, settings.wheel), methods=methods, on_step=on_step
+        )
+        input_sha256 = digest.result() if digest is not None else None
     if not identification.subsystems:
         reasons = "; ".join(f"{k}: {v}" for k, v in identification.missing.items())
         found = ", ".join(data.signals) or "none"
@@ -129,7 +166,7 @@ def analyze_log(
     table = results_table(identification, main_method=settings.method, mu=mu, mu_ref=mu_ref)
     return Analysis(
         log=data,
-        input_sha256=file_sha256(path) if path is not None else None,
+        input_sha256=input_sha256,
         identification=identification,
         table=table,
         friction=mu,
