@@ -32,6 +32,12 @@ CANONICAL_SIGNALS: dict[str, CanonicalSignal] = {
         CanonicalSignal("wheel_speed", "rad/s", "angular speed of that wheel", "longitudinal μ"),
         CanonicalSignal("speed", "m/s", "vehicle longitudinal speed", "gating, optional"),
         CanonicalSignal("yaw_rate", "rad/s", "yaw rate", "gating, optional"),
+        CanonicalSignal(
+            "lateral_acceleration", "m/s^2", "lateral acceleration", "gating, optional"
+        ),
+        CanonicalSignal(
+            "steering_angle", "rad", "steering-wheel (column) angle", "gating, optional"
+        ),
         CanonicalSignal("mu_ref", "1", "reference friction coefficient", "evaluation, optional"),
     )
 }

@@ -16,9 +16,11 @@ import numpy as np
 from numpy.typing import NDArray
 from trfc.errors import UsageError
 from trfc.parsers.signals import CANONICAL_SIGNALS
+from trfc.simulation.effects import RealisticEffects, check_effects
 from trfc.simulation.excitation import band_limited_noise
 from trfc.simulation.integrate import Segment, simulate_piecewise
 from trfc.simulation.models import LinearModel, steering_model, wheel_model
+from trfc.simulation.realistic import Excitation, RealisticRun, TruthTrack, run_realistic
 from trfc.simulation.scenarios import MuStep
 from trfc.simulation.vehicle import VehicleParameters
 
@@ -92,6 +94,9 @@ class SimulationSettings:
     """Motor-current excitation."""
     grid_rate_hz: float = 20000.0
     """Rate of the zero-order-hold input grid the models are integrated on [Hz]."""
+    effects: RealisticEffects = dataclasses.field(default_factory=RealisticEffects)
+    """Effects of a realistic drive (`trfc.simulation.effects`); none by default, the ideal
+    drive of the paper's Sec. 5."""
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form for log metadata."""
@@ -147,7 +152,10 @@ class SimulatedDrive:
     signals: dict[str, SampledSignal]
     """Sensor signals by canonical name."""
     segments: tuple[SegmentTruth, ...]
-    """True friction and natural frequencies per segment."""
+    """True friction and natural frequencies per segment (at the start speed and on the
+    straight for a realistic drive; `truth_track` has them as they change)."""
+    truth_track: TruthTrack | None = None
+    """True natural frequencies along a realistic drive, per 5 ms block (None: ideal drive)."""
 
 
 STEER_BAND_HZ = (0.1, 10.0)
@@ -164,6 +172,8 @@ def simulate_drive(vehicle: VehicleParameters, settings: SimulationSettings) -> 
         UsageError: the settings are inconsistent (profile beyond the duration, bad rates).
     """
     _check_settings(settings)
+    if settings.effects.any:
+        return _simulate_realistic(vehicle, settings)
     h = 1.0 / settings.grid_rate_hz
     n_steps = round(settings.duration_s * settings.grid_rate_hz)
     rngs = dict(
@@ -244,6 +254,75 @@ def simulate_drive(vehicle: VehicleParameters, settings: SimulationSettings) -> 
         for s, end, sm, wm in zip(steps, ends, steer_models, wheel_models, strict=True)
     )
     return SimulatedDrive(vehicle=vehicle, settings=settings, signals=signals, segments=truth)
+
+
+def _streams(seed: int) -> dict[str, np.random.Generator]:
+    return dict(
+        zip(
+            _STREAMS,
+            (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(9)),
+            strict=True,
+        )
+    )
+
+
+def _simulate_realistic(vehicle: VehicleParameters, settings: SimulationSettings) -> SimulatedDrive:
+    """A drive with the effects of `settings.effects` (`trfc.simulation.realistic`)."""
+    effects = settings.effects
+    check_effects(effects, duration_s=settings.duration_s)
+    rngs = _streams(settings.seed)
+    sensors = settings.sensors
+    if effects.sensors is not None and effects.sensors.steer_rate_hz is not None:
+        sensors = dataclasses.replace(sensors, steer_rate_hz=effects.sensors.steer_rate_hz)
+    clocks = _sensor_clocks(dataclasses.replace(settings, sensors=sensors), rngs)
+    steps = [s for s in settings.profile if s.start_s < settings.duration_s]
+    exc = settings.excitation
+    run = RealisticRun(
+        vehicle=vehicle,
+        effects=effects,
+        mu_starts_s=np.array([s.start_s for s in steps]),
+        mu_values=np.array([s.mu for s in steps]),
+        speed_mps=settings.speed_mps,
+        step_s=1.0 / settings.grid_rate_hz,
+        n_steps=round(settings.duration_s * settings.grid_rate_hz),
+        excitation=Excitation(
+            exc.steer_rms_a,
+            exc.steer_bandwidth_hz,
+            exc.wheel_mean_a,
+            exc.wheel_rms_a,
+            exc.wheel_bandwidth_hz,
+        ),
+        output_noise=sensors.output_noise,
+        current_noise=sensors.current_noise,
+    )
+    raw, track = run_realistic(run, clocks, rngs, settings.seed)
+    signals = {name: _signal(name, t, v) for name, (t, v) in raw.items()}
+    start_speed = float(track.speed_mps[0])
+    ends = [s.start_s for s in steps[1:]] + [settings.duration_s]
+    truth = []
+    for s, end in zip(steps, ends, strict=True):
+        sm = steering_model(vehicle.steering, mu=s.mu, speed_mps=start_speed)
+        wm = wheel_model(vehicle.wheel, mu=s.mu, speed_mps=start_speed)
+        truth.append(
+            SegmentTruth(
+                start_s=s.start_s,
+                end_s=end,
+                mu=s.mu,
+                f0_steer_hz=sm.natural_frequency_hz,
+                zeta_steer=sm.damping_ratio,
+                frf_peak_steer_hz=sm.frf_peak_hz(*STEER_BAND_HZ),
+                f0_wheel_hz=wm.natural_frequency_hz,
+                zeta_wheel=wm.damping_ratio,
+                frf_peak_wheel_hz=wm.frf_peak_hz(*WHEEL_BAND_HZ),
+            )
+        )
+    return SimulatedDrive(
+        vehicle=vehicle,
+        settings=settings,
+        signals=signals,
+        segments=tuple(truth),
+        truth_track=track,
+    )
 
 
 def _run(

@@ -116,8 +116,27 @@ PRESETS: dict[str, VehicleParameters] = {
         name="light-damping",
         steering=dataclasses.replace(_PAPER.steering, bd=0.2),
     ),
+    "suv": VehicleParameters(
+        name="suv",
+        # not from the paper: a heavier vehicle whose modes sit elsewhere, 2.5 Hz steering and
+        # 27 Hz wheel at μ 0.8 and 15 m/s (kα and Cx chosen for those; ζ 0.27 and 0.09)
+        steering=SteeringParameters(
+            gs=16.5, gm=5.0, k_nm_per_a=3.0, jd=0.12, bd=1.0, ry_m=0.06, a_mu=9.92e-5, b_mu=0.0
+        ),
+        wheel=WheelParameters(
+            radius_m=0.36,
+            inertia_kg_m2=1.6,
+            kw_nm_per_a=2.0,
+            bw_nm_s_per_rad=0.15,
+            sigma_x_m=0.6,
+            cx_per_mu_n=2.665e5,
+            cx_offset_n=0.0,
+        ),
+        mass_kg=2300.0,
+    ),
 }
-"""Built-in parameter sets: the paper's Table 1 and the lightly damped steering of its Fig. 5."""
+"""Built-in parameter sets: the paper's Table 1, the lightly damped steering of its Fig. 5, and
+a heavier SUV with other mode frequencies (for benchmarks beyond the paper's vehicle)."""
 
 
 def load_vehicle(spec: str | Path) -> VehicleParameters:

@@ -37,6 +37,8 @@ TOPICS: dict[str, str] = {
     "wheel_speed": "/wheel_fl/wheel_speed",
     "speed": "/vehicle/speed",
     "yaw_rate": "/vehicle/yaw_rate",
+    "lateral_acceleration": "/vehicle/lateral_acceleration",
+    "steering_angle": "/vehicle/steering_angle",
     "mu_ref": "/truth/mu_ref",
 }
 """MCAP topic of each canonical signal; the last path element is the canonical name."""

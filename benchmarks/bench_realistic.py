@@ -1,0 +1,226 @@
+"""Realistic drives: an ablation over the effects of `trfc.simulation.effects`.
+
+    python -m benchmarks.bench_realistic [--quick] [--seeds N] [--effects NAME,...]
+
+For each vehicle (the presets paper and light-damping, and suv: 2.5 Hz steering and 27 Hz
+wheel modes), each effect alone and all together, and each seed (effect sizes drawn from the
+ranges in `effects.RANGES` by the seed): simulate snow (μ 0.2) and cement (μ 0.8) drives
+with the same effects, calibrate on them with `trfc calibrate`'s pipeline, then analyze a
+36 s drive with μ 0.8 → 0.2 at 12 s → 0.5 at 24 s with `trfc analyze`'s pipeline.
+
+Per row (worst over vehicles and seeds; --by-vehicle splits them):
+- f0 error: median |f0 / f0_true - 1| of the valid straight windows per subsystem, against
+  the true f0 at the window's middle (it changes with speed and, in curves, utilisation);
+- calibration f0: largest |f0 / f0_true - 1| of the calibration points (both subsystems);
+- per estimator (lateral, longitudinal, fused): RMSE against μ on straight rows settled
+  after each step (one steering window plus 1 s), the valid share of those rows, the worst
+  convergence after a step (time until the estimate stays within 0.1), and the share of curve
+  rows (a window touching |ay| > 0.3 m/s²) that are valid yet more than 0.15 off.
+
+Targets (issue #11): each effect alone: fused RMSE ≤ 0.03 with ≥ 90 % valid; all together:
+lateral, longitudinal and fused RMSE ≤ 0.05 with ≥ 70 % valid, convergence ≤ 2 s, ≤ 2 % of
+curve rows confidently wrong, calibration f0 within 2 %.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from trfc.friction.evaluation import convergence_time, segments
+from trfc.pipeline.analyze import AnalysisSettings, analyze_log
+from trfc.pipeline.calibrate import calibrate_logs
+from trfc.simulation.effects import EFFECTS, draw_effects
+from trfc.simulation.scenarios import MuStep
+from trfc.simulation.simulate import SimulatedDrive, SimulationSettings, simulate_drive
+from trfc.simulation.vehicle import PRESETS
+from trfc.simulation.writers import write_drive
+
+VEHICLES = ("paper", "light-damping", "suv")
+PROFILE = ((0.0, 0.8), (12.0, 0.2), (24.0, 0.5))
+DURATION_S = 36.0
+CAL_DURATION_S = 20.0
+ESTIMATORS = {"lateral": "lateral", "longitudinal": "longitudinal", "fused": "fused"}
+CURVE_AY_MPS2 = 0.3
+"""A row whose window touches |ay| above this is a curve row."""
+WRONG_MU = 0.15
+"""A valid estimate this far off is confidently wrong."""
+CASES = (*((e,) for e in EFFECTS), EFFECTS)
+
+
+def _simulate(vehicle: str, profile, duration: float, effects: tuple[str, ...], seed: int):
+    fx = draw_effects(effects, seed=seed, duration_s=duration)
+    settings = SimulationSettings(
+        profile=tuple(MuStep(t, m) for t, m in profile),
+        duration_s=duration,
+        seed=seed,
+        effects=fx,
+    )
+    return simulate_drive(PRESETS[vehicle], settings)
+
+
+def _true_at(drive: SimulatedDrive, t: np.ndarray, attr: str) -> np.ndarray:
+    track = drive.truth_track
+    if track is None:
+        seg = drive.segments
+        starts = np.array([s.start_s for s in seg])
+        k = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, None)
+        return np.array([getattr(seg[i], attr) for i in k])
+    return np.interp(t, track.time_s, getattr(track, attr))
+
+
+def _curve_rows(drive: SimulatedDrive, t: np.ndarray, window_s: float) -> np.ndarray:
+    track = drive.truth_track
+    if track is None:
+        return np.zeros(t.size, dtype=bool)
+    ay = np.abs(track.lateral_acceleration_mps2)
+    out = np.zeros(t.size, dtype=bool)
+    for k, end in enumerate(t):
+        inside = (track.time_s >= end - window_s - 0.5) & (track.time_s <= end)
+        out[k] = bool(np.any(ay[inside] > CURVE_AY_MPS2))
+    return out
+
+
+def run_one(vehicle: str, effects: tuple[str, ...], seed: int, folder: Path) -> dict:
+    snow = _simulate(vehicle, ((0.0, 0.2),), CAL_DURATION_S, effects, seed + 1)
+    cement = _simulate(vehicle, ((0.0, 0.8),), CAL_DURATION_S, effects, seed + 2)
+    paths = []
+    for name, drive in (("snow", snow), ("cement", cement)):
+        path = folder / f"{name}.mcap"
+        write_drive(drive, path, force=True)
+        paths.append(str(path))
+    settings = AnalysisSettings()
+    calibration = calibrate_logs(paths, settings=settings)
+    cal_err = 0.0
+    drives = {"snow.mcap": snow, "cement.mcap": cement}
+    for cal, attr in (
+        (calibration.lateral, "f0_steer_hz"),
+        (calibration.longitudinal, "f0_wheel_hz"),
+    ):
+        if cal is None:
+            cal_err = math.inf
+            continue
+        for point in cal.points:
+            sim = drives[point.log]
+            truth = float(np.median(_true_at(sim, np.linspace(2, CAL_DURATION_S, 50), attr)))
+            cal_err = max(cal_err, abs(point.f0_hz / truth - 1))
+    drive = _simulate(vehicle, PROFILE, DURATION_S, effects, seed)
+    path = folder / "drive.mcap"
+    write_drive(drive, path, force=True)
+    analysis = analyze_log(path, settings=dataclasses.replace(settings, calibration=calibration))
+    t = analysis.identification.time_s
+    mu_ref = analysis.table["mu_ref"].to_numpy()
+    steer_window = settings.steering.window_s
+    curve = _curve_rows(drive, t, steer_window)
+    settled = np.zeros(t.size, dtype=bool)
+    for seg in segments(t, mu_ref):
+        settled |= (t >= seg.start_s + steer_window + 1.0) & (t <= seg.end_s)
+    straight = settled & ~curve
+    out: dict = {"cal_f0": cal_err}
+    for sub, attr, column in (
+        ("steering", "f0_steer_hz", "f0_steer_hz"),
+        ("wheel", "f0_wheel_hz", "f0_wheel_hz"),
+    ):
+        window = getattr(settings, sub).window_s
+        truth = _true_at(drive, t - window / 2, attr)
+        est = analysis.table[column].to_numpy()
+        keep = straight & np.isfinite(est)
+        out[f"f0_{sub}"] = (
+            float(np.median(np.abs(est[keep] / truth[keep] - 1))) if keep.any() else math.nan
+        )
+    for label, attr in ESTIMATORS.items():
+        est = getattr(analysis.friction, attr)
+        valid = np.isfinite(est)
+        keep = straight & valid
+        rmse = float(np.sqrt(np.mean((est[keep] - mu_ref[keep]) ** 2))) if keep.any() else math.nan
+        conv = [convergence_time(t, est, seg) for seg in segments(t, mu_ref)[1:]]
+        wrong = curve & valid & (np.abs(est - mu_ref) > WRONG_MU)
+        out[label] = {
+            "rmse": rmse,
+            "valid": float(keep.sum() / max(straight.sum(), 1)),
+            "conv": max(conv) if conv and not any(math.isnan(c) for c in conv) else math.nan,
+            "wrong": float(wrong.sum() / curve.sum()) if curve.any() else math.nan,
+        }
+    return out
+
+
+def _worst(values, *, low_is_bad: bool = False) -> float:
+    a = np.array(values, dtype=float)
+    if np.isnan(a).any():
+        return math.nan
+    return float(a.min() if low_is_bad else a.max())
+
+
+def _fmt(x: float, *, pct: bool = False, never: str = "-") -> str:
+    if not np.isfinite(x):
+        return never
+    return f"{100 * x:.1f}" if pct else f"{x:.3f}"
+
+
+def table(results: dict, cases, vehicles_list) -> None:
+    head = "| effects | f0 err steer / wheel [%] | cal f0 err [%] |"
+    for e in ESTIMATORS:
+        head += f" {e} RMSE / valid [%] / conv [s] / curve wrong [%] |"
+    print(head)
+    print("|---|---|---|" + "---|" * len(ESTIMATORS))
+    for case in cases:
+        label = "all" if len(case) > 1 else case[0]
+        runs = [r for (c, v, _), r in results.items() if c == case and v in vehicles_list]
+        if not runs:
+            continue
+        f0s = _worst([r["f0_steering"] for r in runs])
+        f0w = _worst([r["f0_wheel"] for r in runs])
+        cal = _worst([r["cal_f0"] for r in runs])
+        cells = [f"{_fmt(f0s, pct=True)} / {_fmt(f0w, pct=True)}", _fmt(cal, pct=True)]
+        for e in ESTIMATORS:
+            rm = _worst([r[e]["rmse"] for r in runs])
+            va = _worst([r[e]["valid"] for r in runs], low_is_bad=True)
+            co = _worst([r[e]["conv"] for r in runs])
+            wr = _worst([r[e]["wrong"] for r in runs])
+            cells.append(
+                f"{_fmt(rm)} / {_fmt(va, pct=True)} / {_fmt(co, never='never')} / {_fmt(wr, pct=True)}"
+            )
+        print(f"| {label} | " + " | ".join(cells) + " |")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="one seed")
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--effects", default="", help="comma-separated cases (effect names or all)")
+    parser.add_argument("--vehicles", default=",".join(VEHICLES))
+    parser.add_argument("--by-vehicle", action="store_true")
+    args = parser.parse_args(argv)
+    seeds = 1 if args.quick else args.seeds
+    vehicles = tuple(args.vehicles.split(","))
+    cases = CASES
+    if args.effects:
+        wanted = args.effects.split(",")
+        cases = tuple(c for c in CASES if ("all" if len(c) > 1 else c[0]) in wanted)
+    results = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for case in cases:
+            for vehicle in vehicles:
+                for k in range(seeds):
+                    results[(case, vehicle, k)] = run_one(vehicle, case, 100 + 17 * k, Path(tmp))
+    print(f"\n## Realistic drives: worst over {len(vehicles)} vehicles × {seeds} seeds\n")
+    table(results, cases, vehicles)
+    if args.by_vehicle:
+        for v in vehicles:
+            print(f"\n### {v}\n")
+            table(results, cases, (v,))
+    print(
+        "\nTargets: each effect alone: fused RMSE ≤ 0.03, ≥ 90 % valid; all: lateral, "
+        "longitudinal and fused RMSE ≤ 0.05, ≥ 70 % valid, convergence ≤ 2 s, curve wrong "
+        "≤ 2 %, calibration f0 within 2 %."
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
