@@ -337,9 +337,9 @@ def run_realistic(
         )
     )
     fx, h, n = run.effects, run.step_s, run.n_steps
-    grid = np.arange(n) * h
+    grid = np.arange(n, dtype=np.float64) * h
     n_blocks = math.ceil(n * h / BLOCK_S - 1e-9)
-    middles = (np.arange(n_blocks) + 0.5) * BLOCK_S
+    middles = (np.arange(n_blocks, dtype=np.float64) + 0.5) * BLOCK_S
 
     def mu_at(t: FloatArray) -> FloatArray:
         k = np.searchsorted(run.mu_starts_s, t, side="right") - 1
