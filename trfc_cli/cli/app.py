@@ -78,6 +78,13 @@ class ScenarioName(StrEnum):
     three_step = "three-step"
 
 
+class DriveKind(StrEnum):
+    """Ideal drives (the paper's Sec. 5) or realistic ones (`trfc_cli.simulation.effects`)."""
+
+    ideal = "ideal"
+    realistic = "realistic"
+
+
 class EncodingName(StrEnum):
     """MCAP message encodings the simulator writes."""
 
@@ -140,9 +147,26 @@ def simulate(
         EncodingName,
         typer.Option(help="MCAP message encoding: json, or ros2 (CDR, std_msgs/msg/Float64)."),
     ] = EncodingName.json,
+    drive_kind: Annotated[
+        DriveKind,
+        typer.Option(
+            "--drive",
+            help="ideal (constant speed, white-noise currents, perfect sensors) or realistic "
+            "(every effect on: speed ramps, driver torque, curves, closed-loop EPS, road "
+            "roughness, sensor faults; sizes drawn from stated ranges by --seed).",
+        ),
+    ] = DriveKind.ideal,
+    effect: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="One effect of a realistic drive, repeatable: speed-ramp, driver-torque, "
+            "curves, eps, roughness, sensors (only these are on)."
+        ),
+    ] = None,
     force: Annotated[bool, typer.Option("--force", help="Replace OUT if it exists.")] = False,
 ) -> None:
     """Simulate a drive log with known friction from the paper's steering and wheel models."""
+    from trfc.simulation.effects import EFFECTS, draw_effects  # noqa: PLC0415
     from trfc.simulation.scenarios import SCENARIOS, parse_mu_profile  # noqa: PLC0415
     from trfc.simulation.simulate import (  # noqa: PLC0415
         SensorSettings,
@@ -168,12 +192,17 @@ def simulate(
             current_noise=current_noise,
             common_clock_hz=(csv_rate or wheel_rate) if out.suffix.lower() == ".csv" else None,
         )
+        length = duration if duration is not None else (base.duration_s if base else 20.0)
+        names = list(effect or ())
+        if drive_kind is DriveKind.realistic and not names:
+            names = list(EFFECTS)
         settings = SimulationSettings(
             profile=profile,
-            duration_s=duration if duration is not None else (base.duration_s if base else 20.0),
+            duration_s=length,
             speed_mps=speed if speed is not None else (base.speed_mps if base else 15.0),
             seed=seed,
             sensors=sensors,
+            effects=draw_effects(names, seed=seed, duration_s=length),
         )
         drive = simulate_drive(load_vehicle(vehicle), settings)
         written = write_drive(
@@ -185,10 +214,15 @@ def simulate(
         )
     typer.echo(f"wrote {', '.join(str(p) for p in written)}")
     n = sum(s.values.size for s in drive.signals.values())
+    speed_text = f"at {settings.speed_mps:g} m/s"
+    if settings.effects.speed is not None:
+        speed_text = f"from {settings.effects.speed.start_mps:.3g} m/s (speed profile)"
     typer.echo(
-        f"  {settings.duration_s:g} s at {settings.speed_mps:g} m/s, vehicle {drive.vehicle.name}, "
+        f"  {settings.duration_s:g} s {speed_text}, vehicle {drive.vehicle.name}, "
         f"seed {seed}, {n} samples in {len(drive.signals)} signals"
     )
+    if names:
+        typer.echo(f"  effects: {', '.join(names)}")
     typer.echo("  segment          μ   f0 steer [Hz]  ζ steer  f0 wheel [Hz]  ζ wheel")
     for seg in drive.segments:
         typer.echo(

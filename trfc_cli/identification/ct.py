@@ -106,16 +106,26 @@ def regression_columns(u: FloatArray, y: FloatArray, settings: SubsystemSettings
 
 
 def fit_spans(
-    columns: FloatArray, start: NDArray[np.int64], stop: NDArray[np.int64], *, sample: int
+    columns: FloatArray,
+    start: NDArray[np.int64],
+    stop: NDArray[np.int64],
+    *,
+    sample: int,
+    trend: bool = False,
 ) -> SpanFit:
     """Fit every span [start, stop) of the regression `columns` at once.
 
     The residual inflation for coloured residuals is measured on up to `sample` spans.
+    With `trend` a linear trend local to each span is fitted beside the constant
+    (`lsq.span_moments`); `theta` keeps the five model parameters.
     """
-    moments = span_moments(columns, start, stop)
-    full = solve_moments(moments, [0, 1, 2, 3, 4], 5)
-    own = solve_moments(moments, [0, 1, 4], 5)
-    inflation = _inflation_sample(columns, start, stop, full.theta, moments.spoiled, sample=sample)
+    moments = span_moments(columns, start, stop, trend=trend)
+    extra = [6] if trend else []
+    full = solve_moments(moments, [0, 1, 2, 3, 4, *extra], 5)
+    own = solve_moments(moments, [0, 1, 4, *extra], 5)
+    inflation = _inflation_sample(
+        columns, start, stop, full.theta[:, :5], moments.spoiled, sample=sample, trend=trend
+    )
     with np.errstate(invalid="ignore", divide="ignore"):
         # Share of what the output's own dynamics leave unexplained that the current
         # explains: near 0 when speed and current are unrelated, whatever R² says.
@@ -124,7 +134,7 @@ def fit_spans(
         freq, damping = continuous_mode(a1, a0)
         # δf0 = f0 · δa0 / (2 a0): first-order propagation of the a0 variance.
         sd = freq * np.sqrt(full.covariance[:, 1, 1] * inflation) / (2 * a0)
-    return SpanFit(freq, sd, damping, share, moments.spoiled, full.theta)
+    return SpanFit(freq, sd, damping, share, moments.spoiled, full.theta[:, :5])
 
 
 def ct_track(
@@ -138,7 +148,9 @@ def ct_track(
     columns = regression_columns(u, y, settings)
     covered = windows.covered
     start = windows.start_index[covered]
-    spans = fit_spans(columns, start, start + windows.length, sample=INFLATION_SAMPLE)
+    spans = fit_spans(
+        columns, start, start + windows.length, sample=INFLATION_SAMPLE, trend=settings.ct_trend
+    )
     n = windows.end_s.size
     f0, std, zeta, quality = (np.full(n, np.nan) for _ in range(4))
     f0[covered], std[covered], zeta[covered] = spans.f0_hz, spans.f0_std_hz, spans.zeta
@@ -170,8 +182,12 @@ def _inflation_sample(
     spoiled: NDArray[np.bool_],
     *,
     sample: int,
+    trend: bool = False,
 ) -> float:
-    """Residual variance inflation, estimated on up to `sample` evenly spread spans."""
+    """Residual variance inflation, estimated on up to `sample` evenly spread spans.
+
+    With `trend`, each span's residual has its own straight line removed, as the fit did.
+    """
     usable = np.flatnonzero(~spoiled & np.isfinite(theta).all(axis=1))
     if usable.size == 0:
         return 1.0
@@ -181,6 +197,10 @@ def _inflation_sample(
     phi = columns[rows][:, :, :5]
     target = columns[rows][:, :, 5]
     residual = target - np.einsum("wri,wi->wr", phi, theta[pick])
+    if trend and length > 2:  # noqa: PLR2004 - a line needs two points and a residual
+        tau = np.arange(length) - (length - 1) / 2
+        residual = residual - residual.mean(axis=1, keepdims=True)
+        residual -= np.outer(residual @ tau / (tau @ tau), tau)
     return residual_inflation(residual)
 
 

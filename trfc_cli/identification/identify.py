@@ -8,19 +8,29 @@ the requested methods on the same windows.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import pandas as pd
 from numpy.typing import NDArray
 from trfc.errors import UsageError
 from trfc.identification.arx import arx_track
-from trfc.identification.ct import ct_track
+from trfc.identification.ct import SETTLING_TIME_CONSTANTS, ct_track
 from trfc.identification.modes import Flag, FlagArray, ModeTrack
 from trfc.identification.rls import rls_track
-from trfc.identification.settings import METHODS, STEERING, WHEEL, SubsystemSettings
+from trfc.identification.settings import (
+    ACCELERATION_SPAN_S,
+    CURVE_SMOOTHING_S,
+    METHODS,
+    STEERING,
+    STRAIGHT_REFERENCE_S,
+    WHEEL,
+    SubsystemSettings,
+)
 from trfc.identification.spectral import WindowSpectra, spectral_track
-from trfc.identification.windows import Windows, estimate_times, make_windows
+from trfc.identification.windows import Windows, estimate_times, make_windows, span_sums
 from trfc.parsers.resample import Gap, to_uniform_clock
 from trfc.parsers.series import LogData, TimeSeries
 
@@ -189,16 +199,93 @@ def _base_flags(
         flags[cov & (worst > settings.max_yaw_rate)] |= Flag.NOT_STRAIGHT
     speed = _on_clock(data.signals.get("speed"), clock_s)
     if speed is not None:
-        framed = windows.frame(speed)
-        t = (np.arange(windows.length) - (windows.length - 1) / 2) / settings.rate_hz
-        mean, slope = np.full(n, np.nan), np.full(n, np.nan)
-        mean[cov] = framed.mean(axis=1)
-        slope[cov] = (framed - mean[cov, None]) @ t / (t @ t)  # least-squares slope [m/s²]
-        unsteady = (mean < settings.min_speed_mps) | (
-            np.abs(slope) > settings.max_acceleration_mps2
-        )
-        flags[cov & unsteady] |= Flag.SPEED_NOT_STEADY
+        flags[_unsteady(speed, windows, settings)] |= Flag.SPEED_NOT_STEADY
+    cornering = _cornering(data, clock_s, speed, yaw, settings)
+    if cornering is not None:
+        flags[_touches(cornering, windows, settings)] |= Flag.IN_CURVE
     return flags, input_std
+
+
+def _unsteady(
+    speed: FloatArray, windows: Windows, settings: SubsystemSettings
+) -> NDArray[np.bool_]:
+    """Windows too slow, or with a speed slope too steep over max(window, ACCELERATION_SPAN_S)."""
+    span = max(windows.length, round(ACCELERATION_SPAN_S * settings.rate_hz))
+    stop = windows.start_index + windows.length
+    start = np.maximum(stop - span, 0)
+    ok = windows.covered
+    out = np.zeros(windows.end_s.size, dtype=bool)
+    if not ok.any():
+        return out
+    lo, hi = start[ok], stop[ok]
+    rows = hi - lo
+    finite = np.isfinite(speed)
+    v = np.where(finite, speed, 0.0)
+    k = np.arange(v.size, dtype=np.float64)
+    count = span_sums(finite.astype(np.float64), lo, hi)
+    s_v, s_kv = span_sums(v, lo, hi), span_sums(k * v, lo, hi)
+    s_k, s_kk = span_sums(k * finite, lo, hi), span_sums(k * k * finite, lo, hi)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = s_v / count
+        slope = (s_kv - s_k * s_v / count) / (s_kk - s_k**2 / count) * settings.rate_hz
+        # the window's own mean speed decides "too slow"
+        own = span_sums(v, stop[ok] - windows.length, hi) / np.maximum(
+            span_sums(finite.astype(np.float64), stop[ok] - windows.length, hi), 1
+        )
+    bad = (own < settings.min_speed_mps) | (np.abs(slope) > settings.max_acceleration_mps2)
+    bad |= count < rows / 2
+    out[ok] = bad & np.isfinite(mean)
+    return out
+
+
+def _cornering(
+    data: LogData,
+    clock_s: FloatArray,
+    speed: FloatArray | None,
+    yaw: FloatArray | None,
+    settings: SubsystemSettings,
+) -> NDArray[np.bool_] | None:
+    """True where the vehicle corners (flag IN_CURVE), from whatever curve signals exist.
+
+    Lateral acceleration where logged, else yaw rate × speed; and the steering angle's
+    departure from its running median (the straight-ahead position). Each is smoothed over
+    `CURVE_SMOOTHING_S` first, so sensor noise alone does not cross the limits.
+    """
+    smooth = max(round(CURVE_SMOOTHING_S * settings.rate_hz), 1)
+
+    def smoothed(x: FloatArray) -> FloatArray:
+        return np.asarray(pd.Series(x).rolling(smooth, min_periods=1).mean().to_numpy())
+
+    found = False
+    out = np.zeros(clock_s.size, dtype=bool)
+    ay = _on_clock(data.signals.get("lateral_acceleration"), clock_s)
+    if ay is None and yaw is not None and speed is not None:
+        ay = yaw * speed
+    if ay is not None:
+        found = True
+        out |= np.abs(smoothed(ay)) > settings.max_lateral_acceleration_mps2
+    angle = _on_clock(data.signals.get("steering_angle"), clock_s)
+    if angle is not None:
+        found = True
+        span = max(round(STRAIGHT_REFERENCE_S * settings.rate_hz), 1)
+        ahead = pd.Series(angle).rolling(span, min_periods=1).median().to_numpy()
+        out |= np.abs(smoothed(angle) - ahead) > settings.max_steering_angle_rad
+    return out if found else None
+
+
+def _touches(
+    mask: NDArray[np.bool_], windows: Windows, settings: SubsystemSettings
+) -> NDArray[np.bool_]:
+    """Windows with a True of `mask` inside them or in the prefilter's memory before them."""
+    memory = math.ceil(
+        SETTLING_TIME_CONSTANTS * settings.rate_hz / (2 * math.pi * settings.ct_prefilter_hz)
+    )
+    ok = windows.covered
+    out = np.zeros(windows.end_s.size, dtype=bool)
+    stop = windows.start_index[ok] + windows.length
+    start = np.maximum(windows.start_index[ok] - memory, 0)
+    out[ok] = span_sums(mask.astype(np.float64), start, stop) > 0
+    return out
 
 
 def _on_clock(series: TimeSeries | None, clock_s: FloatArray) -> FloatArray | None:

@@ -120,9 +120,19 @@ def window_moments(columns: FloatArray, windows: Windows) -> WindowMoments:
 
 
 def span_moments(
-    columns: FloatArray, start: NDArray[np.int64], stop: NDArray[np.int64]
+    columns: FloatArray,
+    start: NDArray[np.int64],
+    stop: NDArray[np.int64],
+    *,
+    trend: bool = False,
 ) -> WindowMoments:
-    """Second moments of `columns` over the sample spans [start, stop), any lengths."""
+    """Second moments of `columns` over the sample spans [start, stop), any lengths.
+
+    With `trend`, one more column follows the given ones: each span's own centred time
+    τ = (k - centre) / σ (σ its RMS over the span, so the column is O(1) in every span),
+    a linear trend regressor local to the span. Its moments come from prefix sums of
+    k · z_j: Σ τ z_j = (Σ k z_j - centre Σ z_j) / σ, and Σ τ² = rows exactly.
+    """
     z = np.array(columns, dtype=np.float64)
     bad = ~np.isfinite(z).all(axis=1)
     z[bad] = 0.0
@@ -130,14 +140,24 @@ def span_moments(
     scale[~(scale > 0)] = 1.0
     z /= scale
     k = z.shape[1]
-    sums = np.empty((start.size, k, k))
+    total = k + 1 if trend else k
+    sums = np.empty((start.size, total, total))
     for i in range(k):
         for j in range(i, k):
             sums[:, i, j] = sums[:, j, i] = span_sums(z[:, i] * z[:, j], start, stop)
+    rows = (stop - start).astype(np.int64)
+    if trend:
+        index = np.arange(z.shape[0], dtype=np.float64)
+        centre = (start + stop - 1) / 2.0
+        sigma = np.sqrt(np.maximum(rows**2 - 1, 1) / 12.0)
+        for j in range(k):
+            plain = span_sums(z[:, j], start, stop)
+            weighted = span_sums(index * z[:, j], start, stop) - centre * plain
+            sums[:, k, j] = sums[:, j, k] = weighted / sigma
+        sums[:, k, k] = rows * (rows**2 - 1) / 12.0 / sigma**2
+        scale = np.r_[scale, 1.0]
     spoiled = span_sums(np.asarray(bad, dtype=np.float64), start, stop) > 0
-    return WindowMoments(
-        sums=sums, scale=scale, spoiled=spoiled, rows=(stop - start).astype(np.int64)
-    )
+    return WindowMoments(sums=sums, scale=scale, spoiled=spoiled, rows=rows)
 
 
 def solve_moments(

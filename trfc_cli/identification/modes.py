@@ -41,6 +41,9 @@ class Flag(IntFlag):
     """The log does not have this subsystem's signals."""
     AFTER_STEP = 1024
     """A friction step was detected less than the restart time ago: too little data after it."""
+    IN_CURVE = 2048
+    """Cornering (lateral acceleration, yaw rate × speed or steering angle) in or just before
+    the window: the tire is past its linear range, its stiffness lower than on the straight."""
 
 
 MIN_INPUT_SHARE = 0.2

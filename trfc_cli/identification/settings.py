@@ -14,6 +14,13 @@ from typing import Any
 
 from trfc.errors import UsageError
 
+ACCELERATION_SPAN_S = 1.0
+"""The speed slope is fitted over the window or this much before its end, the longer [s]."""
+STRAIGHT_REFERENCE_S = 20.0
+"""Span of the running median that is the straight-ahead steering angle [s]."""
+CURVE_SMOOTHING_S = 0.2
+"""Moving average of the curve signals before they are compared with the limits [s]."""
+
 
 @dataclass(frozen=True)
 class SubsystemSettings:
@@ -41,6 +48,11 @@ class SubsystemSettings:
     """Fixed ARX order instead of the criterion's choice."""
     ct_prefilter_hz: float = 2.0
     """Corner of the continuous-time fit's state-variable prefilter (ωc/2π) [Hz]."""
+    ct_trend: bool = True
+    """Fit a linear trend per window beside the constant (continuous-time fit): it takes
+    what slow unmeasured inputs put into the filtered equation, above all the vehicle speed
+    of a slow acceleration, which drives the wheel speed through the slip (bench_realistic:
+    without it the wheel fit fails while accelerating)."""
     welch_segments: int = 3
     """Half-overlapping Welch segments per window (Δf = (segments + 1) / (2 · window))."""
     min_coherence: float = 0.5
@@ -51,10 +63,19 @@ class SubsystemSettings:
     """Input standard deviation below this fraction of the log's median is refused [1]."""
     max_yaw_rate: float = 0.1
     """Largest |yaw rate| of straight driving [rad/s] (when the log has yaw_rate)."""
-    max_acceleration_mps2: float = 1.0
-    """Largest |longitudinal acceleration| (speed slope over the window) of steady driving
-    [m/s²] (when the log has speed): beyond it drive torque moves the tire off its linear
-    range."""
+    max_acceleration_mps2: float = 1.25
+    """Largest |longitudinal acceleration| (speed slope over the window, at least
+    `ACCELERATION_SPAN_S` long) of steady driving [m/s²] (when the log has speed): beyond it
+    drive torque moves the tire off its linear range. The trend regressor (`ct_trend`)
+    handles slower acceleration; 1.25 leaves room for the slope's noise above the paper's
+    ≤ 1 m/s²."""
+    max_lateral_acceleration_mps2: float = 0.4
+    """Largest |lateral acceleration| of straight driving [m/s²], from lateral_acceleration,
+    else yaw_rate × speed: beyond it (brush model) the aligning stiffness has lost more than a
+    fifth on snow, enough for a μ error near 0.1 (flag IN_CURVE)."""
+    max_steering_angle_rad: float = 0.1
+    """Largest |steering_angle| (column) from its median over `STRAIGHT_REFERENCE_S` of
+    straight driving [rad] (flag IN_CURVE; when the log has steering_angle)."""
     min_speed_mps: float = 2.0
     """Slowest vehicle speed at which the tire models hold [m/s]."""
     rls_memory_s: float = 1.0

@@ -196,8 +196,13 @@ def degrade(
     values: FloatArray,
     faults: SensorFaults | None,
     rng: np.random.Generator,
+    *,
+    raster: bool = False,
 ) -> tuple[FloatArray, FloatArray]:
-    """Quantise, drop messages and cut dropouts of one signal (latency is applied upstream)."""
+    """Quantise, drop messages and cut dropouts of one signal (latency is applied upstream).
+
+    On a `raster` (one logger clock) lost samples stay as NaN, which a CSV writes as empty.
+    """
     if faults is None:
         return time_s, values
     lsb = {
@@ -215,6 +220,8 @@ def degrade(
     for which, start, length in faults.dropouts:
         if which == subsystem:
             keep &= ~((time_s >= start) & (time_s < start + length))
+    if raster:
+        return time_s, np.where(keep, values, np.nan)
     return time_s[keep], values[keep]
 
 
@@ -310,6 +317,9 @@ class RealisticRun:
     """Speed-sensor noise relative to the dynamic part of the signal [1]."""
     current_noise: float
     """Current-sensor noise relative to the dynamic part of the current [1]."""
+    raster: bool = False
+    """All signals on one logger clock (CSV): lost samples become empty cells, and the
+    100 Hz CAN steering values are held until the next message."""
 
 
 STEERING_SIGNALS = ("steer_current", "steer_speed")
@@ -357,7 +367,11 @@ def run_realistic(
     faults = fx.sensors
     for name in (*STEERING_SIGNALS, *WHEEL_SIGNALS):
         t, v = out[name]
-        out[name] = degrade(name, t, v, faults, extra["faults"])
+        if run.raster and faults is not None and faults.steer_rate_hz and name in STEERING_SIGNALS:
+            message = np.floor(t * faults.steer_rate_hz)
+            first = np.r_[0, np.flatnonzero(np.diff(message)) + 1]
+            v = v[first][np.searchsorted(first, np.arange(t.size), side="right") - 1]
+        out[name] = degrade(name, t, v, faults, extra["faults"], raster=run.raster)
     return out, truth
 
 

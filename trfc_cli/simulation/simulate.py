@@ -294,6 +294,7 @@ def _simulate_realistic(vehicle: VehicleParameters, settings: SimulationSettings
         ),
         output_noise=sensors.output_noise,
         current_noise=sensors.current_noise,
+        raster=sensors.common_clock_hz is not None,
     )
     raw, track = run_realistic(run, clocks, rngs, settings.seed)
     signals = {name: _signal(name, t, v) for name, (t, v) in raw.items()}

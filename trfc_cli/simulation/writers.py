@@ -167,6 +167,12 @@ def _payloads(values: np.ndarray[Any, np.dtype[np.float64]], encoding: Encoding)
     return [b'{"data": %s}' % repr(float(v)).encode() for v in values]
 
 
+def _cells(values: np.ndarray[Any, np.dtype[np.float64]]) -> np.ndarray[Any, np.dtype[Any]]:
+    """Values as text, 9 significant digits; a lost sample (NaN) as an empty cell."""
+    text = np.char.mod("%.9g", values)
+    return np.where(np.isnan(values), "", text)
+
+
 def _write_csv(drive: SimulatedDrive, path: Path) -> None:
     signals = list(drive.signals.values())
     clock = signals[0].time_s
@@ -176,6 +182,6 @@ def _write_csv(drive: SimulatedDrive, path: Path) -> None:
             "for .csv outputs)"
         )
     header = ",".join(["time [s]"] + [f"{s.name} [{s.unit}]" for s in signals])
-    columns = [np.char.mod("%.9f", clock)] + [np.char.mod("%.9g", s.values) for s in signals]
+    columns = [np.char.mod("%.9f", clock)] + [_cells(s.values) for s in signals]
     rows = [",".join(parts) for parts in zip(*(c.tolist() for c in columns), strict=True)]
     path.write_text(header + "\n" + "\n".join(rows) + "\n", encoding="utf-8")
