@@ -71,7 +71,13 @@ def friction(
     n = identification.time_s.size
     hop = float(np.median(np.diff(identification.time_s))) if n > 1 else 1.0
     mu_x, sx, fx = _subsystem_mu(identification, calibration, "wheel", method, None)
-    steps = detect_steps(mu_x, step_mu=fusion.step_mu, samples=fusion.step_samples)
+    steps = detect_steps(
+        mu_x,
+        step_mu=fusion.step_mu,
+        samples=fusion.step_samples,
+        noise_factor=fusion.step_noise_factor,
+        noise_samples=fusion.step_noise_samples,
+    )
     steering = identification.subsystems.get("steering")
     restart = None
     if steering is not None and method == "ct" and fusion.restart_s > 0 and steps:

@@ -41,6 +41,11 @@ class FusionSettings:
     """A move of the fast estimate this large is a friction step [1]."""
     step_samples: int = 3
     """Estimates in a row that must show the move (against noise spikes)."""
+    step_noise_factor: float = 4.0
+    """A move must also exceed this many robust standard deviations of μx's recent scatter
+    (noisy wheel estimates, e.g. on a rough road, raise the bar instead of raising steps)."""
+    step_noise_samples: int = 40
+    """Estimates over which that scatter is measured (2 s at the 0.05 s hop)."""
     restart_s: float = 0.6
     """After a detected step the lateral fit restarts from it, once this much data is in [s]
     (0 turns the restart off: windows then straddle the step until they have passed it)."""
@@ -117,7 +122,13 @@ def adaptive(
     var_y = np.nan_to_num(std_y, nan=0.0) ** 2 + settings.floor_mu**2
     var_x = np.nan_to_num(std_x, nan=0.0) ** 2 + settings.floor_mu**2
     if steps is None:
-        steps = detect_steps(mu_x, step_mu=settings.step_mu, samples=settings.step_samples)
+        steps = detect_steps(
+            mu_x,
+            step_mu=settings.step_mu,
+            samples=settings.step_samples,
+            noise_factor=settings.step_noise_factor,
+            noise_samples=settings.step_noise_samples,
+        )
     stale = np.zeros(n, dtype=bool)
     hold = math.ceil(lateral_window_s / hop_s) + settings.step_samples
     for step in steps:
@@ -142,18 +153,37 @@ def adaptive(
     return Fused(mu=mu, std=std, mode=[str(m) for m in mode], steps=steps)
 
 
-def detect_steps(mu_x: FloatArray, *, step_mu: float, samples: int) -> list[Step]:
+def detect_steps(
+    mu_x: FloatArray,
+    *,
+    step_mu: float,
+    samples: int,
+    noise_factor: float = 0.0,
+    noise_samples: int = 40,
+) -> list[Step]:
     """Where μx starts a lasting move of more than `step_mu` against its recent past.
 
     The reference is the median of the `samples` estimates before the candidate run; the
     run's own median must differ from it by `step_mu` for `samples` estimates in a row. A
     step is known at the estimate that completes that run (causal), and its onset is the
     run's first estimate.
+
+    With `noise_factor` > 0 the move must also exceed `noise_factor` robust standard
+    deviations (1.4826 · median absolute deviation from the running median) of the
+    `noise_samples` estimates before the reference: a scatter that wide is noise of the
+    fast estimate, and a threshold fixed in μ would turn it into false steps.
     """
     series = pd.Series(mu_x).ffill()  # a refused estimate (NaN) keeps the last value
     recent = series.rolling(samples, min_periods=samples).median()
     reference = recent.shift(samples)
-    moved = ((recent - reference).abs() > step_mu).to_numpy()
+    threshold = np.full(mu_x.size, step_mu)
+    if noise_factor > 0:
+        centre = series.rolling(noise_samples, min_periods=samples).median()
+        deviation = (series - centre).abs()
+        spread = 1.4826 * deviation.rolling(noise_samples, min_periods=samples).median()
+        scatter = noise_factor * spread.shift(2 * samples).fillna(0.0).to_numpy()
+        threshold = np.maximum(threshold, scatter)
+    moved = (recent - reference).abs().to_numpy() > threshold
     steps = []
     k, n = 0, mu_x.size
     while k < n:

@@ -48,11 +48,13 @@ class SubsystemSettings:
     """Fixed ARX order instead of the criterion's choice."""
     ct_prefilter_hz: float = 2.0
     """Corner of the continuous-time fit's state-variable prefilter (ωc/2π) [Hz]."""
-    ct_trend: bool = True
+    ct_trend: bool = False
     """Fit a linear trend per window beside the constant (continuous-time fit): it takes
-    what slow unmeasured inputs put into the filtered equation, above all the vehicle speed
-    of a slow acceleration, which drives the wheel speed through the slip (bench_realistic:
-    without it the wheel fit fails while accelerating)."""
+    what slow unmeasured inputs put into the filtered equation. On for the wheel, whose
+    speed the vehicle speed drives through the slip (R Cx / (J σx) · F vx in the filtered
+    equation: a ramp while accelerating; without it the wheel fit fails then). Off for the
+    steering, which vx does not drive: there it costs precision (bench: f0 scatter 0.6 →
+    1.0 % light damping, 2.4 → 3.8 % paper at μ 0.2) for nothing."""
     welch_segments: int = 3
     """Half-overlapping Welch segments per window (Δf = (segments + 1) / (2 · window))."""
     min_coherence: float = 0.5
@@ -150,6 +152,7 @@ WHEEL = SubsystemSettings(
     hop_s=0.05,
     arx_rate_hz=125.0,
     ct_prefilter_hz=20.0,
+    ct_trend=True,
     min_excitation_a=0.1,
     rls_memory_s=0.25,
 )
