@@ -474,6 +474,14 @@ def demo(
     view: Annotated[
         bool, typer.Option("--view", help="End in the dashboard on 127.0.0.1 (Ctrl-C stops).")
     ] = False,
+    drive_kind: Annotated[
+        DriveKind,
+        typer.Option(
+            "--drive",
+            help="ideal drives, or realistic ones (speed ramps, driver torque, curves, "
+            "closed-loop EPS, road roughness, sensor faults) for all three logs.",
+        ),
+    ] = DriveKind.ideal,
 ) -> None:
     """Simulate snow, cement and the paper's drive; calibrate; analyze; summarise."""
     from trfc.cli.demo import run_demo  # noqa: PLC0415
@@ -488,7 +496,9 @@ def demo(
         "analyzing paper",
     ]
     with user_errors(), steps(names, label="demo") as on_step:
-        result = run_demo(folder, force=force, on_step=on_step)
+        result = run_demo(
+            folder, force=force, realistic=drive_kind is DriveKind.realistic, on_step=on_step
+        )
     typer.echo(f"simulated {', '.join(str(p) for p in result.logs.values())}")
     typer.echo(f"calibrated on snow (μ 0.2) and cement (μ 0.8): {result.calibration_file}")
     for line in calibration_lines(result.calibration):

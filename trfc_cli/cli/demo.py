@@ -2,7 +2,9 @@
 
 Simulates the calibration runs (compacted snow μ 0.2, cement μ 0.8) and the paper's Sec. 5
 drive (μ 0.8 → 0.2 at 9 s), calibrates on the first two, analyzes the third, writes the HTML
-reports, and returns what a user would look at.
+reports, and returns what a user would look at. With `realistic`, all three are realistic
+drives (`trfc.simulation.effects`: every effect on, sizes drawn from their ranges by the
+seed), as a vehicle would log them.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from trfc.reports.calibration_file import write_calibration
 from trfc.reports.calibration_html import write_calibration_report
 from trfc.reports.html import write_report
 from trfc.reports.results import write_results
+from trfc.simulation.effects import EFFECTS, draw_effects
 from trfc.simulation.scenarios import SCENARIOS
 from trfc.simulation.simulate import SimulationSettings, simulate_drive
 from trfc.simulation.vehicle import load_vehicle
@@ -50,6 +53,7 @@ def run_demo(
     *,
     force: bool = False,
     seed: int = 0,
+    realistic: bool = False,
     on_step: Callable[[str], None] | None = None,
 ) -> Demo:
     """Simulate, calibrate and analyze into `folder` (created if needed).
@@ -64,11 +68,15 @@ def run_demo(
         if on_step:
             on_step(f"simulating {name}")
         scenario = SCENARIOS[name]
+        effects = draw_effects(
+            EFFECTS if realistic else (), seed=seed + k, duration_s=scenario.duration_s
+        )
         settings = SimulationSettings(
             profile=scenario.profile,
             duration_s=scenario.duration_s,
             speed_mps=scenario.speed_mps,
             seed=seed + k,
+            effects=effects,
         )
         path = folder / f"{name}.mcap"
         write_drive(simulate_drive(vehicle, settings), path, scenario=name, force=force)

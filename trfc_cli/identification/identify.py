@@ -184,7 +184,12 @@ def _base_flags(
     gap[cov] = ~(np.isfinite(framed_u).all(axis=1) & np.isfinite(windows.frame(y)).all(axis=1))
     flags[gap] |= Flag.GAP
     input_std = np.full(n, np.nan)
-    input_std[cov] = np.nanstd(framed_u, axis=1)
+    finite = np.isfinite(framed_u)
+    count = finite.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_u = np.where(finite, framed_u, 0.0).sum(axis=1) / count
+        spread = np.where(finite, framed_u - mean_u[:, None], 0.0)
+        input_std[cov] = np.where(count > 1, np.sqrt((spread**2).sum(axis=1) / count), np.nan)
     good = cov & ~gap
     if good.any():
         threshold = max(
