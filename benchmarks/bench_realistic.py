@@ -5,8 +5,9 @@
 For each vehicle (the presets paper and light-damping, and suv: 2.5 Hz steering and 27 Hz
 wheel modes), each effect alone and all together, and each seed (effect sizes drawn from the
 ranges in `effects.RANGES` by the seed): simulate snow (μ 0.2) and cement (μ 0.8) drives
-with the same effects, calibrate on them with `trfc calibrate`'s pipeline, then analyze a
-36 s drive with μ 0.8 → 0.2 at 12 s → 0.5 at 24 s with `trfc analyze`'s pipeline.
+with the same effects, calibrate on them as `trfc calibrate` does, then analyze a 36 s drive
+with μ 0.8 → 0.2 at 12 s → 0.5 at 24 s as `trfc analyze` does (its library calls on the
+signals in memory: writing and reading the MCAP would only add time; the ct method only).
 
 Per row (worst over vehicles and seeds; --by-vehicle splits them):
 - f0 error: median |f0 / f0_true - 1| of the valid straight windows per subsystem, against
@@ -25,21 +26,23 @@ curve rows confidently wrong, calibration f0 within 2 %.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import sys
-import tempfile
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
+from trfc.friction.calibration import Calibration, fit
+from trfc.friction.estimate import friction
 from trfc.friction.evaluation import convergence_time, segments
-from trfc.pipeline.analyze import AnalysisSettings, analyze_log
-from trfc.pipeline.calibrate import calibrate_logs
+from trfc.identification.identify import identify
+from trfc.parsers.series import LogData, TimeSeries
+from trfc.pipeline.analyze import AnalysisSettings, reference_at, results_table
+from trfc.pipeline.calibrate import _points
 from trfc.simulation.effects import EFFECTS, draw_effects
 from trfc.simulation.scenarios import MuStep
 from trfc.simulation.simulate import SimulatedDrive, SimulationSettings, simulate_drive
 from trfc.simulation.vehicle import PRESETS
-from trfc.simulation.writers import write_drive
 
 VEHICLES = ("paper", "light-damping", "suv")
 PROFILE = ((0.0, 0.8), (12.0, 0.2), (24.0, 0.5))
@@ -86,22 +89,32 @@ def _curve_rows(drive: SimulatedDrive, t: np.ndarray, window_s: float) -> np.nda
     return out
 
 
-def run_one(vehicle: str, effects: tuple[str, ...], seed: int, folder: Path) -> dict:
+def _log(drive: SimulatedDrive, name: str) -> LogData:
+    signals = {n: TimeSeries(n, s.unit, s.time_s, s.values, n) for n, s in drive.signals.items()}
+    return LogData(Path(f"{name}.mcap"), "sim", 0, signals, ())
+
+
+def _calibrate(drives: dict[str, SimulatedDrive], settings: AnalysisSettings) -> Calibration:
+    """`calibrate_logs` on logs in memory, each of known μ (mu_ref)."""
+    points: dict[str, list] = {"steering": [], "wheel": []}
+    for name, drive in drives.items():
+        log = _log(drive, name)
+        ident = identify(log, subsystems=(settings.steering, settings.wheel), methods=("ct",))
+        mu = drive.segments[0].mu
+        mask = np.ones(ident.time_s.size, dtype=bool)
+        for sub, point in _points(ident, f"{name}.mcap", mu=mu, source="mu_ref", mask=mask, method="ct"):
+            points[sub].append(point)
+    fitted = {sub: fit(p, method="ct")[0] if len({q.mu for q in p}) >= 2 else None for sub, p in points.items()}
+    return Calibration(lateral=fitted["steering"], longitudinal=fitted["wheel"], source="bench")
+
+
+def run_one(vehicle: str, effects: tuple[str, ...], seed: int, settings: AnalysisSettings) -> dict:
     snow = _simulate(vehicle, ((0.0, 0.2),), CAL_DURATION_S, effects, seed + 1)
     cement = _simulate(vehicle, ((0.0, 0.8),), CAL_DURATION_S, effects, seed + 2)
-    paths = []
-    for name, drive in (("snow", snow), ("cement", cement)):
-        path = folder / f"{name}.mcap"
-        write_drive(drive, path, force=True)
-        paths.append(str(path))
-    settings = AnalysisSettings()
-    calibration = calibrate_logs(paths, settings=settings)
+    calibration = _calibrate({"snow": snow, "cement": cement}, settings)
     cal_err = 0.0
     drives = {"snow.mcap": snow, "cement.mcap": cement}
-    for cal, attr in (
-        (calibration.lateral, "f0_steer_hz"),
-        (calibration.longitudinal, "f0_wheel_hz"),
-    ):
+    for cal, attr in ((calibration.lateral, "f0_steer_hz"), (calibration.longitudinal, "f0_wheel_hz")):
         if cal is None:
             cal_err = math.inf
             continue
@@ -110,11 +123,14 @@ def run_one(vehicle: str, effects: tuple[str, ...], seed: int, folder: Path) -> 
             truth = float(np.median(_true_at(sim, np.linspace(2, CAL_DURATION_S, 50), attr)))
             cal_err = max(cal_err, abs(point.f0_hz / truth - 1))
     drive = _simulate(vehicle, PROFILE, DURATION_S, effects, seed)
-    path = folder / "drive.mcap"
-    write_drive(drive, path, force=True)
-    analysis = analyze_log(path, settings=dataclasses.replace(settings, calibration=calibration))
-    t = analysis.identification.time_s
-    mu_ref = analysis.table["mu_ref"].to_numpy()
+    log = _log(drive, "drive")
+    identification = identify(log, subsystems=(settings.steering, settings.wheel), methods=("ct",))
+    mu = friction(identification, calibration, method="ct", fusion=settings.fusion)
+    t = identification.time_s
+    mu_ref = reference_at(log, t)
+    assert mu_ref is not None
+    table = results_table(identification, main_method="ct", mu=mu, mu_ref=mu_ref)
+    analysis = SimpleNamespace(friction=mu, table=table)
     steer_window = settings.steering.window_s
     curve = _curve_rows(drive, t, steer_window)
     settled = np.zeros(t.size, dtype=bool)
@@ -203,11 +219,11 @@ def main(argv: list[str] | None = None) -> int:
         wanted = args.effects.split(",")
         cases = tuple(c for c in CASES if ("all" if len(c) > 1 else c[0]) in wanted)
     results = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        for case in cases:
-            for vehicle in vehicles:
-                for k in range(seeds):
-                    results[(case, vehicle, k)] = run_one(vehicle, case, 100 + 17 * k, Path(tmp))
+    settings = AnalysisSettings()
+    for case in cases:
+        for vehicle in vehicles:
+            for k in range(seeds):
+                results[(case, vehicle, k)] = run_one(vehicle, case, 100 + 17 * k, settings)
     print(f"\n## Realistic drives: worst over {len(vehicles)} vehicles × {seeds} seeds\n")
     table(results, cases, vehicles)
     if args.by_vehicle:

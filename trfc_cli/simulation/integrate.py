@@ -42,6 +42,7 @@ def simulate_piecewise(
     step_s: float,
     x0: FloatArray,
     sample_times_s: FloatArray,
+    modes: list[tuple[ComplexArray, ComplexArray, ComplexArray]] | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Integrate ẋ = A x + B u with u held over each grid step, matrices switching per segment.
 
@@ -51,6 +52,8 @@ def simulate_piecewise(
         step_s: grid step h [s].
         x0: state at t = 0.
         sample_times_s: sorted times in [0, steps · h) at which to return the state [s].
+        modes: eigenvalues, eigenvectors and their inverse per segment (`batched_modes`), when
+            already known; by default each segment's are computed here.
 
     Returns:
         The states at `sample_times_s`, shape (samples, states), and the state at the end
@@ -64,8 +67,8 @@ def simulate_piecewise(
     out = np.empty((sample_times_s.size, x0.size))
     sample_step = np.minimum((sample_times_s / step_s).astype(np.int64), n_steps - 1)
     x = np.asarray(x0, dtype=float)
-    for seg, start, stop in zip(segments, bounds[:-1], bounds[1:], strict=True):
-        lam, vec, vec_inv = _modes(seg.a)
+    for k, (seg, start, stop) in enumerate(zip(segments, bounds[:-1], bounds[1:], strict=True)):
+        lam, vec, vec_inv = _modes(seg.a) if modes is None else modes[k]
         drive = inputs[start:stop] @ (vec_inv @ seg.b).T  # modal input, (steps, states)
         lam_h = np.exp(lam * step_s)
         gain = (lam_h - 1.0) / lam
@@ -85,6 +88,28 @@ def simulate_piecewise(
             out[lo:hi] = (q_t @ vec.T).real
         x = (vec @ q[-1]).real
     return out, x
+
+
+def batched_modes(a: FloatArray) -> list[tuple[ComplexArray, ComplexArray, ComplexArray]]:
+    """`_modes` of a stack of state matrices (blocks, n, n) with one call each to eig and inv.
+
+    Raises:
+        ParameterError: a matrix is unstable or has a (nearly) repeated eigenvalue.
+    """
+    lam, vec = np.linalg.eig(a)
+    if np.any(lam.real >= 0):
+        k = int(np.flatnonzero(np.any(lam.real >= 0, axis=1))[0])
+        raise ParameterError(f"model is not stable: eigenvalues {np.round(lam[k], 3)}")
+    cond = np.linalg.cond(vec)
+    if np.any(cond > _MAX_EIGVEC_CONDITION):
+        raise ParameterError(
+            "model has a (nearly) repeated eigenvalue, which modal integration cannot take; "
+            "change a damping or stiffness parameter slightly"
+        )
+    vec = vec.astype(complex)
+    inv = np.linalg.inv(vec)
+    lam = lam.astype(complex)
+    return [(lam[k], vec[k], inv[k]) for k in range(a.shape[0])]
 
 
 def _modes(a: FloatArray) -> tuple[ComplexArray, ComplexArray, ComplexArray]:

@@ -5,12 +5,13 @@ faults.
 
 Integration. The models' matrices depend on vx (τ = ry / vx, τx = σx / vx, the slip
 offset Cx · vx / σx) and, in curves, on the tire utilisation. They are held constant over
-blocks of `BLOCK_S` (5 ms) at their values at the block's middle, and the input is held
+blocks of `BLOCK_S` (10 ms) at their values at the block's middle, and the input is held
 over each step of the fine grid (zero-order hold), which `integrate.simulate_piecewise`
-integrates exactly. Over a block vx changes by at most 1 m/s² · 5 ms = 5 mm/s, a relative
-change of the relaxation times below 0.1 % at 8 m/s; the block is also short against the
-fastest time constant it could matter for (τx ≥ 17 ms at 30 m/s). The test suite checks the
-result against scipy's RK45 on the continuously varying system.
+integrates exactly. Over a block vx changes by at most 1 m/s² · 10 ms = 10 mm/s, a relative
+change of the relaxation times of 0.13 % at 8 m/s, and the matrices are taken at the
+block's middle, so the error is of second order in that change. A friction step falls on
+the block boundary nearest to it (≤ 5 ms away). The test suite checks the result against
+scipy's RK45 on the continuously varying system.
 
 Closed loop. The EPS current is iq = i_ext - Kd (ω + n), with i_ext the dither, the assist
 of the driver's torque and the current holding a curve, n the noise of the EPS's own speed
@@ -35,13 +36,13 @@ from trfc.simulation.effects import (
     slip_factor,
 )
 from trfc.simulation.excitation import band_limited_noise
-from trfc.simulation.integrate import Segment, simulate_piecewise
+from trfc.simulation.integrate import Segment, batched_modes, simulate_piecewise
 from trfc.simulation.models import steering_model, wheel_model
 from trfc.simulation.vehicle import VehicleParameters
 
 FloatArray = NDArray[np.float64]
 
-BLOCK_S = 0.005
+BLOCK_S = 0.01
 """Matrices are held over blocks of this length [s]."""
 HOLD_SHARE = 0.7
 """Share of the curve's holding torque the assist provides (the driver the rest) [1]."""

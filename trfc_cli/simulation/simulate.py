@@ -155,7 +155,7 @@ class SimulatedDrive:
     """True friction and natural frequencies per segment (at the start speed and on the
     straight for a realistic drive; `truth_track` has them as they change)."""
     truth_track: TruthTrack | None = None
-    """True natural frequencies along a realistic drive, per 5 ms block (None: ideal drive)."""
+    """True natural frequencies along a realistic drive, per 10 ms block (None: ideal drive)."""
 
 
 STEER_BAND_HZ = (0.1, 10.0)

@@ -67,11 +67,12 @@ def _median_f0(
 
 
 def test_block_integration_matches_rk45_on_a_speed_ramp():
-    """Matrices held per 5 ms block vs RK45 on the continuously varying system.
+    """Matrices held per 10 ms block vs RK45 on the continuously varying system.
 
-    A 1 m/s² ramp from 8 m/s changes τ and τx by 0.06 % per block; with a smooth input the
-    only other error is the zero-order hold of the 20 kHz grid (a 25 µs delay, 0.03 % of
-    the response at 2 Hz and 0.3 % at 20 Hz): 0.5 % of the response's RMS is the tolerance.
+    A 1 m/s² ramp from 8 m/s changes τ and τx by 0.13 % per block, taken at its middle (a
+    second-order error); the smooth input is held at each 50 µs step's middle value, so the
+    hold adds no first-order delay. 0.5 % of the response's RMS is the tolerance (measured
+    0.3 %).
     """
     effects = RealisticEffects(speed=SpeedProfile(8.0, (SpeedPhase(0.0, 1.0),)))
     h, duration = 5e-5, 1.0
