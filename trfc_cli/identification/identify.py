@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from trfc.errors import UsageError
 from trfc.identification.arx import arx_track
 from trfc.identification.ct import SETTLING_TIME_CONSTANTS, ct_track
+from trfc.identification.latency import estimate_delay, shifted
 from trfc.identification.modes import Flag, FlagArray, ModeTrack
 from trfc.identification.rls import rls_track
 from trfc.identification.settings import (
@@ -62,6 +63,9 @@ class SubsystemIdentification:
     """Motor current on the analysis clock [A] (NaN in gaps)."""
     speed: FloatArray
     """Column or wheel speed on the analysis clock [rad/s] (NaN in gaps)."""
+    input_delay_s: float = 0.0
+    """How much later the current's timestamps were moved to align it with the speed [s]
+    (the loggers' relative latency, `latency.estimate_delay`)."""
 
 
 @dataclass(frozen=True)
@@ -126,7 +130,8 @@ def _identify_subsystem(
     data: LogData, settings: SubsystemSettings, times: FloatArray, methods: Sequence[str]
 ) -> SubsystemIdentification:
     u_series, y_series = data.signals[settings.input_signal], data.signals[settings.output_signal]
-    clock = to_uniform_clock([u_series, y_series], settings.rate_hz)
+    delay = estimate_delay(u_series, y_series, settings)
+    clock = to_uniform_clock([shifted(u_series, delay), y_series], settings.rate_hz)
     u, y = clock.values[settings.input_signal], clock.values[settings.output_signal]
     windows = make_windows(
         times,
@@ -162,6 +167,7 @@ def _identify_subsystem(
         clock_start_s=clock.start_s,
         current=u,
         speed=y,
+        input_delay_s=delay,
     )
 
 

@@ -78,6 +78,9 @@ class SubsystemSettings:
     max_steering_angle_rad: float = 0.1
     """Largest |steering_angle| (column) from its median over `STRAIGHT_REFERENCE_S` of
     straight driving [rad] (flag IN_CURVE; when the log has steering_angle)."""
+    max_latency_s: float = 0.01
+    """Largest relative latency of speed against current searched for per log [s]
+    (`latency.estimate_delay`); 0 turns the search off."""
     min_speed_mps: float = 2.0
     """Slowest vehicle speed at which the tire models hold [m/s]."""
     rls_memory_s: float = 1.0

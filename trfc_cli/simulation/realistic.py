@@ -265,8 +265,9 @@ def integrate_blocks(
     steps_per_block = round(BLOCK_S / step_s)
     blocks = [Segment(first_step=s.first_step * steps_per_block, a=s.a, b=s.b) for s in segments]
     sorted_times = np.clip(times[order], 0.0, inputs.shape[0] * step_s * (1 - 1e-12))
+    modes = batched_modes(np.stack([s.a for s in segments]))
     states, _ = simulate_piecewise(
-        blocks, inputs, step_s=step_s, x0=x0, sample_times_s=sorted_times
+        blocks, inputs, step_s=step_s, x0=x0, sample_times_s=sorted_times, modes=modes
     )
     out = np.empty_like(states)
     out[order] = states

@@ -1,0 +1,90 @@
+"""Relative latency between a subsystem's current and speed, found from the data.
+
+Loggers stamp signals late by a few ms, each by its own amount. A relative delay δ of the
+speed against the current multiplies the measured FRF by e^(-jωδ): 5 ms is 49° of phase
+at 27 Hz and biases the continuous-time fit's f0 by 2-3 % (bench_realistic, sensors alone),
+for the steering mode too. Since δ is a property of the logger and not of the road, one
+value per log and subsystem is estimated: the current's timestamps are shifted by each
+candidate δ, the signals put on the analysis clock as usual, and the δ whose windows the
+continuous-time model fits best (smallest residual of the filtered equation, summed over
+the windows) is kept; a parabola through the best three refines it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from trfc.identification.ct import regression_columns
+from trfc.identification.lsq import solve_moments, span_moments
+from trfc.identification.settings import SubsystemSettings
+from trfc.identification.windows import runs
+from trfc.parsers.resample import to_uniform_clock
+from trfc.parsers.series import TimeSeries
+
+FloatArray = NDArray[np.float64]
+
+SEARCH_SPAN_S = 60.0
+"""Latency is estimated on at most this much of the log's start [s]."""
+SEARCH_STEPS = 21
+"""Candidate delays over [-max, +max]."""
+
+
+def shifted(series: TimeSeries, delay_s: float) -> TimeSeries:
+    """`series` with its timestamps moved by `delay_s` (later when positive)."""
+    if delay_s == 0:
+        return series
+    return dataclasses.replace(series, time_s=series.time_s + delay_s)
+
+
+def estimate_delay(current: TimeSeries, speed: TimeSeries, settings: SubsystemSettings) -> float:
+    """The shift of the current's timestamps [s] that best aligns it with the speed.
+
+    Searched over ±`settings.max_latency_s`; 0 when the search is off or the log too short.
+    """
+    limit = settings.max_latency_s
+    if limit <= 0:
+        return 0.0
+    start = max(current.time_s[0], speed.time_s[0])
+    end = min(start + SEARCH_SPAN_S, current.time_s[-1], speed.time_s[-1])
+    window = round(settings.window_s * settings.rate_hz)
+    if (end - start) * settings.rate_hz < 4 * window:
+        return 0.0
+    u_part, y_part = _cut(current, start, end), _cut(speed, start, end)
+    candidates = np.linspace(-limit, limit, SEARCH_STEPS)
+    cost = np.array([_misfit(shifted(u_part, d), y_part, settings, window) for d in candidates])
+    if not np.isfinite(cost).any():
+        return 0.0
+    k = int(np.nanargmin(cost))
+    if 0 < k < candidates.size - 1 and np.isfinite(cost[k - 1 : k + 2]).all():
+        c0, c1, c2 = cost[k - 1 : k + 2]
+        curvature = c0 - 2 * c1 + c2
+        if curvature > 0:
+            step = candidates[1] - candidates[0]
+            return float(candidates[k] + 0.5 * step * (c0 - c2) / curvature)
+    return float(candidates[k])
+
+
+def _cut(series: TimeSeries, start: float, end: float) -> TimeSeries:
+    keep = (series.time_s >= start - 1.0) & (series.time_s <= end + 1.0)
+    return dataclasses.replace(series, time_s=series.time_s[keep], values=series.values[keep])
+
+
+def _misfit(u: TimeSeries, y: TimeSeries, settings: SubsystemSettings, window: int) -> float:
+    """Mean residual variance of the ct fit over non-overlapping windows (NaN if none)."""
+    clock = to_uniform_clock([u, y], settings.rate_hz)
+    uu, yy = clock.values[settings.input_signal], clock.values[settings.output_signal]
+    columns = regression_columns(uu, yy, settings)
+    good = np.asarray(np.isfinite(columns).all(axis=1), dtype=bool)
+    starts = [
+        lo + j * window for lo, hi in runs(good) for j in range(math.floor((hi - lo) / window))
+    ]
+    if len(starts) < 2:  # noqa: PLR2004 - a comparison needs a few windows
+        return math.nan
+    begin = np.array(starts, dtype=np.int64)
+    moments = span_moments(columns, begin, begin + window, trend=settings.ct_trend)
+    extra = [6] if settings.ct_trend else []
+    fit = solve_moments(moments, [0, 1, 2, 3, 4, *extra], 5)
+    return float(np.nanmean(fit.residual_variance))
