@@ -174,12 +174,20 @@ def restart_lateral(
         first = math.ceil((ts - t0) * rate - 1e-9)
         end = first - math.ceil(onset_margin_s * rate)
         if previous is None or end - window >= previous:
-            before = _parameters_before(columns, end, window, settings)
+            clean = _last_clean_end(track.flags, time_s, end, t0=t0, rate=rate)
+            before = None if clean is None else _parameters_before(columns, clean, window, settings)
         previous = first  # a window reaching back past this step would mix two roads
-        if before is None:
-            continue
         # the prefilter remembers the pre-step data for `settle` seconds past a window's start
         reach = settings.window_s + settle
+        if before is None:
+            # nothing clean to hold the other parameters at: refuse the windows that mix the
+            # two roads rather than report what they mix them to
+            mixed = np.flatnonzero(
+                (time_s >= time_s[step.known]) & (time_s > ts) & (time_s - reach < ts)
+            )
+            flags[mixed] |= Flag.AFTER_STEP
+            f0[mixed] = std[mixed] = zeta[mixed] = np.nan
+            continue
         inside = np.flatnonzero(
             (time_s >= time_s[step.known]) & (time_s > ts) & (time_s - reach < ts)
         )
@@ -201,6 +209,24 @@ def restart_lateral(
         zeta[later] = np.where(ok, fits.zeta, np.nan)
         quality[later] = fits.input_share
     return ModeTrack(track.method, f0, std, zeta, quality, flags)
+
+
+LOOKBACK_S = 10.0
+"""How far before a step `restart_lateral` looks for a clean window to hold parameters at [s]."""
+
+
+def _last_clean_end(
+    flags: FlagArray, time_s: FloatArray, end: int, *, t0: float, rate: float
+) -> int | None:
+    """Sample index ending the latest valid sliding window that ends by sample `end`.
+
+    A window refused for a reason other than its fit (in a curve, a gap, changing speed)
+    must not lend its parameters to the refit after a step; None if there is none within
+    `LOOKBACK_S`.
+    """
+    ends = np.round((time_s - t0) * rate).astype(np.int64)
+    ok = np.flatnonzero((flags == 0) & (ends <= end) & (ends > end - LOOKBACK_S * rate))
+    return None if ok.size == 0 else int(ends[ok[-1]])
 
 
 def _parameters_before(

@@ -71,10 +71,10 @@ class SubsystemSettings:
     drive torque moves the tire off its linear range. The trend regressor (`ct_trend`)
     handles slower acceleration; 1.25 leaves room for the slope's noise above the paper's
     ≤ 1 m/s²."""
-    max_lateral_acceleration_mps2: float = 0.4
+    max_lateral_acceleration_mps2: float = 0.3
     """Largest |lateral acceleration| of straight driving [m/s²], from lateral_acceleration,
-    else yaw_rate × speed: beyond it (brush model) the aligning stiffness has lost more than a
-    fifth on snow, enough for a μ error near 0.1 (flag IN_CURVE)."""
+    else yaw_rate × speed: beyond it (brush model, utilisation 0.15 on snow) the aligning
+    stiffness has lost 30 %, a μ error of 0.06 on snow (flag IN_CURVE)."""
     max_steering_angle_rad: float = 0.1
     """Largest |steering_angle| (column) from its median over `STRAIGHT_REFERENCE_S` of
     straight driving [rad] (flag IN_CURVE; when the log has steering_angle)."""
