@@ -421,7 +421,8 @@ def _steering(
         eps_noise = np.repeat(coarse, per)[:n]
     else:
         external = base
-    inputs = np.column_stack([external + hold, torque, eps_noise])
+    inputs = np.column_stack([external, torque, eps_noise])  # hold balances the curve's
+    # aligning torque at the operating point: it is in the logged current, not the deviations
     t_i = clocks["steer_current"] - latency(fx.sensors, "steer_current")
     t_o = clocks["steer_speed"] - latency(fx.sensors, "steer_speed")
     states = integrate_blocks(
