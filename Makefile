@@ -49,6 +49,7 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks.bench_ingest
 	$(BIN)/python -m benchmarks.bench_identify
 	$(BIN)/python -m benchmarks.bench_friction
+	$(BIN)/python -m benchmarks.bench_realistic
 	$(BIN)/python -m benchmarks.bench_viewer
 
 lint: $(STAMP)

@@ -18,6 +18,11 @@ Per row (worst over vehicles and seeds; --by-vehicle splits them):
   convergence after a step (time until the estimate stays within 0.1), and the share of curve
   rows (a window touching |ay| > 0.3 m/s²) that are valid yet more than 0.15 off.
 
+With --compare, the estimator choices are compared on the cases they are for (one seed):
+the ct fit without and with the linear trend regressor (the wheel's default; also on the
+steering), the step detector with a fixed threshold or also against μx's scatter (default),
+and the latency search off or on (default).
+
 Targets (issue #11): each effect alone: fused RMSE ≤ 0.03 with ≥ 90 % valid; all together:
 lateral, longitudinal and fused RMSE ≤ 0.05 with ≥ 70 % valid, convergence ≤ 2 s, ≤ 2 % of
 curve rows confidently wrong, calibration f0 within 2 %.
@@ -26,6 +31,7 @@ curve rows confidently wrong, calibration f0 within 2 %.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -35,7 +41,9 @@ import numpy as np
 from trfc.friction.calibration import Calibration, fit
 from trfc.friction.estimate import friction
 from trfc.friction.evaluation import convergence_time, segments
+from trfc.friction.fusion import FusionSettings
 from trfc.identification.identify import identify
+from trfc.identification.settings import STEERING, WHEEL
 from trfc.parsers.series import LogData, TimeSeries
 from trfc.pipeline.analyze import AnalysisSettings, reference_at, results_table
 from trfc.pipeline.calibrate import _points
@@ -102,9 +110,14 @@ def _calibrate(drives: dict[str, SimulatedDrive], settings: AnalysisSettings) ->
         ident = identify(log, subsystems=(settings.steering, settings.wheel), methods=("ct",))
         mu = drive.segments[0].mu
         mask = np.ones(ident.time_s.size, dtype=bool)
-        for sub, point in _points(ident, f"{name}.mcap", mu=mu, source="mu_ref", mask=mask, method="ct"):
+        for sub, point in _points(
+            ident, f"{name}.mcap", mu=mu, source="mu_ref", mask=mask, method="ct"
+        ):
             points[sub].append(point)
-    fitted = {sub: fit(p, method="ct")[0] if len({q.mu for q in p}) >= 2 else None for sub, p in points.items()}
+    fitted = {
+        sub: fit(p, method="ct")[0] if len({q.mu for q in p}) >= 2 else None
+        for sub, p in points.items()
+    }
     return Calibration(lateral=fitted["steering"], longitudinal=fitted["wheel"], source="bench")
 
 
@@ -114,7 +127,10 @@ def run_one(vehicle: str, effects: tuple[str, ...], seed: int, settings: Analysi
     calibration = _calibrate({"snow": snow, "cement": cement}, settings)
     cal_err = 0.0
     drives = {"snow.mcap": snow, "cement.mcap": cement}
-    for cal, attr in ((calibration.lateral, "f0_steer_hz"), (calibration.longitudinal, "f0_wheel_hz")):
+    for cal, attr in (
+        (calibration.lateral, "f0_steer_hz"),
+        (calibration.longitudinal, "f0_wheel_hz"),
+    ):
         if cal is None:
             cal_err = math.inf
             continue
@@ -204,6 +220,36 @@ def table(results: dict, cases, vehicles_list) -> None:
         print(f"| {label} | " + " | ".join(cells) + " |")
 
 
+def variants() -> dict[str, AnalysisSettings]:
+    base = AnalysisSettings()
+    return {
+        "defaults (trend on the wheel, noise-aware steps, latency search)": base,
+        "no trend regressor": dataclasses.replace(base, wheel=WHEEL.with_changes(ct_trend=False)),
+        "trend regressor on the steering too": dataclasses.replace(
+            base, steering=STEERING.with_changes(ct_trend=True)
+        ),
+        "fixed step threshold (0.1)": dataclasses.replace(
+            base, fusion=FusionSettings(step_noise_factor=0.0)
+        ),
+        "no latency search": dataclasses.replace(
+            base,
+            steering=STEERING.with_changes(max_latency_s=0.0),
+            wheel=WHEEL.with_changes(max_latency_s=0.0),
+        ),
+    }
+
+
+def compare(vehicles: tuple[str, ...]) -> None:
+    cases = (("speed-ramp",), ("roughness",), ("sensors",), EFFECTS)
+    print(f"\n## Estimator choices: worst over {len(vehicles)} vehicles × 1 seed\n")
+    for label, settings in variants().items():
+        print(f"\n### {label}\n")
+        results = {
+            (case, v, 0): run_one(v, case, 100, settings) for case in cases for v in vehicles
+        }
+        table(results, cases, vehicles)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one seed")
@@ -211,9 +257,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--effects", default="", help="comma-separated cases (effect names or all)")
     parser.add_argument("--vehicles", default=",".join(VEHICLES))
     parser.add_argument("--by-vehicle", action="store_true")
+    parser.add_argument("--compare", action="store_true", help="estimator choices only")
     args = parser.parse_args(argv)
     seeds = 1 if args.quick else args.seeds
     vehicles = tuple(args.vehicles.split(","))
+    if args.compare:
+        compare(vehicles)
+        return 0
     cases = CASES
     if args.effects:
         wanted = args.effects.split(",")
