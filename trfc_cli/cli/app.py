@@ -119,7 +119,7 @@ def simulate(
     vehicle: Annotated[
         str,
         typer.Option(
-            help="Vehicle parameters: preset 'paper' or 'light-damping', or a .toml file."
+            help="Vehicle parameters: preset 'paper', 'light-damping' or 'suv', or a .toml file."
         ),
     ] = "paper",
     seed: Annotated[int, typer.Option(help="Seed of every random draw.")] = 0,

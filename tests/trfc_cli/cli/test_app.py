@@ -80,6 +80,32 @@ def test_simulate_prints_the_truth(tmp_path):
     assert lines[-1].split() == ["9.0-", "18.0", "s", "0.20", "1.001", "1.367", "10.680", "0.224"]
 
 
+def test_simulate_realistic_names_its_effects(tmp_path):
+    out = tmp_path / "r.mcap"
+    result = runner.invoke(
+        app, ["simulate", "--mu", "0.8", "--duration", "4", "--drive", "realistic", str(out)]
+    )
+    assert result.exit_code == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert "(speed profile)" in lines[1]
+    assert lines[2] == "  effects: speed-ramp, driver-torque, curves, eps, roughness, sensors"
+    one = runner.invoke(
+        app,
+        [
+            "simulate",
+            "--mu",
+            "0.8",
+            "--duration",
+            "4",
+            "--effect",
+            "roughness",
+            str(tmp_path / "o.mcap"),
+        ],
+    )
+    assert one.exit_code == 0
+    assert "  effects: roughness" in one.stdout.splitlines()
+
+
 @pytest.mark.parametrize(
     ("args", "code", "line"),
     [
@@ -100,6 +126,14 @@ def test_simulate_prints_the_truth(tmp_path):
         ),
         (["--mu", "3", "x.mcap"], 2, "trfc: error: --mu '3': μ must be in (0, 2]"),
         (
+            ["--mu", "0.5", "--effect", "rain", "x.mcap"],
+            2,
+            (
+                "trfc: error: unknown effect 'rain'; use one of speed-ramp, driver-torque, "
+                "curves, eps, roughness, sensors"
+            ),
+        ),
+        (
             ["--mu", "0.5", "x.bag"],
             2,
             "trfc: error: x.bag: unknown output type '.bag'; use .mcap or .csv",
@@ -108,8 +142,8 @@ def test_simulate_prints_the_truth(tmp_path):
             ["--mu", "0.5", "--vehicle", "tractor", "x.mcap"],
             1,
             (
-                "trfc: error: unknown vehicle 'tractor': use a preset (paper, light-damping) "
-                "or a .toml file"
+                "trfc: error: unknown vehicle 'tractor': use a preset (paper, light-damping, "
+                "suv) or a .toml file"
             ),
         ),
         (

@@ -138,3 +138,20 @@ def test_step_detection_and_fusion_are_causal():
         )
         assert part.mu[m] == full.mu[m], m
     assert full.mode[step.known - 1] == "both" and full.mode[step.known] == "after_step"
+
+
+def test_noisy_wheel_estimate_raises_no_false_steps():
+    """White scatter of σ 0.04 in μx: a fixed 0.1 threshold on medians of 3 crosses by chance
+    now and then; measured against the scatter (4 robust σ) it does not, and a real step of
+    0.5 in the same noise is still found within 4 estimates of its onset."""
+    rng = np.random.default_rng(8)
+    noisy = 0.5 + 0.04 * rng.standard_normal(4000)
+    fixed = detect_steps(noisy, step_mu=0.1, samples=3)
+    aware = detect_steps(noisy, step_mu=0.1, samples=3, noise_factor=4.0, noise_samples=40)
+    assert len(fixed) > 0
+    assert aware == []
+    stepped = noisy.copy()
+    stepped[2000:] -= 0.5
+    found = detect_steps(stepped, step_mu=0.1, samples=3, noise_factor=4.0, noise_samples=40)
+    assert len(found) == 1
+    assert 2000 <= found[0].known <= 2004
