@@ -344,3 +344,36 @@ def test_raster_csv_keeps_lost_samples_as_empty_cells(tmp_path):
     assert not np.any((t >= 2.0) & (t < 2.5))
     held = log.signals["steer_speed"].values[(t > 1.0) & (t < 1.2)]
     assert np.unique(held).size <= 21  # 100 Hz messages held on the 500 Hz raster
+
+
+def test_without_lateral_acceleration_yaw_rate_times_speed_gates_the_curve():
+    curve = Curve(start_s=5.0, ramp_s=1.0, hold_s=3.0, utilisation=0.3, sign=1.0)
+    drive = _drive(RealisticEffects(curves=Curves((curve,))), duration=12.0)
+    log = _log(drive)
+    signals = {
+        k: v for k, v in log.signals.items() if k not in {"lateral_acceleration", "steering_angle"}
+    }
+    result = identify(dataclasses.replace(log, signals=signals), methods=("ct",))
+    flags = result.subsystems["wheel"].tracks["ct"].flags
+    t = result.time_s
+    held = (t > 6.5) & (t < 9.0)
+    assert np.all(flags[held] & 2048)  # r · vx = ay = 2.35 m/s² > 0.3
+    # early in the entry, r · vx ≤ 0.9 m/s² but r ≤ 0.06 rad/s: only IN_CURVE sees it
+    entry = (t > 5.3) & (t < 5.42)
+    assert np.all(flags[entry] & 2048)
+    assert not np.any(flags[entry] & 8)
+
+
+def test_faster_acceleration_than_steady_is_flagged():
+    """2 m/s² is beyond the 1.25 m/s² of steady driving: SPEED_NOT_STEADY once the ≥ 1 s
+    slope sees it; 1 m/s² is not (test_a_ramp_changes_the_true_wheel_f0...)."""
+    effects = RealisticEffects(
+        speed=SpeedProfile(10.0, (SpeedPhase(0.0, 0.0), SpeedPhase(4.0, 2.0)))
+    )
+    drive = _drive(effects, duration=8.0)
+    result = identify(_log(drive), methods=("ct",))
+    t = result.time_s
+    for name in ("steering", "wheel"):
+        flags = result.subsystems[name].tracks["ct"].flags
+        assert np.all(flags[t > 5.5] & 16)
+        assert not np.any(flags[(t > 3.0) & (t < 3.9)] & 16)
