@@ -15,6 +15,7 @@ f0 by (π f0 / fs)² / 3, 0.5 % for 2 Hz at 50 Hz).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -43,6 +44,11 @@ INFLATION_SAMPLE = 200
 
 def prefilter_bank(rate_hz: float, corner_hz: float) -> list[tuple[FloatArray, FloatArray]]:
     """Discrete filters (b, a) for s^k F(s), k = 0, 1, 2, with F = ωc³ / (s + ωc)³."""
+    return list(_bank(rate_hz, corner_hz))
+
+
+@functools.lru_cache(maxsize=16)
+def _bank(rate_hz: float, corner_hz: float) -> tuple[tuple[FloatArray, FloatArray], ...]:
     wc = 2 * math.pi * corner_hz
     # z''' = ωc³ u - 3ωc z'' - 3ωc² z' - ωc³ z, states [z, z', z''] = [F u, s F u, s² F u]
     a = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-(wc**3), -3 * wc**2, -3 * wc]])
@@ -54,7 +60,7 @@ def prefilter_bank(rate_hz: float, corner_hz: float) -> list[tuple[FloatArray, F
     for k in range(3):
         num, den = signal.ss2tf(ad, bd, cd[k : k + 1], dd[k : k + 1])
         bank.append((np.asarray(num[0], dtype=float), np.asarray(den, dtype=float)))
-    return bank
+    return tuple(bank)
 
 
 def filtered(x: FloatArray, bank: list[tuple[FloatArray, FloatArray]], settle: int) -> FloatArray:

@@ -4,10 +4,11 @@ Loggers stamp signals late by a few ms, each by its own amount. A relative delay
 speed against the current multiplies the measured FRF by e^(-jωδ): 5 ms is 49° of phase
 at 27 Hz and biases the continuous-time fit's f0 by 2-3 % (bench_realistic, sensors alone),
 for the steering mode too. Since δ is a property of the logger and not of the road, one
-value per log and subsystem is estimated: the current's timestamps are shifted by each
-candidate δ, the signals put on the analysis clock as usual, and the δ whose windows the
+value per log and subsystem is estimated on the analysis clock of the log's first
+`SEARCH_SPAN_S`, and the δ whose windows the
 continuous-time model fits best (smallest residual of the filtered equation, summed over
-the windows) is kept; a parabola through the best three refines it.
+the windows; the current shifted by a fractional delay in the frequency domain) is kept:
+a coarse pass over ±max, a fine one around its best, and a parabola through the best three.
 """
 
 from __future__ import annotations
@@ -26,10 +27,12 @@ from trfc.parsers.series import TimeSeries
 
 FloatArray = NDArray[np.float64]
 
-SEARCH_SPAN_S = 60.0
+SEARCH_SPAN_S = 20.0
 """Latency is estimated on at most this much of the log's start [s]."""
-SEARCH_STEPS = 21
-"""Candidate delays over [-max, +max]."""
+COARSE_STEPS = 11
+"""Candidate delays over [-max, +max] in the first pass."""
+FINE_STEPS = 9
+"""Candidates over ± one coarse step around the best, in the second pass."""
 
 
 def shifted(series: TimeSeries, delay_s: float) -> TimeSeries:
@@ -39,7 +42,9 @@ def shifted(series: TimeSeries, delay_s: float) -> TimeSeries:
     return dataclasses.replace(series, time_s=series.time_s + delay_s)
 
 
-def estimate_delay(current: TimeSeries, speed: TimeSeries, settings: SubsystemSettings) -> float:
+def estimate_delay(  # noqa: PLR0911 - each early return is a case with nothing to search
+    current: TimeSeries, speed: TimeSeries, settings: SubsystemSettings
+) -> float:
     """The shift of the current's timestamps [s] that best aligns it with the speed.
 
     Searched over ±`settings.max_latency_s`; 0 when the search is off or the log too short.
@@ -52,19 +57,53 @@ def estimate_delay(current: TimeSeries, speed: TimeSeries, settings: SubsystemSe
     window = round(settings.window_s * settings.rate_hz)
     if (end - start) * settings.rate_hz < 4 * window:
         return 0.0
-    u_part, y_part = _cut(current, start, end), _cut(speed, start, end)
-    candidates = np.linspace(-limit, limit, SEARCH_STEPS)
-    cost = np.array([_misfit(shifted(u_part, d), y_part, settings, window) for d in candidates])
+    clock = to_uniform_clock([_cut(current, start, end), _cut(speed, start, end)], settings.rate_hz)
+    u = clock.values[settings.input_signal]
+    y = clock.values[settings.output_signal]
+    spans = runs(np.isfinite(u) & np.isfinite(y))
+    lo, hi = max(spans, key=lambda r: r[1] - r[0]) if spans else (0, 0)
+    if hi - lo < 4 * window:
+        return 0.0
+    u_run, y_run = u[lo:hi], y[lo:hi]
+
+    def costs(delays: FloatArray) -> FloatArray:
+        return np.array(
+            [_misfit(delayed(u_run, d, settings.rate_hz), y_run, settings, window) for d in delays]
+        )
+
+    coarse = np.linspace(-limit, limit, COARSE_STEPS)
+    cost = costs(coarse)
     if not np.isfinite(cost).any():
         return 0.0
+    best = coarse[int(np.nanargmin(cost))]
+    step = coarse[1] - coarse[0]
+    candidates = np.linspace(best - step, best + step, FINE_STEPS)
+    cost = costs(candidates)
+    if not np.isfinite(cost).any():
+        return float(best)
     k = int(np.nanargmin(cost))
     if 0 < k < candidates.size - 1 and np.isfinite(cost[k - 1 : k + 2]).all():
         c0, c1, c2 = cost[k - 1 : k + 2]
         curvature = c0 - 2 * c1 + c2
         if curvature > 0:
-            step = candidates[1] - candidates[0]
-            return float(candidates[k] + 0.5 * step * (c0 - c2) / curvature)
+            fine = candidates[1] - candidates[0]
+            return float(candidates[k] + 0.5 * fine * (c0 - c2) / curvature)
     return float(candidates[k])
+
+
+def delayed(x: FloatArray, delay_s: float, rate_hz: float) -> FloatArray:
+    """`x` (gap-free, uniform) delayed by `delay_s`, a fractional shift in the frequency domain.
+
+    The straight line through the end points is taken out first, so the record wraps around
+    without a jump (no ringing from the ends), and put back after the shift.
+    """
+    n = x.size
+    line = x[0] + (x[-1] - x[0]) * np.arange(n) / (n - 1)
+    spectrum = np.fft.rfft(x - line)
+    omega = 2 * np.pi * np.fft.rfftfreq(n, d=1.0 / rate_hz)
+    shifted_part = np.fft.irfft(spectrum * np.exp(-1j * omega * delay_s), n)
+    line_shifted = line - (x[-1] - x[0]) / (n - 1) * delay_s * rate_hz
+    return np.asarray(shifted_part + line_shifted)
 
 
 def _cut(series: TimeSeries, start: float, end: float) -> TimeSeries:
@@ -72,11 +111,9 @@ def _cut(series: TimeSeries, start: float, end: float) -> TimeSeries:
     return dataclasses.replace(series, time_s=series.time_s[keep], values=series.values[keep])
 
 
-def _misfit(u: TimeSeries, y: TimeSeries, settings: SubsystemSettings, window: int) -> float:
+def _misfit(u: FloatArray, y: FloatArray, settings: SubsystemSettings, window: int) -> float:
     """Mean residual variance of the ct fit over non-overlapping windows (NaN if none)."""
-    clock = to_uniform_clock([u, y], settings.rate_hz)
-    uu, yy = clock.values[settings.input_signal], clock.values[settings.output_signal]
-    columns = regression_columns(uu, yy, settings)
+    columns = regression_columns(u, y, settings)
     good = np.asarray(np.isfinite(columns).all(axis=1), dtype=bool)
     starts = [
         lo + j * window for lo, hi in runs(good) for j in range(math.floor((hi - lo) / window))
