@@ -38,6 +38,8 @@ FloatArray = NDArray[np.float64]
 
 SETTLING_TIME_CONSTANTS = 8.0
 """Prefilter time constants (1/ωc) after a start or gap before its output is used."""
+TREND_CHI2 = 10.83
+"""χ²(1) at 0.1 %: the trend regressor enters a window only when it explains this much."""
 INFLATION_SAMPLE = 200
 """Windows on which the residuals' autocorrelation is measured."""
 
@@ -122,25 +124,52 @@ def fit_spans(
     """Fit every span [start, stop) of the regression `columns` at once.
 
     The residual inflation for coloured residuals is measured on up to `sample` spans.
-    With `trend` a linear trend local to each span is fitted beside the constant
-    (`lsq.span_moments`); `theta` keeps the five model parameters.
+    With `trend` a linear trend local to each span (`lsq.span_moments`) is added where it
+    explains significantly more: where the drop of the residual sum of squares, over the
+    residual variance and the inflation, exceeds `TREND_CHI2` (a χ² test with one degree of
+    freedom at 0.1 %). `theta` keeps the five model parameters.
     """
     moments = span_moments(columns, start, stop, trend=trend)
-    extra = [6] if trend else []
-    full = solve_moments(moments, [0, 1, 2, 3, 4, *extra], 5)
-    own = solve_moments(moments, [0, 1, 4, *extra], 5)
-    inflation = _inflation_sample(
-        columns, start, stop, full.theta[:, :5], moments.spoiled, sample=sample, trend=trend
+    full = solve_moments(moments, [0, 1, 2, 3, 4], 5)
+    own = solve_moments(moments, [0, 1, 4], 5)
+    inflation: float | FloatArray = _inflation_sample(
+        columns, start, stop, full.theta[:, :5], moments.spoiled, sample=sample
     )
+    theta, covariance = full.theta, full.covariance
+    residual, residual_own = full.residual_variance, own.residual_variance
+    if trend:
+        with_trend = solve_moments(moments, [0, 1, 2, 3, 4, 6], 5)
+        own_trend = solve_moments(moments, [0, 1, 4, 6], 5)
+        rows = moments.rows.astype(np.float64)
+        ssr_plain = full.residual_variance * (rows - 5)
+        ssr_trend = with_trend.residual_variance * (rows - 6)
+        inflation_trend = _inflation_sample(
+            columns,
+            start,
+            stop,
+            with_trend.theta[:, :5],
+            moments.spoiled,
+            sample=sample,
+            trend=True,
+        )
+        with np.errstate(invalid="ignore", divide="ignore"):
+            statistic = (ssr_plain - ssr_trend) / with_trend.residual_variance / inflation_trend
+        # the trend only where the window needs it: a sixth parameter costs precision
+        use = statistic > TREND_CHI2
+        inflation = np.where(use, inflation_trend, inflation)
+        theta = np.where(use[:, None], with_trend.theta[:, :5], full.theta)
+        covariance = np.where(use[:, None, None], with_trend.covariance[:, :5, :5], covariance)
+        residual = np.where(use, with_trend.residual_variance, residual)
+        residual_own = np.where(use, own_trend.residual_variance, residual_own)
     with np.errstate(invalid="ignore", divide="ignore"):
         # Share of what the output's own dynamics leave unexplained that the current
         # explains: near 0 when speed and current are unrelated, whatever R² says.
-        share = 1.0 - full.residual_variance / own.residual_variance
-        a1, a0 = full.theta[:, 0], full.theta[:, 1]
+        share = 1.0 - residual / residual_own
+        a1, a0 = theta[:, 0], theta[:, 1]
         freq, damping = continuous_mode(a1, a0)
         # δf0 = f0 · δa0 / (2 a0): first-order propagation of the a0 variance.
-        sd = freq * np.sqrt(full.covariance[:, 1, 1] * inflation) / (2 * a0)
-    return SpanFit(freq, sd, damping, share, moments.spoiled, full.theta[:, :5])
+        sd = freq * np.sqrt(covariance[:, 1, 1] * inflation) / (2 * a0)
+    return SpanFit(freq, sd, damping, share, moments.spoiled, theta)
 
 
 def ct_track(

@@ -33,6 +33,12 @@ COARSE_STEPS = 11
 """Candidate delays over [-max, +max] in the first pass."""
 FINE_STEPS = 9
 """Candidates over ± one coarse step around the best, in the second pass."""
+DEADBAND_S = 3e-4
+"""An estimate smaller than this is taken as no latency [s]: the search's own scatter is
+about 0.1 ms on the wheel, and 0.3 ms moves a 27 Hz mode's f0 by 0.15 % at most."""
+DEADBAND_RAD = math.radians(1.0)
+"""Nor one whose phase at the top of the search band is below this: on the steering's
+slower clock the search scatters more, and 1° there (0.56 ms at 5 Hz) is harmless."""
 
 
 def shifted(series: TimeSeries, delay_s: float) -> TimeSeries:
@@ -42,13 +48,20 @@ def shifted(series: TimeSeries, delay_s: float) -> TimeSeries:
     return dataclasses.replace(series, time_s=series.time_s + delay_s)
 
 
-def estimate_delay(  # noqa: PLR0911 - each early return is a case with nothing to search
-    current: TimeSeries, speed: TimeSeries, settings: SubsystemSettings
-) -> float:
+def estimate_delay(current: TimeSeries, speed: TimeSeries, settings: SubsystemSettings) -> float:
     """The shift of the current's timestamps [s] that best aligns it with the speed.
 
-    Searched over ±`settings.max_latency_s`; 0 when the search is off or the log too short.
+    Searched over ±`settings.max_latency_s`; 0 when the search is off, the log too short or
+    the estimate inside `DEADBAND_S`.
     """
+    delay = _search(current, speed, settings)
+    deadband = max(DEADBAND_S, DEADBAND_RAD / (2 * math.pi * settings.band_hz[1]))
+    return 0.0 if abs(delay) < deadband else delay
+
+
+def _search(  # noqa: PLR0911 - each early return is a case with nothing to search
+    current: TimeSeries, speed: TimeSeries, settings: SubsystemSettings
+) -> float:
     limit = settings.max_latency_s
     if limit <= 0:
         return 0.0
