@@ -81,8 +81,9 @@ def test_frf_peak_sits_at_the_natural_frequency(preset, mu):
     vehicle = PRESETS[preset]
     steer = steering_model(vehicle.steering, mu=mu, speed_mps=15.0)
     wheel = wheel_model(vehicle.wheel, mu=mu, speed_mps=15.0)
-    # τ = 3.3 ms against a 0.16-0.5 s period: the third pole moves the peak by < 0.1 %.
-    assert steer.frf_peak_hz(0.1, 10.0) == pytest.approx(steer.natural_frequency_hz, rel=1e-3)
+    # τ = 3.3-4 ms against a 0.4-1 s period: the third pole moves the peak by < 0.1 %, 0.2 %
+    # for the suv's stiffer 2.5 Hz mode.
+    assert steer.frf_peak_hz(0.1, 10.0) == pytest.approx(steer.natural_frequency_hz, rel=3e-3)
     # The zero at 1/τx = 30 rad/s lifts |H| at high frequency and ζ up to 0.22 pulls the peak
     # down: together under 1 % at these damping ratios.
     assert wheel.frf_peak_hz(1.0, 100.0) == pytest.approx(wheel.natural_frequency_hz, rel=1e-2)

@@ -49,7 +49,8 @@ def test_mcap_reads_back_with_the_mcap_reader(tmp_path, paper_drive, encoding):
             values.setdefault(topic, []).append(value)
             times.setdefault(topic, []).append(log_time)
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
-    assert set(values) == set(TOPICS.values())
+    # the curve signals are in realistic drives only
+    assert set(values) == {TOPICS[name] for name in paper_drive.signals}
     for name, sig in paper_drive.signals.items():
         # float64 in CDR and Python's shortest repr in JSON both round-trip exactly.
         np.testing.assert_array_equal(values[TOPICS[name]], sig.values)
