@@ -1,9 +1,9 @@
 """`trfc analyze`: a log in; natural frequencies, μ and fused μ per estimate time out.
 
 The table has one row per estimate time (the end of each window: estimates are causal). For
-each subsystem it carries the f0 of the method chosen to feed μ (`DEFAULT_METHOD`, picked
-by benchmarks/bench_identify.py) and, beside it, every method's f0; then μ per subsystem
-through the calibration, and the fused μ.
+each subsystem it carries the f0 of the method chosen to feed μ (`trfc.defaults.DEFAULT_METHOD`,
+picked by benchmarks/bench_identify.py) and, beside it, every method's f0; then μ per
+subsystem through the calibration, and the fused μ.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from trfc.defaults import DEFAULT_METHOD, DEFAULT_METHODS, SUBSYSTEMS
 from trfc.errors import LogFormatError, UsageError
 from trfc.friction.calibration import PAPER_DEFAULT, Calibration
 from trfc.friction.estimate import FrictionEstimates, friction
@@ -27,14 +28,6 @@ from trfc.identification.settings import STEERING, WHEEL, SubsystemSettings
 from trfc.parsers.channels import ChannelMap
 from trfc.parsers.registry import read_log
 from trfc.parsers.series import LogData
-
-DEFAULT_METHOD = "ct"
-"""The f0 method that feeds μ: the most accurate in the identification benchmark."""
-DEFAULT_METHODS = ("ct", "arx", "spectral")
-"""Methods `trfc analyze` runs unless told (rls on request: it adds a fifth of the run time
-and the same information as ct with a different memory)."""
-SHORT = {"steering": "steer", "wheel": "wheel"}
-"""Column-name stem of each subsystem."""
 
 
 @dataclass(frozen=True)
@@ -63,8 +56,8 @@ class Analysis:
 
     log: LogData
     """What was read."""
-    input_sha256: str
-    """SHA-256 of the log file."""
+    input_sha256: str | None
+    """SHA-256 of the log file (None for a log made in memory)."""
     identification: Identification
     """Natural frequencies per subsystem and method."""
     table: pd.DataFrame
@@ -87,13 +80,15 @@ def file_sha256(path: Path) -> str:
 
 
 def analyze_log(
-    path: Path,
+    log: LogData | Path | str,
     *,
     channel_map: ChannelMap | None = None,
     settings: AnalysisSettings | None = None,
     on_step: Callable[[str], None] | None = None,
 ) -> Analysis:
-    """Read `path`, identify both subsystems, and tabulate the natural frequencies.
+    """Identify both subsystems of `log` (a file, or a log already read), estimate μ, tabulate.
+
+    `channel_map` and the reader options of `settings` apply when `log` is a file.
 
     Raises:
         UsageError: the main method is not among the methods run.
@@ -106,25 +101,29 @@ def analyze_log(
         raise UsageError(f"unknown method {settings.method!r}; use one of {', '.join(ALL_METHODS)}")
     if on_step:
         on_step("reading")
-    log = read_log(path, channel_map=channel_map, **settings.options)
+    if isinstance(log, LogData):
+        data, path = log, None
+    else:
+        path = Path(log)
+        data = read_log(path, channel_map=channel_map, **settings.options)
     identification = identify(
-        log, subsystems=(settings.steering, settings.wheel), methods=methods, on_step=on_step
+        data, subsystems=(settings.steering, settings.wheel), methods=methods, on_step=on_step
     )
     if not identification.subsystems:
         reasons = "; ".join(f"{k}: {v}" for k, v in identification.missing.items())
-        found = ", ".join(log.signals) or "none"
+        found = ", ".join(data.signals) or "none"
         raise LogFormatError(
-            f"{path.name}: no subsystem can be identified ({reasons}); signals found: {found}. "
+            f"{data.name}: no subsystem can be identified ({reasons}); signals found: {found}. "
             "Map them with --channels (see trfc inspect)"
         )
     mu = friction(
         identification, settings.calibration, method=settings.method, fusion=settings.fusion
     )
-    mu_ref = reference_at(log, identification.time_s)
+    mu_ref = reference_at(data, identification.time_s)
     table = results_table(identification, main_method=settings.method, mu=mu, mu_ref=mu_ref)
     return Analysis(
-        log=log,
-        input_sha256=file_sha256(path),
+        log=data,
+        input_sha256=file_sha256(path) if path is not None else None,
         identification=identification,
         table=table,
         friction=mu,
@@ -200,7 +199,7 @@ def results_table(
     """
     n = identification.time_s.size
     columns: dict[str, object] = {"time_s": identification.time_s}
-    for name, stem in SHORT.items():
+    for name, stem in SUBSYSTEMS.items():
         sub = identification.subsystems.get(name)
         if sub is None:
             empty = np.full(n, np.nan)

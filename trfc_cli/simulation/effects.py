@@ -32,6 +32,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
+from trfc import defaults
 from trfc.errors import UsageError
 
 FloatArray = NDArray[np.float64]
@@ -227,7 +228,7 @@ class RealisticEffects:
         )
 
 
-EFFECTS = ("speed-ramp", "driver-torque", "curves", "eps", "roughness", "sensors")
+EFFECTS = defaults.EFFECTS
 """Effect names for ``--effect``; ``--drive realistic`` switches all of them on."""
 
 RANGES: dict[str, str] = {
