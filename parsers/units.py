@@ -16,6 +16,8 @@ _FACTORS: dict[str, dict[str, float]] = {
         "1/min": 2.0 * math.pi / 60.0,
     },
     "m/s": {"m/s": 1.0, "km/h": 1.0 / 3.6, "kph": 1.0 / 3.6, "mph": 0.44704},
+    "m/s^2": {"m/s^2": 1.0, "m/s²": 1.0, "m/s2": 1.0, "g": 9.80665},
+    "rad": {"rad": 1.0, "deg": math.pi / 180.0, "°": math.pi / 180.0},
     "1": {"1": 1.0, "": 1.0, "-": 1.0},
     "rad": {"rad": 1.0, "deg": math.pi / 180.0, "°": math.pi / 180.0, "grad": math.pi / 180.0},
 }

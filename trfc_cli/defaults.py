@@ -62,6 +62,11 @@ CURRENT_NOISE = 0.01
 """Simulated current-sensor noise: standard deviation relative to the current's [1]."""
 ENCODINGS = ("json", "ros2")
 """MCAP message encodings the simulator writes."""
+DRIVE_KINDS = ("ideal", "realistic")
+"""`--drive`: the paper's ideal drives, or realistic ones with every effect of
+`trfc.simulation.effects` on."""
+EFFECTS = ("speed-ramp", "driver-torque", "curves", "eps", "roughness", "sensors")
+"""Effects of a realistic drive (`--effect`; `trfc.simulation.effects`)."""
 
 # --- dashboard ---------------------------------------------------------------------------
 

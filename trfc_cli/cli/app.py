@@ -132,7 +132,7 @@ def simulate(
     vehicle: Annotated[
         str,
         typer.Option(
-            help="Vehicle parameters: preset 'paper' or 'light-damping', or a .toml file."
+            help="Vehicle parameters: preset 'paper', 'light-damping' or 'suv', or a .toml file."
         ),
     ] = defaults.VEHICLE,
     seed: Annotated[int, typer.Option(help="Seed of every random draw.")] = 0,
@@ -163,9 +163,27 @@ def simulate(
             help="MCAP message encoding: json, or ros2 (CDR, std_msgs/msg/Float64).",
         ),
     ] = defaults.ENCODINGS[0],
+    drive_kind: Annotated[
+        str,
+        typer.Option(
+            "--drive",
+            **_choice(defaults.DRIVE_KINDS),
+            help="ideal (constant speed, white-noise currents, perfect sensors) or realistic "
+            "(every effect on: speed ramps, driver torque, curves, closed-loop EPS, road "
+            "roughness, sensor faults; sizes drawn from stated ranges by --seed).",
+        ),
+    ] = defaults.DRIVE_KINDS[0],
+    effect: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="One effect of a realistic drive, repeatable: speed-ramp, driver-torque, "
+            "curves, eps, roughness, sensors (only these are on)."
+        ),
+    ] = None,
     force: Annotated[bool, typer.Option("--force", help="Replace OUT if it exists.")] = False,
 ) -> None:
     """Simulate a drive log with known friction from the paper's steering and wheel models."""
+    from trfc.simulation.effects import draw_effects  # noqa: PLC0415
     from trfc.simulation.scenarios import parse_mu_profile  # noqa: PLC0415
     from trfc.simulation.simulate import (  # noqa: PLC0415
         SensorSettings,
@@ -191,16 +209,21 @@ def simulate(
             current_noise=current_noise,
             common_clock_hz=(csv_rate or wheel_rate) if out.suffix.lower() == ".csv" else None,
         )
+        length = (
+            duration if duration is not None else (base.duration_s if base else defaults.DURATION_S)
+        )
+        names = list(effect or ())
+        if drive_kind == "realistic" and not names:
+            names = list(defaults.EFFECTS)
         settings = SimulationSettings(
             profile=profile,
-            duration_s=duration
-            if duration is not None
-            else (base.duration_s if base else defaults.DURATION_S),
+            duration_s=length,
             speed_mps=speed
             if speed is not None
             else (base.speed_mps if base else defaults.SPEED_MPS),
             seed=seed,
             sensors=sensors,
+            effects=draw_effects(names, seed=seed, duration_s=length),
         )
         drive = simulate_drive(load_vehicle(vehicle), settings)
         written = write_drive(
@@ -212,10 +235,15 @@ def simulate(
         )
     typer.echo(f"wrote {', '.join(str(p) for p in written)}")
     n = sum(s.values.size for s in drive.signals.values())
+    speed_text = f"at {settings.speed_mps:g} m/s"
+    if settings.effects.speed is not None:
+        speed_text = f"from {settings.effects.speed.start_mps:.3g} m/s (speed profile)"
     typer.echo(
-        f"  {settings.duration_s:g} s at {settings.speed_mps:g} m/s, vehicle {drive.vehicle.name}, "
+        f"  {settings.duration_s:g} s {speed_text}, vehicle {drive.vehicle.name}, "
         f"seed {seed}, {n} samples in {len(drive.signals)} signals"
     )
+    if names:
+        typer.echo(f"  effects: {', '.join(names)}")
     typer.echo("  segment          μ   f0 steer [Hz]  ζ steer  f0 wheel [Hz]  ζ wheel")
     for seg in drive.segments:
         typer.echo(
@@ -501,6 +529,15 @@ def demo(
         bool,
         typer.Option("--view", help=f"End in the dashboard on {defaults.HOST} (Ctrl-C stops)."),
     ] = False,
+    drive_kind: Annotated[
+        str,
+        typer.Option(
+            "--drive",
+            **_choice(defaults.DRIVE_KINDS),
+            help="ideal drives, or realistic ones (speed ramps, driver torque, curves, "
+            "closed-loop EPS, road roughness, sensor faults) for all three logs.",
+        ),
+    ] = defaults.DRIVE_KINDS[0],
 ) -> None:
     """Simulate snow, cement and the paper's drive; calibrate; analyze; summarise."""
     from trfc.cli.progress import steps  # noqa: PLC0415
@@ -520,7 +557,7 @@ def demo(
     ):
         from trfc.cli.demo import run_demo  # noqa: PLC0415 - writes reports: plotly
 
-        result = run_demo(folder, force=force, on_step=on_step)
+        result = run_demo(folder, force=force, realistic=drive_kind == "realistic", on_step=on_step)
     typer.echo(f"simulated {', '.join(str(p) for p in result.logs.values())}")
     typer.echo(f"calibrated on snow (μ 0.2) and cement (μ 0.8): {result.calibration_file}")
     for line in calibration_lines(result.calibration):

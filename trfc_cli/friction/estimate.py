@@ -83,7 +83,13 @@ def friction(
     n = identification.time_s.size
     hop = float(np.median(np.diff(identification.time_s))) if n > 1 else 1.0
     mu_x, sx, fx = _subsystem_mu(identification, calibration, "wheel", method, None)
-    steps = detect_steps(mu_x, step_mu=fusion.step_mu, samples=fusion.step_samples)
+    steps = detect_steps(
+        mu_x,
+        step_mu=fusion.step_mu,
+        samples=fusion.step_samples,
+        noise_factor=fusion.step_noise_factor,
+        noise_samples=fusion.step_noise_samples,
+    )
     steering = identification.subsystems.get("steering")
     restart = None
     if steering is not None and method == RESTART_METHOD and fusion.restart_s > 0 and steps:
@@ -228,12 +234,18 @@ def restart_lateral(
         onset = clock.first_sample_at(onset_s)
         held_until = onset - margin  # the step itself may lie up to a wheel window earlier
         if previous_onset is None or held_until - window >= previous_onset:
-            held = _parameters_before(columns, held_until, window, settings)
+            clean = _last_clean_end(track.flags, time_s, held_until, clock=clock)
+            held = None if clean is None else _parameters_before(columns, clean, window, settings)
         previous_onset = onset  # a window reaching back past this step would mix two roads
-        if held is None:
-            continue
         after = time_s - onset_s
         straddling = (time_s >= time_s[step.known]) & (after > 0) & (time_s - reach_s < onset_s)
+        if held is None:
+            # nothing clean to hold the other parameters at: refuse the windows that mix the
+            # two roads rather than report what they mix them to
+            mixed = np.flatnonzero(straddling)
+            flags[mixed] |= Flag.AFTER_STEP
+            f0[mixed] = std[mixed] = zeta[mixed] = np.nan
+            continue
         early = np.flatnonzero(straddling & (after < restart_s))
         flags[early] |= Flag.AFTER_STEP
         f0[early] = std[early] = zeta[early] = np.nan
@@ -270,6 +282,22 @@ class _Clock:
     def samples_until(self, time_s: FloatArray) -> NDArray[np.int64]:
         """Index one past the last sample of a window ending at each of `time_s`."""
         return np.round((time_s - self.start_s) * self.rate_hz).astype(np.int64)
+
+
+LOOKBACK_S = 10.0
+"""How far before a step `restart_lateral` looks for a clean window to hold parameters at [s]."""
+
+
+def _last_clean_end(flags: FlagArray, time_s: FloatArray, end: int, *, clock: _Clock) -> int | None:
+    """Sample index ending the latest valid sliding window that ends by sample `end`.
+
+    A window refused for a reason other than its fit (in a curve, a gap, changing speed)
+    must not lend its parameters to the refit after a step; None if there is none within
+    `LOOKBACK_S`.
+    """
+    ends = clock.samples_until(time_s)
+    ok = np.flatnonzero((flags == 0) & (ends <= end) & (ends > end - LOOKBACK_S * clock.rate_hz))
+    return None if ok.size == 0 else int(ends[ok[-1]])
 
 
 def _parameters_before(

@@ -15,6 +15,7 @@ f0 by (π f0 / fs)² / 3, 0.5 % for 2 Hz at 50 Hz).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -37,12 +38,19 @@ FloatArray = NDArray[np.float64]
 
 SETTLING_TIME_CONSTANTS = 8.0
 """Prefilter time constants (1/ωc) after a start or gap before its output is used."""
+TREND_CHI2 = 10.83
+"""χ²(1) at 0.1 %: the trend regressor enters a window only when it explains this much."""
 INFLATION_SAMPLE = 200
 """Windows on which the residuals' autocorrelation is measured."""
 
 
 def prefilter_bank(rate_hz: float, corner_hz: float) -> list[tuple[FloatArray, FloatArray]]:
     """Discrete filters (b, a) for s^k F(s), k = 0, 1, 2, with F = ωc³ / (s + ωc)³."""
+    return list(_bank(rate_hz, corner_hz))
+
+
+@functools.lru_cache(maxsize=16)
+def _bank(rate_hz: float, corner_hz: float) -> tuple[tuple[FloatArray, FloatArray], ...]:
     wc = 2 * math.pi * corner_hz
     # z''' = ωc³ u - 3ωc z'' - 3ωc² z' - ωc³ z, states [z, z', z''] = [F u, s F u, s² F u]
     a = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-(wc**3), -3 * wc**2, -3 * wc]])
@@ -54,7 +62,7 @@ def prefilter_bank(rate_hz: float, corner_hz: float) -> list[tuple[FloatArray, F
     for k in range(3):
         num, den = signal.ss2tf(ad, bd, cd[k : k + 1], dd[k : k + 1])
         bank.append((np.asarray(num[0], dtype=float), np.asarray(den, dtype=float)))
-    return bank
+    return tuple(bank)
 
 
 def filtered(x: FloatArray, bank: list[tuple[FloatArray, FloatArray]], settle: int) -> FloatArray:
@@ -106,25 +114,62 @@ def regression_columns(u: FloatArray, y: FloatArray, settings: SubsystemSettings
 
 
 def fit_spans(
-    columns: FloatArray, start: NDArray[np.int64], stop: NDArray[np.int64], *, sample: int
+    columns: FloatArray,
+    start: NDArray[np.int64],
+    stop: NDArray[np.int64],
+    *,
+    sample: int,
+    trend: bool = False,
 ) -> SpanFit:
     """Fit every span [start, stop) of the regression `columns` at once.
 
     The residual inflation for coloured residuals is measured on up to `sample` spans.
+    With `trend` a linear trend local to each span (`lsq.span_moments`) is added where it
+    explains significantly more: where the drop of the residual sum of squares, over the
+    residual variance and the inflation, exceeds `TREND_CHI2` (a χ² test with one degree of
+    freedom at 0.1 %). `theta` keeps the five model parameters.
     """
-    moments = span_moments(columns, start, stop)
+    moments = span_moments(columns, start, stop, trend=trend)
     full = solve_moments(moments, [0, 1, 2, 3, 4], 5)
     own = solve_moments(moments, [0, 1, 4], 5)
-    inflation = _inflation_sample(columns, start, stop, full.theta, moments.spoiled, sample=sample)
+    inflation: float | FloatArray = _inflation_sample(
+        columns, start, stop, full.theta[:, :5], moments.spoiled, sample=sample
+    )
+    theta, covariance = full.theta, full.covariance
+    residual, residual_own = full.residual_variance, own.residual_variance
+    if trend:
+        with_trend = solve_moments(moments, [0, 1, 2, 3, 4, 6], 5)
+        own_trend = solve_moments(moments, [0, 1, 4, 6], 5)
+        rows = moments.rows.astype(np.float64)
+        ssr_plain = full.residual_variance * (rows - 5)
+        ssr_trend = with_trend.residual_variance * (rows - 6)
+        inflation_trend = _inflation_sample(
+            columns,
+            start,
+            stop,
+            with_trend.theta[:, :5],
+            moments.spoiled,
+            sample=sample,
+            trend=True,
+        )
+        with np.errstate(invalid="ignore", divide="ignore"):
+            statistic = (ssr_plain - ssr_trend) / with_trend.residual_variance / inflation_trend
+        # the trend only where the window needs it: a sixth parameter costs precision
+        use = statistic > TREND_CHI2
+        inflation = np.where(use, inflation_trend, inflation)
+        theta = np.where(use[:, None], with_trend.theta[:, :5], full.theta)
+        covariance = np.where(use[:, None, None], with_trend.covariance[:, :5, :5], covariance)
+        residual = np.where(use, with_trend.residual_variance, residual)
+        residual_own = np.where(use, own_trend.residual_variance, residual_own)
     with np.errstate(invalid="ignore", divide="ignore"):
         # Share of what the output's own dynamics leave unexplained that the current
         # explains: near 0 when speed and current are unrelated, whatever R² says.
-        share = 1.0 - full.residual_variance / own.residual_variance
-        a1, a0 = full.theta[:, 0], full.theta[:, 1]
+        share = 1.0 - residual / residual_own
+        a1, a0 = theta[:, 0], theta[:, 1]
         freq, damping = continuous_mode(a1, a0)
         # δf0 = f0 · δa0 / (2 a0): first-order propagation of the a0 variance.
-        sd = freq * np.sqrt(full.covariance[:, 1, 1] * inflation) / (2 * a0)
-    return SpanFit(freq, sd, damping, share, moments.spoiled, full.theta)
+        sd = freq * np.sqrt(covariance[:, 1, 1] * inflation) / (2 * a0)
+    return SpanFit(freq, sd, damping, share, moments.spoiled, theta)
 
 
 def ct_track(
@@ -138,7 +183,9 @@ def ct_track(
     columns = regression_columns(u, y, settings)
     covered = windows.covered
     start = windows.start_index[covered]
-    spans = fit_spans(columns, start, start + windows.length, sample=INFLATION_SAMPLE)
+    spans = fit_spans(
+        columns, start, start + windows.length, sample=INFLATION_SAMPLE, trend=settings.ct_trend
+    )
     n = windows.end_s.size
     f0, std, zeta, quality = (np.full(n, np.nan) for _ in range(4))
     f0[covered], std[covered], zeta[covered] = spans.f0_hz, spans.f0_std_hz, spans.zeta
@@ -170,8 +217,12 @@ def _inflation_sample(
     spoiled: NDArray[np.bool_],
     *,
     sample: int,
+    trend: bool = False,
 ) -> float:
-    """Residual variance inflation, estimated on up to `sample` evenly spread spans."""
+    """Residual variance inflation, estimated on up to `sample` evenly spread spans.
+
+    With `trend`, each span's residual has its own straight line removed, as the fit did.
+    """
     usable = np.flatnonzero(~spoiled & np.isfinite(theta).all(axis=1))
     if usable.size == 0:
         return 1.0
@@ -181,6 +232,10 @@ def _inflation_sample(
     phi = columns[rows][:, :, :5]
     target = columns[rows][:, :, 5]
     residual = target - np.einsum("wri,wi->wr", phi, theta[pick])
+    if trend and length > 2:  # noqa: PLR2004 - a line needs two points and a residual
+        tau = np.arange(length) - (length - 1) / 2
+        residual = residual - residual.mean(axis=1, keepdims=True)
+        residual -= np.outer(residual @ tau / (tau @ tau), tau)
     return residual_inflation(residual)
 
 

@@ -46,6 +46,9 @@ class Flag(IntFlag):
     IMPLAUSIBLE_DIRECTION = 4096
     """The speed/current response has no peak at f0 and the current explains little: the
     signals look swapped, or are not this subsystem's (`sanity`)."""
+    IN_CURVE = 8192
+    """Cornering (lateral acceleration, yaw rate × speed or steering angle) in or just before
+    the window: the tire is past its linear range, its stiffness lower than on the straight."""
 
 
 MIN_INPUT_SHARE = 0.2
