@@ -18,7 +18,14 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import signal
 from trfc.identification.lsq import BatchFit, batched_lstsq
-from trfc.identification.modes import MIN_INPUT_SHARE, Flag, FlagArray, ModeTrack, refuse
+from trfc.identification.modes import (
+    MIN_INPUT_SHARE,
+    Flag,
+    FlagArray,
+    ModeTrack,
+    TransferModel,
+    refuse,
+)
 from trfc.identification.settings import SubsystemSettings
 from trfc.identification.windows import Windows, make_windows, runs
 
@@ -85,6 +92,7 @@ def arx_track(
     )
     lo, hi = settings.band_hz
     grid = np.geomspace(lo, hi, PEAK_GRID)
+    coefficients = np.full((n, 2 * order + 1), np.nan)  # [a1..a_na, b0..b_na] per window
     for start in range(0, covered.size, CHUNK):
         part = slice(start, start + CHUNK)
         ok = clean[part]
@@ -94,11 +102,18 @@ def arx_track(
         fit, share = _fit(frames_u[part][ok], frames_y[part][ok], order, input_share=True)
         freq, damping, sd = _modes(fit, order, rate, settings.band_hz, grid)
         f0[idx], std[idx], zeta[idx], quality[idx] = freq, sd, damping, share
+        coefficients[idx] = fit.theta[:, : 2 * order + 1]
     fitted = dec.covered & ((flags & Flag.GAP) == 0)
     flags[fitted & ~np.isfinite(f0)] |= Flag.NO_MODE
     flags[fitted & ~(quality >= MIN_INPUT_SHARE)] |= Flag.POOR_FIT
     refuse(f0, flags, std, zeta)
-    return ModeTrack("arx", f0, std, zeta, quality, flags), order
+    model = TransferModel(
+        "z",
+        numerator=coefficients[:, order:],
+        denominator=np.column_stack([np.ones(n), coefficients[:, :order]]),
+        rate_hz=rate,
+    )
+    return ModeTrack("arx", f0, std, zeta, quality, flags, model), order
 
 
 def _regression(fu: FloatArray, fy: FloatArray, order: int) -> tuple[FloatArray, FloatArray]:

@@ -27,6 +27,7 @@ from trfc.identification.modes import (
     Flag,
     FlagArray,
     ModeTrack,
+    TransferModel,
     continuous_mode,
     refuse,
 )
@@ -90,6 +91,8 @@ class SpanFit:
     """True where the span holds missing or settling samples."""
     theta: FloatArray
     """Parameters [a1, a0, b1, b0, c] per span, shape (spans, 5)."""
+    a_covariance: FloatArray | None = None
+    """Covariance of [a1, a0] per span, shape (spans, 2, 2) [1/s², 1/s³; 1/s³, 1/s⁴]."""
 
 
 def regression_columns(u: FloatArray, y: FloatArray, settings: SubsystemSettings) -> FloatArray:
@@ -124,7 +127,8 @@ def fit_spans(
         freq, damping = continuous_mode(a1, a0)
         # δf0 = f0 · δa0 / (2 a0): first-order propagation of the a0 variance.
         sd = freq * np.sqrt(full.covariance[:, 1, 1] * inflation) / (2 * a0)
-    return SpanFit(freq, sd, damping, share, moments.spoiled, full.theta)
+    cov_a = full.covariance[:, :2, :2] * inflation
+    return SpanFit(freq, sd, damping, share, moments.spoiled, full.theta, cov_a)
 
 
 def ct_track(
@@ -148,7 +152,18 @@ def ct_track(
     flags |= judge(f0, quality, settings, fitted=covered & ((flags & Flag.GAP) == 0))
     flags[~covered] |= Flag.NOT_COVERED
     refuse(f0, flags, std, zeta)
-    return ModeTrack("ct", f0, std, zeta, quality, flags)
+    return ModeTrack("ct", f0, std, zeta, quality, flags, _model(spans, covered))
+
+
+def _model(spans: SpanFit, covered: NDArray[np.bool_]) -> TransferModel:
+    """Each window's (b1 s + b0) / (s² + a1 s + a0) from the span fits (NaN where uncovered)."""
+    n = covered.size
+    den, num, cov = np.full((n, 3), np.nan), np.full((n, 2), np.nan), np.full((n, 2, 2), np.nan)
+    den[covered] = np.column_stack([np.ones(spans.theta.shape[0]), spans.theta[:, :2]])
+    num[covered] = spans.theta[:, 2:4]
+    if spans.a_covariance is not None:
+        cov[covered] = spans.a_covariance
+    return TransferModel("s", num, den, denominator_cov=cov)
 
 
 def judge(

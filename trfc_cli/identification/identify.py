@@ -8,6 +8,7 @@ the requested methods on the same windows.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -26,6 +27,23 @@ from trfc.parsers.series import LogData, TimeSeries
 
 FloatArray = NDArray[np.float64]
 ALL_METHODS = (*METHODS, "rls")
+
+
+@dataclass(frozen=True)
+class Gates:
+    """What the shared validity gates compared, per estimate time (NaN where not measured)."""
+
+    input_std_a: FloatArray
+    """Motor-current standard deviation in the window [A] (LOW_EXCITATION below threshold)."""
+    excitation_threshold_a: float
+    """The LOW_EXCITATION threshold of this log: the larger of the absolute floor and the
+    relative one times the median input standard deviation [A]."""
+    yaw_rate_max: FloatArray | None
+    """Largest |yaw rate| in the window [rad/s] (NOT_STRAIGHT above the setting)."""
+    speed_mean_mps: FloatArray | None
+    """Mean vehicle speed in the window [m/s] (SPEED_NOT_STEADY below the setting)."""
+    acceleration_mps2: FloatArray | None
+    """Least-squares slope of the vehicle speed over the window [m/s²]."""
 
 
 @dataclass(frozen=True)
@@ -52,6 +70,8 @@ class SubsystemIdentification:
     """Motor current on the analysis clock [A] (NaN in gaps)."""
     speed: FloatArray
     """Column or wheel speed on the analysis clock [rad/s] (NaN in gaps)."""
+    gates: Gates | None = None
+    """The values the shared validity gates compared."""
 
 
 @dataclass(frozen=True)
@@ -125,9 +145,7 @@ def _identify_subsystem(
         n_samples=clock.n_samples,
         window_s=settings.window_s,
     )
-    flags, input_std = _base_flags(
-        u, y, windows, settings=settings, data=data, clock_s=clock.time_s
-    )
+    flags, gates = _base_flags(u, y, windows, settings=settings, data=data, clock_s=clock.time_s)
     tracks: dict[str, ModeTrack] = {}
     spectra = None
     order = None
@@ -146,12 +164,13 @@ def _identify_subsystem(
         tracks=tracks,
         spectra=spectra,
         arx_order=order,
-        input_std_a=input_std,
+        input_std_a=gates.input_std_a,
         gaps=clock.gaps,
         sources={"input": u_series.source, "output": y_series.source},
         clock_start_s=clock.start_s,
         current=u,
         speed=y,
+        gates=gates,
     )
 
 
@@ -163,8 +182,8 @@ def _base_flags(
     settings: SubsystemSettings,
     data: LogData,
     clock_s: FloatArray,
-) -> tuple[FlagArray, FloatArray]:
-    """Flags every method shares, and the input standard deviation per window [A]."""
+) -> tuple[FlagArray, Gates]:
+    """Flags every method shares, and the values they compared."""
     n = windows.end_s.size
     flags = np.zeros(n, dtype=np.int64)
     flags[~windows.covered] |= Flag.NOT_COVERED
@@ -176,6 +195,7 @@ def _base_flags(
     input_std = np.full(n, np.nan)
     input_std[cov] = np.nanstd(framed_u, axis=1)
     good = cov & ~gap
+    threshold = math.nan
     if good.any():
         threshold = max(
             settings.min_excitation_a,
@@ -183,6 +203,7 @@ def _base_flags(
         )
         flags[good & ~(input_std >= threshold)] |= Flag.LOW_EXCITATION
     yaw = _on_clock(data.signals.get("yaw_rate"), clock_s)
+    worst = mean = slope = None
     if yaw is not None:
         worst = np.full(n, np.nan)
         worst[cov] = np.nanmax(np.abs(windows.frame(yaw)), axis=1)
@@ -198,7 +219,7 @@ def _base_flags(
             np.abs(slope) > settings.max_acceleration_mps2
         )
         flags[cov & unsteady] |= Flag.SPEED_NOT_STEADY
-    return flags, input_std
+    return flags, Gates(input_std, threshold, worst, mean, slope)
 
 
 def _on_clock(series: TimeSeries | None, clock_s: FloatArray) -> FloatArray | None:

@@ -61,6 +61,29 @@ def flag_names(flags: FlagArray) -> list[str]:
 
 
 @dataclass(frozen=True)
+class TransferModel:
+    """The model each window's fit identified: speed over current, as polynomials.
+
+    Continuous (``domain == "s"``): H(s) = (b1 s + b0) / (s² + a1 s + a0), coefficients
+    highest power first (``numerator`` [b1, b0], ``denominator`` [1, a1, a0]). Discrete
+    (``domain == "z"``, sampled at `rate_hz`): H = Σ b_k z^-k / Σ a_k z^-k with
+    ``numerator`` [b0 .. b_n] and ``denominator`` [1, a1 .. a_n]. Rows are estimate times;
+    NaN where nothing was fitted. Kept for refused windows too: a bad fit can be seen.
+    """
+
+    domain: str
+    """``s`` (continuous) or ``z`` (discrete)."""
+    numerator: FloatArray
+    """Numerator coefficients per window, shape (windows, terms) [rad/s per A, in s or z]."""
+    denominator: FloatArray
+    """Denominator coefficients per window, shape (windows, terms), leading 1."""
+    rate_hz: float | None = None
+    """Sample rate of a discrete model [Hz]."""
+    denominator_cov: FloatArray | None = None
+    """Covariance of [a1, a0] per window, shape (windows, 2, 2) (continuous models)."""
+
+
+@dataclass(frozen=True)
 class ModeTrack:
     """Natural frequency of one subsystem by one method, one entry per estimate time."""
 
@@ -77,6 +100,8 @@ class ModeTrack:
     explains (ct, arx), or the band's mean coherence (spectral)."""
     flags: FlagArray
     """`Flag` bits; 0 where the estimate is valid."""
+    model: TransferModel | None = None
+    """The fitted model per window (ct, arx, spectral), for display against the data."""
 
     @property
     def valid(self) -> NDArray[np.bool_]:

@@ -17,7 +17,14 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import signal
 from trfc.identification.lsq import batched_lstsq
-from trfc.identification.modes import Flag, FlagArray, ModeTrack, continuous_mode, refuse
+from trfc.identification.modes import (
+    Flag,
+    FlagArray,
+    ModeTrack,
+    TransferModel,
+    continuous_mode,
+    refuse,
+)
 from trfc.identification.settings import SubsystemSettings
 from trfc.identification.windows import Windows
 
@@ -70,6 +77,7 @@ def spectral_track(
     taper = signal.get_window("hann", nperseg)
     n = windows.end_s.size
     f0, std, zeta, quality = (np.full(n, np.nan) for _ in range(4))
+    theta, cov_a = np.full((n, 4), np.nan), np.full((n, 2, 2), np.nan)  # [a1, a0, b1, b0]
     flags = base_flags.copy()
     covered = np.flatnonzero(windows.covered)
     frames_u, frames_y = windows.frame(u), windows.frame(y)
@@ -86,7 +94,7 @@ def spectral_track(
             h = (sxy / sxx)[:, band]
             coh = (np.abs(sxy) ** 2 / (sxx * syy))[:, band]
         peak, prominence = _peak(f_band, np.asarray(np.abs(h), dtype=np.float64))
-        a1, a0, cov_a0 = _fit(
+        theta[idx], cov_a[idx] = _fit(
             f_band,
             h,
             np.asarray(coh, dtype=np.float64),
@@ -94,6 +102,7 @@ def spectral_track(
             n_segments=nseg,
             oversampling=nfft / nperseg,
         )
+        a1, a0, cov_a0 = theta[idx, 0], theta[idx, 1], cov_a[idx, 1, 1]
         freq0, damping = continuous_mode(a1, a0)
         with np.errstate(invalid="ignore", divide="ignore"):
             sd = freq0 * np.sqrt(cov_a0) / (2 * a0)
@@ -115,7 +124,13 @@ def spectral_track(
         peak_hz=np.concatenate(peaks) if peaks else np.empty(0),
         prominence=np.concatenate(proms) if proms else np.empty(0),
     )
-    return ModeTrack("spectral", f0, std, zeta, quality, flags), spectra
+    model = TransferModel(
+        "s",
+        numerator=theta[:, 2:],
+        denominator=np.column_stack([np.ones(n), theta[:, :2]]),
+        denominator_cov=cov_a,
+    )
+    return ModeTrack("spectral", f0, std, zeta, quality, flags, model), spectra
 
 
 def _band_mean(coh: FloatArray) -> FloatArray:
@@ -172,8 +187,11 @@ def _fit(
     *,
     n_segments: int,
     oversampling: float,
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Sanathanan-Koerner fit of (b1 s + b0)/(s² + a1 s + a0): a1, a0 and var(a0) per row."""
+) -> tuple[FloatArray, FloatArray]:
+    """Sanathanan-Koerner fit of (b1 s + b0)/(s² + a1 s + a0) per row.
+
+    Returns [a1, a0, b1, b0], shape (rows, 4), and the covariance of [a1, a0] (rows, 2, 2).
+    """
     s = 2j * np.pi * f[None, :]
     gamma2 = np.clip(np.nan_to_num(coh), 1e-3, 0.999)
     h = np.nan_to_num(h)
@@ -192,5 +210,5 @@ def _fit(
         a_prev = s**2 + a1[:, None] * s + a0[:, None]
         a_prev = np.where(np.isfinite(a_prev), a_prev, 1.0)
     # Zero-padded and Hann-tapered bins are correlated: widen by the bins per independent one.
-    cov_a0 = fit.covariance[:, 1, 1] * oversampling * HANN_BIN_CORRELATION
-    return fit.theta[:, 0], fit.theta[:, 1], cov_a0
+    cov_a = fit.covariance[:, :2, :2] * oversampling * HANN_BIN_CORRELATION
+    return fit.theta, cov_a
