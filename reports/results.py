@@ -32,6 +32,8 @@ RESULT_FILES = (
     "summary.json",
     "spectra_steering.parquet",
     "spectra_wheel.parquet",
+    "windows_steering.parquet",
+    "windows_wheel.parquet",
 )
 
 
