@@ -75,11 +75,14 @@ class Access:
 
     def refusal(self, request: Request) -> str | None:
         """Why `request` is refused, or None to let it through."""
-        host = request.headers.get("Host", "")
+        hosts, origins = request.headers.get_all("Host"), request.headers.get_all("Origin")
+        if len(hosts) != 1 or len(origins) > 1:
+            return "a request needs exactly one Host and at most one Origin header"
+        host = hosts[0]
         if self.token is None and _host_name(host) not in LOOPBACK_NAMES:
             return f"Host {host!r} is not this machine's loopback address"
         if request.headers.get("Upgrade", "").lower() == "websocket":
-            origin = request.headers.get("Origin")
+            origin = origins[0] if origins else None
             if origin is not None and origin.rstrip("/") not in (
                 f"http://{host}",
                 f"https://{host}",

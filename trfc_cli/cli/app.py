@@ -411,7 +411,11 @@ def view(
     ] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="Port (the next free one if taken).")] = 8080,
     compare: Annotated[
-        Path | None, typer.Option(help="A second analysis folder to overlay.")
+        list[Path] | None,
+        typer.Option(
+            help="An analysis folder a client may overlay (repeatable; the first is overlaid "
+            "at the start). Folders of results under FOLDER are offered too; no others."
+        ),
     ] = None,
 ) -> None:
     """Open the interactive dashboard (μ, f0, spectra, 3D waterfall) in a browser; Ctrl-C stops."""
@@ -419,10 +423,21 @@ def view(
         _serve(folder, host=host, port=port, compare=compare)
 
 
-def _serve(folder: Path, *, host: str, port: int, compare: Path | None) -> None:
+def _serve(folder: Path, *, host: str, port: int, compare: list[Path] | None) -> None:
+    from trfc.viewer.access import is_loopback  # noqa: PLC0415
     from trfc.viewer.dashboard import serve  # noqa: PLC0415 - viser starts a server on import of use
 
     def ready(url: str) -> None:
+        if not is_loopback(host):
+            typer.secho(
+                f"WARNING: the dashboard is served on {host}, not only on this machine: anyone "
+                "who can reach this port and has the token in the URL below can read these "
+                "results. Share the URL only with people who may; use --host 127.0.0.1 to serve "
+                "this machine only.",
+                err=True,
+                fg="red",
+                bold=True,
+            )
         typer.echo(f"dashboard: {url} (Ctrl-C to stop)")
 
     serve(folder, host=host, port=port, compare=compare, on_ready=ready)
