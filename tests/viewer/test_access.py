@@ -1,5 +1,7 @@
 """Who may use the dashboard, and what a hostile client's values do (nothing to others)."""
 
+# ruff: noqa: S310, S104, S106 - local http URLs, a bind to all interfaces and a token are the subject
+
 import math
 import socket
 import threading
@@ -13,6 +15,8 @@ import viser
 import websockets.exceptions
 from trfc.viewer.access import Access, is_loopback
 from trfc.viewer.dashboard import Dashboard
+from websockets.datastructures import Headers
+from websockets.http11 import Request
 from websockets.sync.client import connect
 
 from tests.viewer.conftest import free_port
@@ -142,7 +146,7 @@ def test_off_loopback_a_token_is_required(demo):
 
 
 def test_a_non_loopback_bind_gets_a_token_by_itself(demo):
-    board = Dashboard(demo.folder / "paper", host="0.0.0.0", port=free_port())  # noqa: S104
+    board = Dashboard(demo.folder / "paper", host="0.0.0.0", port=free_port())
     try:
         assert board.token is not None and len(board.token) >= 32
         assert board.url.endswith(f"/?token={board.token}")
@@ -157,9 +161,6 @@ def test_a_non_loopback_bind_gets_a_token_by_itself(demo):
 
 
 def test_two_host_headers_are_refused():
-    from websockets.datastructures import Headers
-    from websockets.http11 import Request
-
     headers = Headers([("Host", "127.0.0.1:1"), ("Host", "evil.example")])
     assert "exactly one Host" in Access().refusal(Request("/", headers))
     assert Access().refusal(Request("/", Headers([("Host", "localhost:8080")]))) is None

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 from trfc.identification.identify import identify
-from trfc.identification.modes import Flag, MIN_INPUT_SHARE
+from trfc.identification.modes import MIN_INPUT_SHARE, Flag
 from trfc.viewer.window import model_f0, model_response
 
 from tests.helpers import simulated
