@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 from trfc.reports.html import METHOD_COLOURS, REFITTED, refitted_track
+from trfc.reports.spectra import Spectra
 from trfc.viewer.folder import Results
 from trfc.viewer.window import h1_band, model_response
 from viser import uplot
@@ -167,6 +168,43 @@ def f0_chart(results: Results, name: str, rows: NDArray[np.int64], index: int) -
     )
 
 
+def _padded(values: FloatArray, margin: float = 0.08) -> tuple[float, float]:
+    """The span of the finite `values`, widened by `margin` of it on each side."""
+    finite = values[np.isfinite(values)]
+    if finite.size == 0:
+        return (0.0, 1.0)
+    lo, hi = float(finite.min()), float(finite.max())
+    pad = margin * max(hi - lo, abs(hi), 1e-12)
+    return (lo - pad, hi + pad)
+
+
+def magnitude_range(spec: Spectra) -> tuple[float, float]:
+    """One |H1| axis for every window of a subsystem [rad/s per A]: windows compare by eye.
+
+    (Fixed ranges also keep uPlot from auto-ranging charts built in a hidden tab to nothing.)
+    """
+    finite = spec.magnitude[np.isfinite(spec.magnitude) & (spec.magnitude > 0)]
+    if finite.size == 0:
+        return (1e-3, 1.0)
+    lo, hi = np.percentile(finite, [0.5, 99.5])
+    return (_nice_log(float(lo) / 3, down=True), _nice_log(float(hi) * 3, down=False))
+
+
+def _nice_log(value: float, *, down: bool) -> float:
+    """The 1-2-5 value next below (or above) `value` > 0."""
+    decade = 10.0 ** math.floor(math.log10(value))
+    steps = [m * decade for m in (1, 2, 5, 10)]
+    return max(v for v in steps if v <= value) if down else min(v for v in steps if v >= value)
+
+
+def trace_range(traces: NDArray[np.float32]) -> tuple[float, float]:
+    """A symmetric axis for a signal with its window means removed, over all windows."""
+    centred = traces - np.nanmean(traces, axis=1, keepdims=True)
+    finite = np.abs(centred[np.isfinite(centred)])
+    top = float(np.percentile(finite, 99.9)) * 1.15 if finite.size else 1.0
+    return (-top, top)
+
+
 def frequency_grid(bins: FloatArray) -> tuple[FloatArray, NDArray[np.int64]]:
     """The bins and `MODEL_POINTS` log-spaced frequencies over them, sorted; where the bins are."""
     fine = np.geomspace(bins[0], bins[-1], MODEL_POINTS)
@@ -268,7 +306,7 @@ def frf_charts(
         tuple(np.asarray(d, dtype=np.float64) for d in mag_data),
         tuple(mag_series),
         f"{name}: |H1| [rad/s per A] with ±2σ band, fitted models",
-        scales={"x": x_scale, "y": uplot.Scale(distr=3)},
+        scales={"x": x_scale, "y": uplot.Scale(distr=3, range=magnitude_range(spec))},
         axes=(x_axis, uplot.Axis(label="|H1| [rad/s per A]", size=60)),
         bands=(uplot.Band(series=(3, 4), fill="rgba(34,34,34,0.12)"),),
         sync=sync,
@@ -276,9 +314,9 @@ def frf_charts(
     phase = Chart(
         tuple(np.asarray(d, dtype=np.float64) for d in phase_data),
         tuple(phase_series),
-        f"{name}: phase of H1 [deg]",
+        f"{name}: phase of H1 [°]",
         scales={"x": x_scale, "y": uplot.Scale(range=(-180.0, 180.0))},
-        axes=(x_axis, uplot.Axis(label="phase [deg]", size=60)),
+        axes=(x_axis, uplot.Axis(label="phase [°]", size=60)),
         sync=sync,
     )
     coherence = Chart(
@@ -325,7 +363,10 @@ def trace_charts(results: Results, name: str, index: int) -> tuple[Chart, Chart]
                     line("ct prefilter F(s)", "#1f77b4", width=2),
                 ),
                 f"{name}: {what} [{unit}] in the window",
-                scales={"x": uplot.Scale(time=False)},
+                scales={
+                    "x": uplot.Scale(time=False),
+                    "y": uplot.Scale(range=trace_range(spec.traces[raw_key])),
+                },
                 axes=(
                     uplot.Axis(label="time before window end [s]"),
                     uplot.Axis(label=f"{what} [{unit}]", size=60),
@@ -387,6 +428,9 @@ def calibration_chart(results: Results, name: str, index: int) -> Chart | None:
             dots("selected window", COLOURS["cursor"], 12),
         ),
         f"{name}: f0² [Hz²] against μ [1] ({cal.get('method', '?')} method)",
-        scales={"x": uplot.Scale(time=False, range=(0.0, 1.5))},
+        scales={
+            "x": uplot.Scale(time=False, range=(0.0, 1.5)),
+            "y": uplot.Scale(range=_padded(np.concatenate([ys, fitted]))),
+        },
         axes=(uplot.Axis(label="μ [1]"), uplot.Axis(label="f0² [Hz²]", size=60)),
     )

@@ -54,6 +54,10 @@ HEIGHTS = {
 """Chart heights [px]."""
 _PARALLEL = 1e-9
 """A click ray this close to parallel with the waterfalls' floor misses it."""
+VIEWER_FOV_RAD = 1.309
+"""viser's default vertical field of view (75°) [rad]."""
+NARROWEST_VIEW = 0.34
+"""Width over height of the 3D view at 1280 x 800 with both panels docked."""
 MAX_COMPARE_DEPTH = 3
 """Folder levels under the served folder searched for analysis folders to compare."""
 
@@ -352,10 +356,13 @@ class Dashboard:
             surfaces[name] = scene.add_waterfall(api, spec, k, track)
         api.on_click()(self._on_scene_click)
         depth = len(surfaces) * (scene.SIZE[1] + scene.GAP) - scene.GAP
-        centre = (scene.SIZE[0] / 2, scene.SIZE[1] - depth / 2, 0.5)
-        self.server.initial_camera.look_at = centre
-        # from above and a little in front: reads as a spectrogram; drag to tilt for the relief
-        self.server.initial_camera.position = (centre[0], centre[1] - 5.0, 16.0)
+        self.view_centre = (scene.SIZE[0] / 2 - 0.6, scene.SIZE[1] - depth / 2 - 0.5, 0.5)
+        self.view_extent = (scene.SIZE[0] + 3.0, depth + 2.5)  # with the tick labels
+        self.server.initial_camera.look_at = self.view_centre
+        # framed for the narrowest view the layout leaves (272 x 800 px at 1280 x 800)
+        self.server.initial_camera.position = scene.camera_position(
+            self.view_centre, self.view_extent, VIEWER_FOV_RAD, NARROWEST_VIEW
+        )
         return surfaces
 
     def _on_scene_click(self, event: viser.SceneClickEvent) -> None:

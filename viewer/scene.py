@@ -255,3 +255,20 @@ def selection_points(s: Surface, spec: Spectra, time_s: float) -> FloatArray:
     profile = np.stack([points[:-1], points[1:]], axis=1)
     post = np.array([[[x, s.y0, 0.0], [x, s.y0, SIZE[2]]]])
     return np.concatenate([profile, post]).astype(np.float64)
+
+
+VIEW_DIRECTION = (0.0, -0.3, 1.0)
+"""From the scene's centre towards the camera: from above, a little in front (reads as a
+spectrogram; drag to tilt and see the relief)."""
+
+
+def camera_position(
+    centre: tuple[float, float, float], extent: tuple[float, float], fov_rad: float, aspect: float
+) -> tuple[float, float, float]:
+    """Where the camera looks at `centre` from so that `extent` (x, y) fills the view (pure)."""
+    half_v = fov_rad / 2
+    half_h = math.atan(math.tan(half_v) * max(aspect, 0.2))
+    distance = max(extent[0] / 2 / math.tan(half_h), extent[1] / 2 / math.tan(half_v))
+    d = np.asarray(VIEW_DIRECTION) / np.linalg.norm(VIEW_DIRECTION)
+    x, y, z = (np.asarray(centre) + d * distance).tolist()
+    return (x, y, z)

@@ -1,25 +1,31 @@
-"""The viser dashboard in headless Chromium: connects, draws, follows the selector; and its server."""
+# ruff: noqa: S104 - serving on all interfaces is what one test checks
+"""The dashboard in headless Chromium: layout at two sizes, every selection path, the keyboard
+and the 3D camera, the tabs; and its server (ports, Ctrl-C, downloads, compare)."""
 
 import contextlib
+import os
 import signal
 import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from trfc.cli.demo import run_demo
-from trfc.viewer.dashboard import WATERFALL_SIZE, Dashboard
+from trfc.viewer import scene
+from trfc.viewer.dashboard import Dashboard, Session
+from trfc.viewer.window import model_response
 
 from tests.browser import browser_page
+from tests.viewer.conftest import free_port
 
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+DRAWN = (
+    "[...document.querySelectorAll('.uplot')].filter(u =>"
+    " [...u.querySelectorAll('canvas')].some(c => c.width > 100 && c.height > 50)).length"
+)
+SIZES = ((1600, 1000), (1280, 800))
 
 
 def _bindable(port: int) -> bool:
@@ -31,92 +37,176 @@ def _bindable(port: int) -> bool:
         return True
 
 
-@pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    return run_demo(tmp_path_factory.mktemp("view") / "d")
+def _shown(page, k, n):
+    page.wait_for_function(
+        f"document.body.innerText.includes('({k} of {n})')", timeout=15000, polling=20
+    )
 
 
-@pytest.fixture
-def dashboard(demo):
-    board = Dashboard(demo.folder / "paper", port=_free_port())
-    yield board
-    board.stop()
-
-
-DRAWN = (
-    "[...document.querySelectorAll('.uplot')].filter(u =>"
-    " [...u.querySelectorAll('canvas')].some(c => c.width > 100 && c.height > 50)).length"
-)
-
-
-def _open(page, url):
-    page.goto(url)
+def _open(page, board):
+    page.goto(board.url)
     page.wait_for_function("!document.body.innerText.includes('Connecting')", timeout=30000)
-    page.wait_for_function(f"{DRAWN} >= 3", timeout=30000)
+    n = len(board.results.table)
+    _shown(page, n // 2 + 1, n)
+    page.wait_for_function(f"{DRAWN} >= 5", timeout=30000)
+    _wait(lambda: len(board.sessions) == 1)
+    return next(iter(board.sessions.values()))
 
 
-def test_page_connects_and_charts_are_drawn(dashboard):
+def _wait(predicate, timeout=15.0):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.05)
+
+
+def _box(page, title):
+    """Bounding box of the plot area of the uPlot chart titled `title`."""
+    return page.evaluate(
+        "t => { const u = [...document.querySelectorAll('.uplot')].find(u =>"
+        " (u.querySelector('.u-title') || {}).textContent === t);"
+        " const r = u.querySelector('.u-over').getBoundingClientRect();"
+        " return {x: r.x, y: r.y, width: r.width, height: r.height}; }",
+        title,
+    )
+
+
+def _screenshot(page, tmp_path, name):
+    path = tmp_path / name
+    for note in page.locator(".mantine-Notification-closeButton").all():
+        note.click()  # "software WebGL" notices of the headless browser
+    page.screenshot(path=path)
+    folder = os.environ.get("TRFC_SCREENSHOTS")
+    if folder:
+        page.screenshot(path=Path(folder) / name)
+    assert path.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(("width", "height"), SIZES)
+def test_layout_is_readable(dashboard, tmp_path, width, height):
+    with browser_page(width, height) as page:
+        _open(page, dashboard)
+        mag = _box(page, "steering: |H1| [rad/s per A] with ±2σ band, fitted models")
+        phase = _box(page, "steering: phase of H1 [°]")
+        coherence = _box(page, "steering: coherence γ² [1]")
+        canvas = page.evaluate(
+            "Math.max(...[...document.querySelectorAll('canvas')].filter(c => !c.closest('.uplot'))"
+            ".map(c => c.getBoundingClientRect().width))"
+        )
+        text = page.inner_text("body")
+        _screenshot(page, tmp_path, f"dashboard-{width}x{height}.png")
+    # separate charts on one frequency axis: the same plot-area columns, stacked
+    assert mag["width"] >= 450
+    for other in (phase, coherence):
+        assert other["x"] == pytest.approx(mag["x"], abs=1)
+        assert other["width"] == pytest.approx(mag["width"], abs=1)
+    assert mag["y"] < phase["y"] < coherence["y"]
+    assert canvas >= 250  # the 3D waterfall keeps room between the panels
+    for expected in ("current std [A]", "input share [1]", "model f0 [Hz]", "± ", "ζ [1]"):
+        assert expected in text
+
+
+def test_every_selection_path_moves_the_window(dashboard):
+    n = len(dashboard.results.table)
     with browser_page(1600, 1000) as page:
-        _open(page, dashboard.url)
-        page.get_by_text("Spectrum of the window, wheel").scroll_into_view_if_needed()
-        page.wait_for_function(f"{DRAWN} >= 4", timeout=10000)
-        charts = page.evaluate(
-            "[...document.querySelectorAll('.uplot')].map(u => ({"
-            " title: (u.querySelector('.u-title') || {}).textContent || '',"
-            " drawn: [...u.querySelectorAll('canvas')].some(c => c.width > 100 && c.height > 50) }))"
-        )
-        webgl = page.evaluate(
-            "[...document.querySelectorAll('canvas')].some(c => !c.closest('.uplot') && c.width > 300)"
-        )
-    drawn = {c["title"] for c in charts if c["drawn"]}
-    assert "μ [1] against time [s]" in drawn
-    assert any(t.startswith("steering f0 [Hz]") for t in drawn)
-    assert any(t.startswith("wheel: |H1|") for t in drawn)
-    assert webgl  # the 3D waterfall's canvas
-
-
-def test_moving_the_selector_changes_the_window(dashboard):
-    with browser_page(1600, 1000) as page:
-        _open(page, dashboard.url)
-        before_index = dashboard.index
-        before = page.inner_text("body")
-        assert f"(estimate {before_index + 1} of " in before
-        slider = page.locator("[role=slider]").first
-        slider.focus()
-        for _ in range(5):
-            slider.press("ArrowRight")
-        page.wait_for_function(
-            f"document.body.innerText.includes('(estimate {before_index + 6} of ')", timeout=10000
-        )
-        assert dashboard.index == before_index + 5
-        # the keyboard way the README gives: ↑ in the number box beside the slider
+        session = _open(page, dashboard)
+        start = session.index
+        page.get_by_role("button", name="next ▶").click()
+        _shown(page, start + 2, n)
+        page.get_by_role("button", name="◀ previous").click()
+        page.get_by_role("button", name="◀ previous").click()
+        _shown(page, start, n)
         number_box = page.locator(".mantine-NumberInput-input").first
-        for _ in range(2):
+        for _ in range(3):
             number_box.press("ArrowUp")
-        page.wait_for_function(
-            f"document.body.innerText.includes('(estimate {before_index + 8} of ')", timeout=10000
-        )
-        assert dashboard.index == before_index + 7
-        # a click on the slider's track picks the window at that fraction of the log
+        _shown(page, start + 3, n)
+        assert session.index == start + 2
         track = page.locator(".mantine-Slider-root").first.bounding_box()
         page.mouse.click(track["x"] + 0.25 * track["width"], track["y"] + track["height"] / 2)
-        page.wait_for_function(
-            f"!document.body.innerText.includes('(estimate {before_index + 8} of ')", timeout=10000
+        _wait(lambda: abs(session.index - 0.25 * (n - 1)) < 0.05 * n)
+        # a click on a waterfall: the ray straight down at 75 % of the steering time axis
+        surface = dashboard.surfaces["steering"]
+        x = 0.75 * scene.SIZE[0]
+        event = SimpleNamespace(
+            client_id=session.client.client_id,
+            ray_origin=(x, surface.y0 + 1.0, 5.0),
+            ray_direction=(0.0, 0.0, -1.0),
         )
-        n = len(dashboard.results.table)
-        assert abs(dashboard.index - 0.25 * (n - 1)) < 0.05 * n
-    # the spectrum shown is that window's
+        dashboard._on_scene_click(event)
+        chosen = float(dashboard.results.table["time_s"].iloc[session.index])
+        assert chosen == pytest.approx(surface.time_at(x), abs=0.05)
+        _shown(page, session.index + 1, n)
+    # what the charts show is that window's
     spec = dashboard.results.spectra["steering"]
-    time_s = float(dashboard.results.table["time_s"].iloc[dashboard.index])
-    row = int(np.argmin(np.abs(spec.time_s - time_s)))
-    np.testing.assert_allclose(dashboard.spectrum_charts["steering"].data[1], spec.magnitude[row])
+    row = int(np.argmin(np.abs(spec.time_s - chosen)))
+    np.testing.assert_allclose(
+        session.frf["steering"][0].data[1][np.isfinite(session.frf["steering"][0].data[1])],
+        spec.magnitude[row],
+        rtol=1e-6,
+    )
+    window = dashboard.results.windows["steering"]
+    ct = window.methods["ct"].model
+    shown = session.frf["steering"][0].data
+    ct_column = 5  # after x, bins, joined, +2σ, -2σ
+    expected = np.abs(model_response(ct, int(spec.window[row]), shown[0]))
+    np.testing.assert_allclose(shown[ct_column], expected, rtol=1e-6)
+
+
+def test_arrow_keys_in_the_number_box_do_not_turn_the_camera(dashboard):
+    n = len(dashboard.results.table)
+    with browser_page(1600, 1000) as page:
+        session = _open(page, dashboard)
+        camera = session.client.camera
+        time.sleep(1.0)  # let the first camera reports settle
+        before = np.array(camera.position)
+        start = session.index
+        number_box = page.locator(".mantine-NumberInput-input").first
+        number_box.focus()
+        for _ in range(5):
+            page.keyboard.down("ArrowUp")
+            time.sleep(0.15)  # held, as a user's key: the camera would move all that time
+            page.keyboard.up("ArrowUp")
+        _shown(page, start + 6, n)
+        time.sleep(0.5)
+        after_keys = np.array(camera.position)
+        # the control: the same key held outside a form field turns viser's camera
+        page.locator("body").click(position={"x": 5, "y": 990})
+        page.keyboard.down("ArrowLeft")
+        time.sleep(0.6)
+        page.keyboard.up("ArrowLeft")
+        _wait(lambda: not np.allclose(np.array(camera.position), before, atol=1e-3), timeout=5)
+    np.testing.assert_allclose(after_keys, before, atol=1e-6)
+    assert session.index == start + 5
+
+
+def test_tabs_over_time_calibration_and_summary(dashboard, tmp_path):
+    with browser_page(1600, 1000) as page:
+        _open(page, dashboard)
+        page.get_by_role("tab", name="over time").click()
+        page.wait_for_function(
+            "[...document.querySelectorAll('.u-title')].some(t => t.textContent === 'μ [1] against time [s]')",
+            timeout=10000,
+        )
+        assert _box(page, "μ [1] against time [s]")["width"] >= 450
+        _screenshot(page, tmp_path, "dashboard-over-time.png")
+        page.get_by_role("tab", name="calibration").click()
+        title = "steering: f0² [Hz²] against μ [1] (ct method)"
+        page.wait_for_function(
+            f"[...document.querySelectorAll('.u-title')].some(t => t.textContent === '{title}')",
+            timeout=10000,
+        )
+        assert _box(page, title)["width"] >= 450
+        _screenshot(page, tmp_path, "dashboard-calibration.png")
+        page.get_by_role("tab", name="summary").click()
+        page.wait_for_function("document.body.innerText.includes('SHA-256')", timeout=10000)
 
 
 def test_loopback_only_by_default_and_port_freed_on_stop(demo):
-    port = _free_port()
+    port = free_port()
     board = Dashboard(demo.folder / "paper", port=port)
     assert board.server.get_host() == "127.0.0.1"
     assert board.url == f"http://127.0.0.1:{port}"
+    assert board.token is None
     others = {
         ip for *_, (ip, *_) in socket.getaddrinfo(socket.gethostname(), None, socket.AF_INET)
     } - {"127.0.0.1"}
@@ -147,34 +237,44 @@ def test_taken_port_moves_to_the_next_and_says_so(demo):
             board.stop()
 
 
-def test_click_on_a_waterfall_selects_that_time(dashboard):
-    name = "steering"
-    t_lo, t_hi, y0 = dashboard._scene_extent[name]
-    target = t_lo + 0.75 * (t_hi - t_lo)
-    x = 0.75 * WATERFALL_SIZE[0]
-    event = SimpleNamespace(ray_origin=(x, y0 + 1.0, 5.0), ray_direction=(0.0, 0.0, -1.0))
-    dashboard._on_scene_click(event)
-    chosen = float(dashboard.results.table["time_s"].iloc[dashboard.index])
-    assert chosen == pytest.approx(target, abs=0.05)
+def test_compare_offers_only_the_allowed_folders(dashboard, demo):
+    assert list(dashboard.compare_choices.values()) == [(demo.folder / "copy").resolve()]
+    session = _Headless(dashboard)
+    session.load_compare(str(demo.folder / "copy"))
+    assert session.compare is not None
+    assert "overlaid" in session.compare_text.content
+    for hostile in ("/etc", str(demo.folder / "paper" / ".."), 12, None):
+        session.load_compare(hostile)
+        assert "not offered" in session.compare_text.content
 
 
-def test_compare_overlays_a_second_folder(dashboard, demo, tmp_path):
-    dashboard.load_compare(demo.folder / "paper")
-    compare = dashboard.mu_chart.data[-2]
-    assert np.isfinite(compare).mean() > 0.5
-    dashboard.load_compare(tmp_path)
-    assert "cannot load" in dashboard.compare_text.content
+class _Headless:
+    """The compare logic of a session, without a browser (only what load_compare touches)."""
+
+    def __init__(self, board):
+        self.board, self.compare = board, None
+        self.compare_text = SimpleNamespace(content="")
+        self.load_compare = Session.load_compare.__get__(self)
+        self._lock = contextlib.nullcontext()
+        self.client = SimpleNamespace(atomic=contextlib.nullcontext)
+
+    def _show_window(self):
+        pass
+
+    def _move_cursors(self):
+        pass
 
 
 def test_download_sends_the_results(dashboard):
     sent = []
     client = SimpleNamespace(send_file_download=lambda name, content: sent.append((name, content)))
-    dashboard._download(SimpleNamespace(client=client), "results.csv")
+    holder = SimpleNamespace(results=dashboard.results)
+    Session.download(holder, SimpleNamespace(client=client), "results.csv")
     assert sent == [("results.csv", (dashboard.results.folder / "results.csv").read_bytes())]
 
 
 def test_trfc_view_prints_the_bound_url_and_stops_on_ctrl_c(demo):
-    port = _free_port()
+    port = free_port()
     command = [
         sys.executable,
         "-m",
@@ -194,9 +294,40 @@ def test_trfc_view_prints_the_bound_url_and_stops_on_ctrl_c(demo):
                 line = proc.stdout.readline()
             assert line.strip() == f"dashboard: http://127.0.0.1:{port} (Ctrl-C to stop)"
             proc.send_signal(signal.SIGINT)
-            proc.communicate(timeout=20)
+            _, err = proc.communicate(timeout=20)
             assert proc.returncode == 0
+            assert "WARNING" not in err
         finally:
             with contextlib.suppress(ProcessLookupError):
                 proc.kill()
     assert _bindable(port)
+
+
+def test_trfc_view_off_loopback_warns_and_prints_a_token(demo):
+    port = free_port()
+    command = [
+        sys.executable,
+        "-m",
+        "trfc",
+        "view",
+        str(demo.folder / "paper"),
+        "--port",
+        str(port),
+        "--host",
+        "0.0.0.0",
+    ]
+    with subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    ) as proc:
+        try:
+            line = ""
+            deadline = time.monotonic() + 60
+            while not line.startswith("dashboard:") and time.monotonic() < deadline:
+                line = proc.stdout.readline()
+            assert line.startswith(f"dashboard: http://0.0.0.0:{port}/?token=")
+            proc.send_signal(signal.SIGINT)
+            _, err = proc.communicate(timeout=20)
+            assert "WARNING: the dashboard is served on 0.0.0.0" in err
+        finally:
+            with contextlib.suppress(ProcessLookupError):
+                proc.kill()

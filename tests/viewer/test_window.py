@@ -1,0 +1,153 @@
+"""The dashboard's pure data preparation: model responses, the H1 band, ζ's uncertainty,
+gates against thresholds, chart data, the scene's geometry."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import signal
+from trfc.errors import InputFileError
+from trfc.identification.modes import Flag, TransferModel
+from trfc.reports.spectra import MethodWindows, Thresholds, WindowTable
+from trfc.viewer import charts, scene
+from trfc.viewer.dashboard import scene_click_time
+from trfc.viewer.folder import load_results
+from trfc.viewer.window import gates, h1_band, model_f0, model_response, zeta_std
+
+F0, ZETA = 2.0, 0.1
+W0 = 2 * math.pi * F0
+
+
+def _second_order(domain="s", rate=None):
+    """H = b0 / (s² + 2ζω0 s + ω0²), continuous, or its exact-at-the-samples ZOH discretisation."""
+    if domain == "s":
+        return TransferModel("s", np.array([[0.0, W0**2]]), np.array([[1.0, 2 * ZETA * W0, W0**2]]),
+                             denominator_cov=np.array([[[0.04, 0.0], [0.0, 1.0]]]))  # fmt: skip
+    num, den, _ = signal.cont2discrete(
+        ([W0**2], [1.0, 2 * ZETA * W0, W0**2]), 1 / rate, method="bilinear"
+    )
+    return TransferModel("z", np.atleast_2d(num[0]), np.atleast_2d(den), rate_hz=rate)
+
+
+def test_continuous_model_response_is_the_textbook_one():
+    f = np.array([0.0, F0, 20 * F0])
+    h = model_response(_second_order(), 0, f)
+    assert h[0] == pytest.approx(1.0)  # static gain b0 / a0
+    assert abs(h[1]) == pytest.approx(1 / (2 * ZETA))  # resonance: 1 / 2ζ
+    assert np.angle(h[1]) == pytest.approx(-math.pi / 2)
+    assert abs(h[2]) == pytest.approx(1 / 400, rel=0.01)  # -40 dB/decade
+    assert model_f0(_second_order(), 0) == pytest.approx(F0)
+
+
+def test_discrete_model_response_matches_the_continuous_one_in_the_band():
+    # the bilinear map warps frequency by (π f / fs)² / 3: 0.005 % at 2 Hz and 500 Hz, which
+    # the resonance (Q = 5) magnifies to about 0.05 % in |H|
+    f = np.geomspace(0.3, 5.0, 50)
+    hz = model_response(_second_order("z", 500.0), 0, f)
+    hs = model_response(_second_order(), 0, f)
+    np.testing.assert_allclose(np.abs(hz), np.abs(hs), rtol=0.002)
+
+
+def test_unfitted_window_gives_nan():
+    model = TransferModel("s", np.full((1, 2), np.nan), np.full((1, 3), np.nan))
+    assert np.isnan(model_response(model, 0, np.array([1.0]))).all()
+    assert math.isnan(zeta_std(model, 0)) and math.isnan(model_f0(model, 0))
+
+
+def test_h1_band_is_bendat_and_piersol():
+    mag, coh = np.array([2.0, 2.0, 2.0]), np.array([0.999999, 0.5, 0.1])
+    lower, upper = h1_band(mag, coh, segments=3)
+    eps = np.sqrt((1 - coh) / (2 * 3 * coh))
+    np.testing.assert_allclose(upper, 2.0 * np.exp(2 * eps))
+    np.testing.assert_allclose(lower * upper, 4.0)  # symmetric on a log axis
+    assert upper[0] == pytest.approx(2.0, rel=1e-3)  # perfect coherence: no band
+    assert (np.diff(upper) > 0).all()  # widens as coherence falls
+
+
+def test_zeta_std_propagates_the_covariance():
+    # ζ = a1 / (2√a0); with var(a0) only, σζ = a1 σa0 / (4 a0^1.5)
+    model = _second_order()
+    a1, a0 = 2 * ZETA * W0, W0**2
+    expected = math.hypot(0.2 / (2 * math.sqrt(a0)), a1 * 1.0 / (4 * a0**1.5))
+    assert zeta_std(model, 0) == pytest.approx(expected)
+
+
+def _table(flags, quality, input_std, threshold=0.1):
+    n = len(flags)
+    track = MethodWindows(np.full(n, 2.0), np.full(n, 0.01), np.full(n, 0.1), np.array(quality),
+                          np.array(flags, dtype=np.int64), None)  # fmt: skip
+    return WindowTable(
+        "steering", np.arange(n, dtype=float),
+        {"input_std_a": np.array(input_std), "yaw_rate_max": np.full(n, np.nan),
+         "speed_mean_mps": np.full(n, np.nan), "acceleration_mps2": np.full(n, np.nan)},
+        {"ct": track},
+        Thresholds(threshold, 0.1, 2.0, 1.0, 0.5, 0.2, (0.3, 5.0)),
+    )  # fmt: skip
+
+
+def test_gates_report_value_rule_and_verdict():
+    table = _table([0, int(Flag.LOW_EXCITATION | Flag.POOR_FIT)], [0.9, 0.05], [0.3, 0.05])
+    ok, bad = gates(table, 0, "ct"), gates(table, 1, "ct")
+    assert [g.what for g in ok] == [
+        "current std [A]",
+        "input share [1]",
+        "model f0 [Hz]",
+    ]  # no speed signal
+    assert not any(g.raised for g in ok)
+    raised = {g.flag: g for g in bad if g.raised}
+    assert set(raised) == {"low_excitation", "poor_fit"}
+    assert raised["low_excitation"].value == 0.05 and raised["low_excitation"].threshold == "≥ 0.1"
+    assert raised["poor_fit"].value == 0.05 and raised["poor_fit"].threshold == "≥ 0.2"
+
+
+def test_scene_geometry():
+    assert list(scene.nice_ticks(0.0, 18.0)) == [0.0, 5.0, 10.0, 15.0]
+    assert list(scene.log_ticks(0.3, 5.0)) == [0.5, 1.0, 2.0, 5.0]
+    s = scene.Surface(
+        "steering", -6.0, (0.0, 100.0), (0.3, 5.0), (-10.0, 10.0), np.geomspace(0.3, 5, 4)
+    )
+    assert float(s.x(50.0)) == pytest.approx(scene.SIZE[0] / 2)
+    assert float(s.y(0.3)) == pytest.approx(-6.0) and float(s.y(5.0)) == pytest.approx(
+        -6.0 + scene.SIZE[1]
+    )
+    assert s.time_at(-3.0) == 0.0 and s.time_at(99.0) == 100.0  # clipped to the span
+    surfaces = {"steering": s}
+    assert scene_click_time(surfaces, (5.0, -4.0, 3.0), (0.0, 0.0, -1.0)) == pytest.approx(50.0)
+    for origin, direction in (((5.0, -4.0, 3.0), (1.0, 0.0, 0.0)), ((5.0, -4.0, 3.0), (0.0, 0.0, 1.0)),
+                              ((math.nan, 0.0, 3.0), (0.0, 0.0, -1.0))):  # fmt: skip
+        assert scene_click_time(surfaces, origin, direction) is None  # parallel, away, not a number
+    _, faces = scene.surface_mesh(
+        s, np.array([0.0, 50.0, 100.0]), np.array([[-10.0] * 4, [0.0] * 4, [10.0] * 4])
+    )
+    assert (
+        sum(f.shape[0] for f in faces) == 2 * 2 * 3
+    )  # two triangles per cell, every cell coloured once
+
+
+def test_charts_of_the_demo(demo):
+    results = load_results(demo.folder / "paper")
+    index = len(results.table) // 2
+    mag, phase, coh = charts.frf_charts(results, "steering", index, None)
+    assert mag.data[0].size == phase.data[0].size == coh.data[0].size  # one frequency axis
+    assert [s["label"] for s in mag.series][5:] == [
+        "ct model",
+        "arx model",
+        "spectral (SK fit) model",
+    ]
+    bins = np.isfinite(mag.data[1])
+    assert (mag.data[3][bins] >= mag.data[1][bins] * (1 - 1e-6)).all()  # the band holds the data
+    cal = charts.calibration_chart(results, "steering", index)
+    assert np.isfinite(cal.data[1]).sum() == 2  # snow and cement
+    line = cal.data[2]
+    np.testing.assert_allclose(
+        line, 4.991 * cal.data[0] + 0.004, rtol=0.01, atol=0.01
+    )  # demo's fit
+
+
+def test_a_folder_that_is_not_results_is_one_error(tmp_path):
+    with pytest.raises(InputFileError, match=r"no results\.parquet and summary\.json"):
+        load_results(tmp_path)
+    (tmp_path / "results.parquet").write_bytes(b"not parquet")
+    (tmp_path / "summary.json").write_text("{}")
+    with pytest.raises(InputFileError, match="not readable as trfc analyze results"):
+        load_results(tmp_path)
