@@ -2,17 +2,18 @@
 
     python -m benchmarks.bench_viewer [--minutes N]
 
-Measures, in the browser: time from opening the page until it is usable (connected, time
-charts drawn) and, over 15 moves of the window selector each way (next button, a click on
-the slider's track, ↑ in the slider's number box, → on the slider's thumb), the median
-time until the page shows the new window (its text and spectrum arrive in the same
-update). Targets: usable within 3 s, updates within 100 ms.
+Measures, in the browser at 1600 x 1000: time from opening the page until it is usable
+(connected, the window's charts drawn, its text shown) and, over 15 moves of the window
+selector each way (next button, a click on the slider's track, ↑ in the slider's number
+box (the keyboard path), a click on the 3D waterfall, → on the slider's thumb), the median
+time until the page shows the new window (its text, charts and the waterfall's highlight
+arrive in one update). Targets: usable within 3 s, updates within 100 ms.
 
 Chromium here renders WebGL in software (SwiftShader). viser's keyboard camera controls
-take arrow keys from any element that is not an input field, so → on the slider's thumb
-also turns the 3D camera, and the frame that follows blocks the page's main thread
-(60 ms with an empty scene here, 100-500 ms with the waterfalls) before the new window
-can be shown: that path is measured and reported, not held to the target.
+take arrow keys from any element that is not a form field, so → on the slider's thumb
+also turns the 3D camera, and the frames that follow block the page's main thread before
+the new window can be shown: that path is measured and reported, not held to the target
+(the number box is the keyboard path the dashboard offers).
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ from tests.browser import browser_page
 
 THUMB_KEYS = "slider thumb, → key"
 DRAWN = "[...document.querySelectorAll('.uplot')].filter(u => [...u.querySelectorAll('canvas')].some(c => c.width > 100)).length"
+SHOWN = "document.body.innerText.includes('({} of {})')"
+CANVAS = "(() => {{ const c = [...document.querySelectorAll('canvas')].filter(c => !c.closest('.uplot')).sort((a, b) => b.width - a.width)[0].getBoundingClientRect(); return {{x: c.x, y: c.y, width: c.width, height: c.height}}; }})()"
 
 
 def results_folder(tmp: Path, minutes: int) -> Path:
@@ -62,32 +65,47 @@ def main(argv: list[str] | None = None) -> int:
                 page.wait_for_function(
                     "!document.body.innerText.includes('Connecting')", timeout=60000
                 )
-                page.wait_for_function(f"{DRAWN} >= 3", timeout=60000)
+                page.wait_for_function(SHOWN.format(rows // 2 + 1, rows), timeout=60000)
+                page.wait_for_function(f"{DRAWN} >= 5", timeout=60000)
                 usable = time.perf_counter() - start
-                # the page numbers estimates from 1; wait until it no longer shows the current one
-                moved = "![...document.querySelectorAll('p')].some(e => e.textContent.includes('(estimate {} of '))"
+                for note in page.locator(".mantine-Notification-closeButton").all():
+                    note.click()
+                session = next(iter(board.sessions.values()))
+                # the page numbers windows from 1; wait until it no longer shows the current one
+                moved = "!document.body.innerText.includes('({} of {})')"
                 latencies = {}
                 track_root = page.locator(".mantine-Slider-root").first
                 number_box = page.locator(".mantine-NumberInput-input").first
                 thumb = page.locator("[role=slider]").first
+                canvas = page.evaluate(CANVAS)
 
                 def track_click(k: int) -> None:  # a new spot on the track each time
                     track = track_root.bounding_box()  # where it is now: the panel may scroll
                     x = track["x"] + track["width"] * (0.3 + 0.02 * k)
                     page.mouse.click(x, track["y"] + track["height"] / 2)
 
+                def waterfall_click(k: int) -> None:  # across the view: a new time each click
+                    x = canvas["x"] + canvas["width"] * (0.3 + 0.03 * k)
+                    page.mouse.click(x, canvas["y"] + canvas["height"] * 0.4)
+
                 for label, act in (
                     ("next ▶ button", lambda _: page.get_by_role("button", name="next ▶").click()),
                     ("slider, mouse click on the track", track_click),
-                    ("slider's number box, ↑ key", lambda _: number_box.press("ArrowUp")),
+                    (
+                        "slider's number box, ↑ key (keyboard)",
+                        lambda _: number_box.press("ArrowUp"),
+                    ),
+                    ("3D waterfall, mouse click", waterfall_click),
                     (THUMB_KEYS, lambda _: thumb.press("ArrowRight")),
                 ):
                     times = []
                     for k in range(15):
-                        current = board.index + 1
+                        current = session.index + 1
                         start = time.perf_counter()
                         act(k)
-                        page.wait_for_function(moved.format(current), timeout=60000, polling=5)
+                        page.wait_for_function(
+                            moved.format(current, rows), timeout=60000, polling=5
+                        )
                         times.append(time.perf_counter() - start)
                     latencies[label] = times
         finally:

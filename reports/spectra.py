@@ -138,10 +138,6 @@ def write_spectra(analysis: Analysis, out_dir: Path) -> list[Path]:
     written = []
     times = analysis.identification.time_s
     for name, sub in analysis.identification.subsystems.items():
-        path = out_dir / f"windows_{name}.parquet"
-        with atomic_path(path, force=True) as tmp:
-            pq.write_table(_window_table(sub, times), tmp, compression="zstd")
-        written.append(path)
         spectra = sub.spectra
         if spectra is None or spectra.h1.shape[0] == 0:
             continue
@@ -168,6 +164,11 @@ def write_spectra(analysis: Analysis, out_dir: Path) -> list[Path]:
         path = out_dir / f"spectra_{name}.parquet"
         with atomic_path(path, force=True) as tmp:
             pq.write_table(table, tmp, compression="zstd")
+        written.append(path)
+    for name, sub in analysis.identification.subsystems.items():
+        path = out_dir / f"windows_{name}.parquet"
+        with atomic_path(path, force=True) as tmp:
+            pq.write_table(_window_table(sub, times), tmp, compression="zstd")
         written.append(path)
     return written
 
