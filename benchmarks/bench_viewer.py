@@ -25,6 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import viser
 from trfc.pipeline.analyze import analyze_log
 from trfc.reports.results import write_results
 from trfc.simulation.writers import write_drive
@@ -36,7 +37,7 @@ from tests.browser import browser_page
 THUMB_KEYS = "slider thumb, → key"
 DRAWN = "[...document.querySelectorAll('.uplot')].filter(u => [...u.querySelectorAll('canvas')].some(c => c.width > 100)).length"
 SHOWN = "document.body.innerText.includes('({} of {})')"
-CANVAS = "(() => {{ const c = [...document.querySelectorAll('canvas')].filter(c => !c.closest('.uplot')).sort((a, b) => b.width - a.width)[0].getBoundingClientRect(); return {{x: c.x, y: c.y, width: c.width, height: c.height}}; }})()"
+CANVAS = "(() => { const c = [...document.querySelectorAll('canvas')].filter(c => !c.closest('.uplot')).sort((a, b) => b.width - a.width)[0].getBoundingClientRect(); return {x: c.x, y: c.y, width: c.width, height: c.height}; })()"
 
 
 def results_folder(tmp: Path, minutes: int) -> Path:
@@ -48,12 +49,48 @@ def results_folder(tmp: Path, minutes: int) -> Path:
     return out
 
 
+def baseline() -> tuple[float, list[float]]:
+    """viser alone, in the same browser at the same moment: a slider and a text it updates.
+
+    The time until that page is usable and the median latency of ↑ in the slider's number
+    box are what any viser dashboard costs here; the dashboard's numbers are given as
+    ratios to them (the machine's load changes both alike).
+    """
+    server = viser.ViserServer(host="127.0.0.1", port=8766, verbose=False)
+    slider = server.gui.add_slider("window", min=1, max=100000, step=1, initial_value=500)
+    text = server.gui.add_markdown("(500 of 100000)")
+    slider.on_update(lambda _: setattr(text, "content", f"({slider.value} of 100000)"))
+    try:
+        with browser_page(1600, 1000) as page:
+            start = time.perf_counter()
+            page.goto(f"http://127.0.0.1:{server.get_port()}")
+            page.wait_for_function(SHOWN.format(500, 100000), timeout=60000)
+            usable = time.perf_counter() - start
+            box = page.locator(".mantine-NumberInput-input").first
+            times = []
+            for _ in range(15):
+                current = int(slider.value)
+                start = time.perf_counter()
+                box.press("ArrowUp")
+                page.wait_for_function(SHOWN.format(current + 1, 100000), timeout=60000, polling=5)
+                times.append(time.perf_counter() - start)
+    finally:
+        server.stop()
+    return usable, times
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=int, default=60)
+    parser.add_argument(
+        "--results", type=Path, help="reuse (or first write) the results folder here"
+    )
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
-        folder = results_folder(Path(tmp), args.minutes)
+        if args.results is not None and (args.results / "results" / "summary.json").is_file():
+            folder = args.results / "results"
+        else:
+            folder = results_folder(args.results or Path(tmp), args.minutes)
         start = time.perf_counter()
         board = Dashboard(folder, port=8765)
         ready = time.perf_counter() - start
@@ -110,12 +147,16 @@ def main(argv: list[str] | None = None) -> int:
                     latencies[label] = times
         finally:
             board.stop()
+    base_usable, base_times = baseline()
+    base = statistics.median(base_times)
     print(
         f"results of a {args.minutes}-minute log: {rows} estimate times; server start {ready:.2f} s\n"
+        f"baseline, viser alone (a slider and a text) in the same run: usable {base_usable:.2f} s, "
+        f"↑ in the number box {1000 * base:.0f} ms (median of 15)\n"
     )
-    print("| measure | value | target |\n|---|---|---|")
+    print("| measure | value | × baseline | target |\n|---|---|---|---|")
     print(
-        f"| page usable (connected, charts drawn) | {usable:.2f} s | ≤ 3 s {'met' if usable <= 3 else 'NOT met'} |"
+        f"| page usable (connected, charts drawn) | {usable:.2f} s | {usable / base_usable:.1f} | ≤ 3 s {'met' if usable <= 3 else 'NOT met'} |"
     )
     for label, times in latencies.items():
         median = statistics.median(times)
@@ -123,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
         if label == THUMB_KEYS:
             verdict = "- (viser turns the 3D camera on arrow keys outside input fields)"
         print(
-            f"| {label} → new window shown (median of 15) | {1000 * median:.0f} ms (max {1000 * max(times):.0f} ms) | ≤ 100 ms {verdict} |"
+            f"| {label} → new window shown (median of 15) | {1000 * median:.0f} ms (max {1000 * max(times):.0f} ms) | {median / base:.1f} | ≤ 100 ms {verdict} |"
         )
     return 0
 

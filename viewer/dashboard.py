@@ -186,7 +186,6 @@ class Session:
         self._schedule_cursors()
 
     def _show_window(self) -> None:
-        time_s = float(self.results.table["time_s"].iloc[self.index])
         self.window_text.content = window_markdown(self.results, self.index)
         for name, text in self.diagnostics.items():
             text.content = diagnostics_markdown(self.results, name, self.index)
@@ -202,14 +201,13 @@ class Session:
             if traces is not None:
                 for handle, chart in zip(handles, traces, strict=True):
                     handle.data = chart.data
-        for name, line in self.lines.items():
-            surface = self.board.surfaces[name]
-            line.points = scene.selection_points(
-                surface, self.results.spectra[name], time_s
-            ).astype(np.float32)
 
     def _schedule_cursors(self) -> None:
-        """Resending the time charts is costly: rapid moves are coalesced into one."""
+        """Follow the selection on the time charts and in the 3D view, after a pause.
+
+        Resending the time charts and redrawing the 3D view are costly (the browser may draw
+        WebGL in software): rapid moves are coalesced into one update, after they stop.
+        """
         if self._timer is not None:
             self._timer.cancel()
         self._timer = threading.Timer(CURSOR_DELAY_S, self._move_cursors)
@@ -228,6 +226,10 @@ class Session:
                 cal = charts.calibration_chart(self.results, name, self.index)
                 if cal is not None:
                     handle.data = cal.data
+            time_s = float(self.results.table["time_s"].iloc[self.index])
+            for name, line in self.lines.items():
+                surface, spec = self.board.surfaces[name], self.results.spectra[name]
+                line.points = scene.selection_points(surface, spec, time_s).astype(np.float32)
 
     def select_time(self, time_s: float) -> None:
         """Select the window nearest `time_s` [s]."""

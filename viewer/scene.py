@@ -23,9 +23,11 @@ SIZE = (10.0, 4.0, 2.0)
 """Extent of each waterfall: time, frequency, level [scene units]."""
 GAP = 2.0
 """Space between the subsystems' waterfalls along y [scene units]."""
-ROWS = 300
-"""Windows drawn per surface (an overview: the charts show every window)."""
-FREQUENCIES = 48
+ROWS = 120
+"""Windows drawn per surface (an overview: the charts show every window). viser draws the
+scene every frame; with software WebGL 300 rows x 48 frequencies took 500 ms a frame, this
+(and the toon material) 25 ms."""
+FREQUENCIES = 24
 """Points across the band (the spectra's bins, interpolated in dB)."""
 LEVELS = 10
 """Colour bands of the surface."""
@@ -157,10 +159,12 @@ def add_waterfall(
     vertices, faces = surface_mesh(surface, spec.time_s[rows], db)
     for level, f in enumerate(faces):
         if f.size:
+            used, local = np.unique(f, return_inverse=True)  # send each band only its vertices
             r, g, b = (int(v) for v in _VIRIDIS[level])
             scene.add_mesh_simple(
-                f"{name}/surface/{level}", vertices.astype(np.float32), f.astype(np.uint32),
-                color=(r, g, b), side="double", flat_shading=False, cast_shadow=False, receive_shadow=False,
+                f"{name}/surface/{level}", vertices[used].astype(np.float32),
+                local.reshape(f.shape).astype(np.uint32), color=(r, g, b), side="double", material="toon3",
+                cast_shadow=False, receive_shadow=False,
             )  # fmt: skip
     _axes(scene, surface, name)
     if f0 is not None:
