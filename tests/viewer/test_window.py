@@ -151,3 +151,21 @@ def test_a_folder_that_is_not_results_is_one_error(tmp_path):
     (tmp_path / "summary.json").write_text("{}")
     with pytest.raises(InputFileError, match="not readable as trfc analyze results"):
         load_results(tmp_path)
+
+
+def test_compare_overlays_the_second_folder_on_the_charts(demo):
+    results = load_results(demo.folder / "paper")
+    other = load_results(demo.folder / "copy")
+    rows = charts.thin(len(results.table))
+    index = len(results.table) // 2
+    alone = charts.mu_chart(results, rows, index, None)
+    overlaid = charts.mu_chart(results, rows, index, other)
+    labels = [s["label"] for s in overlaid.series]
+    k = labels.index("compare: fused")
+    assert np.isnan(alone.data[k]).all()
+    np.testing.assert_allclose(
+        overlaid.data[k], results.table["mu_fused"].to_numpy()[rows], equal_nan=True
+    )
+    mag, _, _ = charts.frf_charts(results, "steering", index, other)
+    assert mag.series[-1]["label"] == "compare: |H1|"
+    np.testing.assert_allclose(mag.data[-1], mag.data[2], rtol=1e-6)  # the same folder: same |H1|

@@ -111,7 +111,8 @@ def test_existing_results_are_kept(folder):
     assert result.exit_code == 1
     assert result.stderr == (
         f"trfc: error: {out} already holds results (results.csv, results.parquet, summary.json, "
-        "spectra_steering.parquet, spectra_wheel.parquet); "
+        "spectra_steering.parquet, spectra_wheel.parquet, windows_steering.parquet, "
+        "windows_wheel.parquet); "
         "pass --force to replace them or choose another folder with -o\n"
     )
     assert (out / "results.csv").read_bytes() == before
