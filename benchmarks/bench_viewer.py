@@ -121,12 +121,16 @@ def main(argv: list[str] | None = None) -> int:
                     x = track["x"] + track["width"] * (0.3 + 0.02 * k)
                     page.mouse.click(x, track["y"] + track["height"] / 2)
 
+                def button_click(_: int) -> None:  # a plain click, as a user's, where it is now
+                    box = page.get_by_role("button", name="next ▶").bounding_box()
+                    page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+
                 def waterfall_click(k: int) -> None:  # across the view: a new time each click
                     x = canvas["x"] + canvas["width"] * (0.3 + 0.03 * k)
                     page.mouse.click(x, canvas["y"] + canvas["height"] * 0.4)
 
                 for label, act in (
-                    ("next ▶ button", lambda _: page.get_by_role("button", name="next ▶").click()),
+                    ("next ▶ button, mouse click", button_click),
                     ("slider, mouse click on the track", track_click),
                     (
                         "slider's number box, ↑ key (keyboard)",

@@ -1,7 +1,7 @@
 """Write an analysis to its output folder: results, summary and per-window spectra.
 
-Files: results.csv, results.parquet, summary.json, and spectra_<subsystem>.parquet for the
-report and the dashboard.
+Files: results.csv, results.parquet, summary.json, and spectra_<subsystem>.parquet and
+windows_<subsystem>.parquet for the report and the dashboard (`trfc.reports.spectra`).
 
 Every file is written atomically (a temporary file beside it, then one rename), so a crash
 leaves the old file or the new one. Nothing is replaced unless asked (`force`), and a rerun

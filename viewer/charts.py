@@ -424,7 +424,7 @@ def calibration_chart(results: Results, name: str, index: int) -> Chart | None:
             uplot.Series(label="μ [1]"),
             dots("calibration logs", "#d62728", 11),
             line(f"f0² = {c:.4g} μ + {d:.4g}", "#444444", width=2),
-            dots(f"this log's windows (at {where})", "rgba(31,119,180,0.45)", 4),
+            dots(f"this log's windows (at {where})", "rgba(31,119,180,0.6)", 6),
             dots("selected window", COLOURS["cursor"], 12),
         ),
         f"{name}: f0² [Hz²] against μ [1] ({cal.get('method', '?')} method)",
