@@ -13,7 +13,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
-from trfc.reports.html import METHOD_COLOURS, REFITTED, refitted_track
+from trfc.defaults import METHOD_COLOURS
+from trfc.reports.columns import REFITTED, refitted_track
 from trfc.reports.spectra import Spectra
 from trfc.viewer.folder import Results
 from trfc.viewer.window import h1_band, model_response

@@ -25,7 +25,8 @@ from typing import Any
 
 import numpy as np
 import viser
-from trfc.errors import InputFileError
+from trfc.defaults import HOST, PORT
+from trfc.errors import TrfcError
 from trfc.viewer import charts, scene
 from trfc.viewer.access import Access, guarded_server, is_loopback, new_token
 from trfc.viewer.charts import STEMS, Chart
@@ -249,7 +250,7 @@ class Session:
         else:
             try:
                 self.compare = load_results(self.board.compare_choices[choice])
-            except InputFileError as err:
+            except TrfcError as err:
                 self.compare = None
                 self.compare_text.content = f"cannot load: {err}"
                 return
@@ -285,8 +286,8 @@ class Dashboard:
         self,
         folder: Path,
         *,
-        host: str = "127.0.0.1",
-        port: int = 8080,
+        host: str = HOST,
+        port: int = PORT,
         compare: Sequence[Path] | Path | None = None,
         token: str | None = None,
     ) -> None:

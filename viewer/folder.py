@@ -9,8 +9,9 @@ from typing import Any
 
 import pandas as pd
 import pyarrow as pa
-from trfc.errors import InputFileError
-from trfc.reports.html import SUBSYSTEMS, load_folder
+from trfc.defaults import SUBSYSTEMS
+from trfc.errors import InputFileError, TrfcError
+from trfc.reports.results import read_results
 from trfc.reports.spectra import Spectra, WindowTable, read_windows
 
 
@@ -23,7 +24,7 @@ class Results:
     table: pd.DataFrame
     """results.parquet: one row per estimate time."""
     summary: dict[str, Any]
-    """summary.json."""
+    """summary.json as plain JSON data (`trfc.reports.summary.Summary.to_json`)."""
     spectra: dict[str, Spectra]
     """spectra_<subsystem>.parquet by subsystem name."""
     windows: dict[str, WindowTable]
@@ -33,18 +34,23 @@ class Results:
 def load_results(folder: Path) -> Results:
     """Read everything the dashboard shows from an analysis folder.
 
+    The folder's own format is `trfc.reports.results.read_results`'s; this adds the
+    dashboard's per-window files (``windows_<subsystem>.parquet``).
+
     Raises:
         InputFileError: the folder does not hold readable `trfc analyze` results.
+        LogFormatError: summary.json is not one this trfc reads.
     """
     try:
-        table, summary, spectra = load_folder(folder)
+        read = read_results(folder)
+        table, summary, spectra = read.table, read.summary.to_json(), read.spectra
         windows = {
             name: read_windows(folder / f"windows_{name}.parquet")
             for name in SUBSYSTEMS
             if (folder / f"windows_{name}.parquet").is_file()
         }
     except (OSError, pa.ArrowException, ValueError, KeyError, TypeError) as err:
-        if isinstance(err, InputFileError):
+        if isinstance(err, TrfcError):
             raise
         reason = err.msg if isinstance(err, json.JSONDecodeError) else str(err).splitlines()[0]
         raise InputFileError(

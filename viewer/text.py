@@ -147,6 +147,6 @@ def summary_markdown(results: Results) -> str:
             )
     lines += [
         "",
-        f"**input:** `{s['input']['file']}`, SHA-256 `{s['input']['sha256'][:16]}…`, {s['tool']}",
+        f"**input:** `{s['input']['file']}`, SHA-256 `{(s['input']['sha256'] or '-')[:16]}…`, {s['tool']}",
     ]
     return "\n".join(lines)
