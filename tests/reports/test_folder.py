@@ -46,6 +46,8 @@ def test_results_read_back_as_written(analysis, tmp_path):
         "summary.json",
         "spectra_steering.parquet",
         "spectra_wheel.parquet",
+        "windows_steering.parquet",
+        "windows_wheel.parquet",
     ]
     back = read_results(tmp_path / "out")
     pd.testing.assert_frame_equal(back.table, analysis.table)

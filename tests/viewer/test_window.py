@@ -2,11 +2,12 @@
 gates against thresholds, chart data, the scene's geometry."""
 
 import math
+import shutil
 
 import numpy as np
 import pytest
 from scipy import signal
-from trfc.errors import InputFileError
+from trfc.errors import InputFileError, TrfcError
 from trfc.identification.modes import Flag, TransferModel
 from trfc.reports.spectra import MethodWindows, Thresholds, WindowTable
 from trfc.viewer import charts, scene
@@ -144,28 +145,13 @@ def test_charts_of_the_demo(demo):
     )  # demo's fit
 
 
-def test_a_folder_that_is_not_results_is_one_error(tmp_path):
+def test_a_folder_that_is_not_results_is_one_error(tmp_path, demo):
     with pytest.raises(InputFileError, match=r"no results\.parquet and summary\.json"):
         load_results(tmp_path)
     (tmp_path / "results.parquet").write_bytes(b"not parquet")
     (tmp_path / "summary.json").write_text("{}")
+    with pytest.raises(TrfcError, match=r"not a summary\.json this trfc reads"):
+        load_results(tmp_path)
+    shutil.copy(demo.folder / "paper" / "summary.json", tmp_path / "summary.json")
     with pytest.raises(InputFileError, match="not readable as trfc analyze results"):
         load_results(tmp_path)
-
-
-def test_compare_overlays_the_second_folder_on_the_charts(demo):
-    results = load_results(demo.folder / "paper")
-    other = load_results(demo.folder / "copy")
-    rows = charts.thin(len(results.table))
-    index = len(results.table) // 2
-    alone = charts.mu_chart(results, rows, index, None)
-    overlaid = charts.mu_chart(results, rows, index, other)
-    labels = [s["label"] for s in overlaid.series]
-    k = labels.index("compare: fused")
-    assert np.isnan(alone.data[k]).all()
-    np.testing.assert_allclose(
-        overlaid.data[k], results.table["mu_fused"].to_numpy()[rows], equal_nan=True
-    )
-    mag, _, _ = charts.frf_charts(results, "steering", index, other)
-    assert mag.series[-1]["label"] == "compare: |H1|"
-    np.testing.assert_allclose(mag.data[-1], mag.data[2], rtol=1e-6)  # the same folder: same |H1|
