@@ -1,8 +1,8 @@
 """The analysis folder: the one module that writes it and reads it back.
 
 Files (docs/contracts.md): results.csv and results.parquet (one row per estimate time),
-summary.json (`Summary`), spectra_<subsystem>.parquet (`reports.spectra`), and with
-``report=True`` report.html (`reports.html`).
+summary.json (`Summary`), spectra_<subsystem>.parquet and windows_<subsystem>.parquet
+(`reports.spectra`), and with ``report=True`` report.html (`reports.html`).
 
 The set is written into a temporary folder beside the target and swapped into place at once
 (`trfc.atomic.AtomicFolder`), so a reader finds the old set or the new one, never a mix,
@@ -34,6 +34,8 @@ RESULT_FILES = (
     "summary.json",
     "spectra_steering.parquet",
     "spectra_wheel.parquet",
+    "windows_steering.parquet",
+    "windows_wheel.parquet",
 )
 """What `write_results` writes (the spectra only for subsystems the spectral method ran on)."""
 REPORT_FILE = "report.html"

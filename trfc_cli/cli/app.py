@@ -498,7 +498,11 @@ def view(
     ] = defaults.HOST,
     port: Annotated[int, typer.Option(help="Port (the next free one if taken).")] = defaults.PORT,
     compare: Annotated[
-        Path | None, typer.Option(help="A second analysis folder to overlay.")
+        list[Path] | None,
+        typer.Option(
+            help="An analysis folder a client may overlay (repeatable; the first is overlaid "
+            "at the start). Folders of results under FOLDER are offered too; no others."
+        ),
     ] = None,
 ) -> None:
     """Open the interactive dashboard (μ, f0, spectra, 3D waterfall) in a browser; Ctrl-C stops."""
@@ -506,11 +510,22 @@ def view(
         _serve(folder, host=host, port=port, compare=compare)
 
 
-def _serve(folder: Path, *, host: str, port: int, compare: Path | None) -> None:
+def _serve(folder: Path, *, host: str, port: int, compare: list[Path] | None) -> None:
     with needs_extra("viewer", "trfc view"):
-        from trfc.viewer.dashboard import serve  # noqa: PLC0415 - viser: the viewer extra
+        from trfc.viewer.access import is_loopback  # noqa: PLC0415 - viser: the viewer extra
+        from trfc.viewer.dashboard import serve  # noqa: PLC0415
 
     def ready(url: str) -> None:
+        if not is_loopback(host):
+            typer.secho(
+                f"WARNING: the dashboard is served on {host}, not only on this machine: anyone "
+                "who can reach this port and has the token in the URL below can read these "
+                "results. Share the URL only with people who may; use --host 127.0.0.1 to serve "
+                "this machine only.",
+                err=True,
+                fg="red",
+                bold=True,
+            )
         typer.echo(f"dashboard: {url} (Ctrl-C to stop)")
 
     serve(folder, host=host, port=port, compare=compare, on_ready=ready)

@@ -51,6 +51,24 @@ T = TypeVar("T")
 
 
 @dataclass(frozen=True)
+class Gates:
+    """What the shared validity gates compared, per estimate time (NaN where not measured)."""
+
+    input_std_a: FloatArray
+    """Motor-current standard deviation in the window [A] (LOW_EXCITATION below threshold)."""
+    excitation_threshold_a: float
+    """The LOW_EXCITATION threshold of this log: the larger of the absolute floor and the
+    relative one times the median input standard deviation [A]."""
+    yaw_rate_max: FloatArray | None
+    """Largest |yaw rate| in the window [rad/s] (NOT_STRAIGHT above the setting)."""
+    speed_mean_mps: FloatArray | None
+    """Mean vehicle speed in the window [m/s] (SPEED_NOT_STEADY below the setting)."""
+    acceleration_mps2: FloatArray | None
+    """Least-squares slope of the vehicle speed over the window, or over
+    `ACCELERATION_SPAN_S` when that is longer [m/s²] (SPEED_NOT_STEADY above the setting)."""
+
+
+@dataclass(frozen=True)
 class SubsystemIdentification:
     """Everything identified for one subsystem."""
 
@@ -75,6 +93,8 @@ class SubsystemIdentification:
     input_delay_s: float = 0.0
     """How much later the current's timestamps were moved to align it with the speed [s]
     (the loggers' relative latency, `latency.estimate_delay`)."""
+    gates: Gates | None = None
+    """The values the shared validity gates compared."""
 
 
 @dataclass(frozen=True)
@@ -219,6 +239,8 @@ class _Prepared:
     """What the sample-rate gate refused (`sanity.sample_rate_problem`)."""
     delay_s: float
     """Latency of the output behind the input, removed before the clock [s] (`latency`)."""
+    gates: Gates
+    """The values the shared validity gates compared."""
 
     @property
     def u(self) -> FloatArray:
@@ -241,12 +263,12 @@ def _prepare(data: LogData, settings: SubsystemSettings, times: FloatArray) -> _
         n_samples=clock.n_samples,
         window_s=settings.window_s,
     )
-    flags = _base_flags(u, y, windows, settings=settings, data=data, clock_s=clock.time_s)
+    flags, gates = _base_flags(u, y, windows, settings=settings, data=data, clock_s=clock.time_s)
     too_slow = sample_rate_problem(u_series, y_series, settings)
     if too_slow is not None:
         flags |= Flag.LOW_RATE
     warnings = () if too_slow is None else (too_slow,)
-    return _Prepared(settings, u_series, y_series, clock, windows, flags, warnings, delay)
+    return _Prepared(settings, u_series, y_series, clock, windows, flags, warnings, delay, gates)
 
 
 def _run(p: _Prepared, name: str) -> MethodRun:
@@ -282,6 +304,7 @@ def _assemble(
         current=p.u,
         speed=p.y,
         input_delay_s=p.delay_s,
+        gates=p.gates,
     )
 
 
@@ -300,8 +323,8 @@ def _base_flags(
     settings: SubsystemSettings,
     data: LogData,
     clock_s: FloatArray,
-) -> FlagArray:
-    """Flags every method shares."""
+) -> tuple[FlagArray, Gates]:
+    """Flags every method shares, and the values they compared."""
     n = windows.end_s.size
     flags = np.zeros(n, dtype=np.int64)
     flags[~windows.covered] |= Flag.NOT_COVERED
@@ -318,6 +341,7 @@ def _base_flags(
         spread = np.where(finite, framed_u - mean_u[:, None], 0.0)
         input_std[cov] = np.where(count > 1, np.sqrt((spread**2).sum(axis=1) / count), np.nan)
     good = cov & ~gap
+    threshold = math.nan
     if good.any():
         threshold = max(
             settings.min_excitation_a,
@@ -325,30 +349,36 @@ def _base_flags(
         )
         flags[good & ~(input_std >= threshold)] |= Flag.LOW_EXCITATION
     yaw = _on_clock(data.signals.get("yaw_rate"), clock_s)
+    worst = mean = slope = None
     if yaw is not None:
         worst = np.full(n, np.nan)
         worst[cov] = np.nanmax(np.abs(windows.frame(yaw)), axis=1)
         flags[cov & (worst > settings.max_yaw_rate)] |= Flag.NOT_STRAIGHT
     speed = _on_clock(data.signals.get("speed"), clock_s)
     if speed is not None:
-        flags[_unsteady(speed, windows, settings)] |= Flag.SPEED_NOT_STEADY
+        unsteady, mean, slope = _unsteady(speed, windows, settings)
+        flags[unsteady] |= Flag.SPEED_NOT_STEADY
     cornering = _cornering(data, clock_s, speed, yaw, settings)
     if cornering is not None:
         flags[_touches(cornering, windows, settings)] |= Flag.IN_CURVE
-    return flags
+    return flags, Gates(input_std, threshold, worst, mean, slope)
 
 
 def _unsteady(
     speed: FloatArray, windows: Windows, settings: SubsystemSettings
-) -> NDArray[np.bool_]:
-    """Windows too slow, or with a speed slope too steep over max(window, ACCELERATION_SPAN_S)."""
+) -> tuple[NDArray[np.bool_], FloatArray, FloatArray]:
+    """Windows too slow, or with a speed slope too steep over max(window, ACCELERATION_SPAN_S).
+
+    Returns the mask, and per window the mean speed [m/s] and the slope [m/s²] it compared.
+    """
     span = max(windows.length, round(ACCELERATION_SPAN_S * settings.rate_hz))
     stop = windows.start_index + windows.length
     start = np.maximum(stop - span, 0)
     ok = windows.covered
     out = np.zeros(windows.end_s.size, dtype=bool)
+    mean_out, slope_out = np.full(out.size, np.nan), np.full(out.size, np.nan)
     if not ok.any():
-        return out
+        return out, mean_out, slope_out
     lo, hi = start[ok], stop[ok]
     rows = hi - lo
     finite = np.isfinite(speed)
@@ -367,7 +397,8 @@ def _unsteady(
     bad = (own < settings.min_speed_mps) | (np.abs(slope) > settings.max_acceleration_mps2)
     bad |= count < rows / 2
     out[ok] = bad & np.isfinite(mean)
-    return out
+    mean_out[ok], slope_out[ok] = own, slope
+    return out, mean_out, slope_out
 
 
 def _cornering(
