@@ -19,6 +19,7 @@ from trfc.version import __version__
 
 if TYPE_CHECKING:
     from trfc.friction.calibration import Calibration
+    from trfc.pipeline.analyze import AnalysisSettings
 
 app = typer.Typer(
     name="trfc",
@@ -235,6 +236,40 @@ class MethodName(StrEnum):
     rls = "rls"
 
 
+MethodOption = Annotated[
+    MethodName,
+    typer.Option(help="Natural-frequency method for the main f0 columns and μ."),
+]
+MethodsOption = Annotated[
+    str,
+    typer.Option(help="Methods to run and write, comma-separated, from ct, arx, spectral, rls."),
+]
+CalibrationOption = Annotated[
+    Path | None,
+    typer.Option(
+        help="Calibration JSON from trfc calibrate (default: ./calibration.json if there, "
+        "else the paper's c = 2.4, d = 2.08)."
+    ),
+]
+FusionOption = Annotated[
+    FusionName,
+    typer.Option(help="Fusion for mu_fused: adaptive (step-aware) or paper (eq. 26)."),
+]
+Tau0Option = Annotated[
+    float, typer.Option(help="Time constant τ0 of eq. 26's complementary filters [s].")
+]
+LateralRestartOption = Annotated[
+    float,
+    typer.Option(
+        help="After a friction step the wheel estimate shows, refit the lateral μ from the "
+        "step once this much data is in [s]; 0 keeps the paper's sliding steering windows."
+    ),
+]
+ReportOption = Annotated[
+    bool, typer.Option("--report", help="Also write report.html (figures, no network needed).")
+]
+
+
 @app.command()
 def analyze(
     log: Annotated[Path, typer.Argument(help="Drive log: .mcap or .csv.")],
@@ -244,42 +279,15 @@ def analyze(
         typer.Option("-o", "--out", help="Output folder (default: trfc-<log name> here)."),
     ] = None,
     channels: ChannelsOption = None,
-    method: Annotated[
-        MethodName,
-        typer.Option(help="Natural-frequency method for the main f0 columns and μ."),
-    ] = MethodName.ct,
-    methods: Annotated[
-        str,
-        typer.Option(
-            help="Methods to run and write, comma-separated, from ct, arx, spectral, rls."
-        ),
-    ] = "ct,arx,spectral",
+    method: MethodOption = MethodName.ct,
+    methods: MethodsOption = "ct,arx,spectral",
     time_column: TimeColumnOption = None,
     time_unit: TimeUnitOption = None,
-    calibration: Annotated[
-        Path | None,
-        typer.Option(
-            help="Calibration JSON from trfc calibrate (default: ./calibration.json if there, "
-            "else the paper's c = 2.4, d = 2.08)."
-        ),
-    ] = None,
-    fusion: Annotated[
-        FusionName,
-        typer.Option(help="Fusion for mu_fused: adaptive (step-aware) or paper (eq. 26)."),
-    ] = FusionName.adaptive,
-    tau0: Annotated[
-        float, typer.Option(help="Time constant τ0 of eq. 26's complementary filters [s].")
-    ] = 0.5,
-    lateral_restart: Annotated[
-        float,
-        typer.Option(
-            help="After a friction step the wheel estimate shows, refit the lateral μ from the "
-            "step once this much data is in [s]; 0 keeps the paper's sliding steering windows."
-        ),
-    ] = 0.6,
-    report: Annotated[
-        bool, typer.Option("--report", help="Also write report.html (figures, no network needed).")
-    ] = False,
+    calibration: CalibrationOption = None,
+    fusion: FusionOption = FusionName.adaptive,
+    tau0: Tau0Option = 0.5,
+    lateral_restart: LateralRestartOption = 0.6,
+    report: ReportOption = False,
     view: Annotated[
         bool, typer.Option("--view", help="Then open the dashboard on 127.0.0.1 (Ctrl-C stops).")
     ] = False,
@@ -289,27 +297,23 @@ def analyze(
 ) -> None:
     """Estimate μ per window from the steering and wheel natural frequencies; write the results."""
     from trfc.cli.progress import steps  # noqa: PLC0415
-    from trfc.friction.fusion import FusionSettings  # noqa: PLC0415
     from trfc.parsers.channels import load_channel_map  # noqa: PLC0415
-    from trfc.pipeline.analyze import AnalysisSettings, analyze_log  # noqa: PLC0415
+    from trfc.pipeline.analyze import analyze_log  # noqa: PLC0415
     from trfc.reports.results import write_results  # noqa: PLC0415
     from trfc.reports.text import analysis_lines  # noqa: PLC0415
 
     out_dir = out or Path(f"trfc-{log.stem}")
     with user_errors():
         channel_map = load_channel_map(channels) if channels else None
-        if not (tau0 > 0):
-            raise UsageError(f"--tau0 {tau0:g}: the time constant must be positive")
-        if not (lateral_restart >= 0):
-            raise UsageError(
-                f"--lateral-restart {lateral_restart:g}: give seconds ≥ 0 (0 turns it off)"
-            )
-        settings = AnalysisSettings(
-            method=method.value,
-            methods=tuple(m.strip() for m in methods.split(",") if m.strip()),
-            options={"time_column": time_column, "time_unit": time_unit},
-            calibration=_calibration(calibration),
-            fusion=FusionSettings(method=fusion.value, tau0_s=tau0, restart_s=lateral_restart),
+        settings = _analysis_settings(
+            method=method,
+            methods=methods,
+            time_column=time_column,
+            time_unit=time_unit,
+            calibration=calibration,
+            fusion=fusion,
+            tau0=tau0,
+            lateral_restart=lateral_restart,
         )
         with steps(["reading", "steering", "wheel"], label=log.name) as on_step:
             analysis = analyze_log(log, channel_map=channel_map, settings=settings, on_step=on_step)
@@ -328,6 +332,42 @@ def analyze(
             _serve(out_dir, host="127.0.0.1", port=8080, compare=None)
 
 
+def _analysis_settings(
+    *,
+    method: MethodName,
+    methods: str,
+    time_column: str | None,
+    time_unit: str | None,
+    calibration: Path | None,
+    fusion: FusionName,
+    tau0: float,
+    lateral_restart: float,
+) -> AnalysisSettings:
+    """The analysis settings of the options analyze and batch share, checked."""
+    from trfc.friction.fusion import FusionSettings  # noqa: PLC0415
+    from trfc.pipeline.analyze import AnalysisSettings  # noqa: PLC0415
+
+    if not (tau0 > 0):
+        raise UsageError(f"--tau0 {tau0:g}: the time constant must be positive")
+    if not (lateral_restart >= 0):
+        raise UsageError(
+            f"--lateral-restart {lateral_restart:g}: give seconds ≥ 0 (0 turns it off)"
+        )
+    names = tuple(m.strip() for m in methods.split(",") if m.strip())
+    unknown = [m for m in names if m not in MethodName.__members__]
+    if unknown:
+        raise UsageError(
+            f"unknown method {unknown[0]!r}; use one of {', '.join(MethodName.__members__)}"
+        )
+    return AnalysisSettings(
+        method=method.value,
+        methods=names,
+        options={"time_column": time_column, "time_unit": time_unit},
+        calibration=_calibration(calibration),
+        fusion=FusionSettings(method=fusion.value, tau0_s=tau0, restart_s=lateral_restart),
+    )
+
+
 def _calibration(path: Path | None) -> Calibration:
     """The calibration asked for, else ./calibration.json, else the paper's."""
     from trfc.friction.calibration import PAPER_DEFAULT, load_calibration  # noqa: PLC0415
@@ -336,6 +376,116 @@ def _calibration(path: Path | None) -> Calibration:
         return load_calibration(path)
     here = Path("calibration.json")
     return load_calibration(here) if here.is_file() else PAPER_DEFAULT
+
+
+@app.command()
+def batch(
+    logs: Annotated[
+        list[str] | None,
+        typer.Argument(
+            help="Logs: files, folders (searched for .mcap and .csv), or glob patterns "
+            "('runs/**/*.mcap')."
+        ),
+    ] = None,
+    *,
+    out: Annotated[
+        Path, typer.Option("-o", "--out", help="Batch folder: a results folder per log, fleet.*")
+    ],
+    from_file: Annotated[
+        Path | None,
+        typer.Option(
+            "--from", help="A text file of logs, one path or pattern a line (relative to it)."
+        ),
+    ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(
+            help="Address of a running Dask scheduler (tcp://HOST:8786); default: a local "
+            "cluster of one single-threaded worker process per core."
+        ),
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option(help="Worker processes of the local cluster (default: cores).")
+    ] = None,
+    channels: ChannelsOption = None,
+    method: MethodOption = MethodName.ct,
+    methods: MethodsOption = "ct,arx,spectral",
+    time_column: TimeColumnOption = None,
+    time_unit: TimeUnitOption = None,
+    calibration: CalibrationOption = None,
+    fusion: FusionOption = FusionName.adaptive,
+    tau0: Tau0Option = 0.5,
+    lateral_restart: LateralRestartOption = 0.6,
+    report: ReportOption = False,
+    force: Annotated[
+        bool,
+        typer.Option(
+            "--force", help="Analyze every log again (also with other settings than OUT's)."
+        ),
+    ] = False,
+) -> None:
+    """Analyze many logs on a Dask cluster into OUT; write the fleet table and report."""
+    from trfc.cli.batch_progress import batch_progress  # noqa: PLC0415
+    from trfc.parsers.channels import load_channel_map  # noqa: PLC0415
+    from trfc.pipeline.batch import find_logs, run_batch  # noqa: PLC0415
+    from trfc.reports.fleet import fleet_table, write_fleet  # noqa: PLC0415
+    from trfc.reports.fleet_html import write_fleet_report  # noqa: PLC0415
+    from trfc.reports.fleet_job import analyze_job  # noqa: PLC0415
+
+    with user_errors():
+        channel_map = load_channel_map(channels) if channels else None
+        settings = _analysis_settings(
+            method=method,
+            methods=methods,
+            time_column=time_column,
+            time_unit=time_unit,
+            calibration=calibration,
+            fusion=fusion,
+            tau0=tau0,
+            lateral_restart=lateral_restart,
+        )
+        paths = find_logs(logs or [], from_file=from_file, exclude=out)
+        with batch_progress() as on_progress:
+            result = run_batch(
+                paths,
+                out,
+                job=analyze_job,
+                settings=settings,
+                channel_map=channel_map,
+                report=report,
+                scheduler=scheduler,
+                workers=workers,
+                force=force,
+                on_progress=on_progress,
+            )
+        written: list[Path] = []
+        if result.records:
+            table = fleet_table(result.records)
+            written = write_fleet(table, out)
+            written.append(write_fleet_report(table, settings.calibration, out / "fleet.html"))
+    typer.echo(
+        f"analyzed {result.ran - result.failed} logs, {result.failed} failed, {result.skipped} "
+        f"done before (of {len(paths)}) in {result.elapsed_s:.1f} s on {result.workers} workers"
+    )
+    if written:
+        typer.echo(f"wrote {', '.join(str(p) for p in written)}")
+    if result.interrupted:
+        typer.echo(
+            f"trfc: interrupted: {result.ran} logs finished in this run are kept; run the same "
+            "command again to go on",
+            err=True,
+        )
+        raise typer.Exit(130)
+    failed = [r for r in result.records if r.status == "failed"]
+    for record in failed:
+        typer.echo(f"failed: {record.log}: {record.error}", err=True)
+    if failed:
+        typer.echo(
+            f"trfc: error: {len(failed)} of {len(result.records)} logs failed; see "
+            f"{out / 'fleet.csv'} (error column)",
+            err=True,
+        )
+        raise typer.Exit(1)
 
 
 @app.command()

@@ -73,10 +73,16 @@ def parse_log_spec(text: str) -> LogSpec:
 
 def surface_mu(path: Path) -> tuple[float, str] | None:
     """μ of a surface named in the file name (longest name first), and which one."""
+    name = surface_name(path)
+    return None if name is None else (SURFACES[name], f"surface '{name}' in the file name")
+
+
+def surface_name(path: Path) -> str | None:
+    """The surface of `SURFACES` named in the file name (longest name first), if any."""
     stem = re.sub(r"[\s_.]+", "-", path.stem.lower())
     for name in sorted(SURFACES, key=len, reverse=True):
         if re.search(rf"(^|-){re.escape(name)}($|-|\d)", stem):
-            return SURFACES[name], f"surface '{name}' in the file name"
+            return name
     return None
 
 
