@@ -11,8 +11,9 @@ one `trfc batch` uses; every job wraps its analysis in `run_job`.
 
 Faults stay with their log: an error while analyzing becomes the log's failed record with
 its one-line message; a worker that dies while analyzing a log gets the log retried once on
-another worker, then the log is marked failed (Dask's `allowed-failures` on the local
-cluster, and on any scheduler a start count kept in OUT). Ctrl-C cancels what is running:
+another worker, then the log is marked failed (a count of the starts of each log's analysis,
+kept in OUT, so on any scheduler; Dask's own `allowed-failures` counts a death against every
+task queued on the dying worker, and only backs it up). Ctrl-C cancels what is running:
 completed logs keep their folders and records, and nothing half-written remains.
 """
 
@@ -57,6 +58,8 @@ if TYPE_CHECKING:
 MAX_STARTS = 2
 """Starts of a log's analysis before it is marked failed: one try, one retry after a worker
 died while analyzing it."""
+DASK_ALLOWED_FAILURES = 5
+"""Deaths of workers holding a task before Dask fails it, on the local cluster."""
 WORKER_DIED = (
     "the worker analyzing it died twice (a crash, running out of memory, or killed); "
     "see the Dask worker logs"
@@ -477,8 +480,9 @@ def _client(scheduler: str | None, workers: int | None) -> Iterator[Client]:
                 yield client
             return
         config = {
-            # a log that killed its worker is tried on one more worker, then fails
-            "distributed.scheduler.allowed-failures": MAX_STARTS - 1,
+            # Dask counts a death against every task queued on the dying worker, innocent
+            # ones too: the start count (`run_job`) limits the retries, this only backs it up
+            "distributed.scheduler.allowed-failures": DASK_ALLOWED_FAILURES,
             # one log per single-threaded worker at a time: none waits behind a long one
             "distributed.scheduler.worker-saturation": 1.0,
         }
