@@ -121,9 +121,13 @@ def test_open_out_refuses_foreign_folders_and_other_settings(tmp_path):
 
 
 def test_a_results_folder_appears_whole_or_not_at_all(tmp_path):
-    with pytest.raises(RuntimeError), results_folder(tmp_path, "log-1") as folder:
-        (folder / "results.csv").write_text("half")
-        raise RuntimeError
+    def crash_while_writing():
+        with results_folder(tmp_path, "log-1") as folder:
+            (folder / "results.csv").write_text("half")
+            raise RuntimeError
+
+    with pytest.raises(RuntimeError):
+        crash_while_writing()
     assert list(tmp_path.iterdir()) == []
     with results_folder(tmp_path, "log-1") as folder:
         (folder / "results.csv").write_text("first")
@@ -146,7 +150,7 @@ def _task(tmp_path, name="a.mcap"):
 def test_run_job_records_errors_as_one_line_and_refuses_a_third_start(tmp_path):
     task = _task(tmp_path)
 
-    def bad_file(task, folder):
+    def bad_file(task, _folder):
         raise LogFormatError(f"{task.path.name}: not an MCAP file\n(second line)")
 
     record = run_job(task, bad_file)
@@ -154,7 +158,7 @@ def test_run_job_records_errors_as_one_line_and_refuses_a_third_start(tmp_path):
     assert read_record(task.out_dir, task.key) == record
     assert not (task.out_dir / task.key).exists()
 
-    def bug(task, folder):
+    def bug(_task, _folder):
         return {}["missing"]
 
     assert run_job(task, bug).error == "internal error: KeyError: 'missing'"
