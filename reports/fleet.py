@@ -104,12 +104,16 @@ def fleet_table(records: list[LogRecord]) -> pd.DataFrame:
             }
         )
     table = pd.DataFrame(rows, columns=[name for name, _, _ in COLUMNS])
-    table["start_time"] = pd.to_datetime(table["start_time"], utc=True)
+    table["start_time"] = pd.to_datetime(table["start_time"], utc=True).astype(
+        "datetime64[ns, UTC]"
+    )
     for name, typ, _ in COLUMNS:
         if typ == _I:
             table[name] = table[name].astype("Int64")
         elif typ == _F:
             table[name] = table[name].astype("float64")
+        elif typ == _S:
+            table[name] = table[name].astype(object).where(table[name].notna(), None)
     return table.sort_values(["log", "segment"], na_position="first", kind="stable").reset_index(
         drop=True
     )
