@@ -22,7 +22,6 @@ from __future__ import annotations
 import contextlib
 import glob
 import hashlib
-import logging
 import math
 import os
 import re
@@ -58,6 +57,7 @@ if TYPE_CHECKING:
 MAX_STARTS = 2
 """Starts of a log's analysis before it is marked failed: one try, one retry after a worker
 died while analyzing it."""
+MISSING_DASK = "trfc batch needs Dask ({name} is not installed): pip install 'trfc[batch]'"
 DASK_ALLOWED_FAILURES = 5
 """Deaths of workers holding a task before Dask fails it, on the local cluster."""
 WORKER_DIED = (
@@ -329,7 +329,7 @@ def run_batch(
         if not tasks:  # every log done before: no cluster needed
             report_progress(Progress(0, 0, 0, skipped, 0.0))
         else:
-            with _client(scheduler, workers) as client:
+            with _dask_client(scheduler, workers) as client:
                 n_workers = len(client.scheduler_info(n_workers=-1)["workers"])
                 t0 = time.perf_counter()
                 report_progress(
@@ -450,67 +450,15 @@ def local_workers() -> int:
         return os.cpu_count() or 1
 
 
-@contextlib.contextmanager
-def _client(scheduler: str | None, workers: int | None) -> Iterator[Client]:
-    """A Dask client of `scheduler`, or of a local cluster of `workers` processes."""
+def _dask_client(
+    scheduler: str | None, workers: int | None
+) -> contextlib.AbstractContextManager[Client]:
+    """`trfc.pipeline.batch_dask.dask_client`, or a one-line error when Dask is missing."""
     try:
-        import dask  # noqa: PLC0415 - optional dependency
-        from distributed import Client, LocalCluster  # noqa: PLC0415
+        from trfc.pipeline.batch_dask import dask_client  # noqa: PLC0415 - Dask is optional
     except ImportError as err:
-        raise UsageError(
-            f"trfc batch needs Dask ({err.name} is not installed): pip install 'trfc[batch]'"
-        ) from err
-    if workers is not None and workers < 1:
-        raise UsageError(f"--workers {workers}: give at least 1")
-    quiet = logging.getLogger("distributed")
-    level = quiet.level
-    quiet.setLevel(
-        logging.CRITICAL
-    )  # the batch reports every log itself; Dask's lines garble the bar
-    try:
-        if scheduler is not None:
-            try:
-                client = Client(scheduler, timeout="10s")
-            except (OSError, TimeoutError) as err:
-                raise TrfcError(
-                    f"cannot reach the Dask scheduler at {scheduler} ({err}); start one with "
-                    "'dask scheduler' and workers with 'dask worker ADDRESS'"
-                ) from err
-            with client:
-                yield client
-            return
-        config = {
-            # Dask counts a death against every task queued on the dying worker, innocent
-            # ones too: the start count (`run_job`) limits the retries, this only backs it up
-            "distributed.scheduler.allowed-failures": DASK_ALLOWED_FAILURES,
-            # one log per single-threaded worker at a time: none waits behind a long one
-            "distributed.scheduler.worker-saturation": 1.0,
-        }
-        with dask.config.set(config):
-            cluster = LocalCluster(
-                n_workers=workers or local_workers(),
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=_dashboard_address(),
-                silence_logs=logging.CRITICAL,
-            )
-        with cluster, Client(cluster) as client:
-            yield client
-    finally:
-        quiet.setLevel(level)
-
-
-def _dashboard_address() -> str:
-    """Dask's usual dashboard port on 127.0.0.1 when it is free, else any free one."""
-    import socket  # noqa: PLC0415
-
-    with socket.socket() as probe:
-        try:
-            probe.bind(("127.0.0.1", 8787))
-        except OSError:
-            return "127.0.0.1:0"
-    return "127.0.0.1:8787"
+        raise UsageError(MISSING_DASK.format(name=err.name)) from err
+    return dask_client(scheduler, workers)
 
 
 def _dashboard(client: Client) -> str | None:
