@@ -15,12 +15,15 @@ from trfc.pipeline.batch import eta_s
 
 
 @contextlib.contextmanager
-def batch_progress() -> Iterator[Callable[[BatchProgress], None]]:
-    """Yield the callback `run_batch` reports to: logs done, failed, throughput and ETA."""
-    if not sys.stderr.isatty():
+def batch_progress(console: Console | None = None) -> Iterator[Callable[[BatchProgress], None]]:
+    """Yield the callback `run_batch` reports to: logs done, failed, throughput and ETA.
+
+    A bar on `console` (default: stderr, when it is a terminal), else one line per log.
+    """
+    if console is None and not sys.stderr.isatty():
         yield _lines
         return
-    console = Console(stderr=True)
+    console = console or Console(stderr=True)
     columns = (
         TextColumn("batch"),
         BarColumn(),
