@@ -50,6 +50,7 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks.bench_identify
 	$(BIN)/python -m benchmarks.bench_friction
 	$(BIN)/python -m benchmarks.bench_viewer
+	$(BIN)/python -m benchmarks.bench_batch
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -48,6 +48,9 @@ def batch_progress(console: Console | None = None) -> Iterator[Callable[[BatchPr
 
 
 def _started(p: BatchProgress) -> None:
+    if p.total == 0:
+        typer.echo(f"trfc batch: all {p.skipped} logs done before; nothing to analyze", err=True)
+        return
     done = f", {p.skipped} done before" if p.skipped else ""
     typer.echo(f"trfc batch: {p.total} logs to analyze{done}, {p.workers} workers", err=True)
     if p.dashboard:

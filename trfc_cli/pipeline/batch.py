@@ -85,6 +85,8 @@ class LogTask:
     """Hash of the settings and the channel map."""
     report: bool = False
     """Also write report.html into the results folder."""
+    force: bool = False
+    """Analyze it again even if OUT holds its results for the same file and settings."""
 
 
 @dataclass(frozen=True)
@@ -259,7 +261,8 @@ def _analyzed(task: LogTask, analysis: Analysis, base: LogRecord) -> LogRecord:
     try:
         earlier = read_record(task.out_dir, task.key)
         if (
-            earlier is not None
+            not task.force
+            and earlier is not None
             and earlier.status == "ok"
             and earlier.settings_hash == task.settings_hash
             and (task.out_dir / task.key).is_dir()
@@ -393,7 +396,7 @@ def _todo(
             skipped += 1
             continue
         clear_starts(out_dir, key)
-        tasks.append(LogTask(path, key, out_dir, settings, channel_map, digest, report))
+        tasks.append(LogTask(path, key, out_dir, settings, channel_map, digest, report, force))
     return tasks, skipped
 
 

@@ -43,6 +43,7 @@ def test_batch_writes_the_fleet_and_says_what_failed(logs, tmp_path):
         "ct",
         "--fusion",
         "paper",
+        "--report",
     ]
     result = runner.invoke(app, args)
     assert result.exit_code == 1, result.output
@@ -65,6 +66,7 @@ def test_batch_writes_the_fleet_and_says_what_failed(logs, tmp_path):
     assert (settings["methods"], settings["fusion"]["method"]) == (["ct"], "paper")
     snow = out / folder_key(logs / "snow.mcap")
     assert "f0_steer_arx_hz" not in pd.read_parquet(snow / "results.parquet").columns
+    assert (snow / "report.html").is_file()  # --report, as analyze writes it
 
     again = runner.invoke(app, args)  # resumes: the done logs are skipped, the failed one retried
     assert again.exit_code == 1

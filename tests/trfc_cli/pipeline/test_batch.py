@@ -186,9 +186,11 @@ def test_run_job_skips_an_unchanged_log_done_before(tmp_path):
     assert calls == [task.key]
     assert second.status == "ok"
     assert second.rows == first.rows
+    run_job(dataclasses.replace(task, force=True), analysis)  # --force: analyzed again
+    assert calls == [task.key, task.key]
     task.path.write_text("log, edited")
     run_job(task, analysis)
-    assert calls == [task.key, task.key]
+    assert calls == [task.key, task.key, task.key]
 
 
 # ---------------------------------------------------------------- on a LocalCluster
