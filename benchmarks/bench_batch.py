@@ -83,9 +83,15 @@ def cached_logs(cache: Path, *, n: int, distinct: int, minutes: float) -> list[P
     return out
 
 
-def timed(command: list[str]) -> float:
+THREAD_LIMITS = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+"""What Dask's nannies set in every worker process (distributed.nanny.pre-spawn-environ)."""
+
+
+def timed(command: list[str], env: dict[str, str] | None = None) -> float:
     t0 = time.perf_counter()
-    result = subprocess.run(command, capture_output=True, text=True, check=False)  # noqa: S603
+    result = subprocess.run(  # noqa: S603
+        command, capture_output=True, text=True, check=False, env={**os.environ, **(env or {})}
+    )
     elapsed = time.perf_counter() - t0
     if result.returncode != 0:
         sys.exit(f"failed ({result.returncode}): {' '.join(command)}\n{result.stderr}")
@@ -128,13 +134,17 @@ def main(argv: list[str] | None = None) -> int:
                 f"trfc batch --workers {workers}: {wall[workers]:.1f} s ({wall[workers] / len(logs):.2f} s per log)",
                 flush=True,
             )
-        plain = []
-        for k, log in enumerate(logs[: args.baseline_logs]):
+        plain, limited = [], []
+        for k, log in enumerate(logs[: args.baseline_logs]):  # interleaved: the same load
             plain.append(timed([*TRFC, "analyze", str(log), "-o", str(work / f"plain-{k}")]))
+            command = [*TRFC, "analyze", str(log), "-o", str(work / f"limited-{k}")]
+            limited.append(timed(command, THREAD_LIMITS))
         per_log = statistics.median(plain)
+        per_log_1 = statistics.median(limited)
         print(
             f"trfc analyze (one process per log, {len(plain)} logs): median {per_log:.2f} s per log"
         )
+        print(f"trfc analyze with the workers' one-thread BLAS: median {per_log_1:.2f} s per log")
     speedup = wall[1] / wall[2]
     overhead = (wall[1] / len(logs)) / per_log - 1
     print(f"after: {load()}")
@@ -142,6 +152,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"per-log overhead of the 1-worker batch against plain trfc analyze: {100 * overhead:+.1f} % (target ≤ 10 %)"
     )
+    overhead_1 = (wall[1] / len(logs)) / per_log_1 - 1
+    print(f"  against trfc analyze with the workers' one-thread BLAS: {100 * overhead_1:+.1f} %")
     return 0
 
 
