@@ -383,8 +383,8 @@ def batch(
     logs: Annotated[
         list[str] | None,
         typer.Argument(
-            help="Logs: files, folders (searched for .mcap and .csv), or glob patterns "
-            "('runs/**/*.mcap')."
+            help="Logs: files, folders (searched for .mcap, .csv, .tsv and .txt), or glob "
+            "patterns ('runs/**/*.mcap')."
         ),
     ] = None,
     *,
