@@ -20,7 +20,8 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.dataset as pads
 from trfc.atomic import atomic_path
-from trfc.pipeline.analyze import ESTIMATORS, SHORT
+from trfc.defaults import SUBSYSTEMS
+from trfc.pipeline.analyze import ESTIMATORS
 from trfc.pipeline.batch_store import LogRecord
 from trfc.pipeline.fleet import surface_of, vehicle_of
 
@@ -57,7 +58,7 @@ COLUMNS: list[tuple[str, pa.DataType, str]] = [
     ],
     *[
         (col, typ, doc)
-        for name, stem in SHORT.items()
+        for name, stem in SUBSYSTEMS.items()
         for col, typ, doc in (
             (f"f0_{stem}_hz", _F, f"{name} natural frequency, median over the segment [Hz]"),
             (f"f0_{stem}_valid", _F, f"share of estimate times with a {name} f0 [1]"),

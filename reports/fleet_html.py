@@ -14,8 +14,9 @@ import pandas as pd
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 from trfc.atomic import atomic_path
+from trfc.defaults import COLOURS
 from trfc.friction.calibration import Calibration, SubsystemCalibration
-from trfc.reports.html import COLOURS, LAYOUT
+from trfc.reports.html import LAYOUT
 
 SURFACE_COLOURS = (
     "#1f77b4",

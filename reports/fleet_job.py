@@ -19,11 +19,7 @@ from trfc.reports.results import write_results
 def analyze_into(task: LogTask, folder: Path) -> LogOutput:
     """Analyze `task`'s log and write its results folder into `folder`, as `trfc analyze -o`."""
     analysis = analyze_log(task.path, channel_map=task.channel_map, settings=task.settings)
-    write_results(analysis, folder, force=True)
-    if task.report:
-        from trfc.reports.html import write_report  # noqa: PLC0415 - plotly only when asked
-
-        write_report(folder)
+    write_results(analysis, folder, force=True, report=task.report)
     return LogOutput(sha256=analysis.input_sha256, rows=fleet_rows(analysis))
 
 

@@ -93,7 +93,7 @@ class LogTask:
 class LogOutput:
     """What a job's analysis returns besides the files it wrote."""
 
-    sha256: str
+    sha256: str | None
     """SHA-256 of the log file as it was read."""
     rows: list[dict[str, Any]]
     """Fleet-table rows of the log (one per friction segment)."""

@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from trfc.pipeline.analyze import ESTIMATORS, SHORT, Analysis
+from trfc.defaults import SUBSYSTEMS
+from trfc.pipeline.analyze import ESTIMATORS, Analysis
 from trfc.pipeline.calibrate import SURFACES, surface_name
 
 VEHICLE_KEYS = ("vehicle", "vehicle_id", "vehicle_name", "vin")
@@ -38,8 +39,9 @@ def fleet_rows(analysis: Analysis) -> list[dict[str, Any]]:
     and ``flags_S`` (why the others are empty: ``flag share%, ...``); and ``warnings``.
     """
     log = analysis.log
-    vehicle, vehicle_source = vehicle_of(log.metadata, log.path)
-    surface, surface_source = surface_of(log.metadata, log.path)
+    path = log.path or Path()
+    vehicle, vehicle_source = vehicle_of(log.metadata, path)
+    surface, surface_source = surface_of(log.metadata, path)
     start = (
         datetime.fromtimestamp(log.start_time_ns / 1e9, tz=UTC).isoformat()
         if log.start_time_ns
@@ -73,7 +75,7 @@ def fleet_rows(analysis: Analysis) -> list[dict[str, Any]]:
             row[f"mu_{label}_valid"] = stats.get("valid_fraction")
             row[f"mu_{label}_rmse"] = stats.get("rmse")
         inside = (t >= start_s) & (t <= end_s)
-        for stem in SHORT.values():
+        for stem in SUBSYSTEMS.values():
             f0 = table[f"f0_{stem}_hz"].to_numpy()[inside]
             finite = np.isfinite(f0)
             row[f"f0_{stem}_hz"] = float(np.median(f0[finite])) if finite.any() else None
@@ -120,7 +122,7 @@ def surface_of(metadata: dict[str, dict[str, str]], path: Path) -> tuple[str | N
         scenario = entries.get("scenario", "")
         if scenario in SURFACES:
             return scenario, f"metadata {record}.scenario"
-    name = surface_name(path)
+    name = surface_name(path.name)
     return (name, "file name") if name else (None, None)
 
 
