@@ -21,6 +21,7 @@ from trfc.version import __version__
 
 if TYPE_CHECKING:
     from trfc.friction.calibration import Calibration
+    from trfc.pipeline.analyze import AnalysisSettings
     from trfc.simulation.writers import Encoding
 
 app = typer.Typer(
@@ -295,6 +296,50 @@ def inspect(
         typer.echo(line)
 
 
+DEFAULT_METHODS_TEXT = ",".join(defaults.DEFAULT_METHODS)
+"""--methods unless told."""
+MethodOption = Annotated[
+    str,
+    typer.Option(
+        **_choice(defaults.METHODS),
+        help="Natural-frequency method for the main f0 columns and μ.",
+    ),
+]
+MethodsOption = Annotated[
+    str,
+    typer.Option(
+        help=f"Methods to run and write, comma-separated, from {', '.join(defaults.METHODS)}."
+    ),
+]
+CalibrationOption = Annotated[
+    Path | None,
+    typer.Option(
+        help="Calibration JSON from trfc calibrate (default: ./calibration.json if there, "
+        "else the paper's c = 2.4, d = 2.08)."
+    ),
+]
+FusionOption = Annotated[
+    str,
+    typer.Option(
+        **_choice(defaults.FUSIONS),
+        help="Fusion for mu_fused: adaptive (step-aware) or paper (eq. 26).",
+    ),
+]
+Tau0Option = Annotated[
+    float, typer.Option(help="Time constant τ0 of eq. 26's complementary filters [s].")
+]
+LateralRestartOption = Annotated[
+    float,
+    typer.Option(
+        help="After a friction step the wheel estimate shows, refit the lateral μ from the "
+        "step once this much data is in [s]; 0 keeps the paper's sliding steering windows."
+    ),
+]
+ReportOption = Annotated[
+    bool, typer.Option("--report", help="Also write report.html (figures, no network needed).")
+]
+
+
 @app.command()
 def analyze(
     log: Annotated[Path, typer.Argument(help="Drive log: .mcap or .csv.")],
@@ -305,48 +350,15 @@ def analyze(
     ] = None,
     channels: ChannelsOption = None,
     dbc: DbcOption = None,
-    method: Annotated[
-        str,
-        typer.Option(
-            **_choice(defaults.METHODS),
-            help="Natural-frequency method for the main f0 columns and μ.",
-        ),
-    ] = defaults.DEFAULT_METHOD,
-    methods: Annotated[
-        str,
-        typer.Option(
-            help=f"Methods to run and write, comma-separated, from {', '.join(defaults.METHODS)}."
-        ),
-    ] = ",".join(defaults.DEFAULT_METHODS),
+    method: MethodOption = defaults.DEFAULT_METHOD,
+    methods: MethodsOption = DEFAULT_METHODS_TEXT,
     time_column: TimeColumnOption = None,
     time_unit: TimeUnitOption = None,
-    calibration: Annotated[
-        Path | None,
-        typer.Option(
-            help="Calibration JSON from trfc calibrate (default: ./calibration.json if there, "
-            "else the paper's c = 2.4, d = 2.08)."
-        ),
-    ] = None,
-    fusion: Annotated[
-        str,
-        typer.Option(
-            **_choice(defaults.FUSIONS),
-            help="Fusion for mu_fused: adaptive (step-aware) or paper (eq. 26).",
-        ),
-    ] = defaults.DEFAULT_FUSION,
-    tau0: Annotated[
-        float, typer.Option(help="Time constant τ0 of eq. 26's complementary filters [s].")
-    ] = defaults.TAU0_S,
-    lateral_restart: Annotated[
-        float,
-        typer.Option(
-            help="After a friction step the wheel estimate shows, refit the lateral μ from the "
-            "step once this much data is in [s]; 0 keeps the paper's sliding steering windows."
-        ),
-    ] = defaults.LATERAL_RESTART_S,
-    report: Annotated[
-        bool, typer.Option("--report", help="Also write report.html (figures, no network needed).")
-    ] = False,
+    calibration: CalibrationOption = None,
+    fusion: FusionOption = defaults.DEFAULT_FUSION,
+    tau0: Tau0Option = defaults.TAU0_S,
+    lateral_restart: LateralRestartOption = defaults.LATERAL_RESTART_S,
+    report: ReportOption = False,
     view: Annotated[
         bool,
         typer.Option("--view", help=f"Then open the dashboard on {defaults.HOST} (Ctrl-C stops)."),
@@ -360,25 +372,22 @@ def analyze(
     kept = f"{out_dir} keeps its previous results" if out_dir.is_dir() else f"{out_dir} not created"
     with user_errors(f"nothing written, {kept}"):
         from trfc.cli.progress import steps  # noqa: PLC0415
-        from trfc.friction.fusion import FusionSettings  # noqa: PLC0415
         from trfc.parsers.channels import load_channel_map  # noqa: PLC0415
-        from trfc.pipeline.analyze import AnalysisSettings, analyze_log  # noqa: PLC0415
+        from trfc.pipeline.analyze import analyze_log  # noqa: PLC0415
         from trfc.reports.results import write_results  # noqa: PLC0415
         from trfc.reports.text import analysis_lines  # noqa: PLC0415
 
         channel_map = load_channel_map(channels) if channels else None
-        if not (tau0 > 0):
-            raise UsageError(f"--tau0 {tau0:g}: the time constant must be positive")
-        if not (lateral_restart >= 0):
-            raise UsageError(
-                f"--lateral-restart {lateral_restart:g}: give seconds ≥ 0 (0 turns it off)"
-            )
-        settings = AnalysisSettings(
+        settings = _analysis_settings(
             method=method,
-            methods=tuple(m.strip() for m in methods.split(",") if m.strip()),
-            options={"time_column": time_column, "time_unit": time_unit, "dbc": _dbc(dbc)},
-            calibration=_calibration(calibration),
-            fusion=FusionSettings(method=fusion, tau0_s=tau0, restart_s=lateral_restart),
+            methods=methods,
+            time_column=time_column,
+            time_unit=time_unit,
+            calibration=calibration,
+            fusion=fusion,
+            tau0=tau0,
+            lateral_restart=lateral_restart,
+            dbc=dbc,
         )
         with steps(["reading", "steering", "wheel"], label=log.name) as on_step:
             analysis = analyze_log(log, channel_map=channel_map, settings=settings, on_step=on_step)
@@ -402,6 +411,41 @@ def _dbc(paths: list[Path] | None) -> str | None:
     return join_paths(paths)
 
 
+def _analysis_settings(
+    *,
+    method: str,
+    methods: str,
+    time_column: str | None,
+    time_unit: str | None,
+    calibration: Path | None,
+    fusion: str,
+    tau0: float,
+    lateral_restart: float,
+    dbc: list[Path] | None = None,
+) -> AnalysisSettings:
+    """The analysis settings of the options analyze and batch share, checked."""
+    from trfc.friction.fusion import FusionSettings  # noqa: PLC0415
+    from trfc.pipeline.analyze import AnalysisSettings  # noqa: PLC0415
+
+    if not (tau0 > 0):
+        raise UsageError(f"--tau0 {tau0:g}: the time constant must be positive")
+    if not (lateral_restart >= 0):
+        raise UsageError(
+            f"--lateral-restart {lateral_restart:g}: give seconds ≥ 0 (0 turns it off)"
+        )
+    names = tuple(m.strip() for m in methods.split(",") if m.strip())
+    unknown = [m for m in names if m not in defaults.METHODS]
+    if unknown:
+        raise UsageError(f"unknown method {unknown[0]!r}; use one of {', '.join(defaults.METHODS)}")
+    return AnalysisSettings(
+        method=method,
+        methods=names,
+        options={"time_column": time_column, "time_unit": time_unit, "dbc": _dbc(dbc)},
+        calibration=_calibration(calibration),
+        fusion=FusionSettings(method=fusion, tau0_s=tau0, restart_s=lateral_restart),
+    )
+
+
 def _calibration(path: Path | None) -> Calibration:
     """The calibration asked for, else ./calibration.json, else the paper's."""
     from trfc.friction.calibration import PAPER_DEFAULT, load_calibration  # noqa: PLC0415
@@ -410,6 +454,117 @@ def _calibration(path: Path | None) -> Calibration:
         return load_calibration(path)
     here = Path("calibration.json")
     return load_calibration(here) if here.is_file() else PAPER_DEFAULT
+
+
+@app.command()
+def batch(
+    logs: Annotated[
+        list[str] | None,
+        typer.Argument(
+            help="Logs: files, folders (searched for .mcap, .csv, .tsv and .txt), or glob "
+            "patterns ('runs/**/*.mcap')."
+        ),
+    ] = None,
+    *,
+    out: Annotated[
+        Path, typer.Option("-o", "--out", help="Batch folder: a results folder per log, fleet.*")
+    ],
+    from_file: Annotated[
+        Path | None,
+        typer.Option(
+            "--from", help="A text file of logs, one path or pattern a line (relative to it)."
+        ),
+    ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(
+            help="Address of a running Dask scheduler (tcp://HOST:8786); default: a local "
+            "cluster of one single-threaded worker process per core."
+        ),
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option(help="Worker processes of the local cluster (default: cores).")
+    ] = None,
+    channels: ChannelsOption = None,
+    dbc: DbcOption = None,
+    method: MethodOption = defaults.DEFAULT_METHOD,
+    methods: MethodsOption = DEFAULT_METHODS_TEXT,
+    time_column: TimeColumnOption = None,
+    time_unit: TimeUnitOption = None,
+    calibration: CalibrationOption = None,
+    fusion: FusionOption = defaults.DEFAULT_FUSION,
+    tau0: Tau0Option = defaults.TAU0_S,
+    lateral_restart: LateralRestartOption = defaults.LATERAL_RESTART_S,
+    report: ReportOption = False,
+    force: Annotated[
+        bool,
+        typer.Option(
+            "--force", help="Analyze every log again (also with other settings than OUT's)."
+        ),
+    ] = False,
+) -> None:
+    """Analyze many logs on a Dask cluster into OUT; write the fleet table and report."""
+    from trfc.cli.batch_progress import batch_progress  # noqa: PLC0415
+    from trfc.parsers.channels import load_channel_map  # noqa: PLC0415
+    from trfc.pipeline.batch import find_logs, run_batch  # noqa: PLC0415
+    from trfc.reports.fleet import fleet_table, write_fleet  # noqa: PLC0415
+    from trfc.reports.fleet_html import write_fleet_report  # noqa: PLC0415
+    from trfc.reports.fleet_job import analyze_job  # noqa: PLC0415
+
+    with user_errors():
+        channel_map = load_channel_map(channels) if channels else None
+        settings = _analysis_settings(
+            method=method,
+            methods=methods,
+            time_column=time_column,
+            time_unit=time_unit,
+            calibration=calibration,
+            fusion=fusion,
+            tau0=tau0,
+            lateral_restart=lateral_restart,
+        )
+        paths = find_logs(logs or [], from_file=from_file, exclude=out)
+        with batch_progress() as on_progress:
+            result = run_batch(
+                paths,
+                out,
+                job=analyze_job,
+                settings=settings,
+                channel_map=channel_map,
+                report=report,
+                scheduler=scheduler,
+                workers=workers,
+                force=force,
+                on_progress=on_progress,
+            )
+        written: list[Path] = []
+        if result.records:
+            table = fleet_table(result.records)
+            written = write_fleet(table, out)
+            written.append(write_fleet_report(table, settings.calibration, out / "fleet.html"))
+    typer.echo(
+        f"analyzed {result.ran - result.failed} logs, {result.failed} failed, {result.skipped} "
+        f"done before (of {len(paths)}) in {result.elapsed_s:.1f} s on {result.workers} workers"
+    )
+    if written:
+        typer.echo(f"wrote {', '.join(str(p) for p in written)}")
+    if result.interrupted:
+        typer.echo(
+            f"trfc: interrupted: {result.ran} logs finished in this run are kept; run the same "
+            "command again to go on",
+            err=True,
+        )
+        raise typer.Exit(130)
+    failed = [r for r in result.records if r.status == "failed"]
+    for record in failed:
+        typer.echo(f"failed: {record.log}: {record.error}", err=True)
+    if failed:
+        typer.echo(
+            f"trfc: error: {len(failed)} of {len(result.records)} logs failed; see "
+            f"{out / 'fleet.csv'} (error column)",
+            err=True,
+        )
+        raise typer.Exit(1)
 
 
 @app.command()

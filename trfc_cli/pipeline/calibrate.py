@@ -49,10 +49,16 @@ SETTLE_S = 1.0
 
 def surface_mu(name: str) -> tuple[float, str] | None:
     """μ of a surface named in a file name (longest name first), and which one."""
+    surface = surface_name(name)
+    return None if surface is None else (SURFACES[surface], f"surface '{surface}' in the file name")
+
+
+def surface_name(name: str) -> str | None:
+    """The surface of `SURFACES` named in a file name (longest name first), if any."""
     stem = re.sub(r"[\s_.]+", "-", Path(name).stem.lower())
     for surface in sorted(SURFACES, key=len, reverse=True):
         if re.search(rf"(^|-){re.escape(surface)}($|-|\d)", stem):
-            return SURFACES[surface], f"surface '{surface}' in the file name"
+            return surface
     return None
 
 
