@@ -522,6 +522,7 @@ def batch(
             fusion=fusion,
             tau0=tau0,
             lateral_restart=lateral_restart,
+            dbc=dbc,
         )
         paths = find_logs(logs or [], from_file=from_file, exclude=out)
         with batch_progress() as on_progress:

@@ -95,6 +95,11 @@ def test_signal_at_random_moments_leaves_old_or_new_set(logs):
                 assert line.startswith(
                     f"trfc: interrupted: {work / 'out'} holds the complete new results"
                 ), line
+        elif proc.returncode == -signal.SIGINT:
+            # the signal came before the interpreter had its handler in place (start-up on a
+            # loaded machine) or after it had put the default back (shut-down): the process
+            # died of it at once, which is allowed as long as it printed no traceback
+            assert "Traceback" not in stderr, stderr
         else:  # finished before the signal, or killed
             assert proc.returncode in (0, -signal.SIGKILL), (proc.returncode, stderr)
         outcomes.append("new" if found == new else "old")
