@@ -172,7 +172,7 @@ def fit_spans(
         freq, damping = continuous_mode(a1, a0)
         # δf0 = f0 · δa0 / (2 a0): first-order propagation of the a0 variance.
         sd = freq * np.sqrt(covariance[:, 1, 1] * inflation) / (2 * a0)
-    cov_a = covariance[:, :2, :2] * inflation
+    cov_a = covariance[:, :2, :2] * np.reshape(inflation, (-1, 1, 1))
     return SpanFit(freq, sd, damping, share, moments.spoiled, theta, cov_a)
 
 
