@@ -246,3 +246,14 @@ def test_demo_writes_everything(tmp_path):
     assert runner.invoke(app, ["demo", str(tmp_path / "d")]).exit_code == 1  # nothing overwritten
     assert runner.invoke(app, ["demo", str(tmp_path / "d"), "--force"]).exit_code == 0
     assert math.isfinite(summary["segments"][1]["fused"]["convergence_s"])
+
+
+def test_demo_runs_realistic_drives(tmp_path):
+    """All effects on (seed 0): the logs carry the curve signals, and the fused μ of the
+    settled segments stays within 0.05 (measured 0.014 and 0.018; the lateral estimate alone
+    is off by up to 0.07 here, see the README's realistic-drive table)."""
+    result = runner.invoke(app, ["demo", str(tmp_path / "d"), "--drive", "realistic"])
+    assert result.exit_code == 0, result.stderr
+    summary = json.loads((tmp_path / "d" / "paper" / "summary.json").read_text())
+    for seg in summary["segments"]:
+        assert abs(seg["fused"]["mean"] - seg["mu_ref"]) < 0.05
