@@ -2,9 +2,10 @@
 
 Loggers stamp signals late by a few ms, each by its own amount. A relative delay δ of the
 speed against the current multiplies the measured FRF by e^(-jωδ): 5 ms is 49° of phase
-at 27 Hz and biases the continuous-time fit's f0 by 2-3 % (bench_realistic, sensors alone),
-for the steering mode too. Since δ is a property of the logger and not of the road, one
-value per log and subsystem is estimated on the analysis clock of the log's first
+at 27 Hz and biases the continuous-time fit's f0 by 2-3 % (bench_realistic, sensors alone);
+the steering's 1-3 Hz mode loses 1.5-2.7 % to it, but there the search is off by default
+(`SubsystemSettings.max_latency_s`). Since δ is a property of the logger and not of the
+road, one value per log and subsystem is estimated on the analysis clock of the log's first
 `SEARCH_SPAN_S`, and the δ whose windows the
 continuous-time model fits best (smallest residual of the filtered equation, summed over
 the windows; the current shifted by a fractional delay in the frequency domain) is kept:

@@ -78,9 +78,12 @@ class SubsystemSettings:
     max_steering_angle_rad: float = 0.1
     """Largest |steering_angle| (column) from its median over `STRAIGHT_REFERENCE_S` of
     straight driving [rad] (flag IN_CURVE; when the log has steering_angle)."""
-    max_latency_s: float = 0.01
+    max_latency_s: float = 0.0
     """Largest relative latency of speed against current searched for per log [s]
-    (`latency.estimate_delay`); 0 turns the search off."""
+    (`latency.estimate_delay`); 0 turns the search off. On for the wheel (10 ms), where 5 ms
+    is 49° at 27 Hz and 2-3 % of f0; off for the steering, where 5 ms is under 4° and the
+    search on its slow clock, disturbed by the driver's torque, cost more than it gained
+    (bench_realistic --compare: all effects, lateral RMSE 0.049 without, 0.063 with)."""
     min_speed_mps: float = 2.0
     """Slowest vehicle speed at which the tire models hold [m/s]."""
     rls_memory_s: float = 1.0
@@ -156,6 +159,7 @@ WHEEL = SubsystemSettings(
     arx_rate_hz=125.0,
     ct_prefilter_hz=20.0,
     ct_trend=True,
+    max_latency_s=0.01,
     min_excitation_a=0.1,
     rls_memory_s=0.25,
 )

@@ -40,7 +40,8 @@ def test_latency_is_found_and_f0_is_unbiased(late):
     moved +4 ms and -3 ms. Found within 0.3 ms (the grid's hold and noise leave ~0.1 ms);
     f0 then within 0.5 %, where without the search the wheel's is off by 1.3 %."""
     log, drive = late
-    result = identify(log, methods=("ct",))
+    searched = (STEERING.with_changes(max_latency_s=0.01), WHEEL)  # the wheel's default
+    result = identify(log, subsystems=searched, methods=("ct",))
     assert result.subsystems["wheel"].input_delay_s == pytest.approx(0.004, abs=3e-4)
     assert result.subsystems["steering"].input_delay_s == pytest.approx(-0.003, abs=3e-4)
     assert abs(_f0_error(result, drive, "wheel", "f0_wheel_hz")) <= 0.005
