@@ -60,6 +60,6 @@ def test_missing_file_and_unknown_preset(tmp_path):
         load_vehicle(tmp_path / "nope.toml")
     with pytest.raises(
         ParameterError,
-        match=r"unknown vehicle 'tractor': use a preset \(paper, light-damping\) or a \.toml file",
+        match=r"unknown vehicle 'tractor': use a preset \(paper, light-damping, suv\) or a \.toml",
     ):
         load_vehicle("tractor")
