@@ -93,6 +93,7 @@ class Session:
         self.compare: Results | None = board.initial_compare
         self._lock = threading.RLock()
         self._timer: threading.Timer | None = None
+        self._closed = False
         gui = client.gui
         gui.add_markdown(header_markdown(self.results))
         self.slider = gui.add_slider(
@@ -172,6 +173,8 @@ class Session:
         except (TypeError, ValueError, OverflowError):
             number = math.nan
         with self._lock:
+            if self._closed:
+                return
             if not math.isfinite(number):
                 index = self.index  # not a number: keep the window, put the widget back
             else:
@@ -215,8 +218,18 @@ class Session:
         self._timer.daemon = True
         self._timer.start()
 
+    def _connected(self) -> bool:
+        """False once the client has gone (a pending update then has no one to go to)."""
+        return not self._closed and self.client.client_id in self.board.server.get_clients()
+
     def _move_cursors(self) -> None:
-        with self._lock, self.client.atomic():
+        with self._lock:
+            if not self._connected():
+                return
+            self._update_cursors()
+
+    def _update_cursors(self) -> None:
+        with self.client.atomic():
             rows = self.board.rows
             self.mu_chart.data = charts.mu_chart(self.results, rows, self.index, self.compare).data
             for name, handle in self.f0_charts.items():
@@ -274,9 +287,11 @@ class Session:
             event.client.send_file_download(name, path.read_bytes())
 
     def close(self) -> None:
-        """Stop the pending cursor update."""
-        if self._timer is not None:
-            self._timer.cancel()
+        """Stop the pending cursor update; send nothing more."""
+        with self._lock:
+            self._closed = True
+            if self._timer is not None:
+                self._timer.cancel()
 
 
 class Dashboard:
