@@ -204,7 +204,7 @@ def campaign(tmp_path_factory):
     bad = write_bad_logs(folder / "logs")
     from trfc.pipeline.calibrate import calibrate_logs  # noqa: PLC0415
 
-    calibration = calibrate_logs([str(logs[0]), str(logs[1])])
+    calibration = calibrate_logs([(logs[0], None), (logs[1], None)])
     settings = AnalysisSettings(calibration=dataclasses.replace(calibration, source="fitted"))
     out = folder / "out"
     paths = find_logs([str(folder / "logs")])
