@@ -42,6 +42,7 @@ def record_offsets(buf: ByteArray) -> tuple[IntArray, NDArray[np.uint8], IntArra
     pieces: list[IntArray] = []
     singles: list[int] = []
     pos, streak, last_length = 0, 0, -1
+    offsets: IntArray | None = None
     while pos < n:
         if pos + RECORD_HEADER > n:
             msg = f"record header at byte {pos} cut off at {n}"
@@ -56,16 +57,17 @@ def record_offsets(buf: ByteArray) -> tuple[IntArray, NDArray[np.uint8], IntArra
         singles.append(pos)
         pos += step
         if len(singles) == _GUESS_AFTER and not pieces:  # no equal-length runs: guess instead
-            chained = chained_offsets(buf)
-            if chained is not None:
-                return chained, buf[chained], gather_u64(buf, chained + 1).astype(np.int64)
+            offsets = chained_offsets(buf)
+            if offsets is not None:
+                break
         if streak >= _STREAK:
             pieces.append(np.array(singles, dtype=np.int64))
             singles = []
             pos = _equal_run(buf, pos, step, pieces)
             streak = 0
-    pieces.append(np.array(singles, dtype=np.int64))
-    offsets = np.concatenate(pieces)
+    if offsets is None:  # walked to the end (the guess is checked the same way below)
+        pieces.append(np.array(singles, dtype=np.int64))
+        offsets = np.concatenate(pieces)
     opcodes = buf[offsets]
     lengths = gather_u64(buf, offsets + 1).astype(np.int64)
     short = (opcodes == OPCODE_MESSAGE) & (lengths < MESSAGE_HEADER)

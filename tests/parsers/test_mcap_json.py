@@ -217,12 +217,15 @@ def test_guessed_record_starts_equal_the_walk():
     rng = np.random.default_rng(7)
     guessed_any = 0
     for _ in range(200):
+        opcodes = rng.choice([3, 4, 5], size=int(rng.integers(1, 80)))
         records = [
-            (
-                int(rng.choice([3, 4, 5])),
-                rng.integers(0, 256, int(rng.integers(0, 60))).astype(np.uint8).tobytes(),
+            (  # a message record holds at least its header (22 bytes); others anything
+                int(op),
+                rng.integers(0, 256, int(rng.integers(22 if op == 5 else 0, 60)))
+                .astype(np.uint8)
+                .tobytes(),
             )
-            for _ in range(int(rng.integers(1, 80)))
+            for op in opcodes
         ]
         buf = _chunk(records)
         walked = np.cumsum([0] + [9 + len(c) for _, c in records[:-1]])
@@ -232,6 +235,16 @@ def test_guessed_record_starts_equal_the_walk():
             guessed_any += 1
         assert_array_equal(mcap_records.record_offsets(buf)[0], walked)
     assert guessed_any > 100  # random bytes rarely fool the pruning; the check catches them
+
+
+def test_a_short_message_record_is_refused_on_the_guessed_path_too():
+    rng = np.random.default_rng(11)
+    records = [(5, bytes(rng.integers(22, 60, dtype=np.uint8))) for _ in range(80)]
+    records[70] = (5, b"x" * 21)  # past the walk's first records: found by the guess
+    buf = _chunk(records)
+    assert mcap_records.chained_offsets(buf) is not None
+    with pytest.raises(ValueError, match="fewer than a message header"):
+        mcap_records.record_offsets(buf)
 
 
 def test_guess_refuses_garbled_or_foreign_records():
