@@ -2,12 +2,14 @@
 
 import dataclasses
 import json
+import re
 import shutil
 
 import pytest
 from trfc.errors import InputFileError, LogFormatError, OutputExistsError, UsageError
 from trfc.friction.calibration import PAPER_DEFAULT
 from trfc.parsers.channels import ChannelSpec
+from trfc.parsers.registry import READERS
 from trfc.pipeline.analyze import AnalysisSettings, analyze_log
 from trfc.pipeline.batch import (
     MAX_STARTS,
@@ -67,7 +69,8 @@ def test_find_logs_errors(tmp_path, monkeypatch):
         find_logs(["nope.mcap"])
     with pytest.raises(UsageError, match=r"^runs/\*\*/\*.mcap: no file matches this pattern$"):
         find_logs(["runs/**/*.mcap"])
-    with pytest.raises(UsageError, match=r"^no logs \(.csv, .mcap, .tsv, .txt\) found in empty$"):
+    suffixes = ", ".join(sorted(READERS))  # every registered reader's suffix
+    with pytest.raises(UsageError, match=rf"^no logs \({re.escape(suffixes)}\) found in empty$"):
         find_logs(["empty"])
     with pytest.raises(
         InputFileError, match=r"list.txt: cannot read the list of logs: No such file"

@@ -11,6 +11,7 @@ import pytest
 from scipy import integrate
 from trfc.errors import UsageError
 from trfc.identification.identify import identify
+from trfc.identification.modes import Flag
 from trfc.identification.settings import STEERING, WHEEL
 from trfc.parsers.series import LogData, TimeSeries
 from trfc.simulation.effects import (
@@ -152,10 +153,18 @@ def test_a_ramp_changes_the_true_wheel_f0_as_the_model_says_and_is_identified():
     f0, valid = _median_f0(drive, "wheel")
     assert abs(f0 / truth - 1) <= 0.01
     assert valid >= 0.95  # 1 m/s² is steady driving: nothing refused
-    f0_plain, _ = _median_f0(
-        drive, "wheel", settings=(STEERING, WHEEL.with_changes(ct_trend=False))
+    # Without the trend the fit misses by far more, or is so poor that the direction gate
+    # (`sanity.direction_problem`) refuses every window: either way no confident wrong f0.
+    plain = identify(
+        _log(drive), subsystems=(STEERING, WHEEL.with_changes(ct_trend=False)), methods=("ct",)
     )
-    assert abs(f0_plain / truth - 1) > 3 * abs(f0 / truth - 1)
+    plain_track = plain.subsystems["wheel"].tracks["ct"]
+    plain_keep = plain_track.valid & (plain.time_s > 3.0)
+    if plain_keep.any():
+        f0_plain = float(np.median(plain_track.f0_hz[plain_keep]))
+        assert abs(f0_plain / truth - 1) > 3 * abs(f0 / truth - 1)
+    else:
+        assert np.all(plain_track.flags & Flag.IMPLAUSIBLE_DIRECTION)
 
 
 def test_drive_current_carries_the_acceleration():
