@@ -461,7 +461,7 @@ def batch(
     logs: Annotated[
         list[str] | None,
         typer.Argument(
-            help="Logs: files, folders (searched for .mcap, .csv, .tsv and .txt), or glob "
+            help="Logs: files, folders (searched for every log suffix trfc reads), or glob "
             "patterns ('runs/**/*.mcap')."
         ),
     ] = None,
