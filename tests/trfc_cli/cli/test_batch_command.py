@@ -17,6 +17,7 @@ from trfc.pipeline.batch_store import MANIFEST, read_record
 from trfc.reports.results import RESULT_FILES
 from typer.testing import CliRunner
 
+from tests.processes import still_running
 from tests.trfc_cli.pipeline.batch_logs import simulate_logs, write_bad_logs
 
 runner = CliRunner()
@@ -136,8 +137,7 @@ def test_ctrl_c_keeps_what_is_done_and_leaves_nothing_half_written(logs, tmp_pat
     assert process.returncode == 130, stderr
     assert "trfc: interrupted:" in stderr
     assert "Traceback" not in stderr
-    _, alive = psutil.wait_procs(family, timeout=30)
-    assert alive == [], "worker processes outlived the batch"
+    assert still_running(family, timeout=30) == [], "worker processes outlived the batch"
     done = sorted(p.stem for p in (out / MANIFEST).glob("snow-*.json"))
     assert 1 <= len(done) < 6
     names = sorted(p.name for p in out.iterdir())

@@ -20,6 +20,7 @@ from trfc.pipeline.analyze import AnalysisSettings
 from trfc.pipeline.batch import WORKER_DIED, find_logs, run_batch
 from trfc.pipeline.batch_store import MANIFEST
 
+from tests.processes import still_running
 from tests.trfc_cli.pipeline.batch_logs import dying_job, simulate_logs
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -107,7 +108,7 @@ def dask_cluster(tmp_path, workers=2):
                 ]
         for process in reversed(started):  # workers first, then the scheduler
             process.terminate()
-        _, alive = psutil.wait_procs(family, timeout=30)
+        alive = still_running(family, timeout=30)
         for process in alive:
             process.kill()
         for process in started:
