@@ -35,7 +35,13 @@ from trfc.identification.settings import (
     SubsystemSettings,
 )
 from trfc.identification.spectral import WindowSpectra
-from trfc.identification.windows import Windows, estimate_times, make_windows, span_sums
+from trfc.identification.windows import (
+    Windows,
+    estimate_times,
+    make_windows,
+    prefix_sums,
+    span_sums,
+)
 from trfc.parsers.resample import Gap, UniformSignals, to_uniform_clock
 from trfc.parsers.series import LogData, TimeSeries
 
@@ -384,16 +390,16 @@ def _unsteady(
     finite = np.isfinite(speed)
     v = np.where(finite, speed, 0.0)
     k = np.arange(v.size, dtype=np.float64)
-    count = span_sums(finite.astype(np.float64), lo, hi)
-    s_v, s_kv = span_sums(v, lo, hi), span_sums(k * v, lo, hi)
+    p_count, p_v = prefix_sums(finite.astype(np.float64)), prefix_sums(v)
+    count, s_v = p_count[hi] - p_count[lo], p_v[hi] - p_v[lo]
+    s_kv = span_sums(k * v, lo, hi)
     s_k, s_kk = span_sums(k * finite, lo, hi), span_sums(k * k * finite, lo, hi)
+    own_lo = stop[ok] - windows.length  # the window itself, inside the longer slope span
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = s_v / count
         slope = (s_kv - s_k * s_v / count) / (s_kk - s_k**2 / count) * settings.rate_hz
         # the window's own mean speed decides "too slow"
-        own = span_sums(v, stop[ok] - windows.length, hi) / np.maximum(
-            span_sums(finite.astype(np.float64), stop[ok] - windows.length, hi), 1
-        )
+        own = (p_v[hi] - p_v[own_lo]) / np.maximum(p_count[hi] - p_count[own_lo], 1)
     bad = (own < settings.min_speed_mps) | (np.abs(slope) > settings.max_acceleration_mps2)
     bad |= count < rows / 2
     out[ok] = bad & np.isfinite(mean)

@@ -65,9 +65,15 @@ def runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
     return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
 
 
-def span_sums(x: FloatArray, start: IntArray, stop: IntArray) -> FloatArray:
-    """Σ x over each sample span [start, stop), by one prefix sum (NaN counts as 0)."""
+def prefix_sums(x: FloatArray) -> FloatArray:
+    """0, x0, x0 + x1, ...: Σ x over [start, stop) is ``p[stop] - p[start]`` (NaN counts as 0)."""
     prefix = np.empty(x.size + 1)
     prefix[0] = 0.0
     np.cumsum(np.where(np.isnan(x), 0.0, x), out=prefix[1:])
+    return prefix
+
+
+def span_sums(x: FloatArray, start: IntArray, stop: IntArray) -> FloatArray:
+    """Σ x over each sample span [start, stop), by one prefix sum (NaN counts as 0)."""
+    prefix = prefix_sums(x)
     return np.asarray(prefix[stop] - prefix[start], dtype=np.float64)
