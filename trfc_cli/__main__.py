@@ -1,5 +1,5 @@
-"""`python -m trfc` runs the `trfc` command."""
+"""`python -m trfc` runs the `trfc` command (Ctrl-C handling first: `trfc.cli.entry`)."""
 
-from trfc.cli.app import main
+from trfc.cli.entry import main
 
 main()

@@ -16,6 +16,7 @@ import shutil
 import signal
 import sys
 import tempfile
+import threading
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -165,16 +166,27 @@ class AtomicFolder:
 
 @contextlib.contextmanager
 def _no_interrupt() -> Iterator[None]:
-    """Hold Ctrl-C (SIGINT) back until the block is done, where the system allows it."""
-    mask = getattr(signal, "pthread_sigmask", None)
-    if mask is None:
-        yield
+    """Hold Ctrl-C (SIGINT) back until the block is done, then raise it.
+
+    Python runs signal handlers in the main thread only, at its next bytecode, whichever
+    thread the kernel gave the signal to; so masking the signal in this thread
+    (`signal.pthread_sigmask`) is not enough while other threads (BLAS, Arrow, thread pools)
+    run: the handler would still raise inside the block. The Python-level handler is swapped
+    for one that notes the signal instead. Outside the main thread no handler runs, so there
+    is nothing to hold back.
+    """
+    previous = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or previous is None:
+        yield  # None: a handler set outside Python, which cannot be put back from here
         return
-    old = mask(signal.SIG_BLOCK, {signal.SIGINT})
+    noted: list[int] = []
+    signal.signal(signal.SIGINT, lambda signum, _frame: noted.append(signum))
     try:
         yield
     finally:
-        mask(signal.SIG_SETMASK, old)
+        signal.signal(signal.SIGINT, previous)
+        if noted:
+            signal.raise_signal(signal.SIGINT)  # to the handler the block held it back from
 
 
 def _contents(folder: Path) -> list[str]:

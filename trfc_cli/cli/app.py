@@ -7,13 +7,14 @@ line on stderr and a non-zero exit code. Nothing here computes anything itself.
 from __future__ import annotations
 
 import contextlib
-import sys
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, cast
 
 import typer
 from trfc import defaults
+from trfc.cli import entry
+from trfc.cli.entry import caused_by_interrupt, say_interrupted, set_leaves
 from trfc.cli.extras import needs_extra
 from trfc.errors import RunInterruptedError, TrfcError, UsageError
 from trfc.simulation.scenarios import SCENARIOS
@@ -43,18 +44,26 @@ INTERRUPTED = "every file written is complete; the rest was not written"
 def user_errors(interrupted: str = INTERRUPTED) -> Iterator[None]:
     """Turn a `TrfcError` into ``trfc: error: <message>`` on stderr and its exit code.
 
-    Ctrl-C gives ``trfc: interrupted: <what was and was not written>`` and exit code 130.
+    Ctrl-C gives ``trfc: interrupted: <interrupted>`` (what was and was not written) and exit
+    code 130, also when a library turned the interrupt into another exception (an extension
+    module interrupted during its import raises ImportError; `trfc.cli.entry`).
     """
+    set_leaves(INTERRUPTED)  # from here on, files may be written
     try:
         yield
     except RunInterruptedError as err:
-        typer.echo(f"trfc: {err}", err=True)
+        say_interrupted(str(err).removeprefix("interrupted: "))
         raise typer.Exit(err.exit_code) from None
     except TrfcError as err:
         typer.echo(f"trfc: error: {err}", err=True)
         raise typer.Exit(err.exit_code) from None
     except KeyboardInterrupt:
-        typer.echo(f"trfc: interrupted: {interrupted}", err=True)
+        say_interrupted(interrupted)
+        raise typer.Exit(RunInterruptedError.exit_code) from None
+    except Exception as err:
+        if not caused_by_interrupt(err):
+            raise
+        say_interrupted(interrupted)
         raise typer.Exit(RunInterruptedError.exit_code) from None
 
 
@@ -550,10 +559,8 @@ def batch(
     if written:
         typer.echo(f"wrote {', '.join(str(p) for p in written)}")
     if result.interrupted:
-        typer.echo(
-            f"trfc: interrupted: {result.ran} logs finished in this run are kept; run the same "
-            "command again to go on",
-            err=True,
+        say_interrupted(
+            f"{result.ran} logs finished in this run are kept; run the same command again to go on"
         )
         raise typer.Exit(130)
     failed = [r for r in result.records if r.status == "failed"]
@@ -743,6 +750,5 @@ def demo(
 
 
 def main() -> None:
-    """Entry point of the `trfc` console script."""
-    app(prog_name="trfc")
-    sys.exit(0)  # pragma: no cover - typer exits itself
+    """Run the `trfc` command with trfc's Ctrl-C handling (`trfc.cli.entry.main`)."""
+    entry.main()

@@ -1,0 +1,128 @@
+"""The `trfc` command's entry point: Ctrl-C is in trfc's hands before anything else runs.
+
+`main` installs trfc's SIGINT handler first (before typer and the command module are
+imported), then runs the command. From then on until the process exits, Ctrl-C gives exit
+code 130 and one line on stderr, ``trfc: interrupted: <what was and was not written>``
+(`say_interrupted`; a command says what it leaves through `user_errors`, else the line says
+what is true at any moment: `leaves`). Three things of the interpreter and its libraries
+would break that, and are handled here:
+
+- CPython marks a KeyboardInterrupt that leaves code run by ``exec()`` or ``eval()`` of a
+  string as unhandled (``_Py_UnhandledKeyboardInterrupt``, tested by exact type) and keeps the
+  mark even when the program catches it; at exit ``python -m trfc`` then kills itself with
+  SIGINT (exit -2 after the message). dataclasses and namedtuple make their methods that way,
+  so the command's imports hit it. The handler therefore raises `Interrupt`, a subclass:
+  every ``except KeyboardInterrupt`` catches it, CPython's exact-type test does not.
+- An extension module turns an interrupt during its import into another exception (pybind11's
+  ``ImportError: initialization failed``, the interrupt as its cause): an exception caused by
+  an interrupt counts as the interrupt (`caused_by_interrupt`).
+- The interpreter's shut-down puts SIGINT back to the default action before it tears the
+  modules down (seconds under load), and Ctrl-C then kills the process silently (exit -2);
+  before that, a KeyboardInterrupt in an atexit function or a thread join prints a traceback.
+  Once the command's outcome is decided and said, SIGINT is ignored (the shut-down keeps an
+  ignored signal ignored): nothing is left to interrupt, and the exit code tells the outcome.
+
+Before the handler exists (interpreter start-up and ``import trfc``, tens of milliseconds),
+Ctrl-C acts as in any Python program. With ``TRFC_SAY_READY=1`` in the environment, `main`
+prints `READY` on stderr once the handler is in place (tests wait for it).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from types import FrameType
+
+READY = "trfc: ready"
+"""The line `main` prints on stderr once its handler is in place, if TRFC_SAY_READY is set."""
+INTERRUPTED_EXIT_CODE = 130
+"""Exit code after Ctrl-C (128 + SIGINT, as shells report it)."""
+NOTHING_WRITTEN = "nothing written"
+"""What Ctrl-C leaves before a command has started its work."""
+
+
+class Interrupt(KeyboardInterrupt):
+    """Ctrl-C (SIGINT), as trfc's handler raises it (see the module docstring for why)."""
+
+
+class _Run:
+    """What this process's command has been told and has said about Ctrl-C."""
+
+    interrupted = False
+    """A SIGINT reached trfc's handler."""
+    said = False
+    """The ``trfc: interrupted: ...`` line was printed."""
+    leaves = NOTHING_WRITTEN
+    """What a Ctrl-C now leaves, when no command says more (set by `user_errors`)."""
+
+
+def _on_sigint(_signum: int, _frame: FrameType | None) -> None:
+    _Run.interrupted = True
+    raise Interrupt
+
+
+def caused_by_interrupt(err: BaseException) -> bool:
+    """True if `err` is an interrupt or was raised because of one (its cause or context)."""
+    seen: set[int] = set()
+    todo: list[BaseException] = [err]
+    while todo:
+        current = todo.pop()
+        if id(current) in seen:
+            continue
+        seen.add(id(current))
+        if isinstance(current, KeyboardInterrupt):
+            return True
+        todo.extend(e for e in (current.__cause__, current.__context__) if e is not None)
+    return False
+
+
+def set_leaves(what: str) -> None:
+    """Say what a Ctrl-C from now on leaves, unless a command's own message says more."""
+    _Run.leaves = what
+
+
+def say_interrupted(what: str) -> None:
+    """Print ``trfc: interrupted: <what>`` on stderr (the one line of an interrupted run)."""
+    _Run.said = True
+    print(f"trfc: interrupted: {what}", file=sys.stderr, flush=True)  # noqa: T201
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_command() -> int | str | None:
+    """Run the typer app; return its exit status (typer ends with SystemExit)."""
+    from trfc.cli.app import app  # noqa: PLC0415 - after the handler: typer takes a while
+
+    try:
+        app(prog_name="trfc")
+    except SystemExit as end:
+        return end.code
+    return 0  # pragma: no cover - typer exits itself
+
+
+def main() -> None:
+    """Entry point of the `trfc` console script and of ``python -m trfc``."""
+    signal.signal(signal.SIGINT, _on_sigint)
+    status: int | str | None
+    try:
+        if os.environ.get("TRFC_SAY_READY"):
+            print(READY, file=sys.stderr, flush=True)  # noqa: T201
+        status = _run_command()
+        _ignore_sigint()
+    except BaseException as err:
+        if not caused_by_interrupt(err):
+            raise
+        status = INTERRUPTED_EXIT_CODE
+        _ignore_sigint()
+    if _Run.interrupted:
+        # typer turns an interrupt outside the commands' `user_errors` into a silent exit 130
+        status = INTERRUPTED_EXIT_CODE
+        if not _Run.said:
+            say_interrupted(_Run.leaves)
+    sys.exit(status)
