@@ -19,7 +19,7 @@ from trfc.identification.windows import runs
 from trfc.reports.columns import REFITTED, refitted_track
 from trfc.reports.results import REPORT_FILE, read_results
 from trfc.reports.spectra import Spectra
-from trfc.reports.summary import Summary
+from trfc.reports.summary import InputSummary, Summary
 
 LAYOUT = {"template": "plotly_white", "height": 420, "margin": {"l": 70, "r": 30, "t": 60, "b": 60}}
 
@@ -277,12 +277,39 @@ def segment_table(summary: Summary) -> str:
     return f'<table id="segments">{head}{"".join(body)}</table>'
 
 
+def identity_rows(log: InputSummary) -> list[tuple[str, str]]:
+    """How the report's input can be recognised: its hash, the hash of what was read, or none.
+
+    A file read whole has the SHA-256 of the file; a bag read in part (the chunks of other
+    topics skipped, issue 16) has the SHA-256 of the byte ranges read (summary.json:
+    ``input.partial_read``); a log made in memory has no file to hash.
+    """
+    if log.sha256:
+        return [("input SHA-256", log.sha256)]
+    partial = log.partial_read
+    if partial:
+        skipped = ", ".join(partial.get("skipped_topics") or ()) or "none"
+        read = (
+            f"{partial['sha256']} of the {len(partial['ranges'])} byte ranges read "
+            f"({partial['bytes_read']:,} of {partial['file_size']:,} bytes; "
+            "summary.json: input.partial_read)"
+        )
+        return [
+            ("input SHA-256", "- (the file was read in part, not hashed whole)"),
+            ("partial-read SHA-256", read),
+            ("topics not read", skipped),
+        ]
+    if log.format == "memory":
+        return [("input SHA-256", "- (a log made in memory, no file)")]
+    return [("input SHA-256", "- (not recorded)")]
+
+
 def provenance_table(summary: Summary) -> str:
     """Input, tool, calibration and settings as an HTML table."""
     cal = summary.calibration
     rows = [
         ("input file", summary.input.file),
-        ("input SHA-256", summary.input.sha256 or "- (a log made in memory)"),
+        *identity_rows(summary.input),
         ("duration [s]", f"{summary.input.duration_s:.3f}"),
         ("tool", summary.tool),
         ("f0 method", summary.main_method),

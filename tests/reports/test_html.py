@@ -6,6 +6,8 @@ import re
 import pytest
 from trfc.cli.app import app
 from trfc.cli.demo import run_demo
+from trfc.reports.html import provenance_table
+from trfc.reports.summary import Summary
 from typer.testing import CliRunner
 
 from tests.browser import browser_page
@@ -96,3 +98,34 @@ def test_calibration_report_is_drawn(demo):
         text = page.evaluate("document.querySelector('#fit').textContent")
     assert points >= 4  # two logs, two subsystems (plus residuals)
     assert f"{demo.calibration.lateral.c:.5g}" in text
+
+
+def _summary_with_input(demo, **changes):
+    folder = demo.folder / "paper"
+    raw = json.loads((folder / "summary.json").read_text())
+    raw["input"].update(changes)
+    return Summary.from_json(raw, source=str(folder / "summary.json"))
+
+
+def test_a_log_read_in_part_is_labelled_by_the_hash_of_what_was_read(demo):
+    partial = {
+        "sha256": "ab" * 32,
+        "covers": "SHA-256 of the bytes in ranges, concatenated in the order listed",
+        "ranges": [[0, 8], [120, 9000], [950000, 951000]],
+        "bytes_read": 9888,
+        "file_size": 951000,
+        "data_section_crc32": 0,
+        "skipped_topics": ["/camera/image"],
+        "partly_read_chunks": 0,
+    }
+    table = provenance_table(_summary_with_input(demo, sha256=None, partial_read=partial))
+    assert "made in memory" not in table
+    assert f"{'ab' * 32} of the 3 byte ranges read (9,888 of 951,000 bytes;" in table
+    assert "<th>topics not read</th><td>/camera/image</td>" in table
+
+
+def test_a_log_made_in_memory_says_so_and_a_file_shows_its_hash(demo):
+    memory = provenance_table(_summary_with_input(demo, sha256=None, format="memory"))
+    assert "- (a log made in memory, no file)" in memory
+    whole = _summary_with_input(demo)
+    assert f"<th>input SHA-256</th><td>{whole.input.sha256}</td>" in provenance_table(whole)

@@ -58,13 +58,12 @@ def inspect_lines(data: LogData) -> list[str]:
         f"{'span [s]':>15}  gaps (> {GAP_PERIODS:g} periods, longest interval [s])"
     )
     bursty = False
+    not_read = set(data.partial_read.skipped_topics) if data.partial_read else set()
     for s in data.sources:
         rate = f"{rate_text(s):>9}"
         bursty = bursty or rate.endswith("*")
         span = f"{s.start_s:7.3f}-{s.end_s:<7.3f}" if s.count else f"{'-':>15}"
-        gaps = (
-            f"{s.gaps} ({s.longest_gap_s:.4f})" if s.count > 1 and rate.strip() != "burst" else "-"
-        )
+        gaps = _gaps_text(s, rate=rate.strip(), read=s.name not in not_read)
         lines.append(
             f"  {s.name:<{name_w}}  {s.kind:<{kind_w}}  {s.count:>9}  {rate}  {span}  {gaps}"
         )
@@ -83,6 +82,19 @@ def inspect_lines(data: LogData) -> list[str]:
         else:
             lines.append(f"  {name:<14} {unit_text:<8} ← {sig.source}  ({sig.values.size} samples)")
     return lines
+
+
+def _gaps_text(stats: SourceStats, *, rate: str, read: bool) -> str:
+    """The gaps column: count and longest interval, or why there are none to give.
+
+    A topic whose chunks were skipped (a bag read in part) has counts from the bag's summary
+    but no timestamps, so no intervals: ``not read``.
+    """
+    if not read:
+        return "not read"
+    if stats.count < 2 or rate == "burst" or not math.isfinite(stats.longest_gap_s):  # noqa: PLR2004
+        return "-"
+    return f"{stats.gaps} ({stats.longest_gap_s:.4f})"
 
 
 def _fields(fields: tuple[str, ...], *, indent: int, width: int = 100) -> list[str]:

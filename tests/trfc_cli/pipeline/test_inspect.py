@@ -6,6 +6,7 @@ from trfc.parsers.signals import CANONICAL_SIGNALS
 from typer.testing import CliRunner
 
 from tests.parsers.logs import write_ros2_mcap
+from tests.parsers.test_mcap_select import write_bag
 
 runner = CliRunner()
 
@@ -98,3 +99,18 @@ def test_truncated_log_warns_on_stderr(tmp_path):
         "trfc: warning: cut.mcap: the file is cut off or garbled after byte "
     )
     assert result.stderr.count("\n") == 1
+
+
+def test_a_topic_not_read_says_so_instead_of_gaps(tmp_path):
+    # a bag read in part: the camera's chunks are skipped, so it has a count and no intervals
+    log = tmp_path / "bag.mcap"
+    write_bag(log)
+    result = runner.invoke(app, ["inspect", str(log)])
+    assert result.exit_code == 0, result.stderr
+    (camera,) = [line for line in result.stdout.splitlines() if "/camera/image" in line]
+    assert camera.endswith("  not read"), camera
+    assert "nan" not in result.stdout
+    (speed,) = [
+        line for line in result.stdout.splitlines() if line.startswith("  /eps/steer_speed")
+    ]
+    assert speed.endswith("0 (0.0100)"), speed  # read: 100 Hz without a gap
