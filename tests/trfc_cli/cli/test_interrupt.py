@@ -84,7 +84,7 @@ def test_signal_at_random_moments_leaves_old_or_new_set(logs):
     root, duration = logs
     old, new = _digest(root / "ref-old"), _digest(root / "ref-long")
     rng = np.random.default_rng(20261214)
-    outcomes = []
+    outcomes, codes = [], []
     for k in range(N_RUNS):
         work = root / f"run{k}"
         work.mkdir()
@@ -124,6 +124,7 @@ def test_signal_at_random_moments_leaves_old_or_new_set(logs):
         else:
             assert proc.returncode == -signal.SIGKILL, (proc.returncode, stderr)
         outcomes.append("new" if found == new else "old")
+        codes.append(proc.returncode)
         # what the killed run left beside the folder goes (the next run does this first) ...
         remove_leftovers(work / "out")
         assert [p.name for p in work.iterdir()] == ["out"]
@@ -136,7 +137,9 @@ def test_signal_at_random_moments_leaves_old_or_new_set(logs):
     )
     assert done.returncode == 0, done.stderr
     assert _digest(work / "out") == new
-    assert "old" in outcomes  # the moments did interrupt runs (a test that cannot fail is a defect)
+    # the moments did interrupt runs, Ctrl-C among them (a test that cannot fail is a defect)
+    assert "old" in outcomes
+    assert 130 in codes, codes
 
 
 def test_sigint_during_analysis_says_nothing_was_written(logs, tmp_path):
