@@ -22,8 +22,11 @@ from viser import uplot
 
 FloatArray = NDArray[np.float64]
 
-MAX_CHART_POINTS = 3000
-"""Points per series on the time charts (a screen shows fewer)."""
+CHART_COLUMNS = 600
+"""Bins of the time charts: about the pixel columns of their plot area (the panel is 620 px).
+Each bin is drawn as its lowest and highest value, so no peak between samples is lost."""
+CALIBRATION_POINTS = 1500
+"""This log's windows drawn on the calibration chart, evenly spread (a cloud: more add nothing)."""
 MODEL_POINTS = 160
 """Log-spaced frequencies at which the fitted models are drawn, besides the bins."""
 COLOURS = {
@@ -79,30 +82,71 @@ def dots(label: str, colour: str, size: float) -> uplot.Series:
     )
 
 
-def thin(n: int) -> NDArray[np.int64]:
-    """At most `MAX_CHART_POINTS` evenly spread rows of `n`."""
-    return np.unique(np.linspace(0, n - 1, min(n, MAX_CHART_POINTS)).astype(np.int64))
+def thin(n: int, count: int) -> NDArray[np.int64]:
+    """At most `count` evenly spread rows of `n`."""
+    return np.unique(np.linspace(0, n - 1, min(n, count)).astype(np.int64))
 
 
-def cursor(rows: NDArray[np.int64], index: int, values: FloatArray) -> FloatArray:
-    """NaN except at the thinned row nearest `index`, where it is `values[index]`."""
-    out = np.full(rows.size, np.nan)
-    k = min(int(np.searchsorted(rows, index)), rows.size - 1)
-    out[k] = values[index]
-    return out
+@dataclass(frozen=True)
+class Columns:
+    """The rows of the results table in at most `CHART_COLUMNS` bins of consecutive rows.
+
+    A series is drawn with two points per bin, its lowest and its highest value, at the
+    bin's first and last time (a min-max envelope: a spike of one window still shows);
+    a table short enough is drawn row by row.
+    """
+
+    starts: NDArray[np.int64]
+    """First row of each bin."""
+    n: int
+    """Rows of the table."""
+
+    @classmethod
+    def of(cls, n: int, columns: int = CHART_COLUMNS) -> Columns:
+        """Bins of `n` rows (one row each when `n` ≤ 2 `columns`)."""
+        if n <= 2 * columns:
+            return cls(np.arange(n, dtype=np.int64), n)
+        return cls(np.unique(np.linspace(0, n, columns, endpoint=False).astype(np.int64)), n)
+
+    @property
+    def enveloped(self) -> bool:
+        """True if bins hold more than one row."""
+        return self.starts.size < self.n
+
+    def times(self, time_s: FloatArray) -> FloatArray:
+        """The drawn points' times: each bin's first and last (the rows' own if unbinned)."""
+        if not self.enveloped:
+            return time_s
+        ends = np.append(self.starts[1:], self.n) - 1
+        return np.stack([time_s[self.starts], time_s[ends]], axis=1).ravel()
+
+    def values(self, values: FloatArray) -> FloatArray:
+        """The bins' lowest and highest finite value (NaN if it has none)."""
+        if not self.enveloped:
+            return values
+        with np.errstate(invalid="ignore"):
+            low = np.fmin.reduceat(values, self.starts)
+            high = np.fmax.reduceat(values, self.starts)
+        return np.stack([low, high], axis=1).ravel()
+
+    def cursor(self, index: int, values: FloatArray) -> FloatArray:
+        """NaN except at the drawn point of row `index`'s bin, where it is `values[index]`."""
+        size = self.starts.size * (2 if self.enveloped else 1)
+        out = np.full(size, np.nan)
+        k = int(np.searchsorted(self.starts, index, side="right")) - 1
+        out[2 * k if self.enveloped else k] = values[index]
+        return out
 
 
 def _column(table: pd.DataFrame, name: str) -> FloatArray:
     return np.asarray(table[name].to_numpy(dtype=float), dtype=np.float64)
 
 
-def mu_chart(
-    results: Results, rows: NDArray[np.int64], index: int, compare: Results | None
-) -> Chart:
+def mu_chart(results: Results, rows: Columns, index: int, compare: Results | None) -> Chart:
     """μ over time: per subsystem, fused, eq. 26, reference, a compared folder, the selection."""
     t = results.table
-    time = _column(t, "time_s")[rows]
-    data = [time]
+    all_times = _column(t, "time_s")
+    data = [rows.times(all_times)]
     series = [uplot.Series(label="time [s]")]
     for column, label, colour in (
         ("mu_lateral", "lateral", COLOURS["lateral"]),
@@ -111,21 +155,20 @@ def mu_chart(
         ("mu_fused_paper", "fused eq. 26", COLOURS["paper"]),
     ):
         if column in t:
-            data.append(_column(t, column)[rows])
+            data.append(rows.values(_column(t, column)))
             series.append(line(label, colour))
     if "mu_ref" in t:
-        data.append(_column(t, "mu_ref")[rows])
+        data.append(rows.values(_column(t, "mu_ref")))
         series.append(line("reference", COLOURS["ref"], dash=(6, 4)))
-    other = np.full(rows.size, np.nan)
+    other = np.full(all_times.size, np.nan)
     if compare is not None and "mu_fused" in compare.table:
         c = compare.table
         other = np.interp(
-            time, _column(c, "time_s"), _column(c, "mu_fused"), left=np.nan, right=np.nan
+            all_times, _column(c, "time_s"), _column(c, "mu_fused"), left=np.nan, right=np.nan
         )
-    data.append(np.asarray(other, dtype=np.float64))
+    data.append(rows.values(np.asarray(other, dtype=np.float64)))
     series.append(line("compare: fused", COLOURS["compare"], dash=(2, 3)))
-    fused = _column(t, "mu_fused") if "mu_fused" in t else np.full(len(t), np.nan)
-    data.append(cursor(rows, index, fused))
+    data.append(mu_cursor(results, rows, index))
     series.append(dots("selected window", COLOURS["cursor"], 10))
     return Chart(
         tuple(data),
@@ -136,27 +179,27 @@ def mu_chart(
     )
 
 
-def f0_chart(results: Results, name: str, rows: NDArray[np.int64], index: int) -> Chart | None:
+def f0_chart(results: Results, name: str, rows: Columns, index: int) -> Chart | None:
     """f0 of subsystem `name` over time per method, refused windows as dots, the selection."""
     t, stem = results.table, STEMS[name]
     methods = [m for m in METHOD_COLOURS if f"f0_{stem}_{m}_hz" in t]
     if not methods or f"f0_{stem}_hz" not in t:
         return None
-    data = [_column(t, "time_s")[rows]]
+    data = [rows.times(_column(t, "time_s"))]
     series = [uplot.Series(label="time [s]")]
     for m in methods:
-        data.append(_column(t, f"f0_{stem}_{m}_hz")[rows])
+        data.append(rows.values(_column(t, f"f0_{stem}_{m}_hz")))
         series.append(line(m, METHOD_COLOURS[m]))
     main = _column(t, f"f0_{stem}_hz")
     if refitted_track(t, stem):
-        data.append(main[rows])
+        data.append(rows.values(main))
         series.append(line(REFITTED, "#000000", dash=(4, 4)))
     finite = main[np.isfinite(main)]
     floor = float(finite.min()) * 0.95 if finite.size else 0.0
-    refused = t[f"flags_{stem}"].fillna("").astype(str).to_numpy()[rows] != ""
-    data.append(np.where(refused, floor, np.nan))
+    refused = t[f"flags_{stem}"].fillna("").astype(str).to_numpy() != ""
+    data.append(rows.values(np.where(refused, floor, np.nan)))  # a bin with one refused: a dot
     series.append(dots("refused", "#999999", 3))
-    data.append(cursor(rows, index, main))
+    data.append(f0_cursor(results, name, rows, index))
     series.append(dots("selected", COLOURS["cursor"], 10))
     values = np.concatenate([d[np.isfinite(d)] for d in data[1:-2]])
     lo, hi = (float(values.min()) * 0.9, float(values.max()) * 1.1) if values.size else (0.0, 1.0)
@@ -167,6 +210,18 @@ def f0_chart(results: Results, name: str, rows: NDArray[np.int64], index: int) -
         scales={"x": uplot.Scale(time=False), "y": uplot.Scale(range=(lo, hi))},
         axes=(uplot.Axis(label="time [s]"), uplot.Axis(label="f0 [Hz]")),
     )
+
+
+def mu_cursor(results: Results, rows: Columns, index: int) -> FloatArray:
+    """The last series of `mu_chart` alone: the selected window's fused μ."""
+    t = results.table
+    fused = _column(t, "mu_fused") if "mu_fused" in t else np.full(len(t), np.nan)
+    return rows.cursor(index, fused)
+
+
+def f0_cursor(results: Results, name: str, rows: Columns, index: int) -> FloatArray:
+    """The last series of `f0_chart` alone: the selected window's f0."""
+    return rows.cursor(index, _column(results.table, f"f0_{STEMS[name]}_hz"))
 
 
 def _padded(values: FloatArray, margin: float = 0.08) -> tuple[float, float]:
@@ -331,11 +386,17 @@ def frf_charts(
     return magnitude, phase, coherence
 
 
-def trace_charts(results: Results, name: str, index: int) -> tuple[Chart, Chart] | None:
-    """The window's current and speed: window mean removed, and after the ct prefilter.
+TRACES = (
+    ("current_a", "current_prefiltered_a", "motor current", "A"),
+    ("speed", "speed_prefiltered", "speed", "rad/s"),
+)
+"""The two signals of a window: resampled and prefiltered keys, what, unit."""
 
-    The prefiltered signals are what the continuous-time fit regresses.
-    """
+
+def trace_data(
+    results: Results, name: str, index: int
+) -> tuple[tuple[FloatArray, ...], tuple[FloatArray, ...]] | None:
+    """The data of `trace_charts` alone (what changes with the window)."""
     spec = results.spectra[name]
     if spec.traces is None:
         return None
@@ -344,17 +405,29 @@ def trace_charts(results: Results, name: str, index: int) -> tuple[Chart, Chart]
     samples = spec.traces["current_a"].shape[1]
     x = (np.arange(samples) - samples) / spec.rate_hz
     out = []
-    for raw_key, filtered_key, what, unit in (
-        ("current_a", "current_prefiltered_a", "motor current", "A"),
-        ("speed", "speed_prefiltered", "speed", "rad/s"),
-    ):
+    for raw_key, filtered_key, _, _ in TRACES:
         raw = spec.traces[raw_key][row].astype(np.float64)
         filtered = spec.traces[filtered_key][row].astype(np.float64)
-        data = (
-            x,
-            raw - np.nanmean(raw) if np.isfinite(raw).any() else raw,
-            filtered - np.nanmean(filtered) if np.isfinite(filtered).any() else filtered,
+        out.append(
+            (
+                x,
+                raw - np.nanmean(raw) if np.isfinite(raw).any() else raw,
+                filtered - np.nanmean(filtered) if np.isfinite(filtered).any() else filtered,
+            )
         )
+    return out[0], out[1]
+
+
+def trace_charts(results: Results, name: str, index: int) -> tuple[Chart, Chart] | None:
+    """The window's current and speed: window mean removed, and after the ct prefilter.
+
+    The prefiltered signals are what the continuous-time fit regresses.
+    """
+    spec, both = results.spectra[name], trace_data(results, name, index)
+    if spec.traces is None or both is None:
+        return None
+    out = []
+    for data, (raw_key, _, what, unit) in zip(both, TRACES, strict=True):
         out.append(
             Chart(
                 data,
@@ -401,7 +474,7 @@ def calibration_chart(results: Results, name: str, index: int) -> Chart | None:
     mu_col = "mu_ref" if has_ref else f"mu_{key}"
     mu = _column(t, mu_col) if mu_col in t else (f0**2 - d) / c
     ok = np.flatnonzero(np.isfinite(mu) & np.isfinite(f0))
-    ok = ok[thin(ok.size)] if ok.size else ok
+    ok = ok[thin(ok.size, CALIBRATION_POINTS)] if ok.size else ok
     sel_f0 = float(f0[index]) if np.isfinite(f0[index]) else math.nan
     sel_mu = float(mu[index]) if np.isfinite(mu[index]) else math.nan
     line_mu = np.array([0.0, 1.5])

@@ -25,11 +25,12 @@ from typing import Any
 
 import numpy as np
 import viser
+from numpy.typing import NDArray
 from trfc.defaults import HOST, PORT
 from trfc.errors import TrfcError
-from trfc.viewer import charts, scene
+from trfc.viewer import charts, keys, scene
 from trfc.viewer.access import Access, guarded_server, is_loopback, new_token
-from trfc.viewer.charts import STEMS, Chart
+from trfc.viewer.charts import STEMS, Chart, FloatArray
 from trfc.viewer.folder import Results, load_results
 from trfc.viewer.text import (
     diagnostics_markdown,
@@ -95,6 +96,7 @@ class Session:
         self._timer: threading.Timer | None = None
         self._closed = False
         gui = client.gui
+        keys.keep_arrow_keys_off_the_camera(client)
         gui.add_markdown(header_markdown(self.results))
         self.slider = gui.add_slider(
             "window", min=1, max=self.n, step=1, initial_value=self.index + 1
@@ -102,9 +104,16 @@ class Session:
         self.slider.on_update(lambda _: self.select(self.slider.value))
         row = gui.add_button_group("step", ("◀ previous", "next ▶"))
         row.on_click(lambda _: self.select(self.index + (1 if row.value == "next ▶" else -1) + 1))
-        gui.add_markdown("Keyboard: click the number box beside the slider, then ↑ / ↓.")
-        self.window_text = gui.add_markdown("")
-        self.diagnostics = {name: gui.add_markdown("") for name in self.results.spectra}
+        gui.add_markdown(
+            "Keyboard: click the slider (← / →) or its number box (↑ / ↓); the 3D view's "
+            "arrow keys work after a click on it."
+        )
+        # every widget is built showing the first window: nothing is sent twice at start
+        self.window_text = gui.add_markdown(window_markdown(self.results, self.index))
+        self.diagnostics = {
+            name: gui.add_markdown(diagnostics_markdown(self.results, name, self.index))
+            for name in self.results.spectra
+        }
         with gui.add_folder("Compare and download", expand_by_default=False):
             options = ("(none)", *board.compare_choices)
             self.compare_choice = gui.add_dropdown(
@@ -118,13 +127,11 @@ class Session:
         self._build_charts(gui)
         self.lines = {
             name: client.scene.add_line_segments(
-                f"/selection/{name}", points=np.zeros((1, 2, 3), np.float32), colors=(255, 40, 40),
+                f"/selection/{name}", points=self._selection_points(name), colors=(255, 40, 40),
                 thickness=4.0, thickness_units="screen",
             )
             for name in board.surfaces
         }  # fmt: skip
-        self.select(self.index + 1)
-        self._move_cursors()
 
     def _build_charts(self, gui: viser.GuiApi) -> None:
         panel = gui.add_panel()
@@ -145,14 +152,15 @@ class Session:
                     self.traces[name] = tuple(_add_chart(gui, c, HEIGHTS["trace"]) for c in traces)
         rows = self.board.rows
         with panel.add_tab("over time"):
-            self.mu_chart = _add_chart(
-                gui, charts.mu_chart(self.results, rows, self.index, self.compare), HEIGHTS["time"]
-            )
-            self.f0_charts = {}
+            mu = charts.mu_chart(self.results, rows, self.index, self.compare)
+            self.mu_chart = _add_chart(gui, mu, HEIGHTS["time"])
+            self.mu_data = mu.data
+            self.f0_charts: dict[str, tuple[viser.GuiUplotHandle, tuple[FloatArray, ...]]] = {}
             for name in STEMS:
                 chart = charts.f0_chart(self.results, name, rows, self.index)
                 if chart is not None:
-                    self.f0_charts[name] = _add_chart(gui, chart, HEIGHTS["time"])
+                    handle = _add_chart(gui, chart, HEIGHTS["time"])
+                    self.f0_charts[name] = (handle, chart.data)
         with panel.add_tab("calibration"):
             self.calibration = {}
             for name in STEMS:
@@ -201,10 +209,10 @@ class Session:
             ):
                 handle.data = chart.data
         for name, handles in self.traces.items():
-            traces = charts.trace_charts(self.results, name, self.index)
+            traces = charts.trace_data(self.results, name, self.index)
             if traces is not None:
-                for handle, chart in zip(handles, traces, strict=True):
-                    handle.data = chart.data
+                for handle, data in zip(handles, traces, strict=True):
+                    handle.data = data
 
     def _schedule_cursors(self) -> None:
         """Follow the selection on the time charts and in the 3D view, after a pause.
@@ -229,21 +237,25 @@ class Session:
             self._update_cursors()
 
     def _update_cursors(self) -> None:
+        """Move the selection marks; the time charts' other series are sent again unchanged."""
         with self.client.atomic():
             rows = self.board.rows
-            self.mu_chart.data = charts.mu_chart(self.results, rows, self.index, self.compare).data
-            for name, handle in self.f0_charts.items():
-                chart = charts.f0_chart(self.results, name, rows, self.index)
-                if chart is not None:
-                    handle.data = chart.data
+            cursor = charts.mu_cursor(self.results, rows, self.index)
+            self.mu_chart.data = (*self.mu_data[:-1], cursor)
+            for name, (handle, data) in self.f0_charts.items():
+                handle.data = (*data[:-1], charts.f0_cursor(self.results, name, rows, self.index))
             for name, handle in self.calibration.items():
                 cal = charts.calibration_chart(self.results, name, self.index)
                 if cal is not None:
                     handle.data = cal.data
-            time_s = float(self.results.table["time_s"].iloc[self.index])
             for name, line in self.lines.items():
-                surface, spec = self.board.surfaces[name], self.results.spectra[name]
-                line.points = scene.selection_points(surface, spec, time_s).astype(np.float32)
+                line.points = self._selection_points(name)
+
+    def _selection_points(self, name: str) -> NDArray[np.float32]:
+        """The selected window's spectrum drawn on subsystem `name`'s waterfall."""
+        time_s = float(self.results.table["time_s"].iloc[self.index])
+        surface, spec = self.board.surfaces[name], self.results.spectra[name]
+        return scene.selection_points(surface, spec, time_s).astype(np.float32)
 
     def select_time(self, time_s: float) -> None:
         """Select the window nearest `time_s` [s]."""
@@ -272,6 +284,9 @@ class Session:
             )
         with self._lock, self.client.atomic():
             self._show_window()
+            self.mu_data = charts.mu_chart(
+                self.results, self.board.rows, self.index, self.compare
+            ).data
         self._move_cursors()
 
     def _downloader(self, name: str) -> Callable[[viser.GuiEvent[Any]], None]:
@@ -321,7 +336,7 @@ class Dashboard:
         self.compare_choices = compare_choices(folder, given)
         self.token = token or (None if is_loopback(host) else new_token())
         self.server = guarded_server(Access(self.token), host=host, port=port)
-        self.rows = charts.thin(len(self.results.table))
+        self.rows = charts.Columns.of(len(self.results.table))
         self.sessions: dict[int, Session] = {}
         self._lock = threading.Lock()
         self.server.gui.configure_theme(

@@ -152,7 +152,7 @@ def test_every_selection_path_moves_the_window(dashboard):
     np.testing.assert_allclose(shown[ct_column], expected, rtol=1e-6)
 
 
-def test_arrow_keys_in_the_number_box_do_not_turn_the_camera(dashboard):
+def test_arrow_keys_on_the_panel_move_the_window_not_the_camera(dashboard):
     n = len(dashboard.results.table)
     with browser_page(1600, 1000) as page:
         session = _open(page, dashboard)
@@ -167,16 +167,27 @@ def test_arrow_keys_in_the_number_box_do_not_turn_the_camera(dashboard):
             time.sleep(0.15)  # held, as a user's key: the camera would move all that time
             page.keyboard.up("ArrowUp")
         _shown(page, start + 6, n)
+        # the slider's thumb: not a text field, so viser's camera would take these keys too
+        page.locator("[role=slider]").first.focus()
+        for key in ("ArrowRight", "ArrowRight", "ArrowLeft", "ArrowRight"):
+            page.keyboard.down(key)
+            time.sleep(0.15)
+            page.keyboard.up(key)
+        _shown(page, start + 8, n)
+        page.get_by_role("button", name="next ▶").focus()  # a focused button, likewise
+        page.keyboard.down("ArrowLeft")
+        time.sleep(0.3)
+        page.keyboard.up("ArrowLeft")
         time.sleep(0.5)
         after_keys = np.array(camera.position)
-        # the control: the same key held outside a form field turns viser's camera
+        # the control: the same key held with nothing focused turns viser's camera
         page.locator("body").click(position={"x": 5, "y": 990})
         page.keyboard.down("ArrowLeft")
         time.sleep(0.6)
         page.keyboard.up("ArrowLeft")
         _wait(lambda: not np.allclose(np.array(camera.position), before, atol=1e-3), timeout=5)
     np.testing.assert_allclose(after_keys, before, atol=1e-6)
-    assert session.index == start + 5
+    assert session.index == start + 7
 
 
 def test_tabs_over_time_calibration_and_summary(dashboard, tmp_path):

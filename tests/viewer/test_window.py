@@ -155,3 +155,27 @@ def test_a_folder_that_is_not_results_is_one_error(tmp_path, demo):
     shutil.copy(demo.folder / "paper" / "summary.json", tmp_path / "summary.json")
     with pytest.raises(InputFileError, match="not readable as trfc analyze results"):
         load_results(tmp_path)
+
+
+def test_time_chart_bins_keep_every_spike_and_the_selection():
+    rng = np.random.default_rng(3)
+    n = 10_000
+    time_s = np.arange(n) * 0.05
+    values = rng.normal(0.5, 0.01, n)
+    values[4321] = 0.9  # one window's spike: every-n-th thinning would drop it
+    values[100:200] = np.nan  # a refused stretch stays a gap
+    rows = charts.Columns.of(n, columns=50)
+    x, y = rows.times(time_s), rows.values(values)
+    assert x.size == y.size == 100  # two points per bin
+    assert (np.diff(x) >= 0).all()  # uPlot needs x in order
+    assert np.nanmax(y) == 0.9 and np.nanmin(y) == np.nanmin(values)
+    assert x[0] == 0.0 and x[-1] == time_s[-1]  # the span is the log's
+    gap = rows.values(np.where(np.arange(n) < 200, np.nan, 1.0))
+    assert np.isnan(gap[:2]).all()  # bin 0 (rows 0-199) is all NaN: drawn as a gap
+    cursor = rows.cursor(4321, values)
+    assert np.isfinite(cursor).sum() == 1
+    k = int(np.flatnonzero(np.isfinite(cursor))[0])
+    assert cursor[k] == 0.9 and x[k] <= time_s[4321] <= x[k + 1]  # in the spike's bin
+    short = charts.Columns.of(80, columns=50)  # short tables are drawn row by row
+    np.testing.assert_array_equal(short.values(values[:80]), values[:80])
+    assert short.cursor(7, values[:80])[7] == values[7]
