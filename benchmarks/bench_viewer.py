@@ -5,15 +5,15 @@
 Measures, in the browser at 1600 x 1000: time from opening the page until it is usable
 (connected, the window's charts drawn, its text shown) and, over 15 moves of the window
 selector each way (next button, a click on the slider's track, ↑ in the slider's number
-box (the keyboard path), a click on the 3D waterfall, → on the slider's thumb), the median
-time until the page shows the new window (its text, charts and the waterfall's highlight
-arrive in one update). Targets: usable within 3 s, updates within 100 ms.
+box, a click on the 3D waterfall, → on the slider's thumb), the median time until the
+page shows the new window (its text and charts arrive in one update; the time charts'
+cursors and the waterfall's highlight follow 0.15 s after the last move). Targets: usable
+within 3 s, updates within 100 ms. Also printed per path: the server's CPU time per
+selection and the bytes the browser received for it; and whether the 3D camera stayed
+still during the keyboard paths (it must: `trfc.viewer.keys`).
 
-Chromium here renders WebGL in software (SwiftShader). viser's keyboard camera controls
-take arrow keys from any element that is not a form field, so → on the slider's thumb
-also turns the 3D camera, and the frames that follow block the page's main thread before
-the new window can be shown: that path is measured and reported, not held to the target
-(the number box is the keyboard path the dashboard offers).
+Chromium here renders WebGL in software (SwiftShader): every 3D frame blocks the page's
+main thread (viser draws a frame each second, and after each pointer event on the view).
 """
 
 from __future__ import annotations
@@ -25,16 +25,17 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import viser
 from trfc.pipeline.analyze import analyze_log
 from trfc.reports.results import write_results
 from trfc.simulation.writers import write_drive
-from trfc.viewer.dashboard import Dashboard
+from trfc.viewer.dashboard import Dashboard, Session
 
 from benchmarks.common import hour_like_drive
 from tests.browser import browser_page
 
-THUMB_KEYS = "slider thumb, → key"
+KEYBOARD = ("slider's number box, ↑ key (keyboard)", "slider thumb, → key (keyboard)")
 DRAWN = "[...document.querySelectorAll('.uplot')].filter(u => [...u.querySelectorAll('canvas')].some(c => c.width > 100)).length"
 SHOWN = "document.body.innerText.includes('({} of {})')"
 CANVAS = "(() => { const c = [...document.querySelectorAll('canvas')].filter(c => !c.closest('.uplot')).sort((a, b) => b.width - a.width)[0].getBoundingClientRect(); return {x: c.x, y: c.y, width: c.width, height: c.height}; })()"
@@ -91,12 +92,26 @@ def main(argv: list[str] | None = None) -> int:
             folder = args.results / "results"
         else:
             folder = results_folder(args.results or Path(tmp), args.minutes)
+        cpu: list[float] = []
+        select = Session.select
+
+        def timed_select(session: Session, value: object) -> None:
+            begin = time.thread_time()
+            select(session, value)
+            cpu.append(time.thread_time() - begin)
+
+        Session.select = timed_select  # type: ignore[method-assign]
         start = time.perf_counter()
         board = Dashboard(folder, port=8765)
         ready = time.perf_counter() - start
         rows = len(board.results.table)
         try:
             with browser_page(1600, 1000) as page:
+                received: list[int] = []
+                page.on(
+                    "websocket",
+                    lambda ws: ws.on("framereceived", lambda data: received.append(len(data))),
+                )
                 start = time.perf_counter()
                 page.goto(board.url)
                 page.wait_for_function(
@@ -105,12 +120,13 @@ def main(argv: list[str] | None = None) -> int:
                 page.wait_for_function(SHOWN.format(rows // 2 + 1, rows), timeout=60000)
                 page.wait_for_function(f"{DRAWN} >= 5", timeout=60000)
                 usable = time.perf_counter() - start
+                at_start = sum(received)
                 for note in page.locator(".mantine-Notification-closeButton").all():
                     note.click()
                 session = next(iter(board.sessions.values()))
                 # the page numbers windows from 1; wait until it no longer shows the current one
                 moved = "!document.body.innerText.includes('({} of {})')"
-                latencies = {}
+                latencies, server_ms, kilobytes, camera_moved = {}, {}, {}, {}
                 track_root = page.locator(".mantine-Slider-root").first
                 number_box = page.locator(".mantine-NumberInput-input").first
                 thumb = page.locator("[role=slider]").first
@@ -132,29 +148,37 @@ def main(argv: list[str] | None = None) -> int:
                 for label, act in (
                     ("next ▶ button, mouse click", button_click),
                     ("slider, mouse click on the track", track_click),
-                    (
-                        "slider's number box, ↑ key (keyboard)",
-                        lambda _: number_box.press("ArrowUp"),
-                    ),
+                    (KEYBOARD[0], lambda _: number_box.press("ArrowUp")),
                     ("3D waterfall, mouse click", waterfall_click),
-                    (THUMB_KEYS, lambda _: thumb.press("ArrowRight")),
+                    (KEYBOARD[1], lambda _: thumb.press("ArrowRight")),
                 ):
-                    times = []
+                    times, selections, sizes = [], [], []
+                    camera = np.array(session.client.camera.position)
                     for k in range(15):
                         current = session.index + 1
+                        cpu.clear()
+                        before = len(received)
                         start = time.perf_counter()
                         act(k)
                         page.wait_for_function(
                             moved.format(current, rows), timeout=60000, polling=5
                         )
                         times.append(time.perf_counter() - start)
+                        selections.append(max(cpu, default=0.0))  # select nests on the slider
+                        sizes.append(sum(received[before:]))
                     latencies[label] = times
+                    server_ms[label] = 1000 * statistics.median(selections)
+                    kilobytes[label] = statistics.median(sizes) / 1000
+                    camera_moved[label] = not np.allclose(
+                        np.array(session.client.camera.position), camera, atol=1e-6
+                    )
         finally:
             board.stop()
     base_usable, base_times = baseline()
     base = statistics.median(base_times)
     print(
-        f"results of a {args.minutes}-minute log: {rows} estimate times; server start {ready:.2f} s\n"
+        f"results of a {args.minutes}-minute log: {rows} estimate times; server start {ready:.2f} s; "
+        f"{at_start / 1e6:.2f} MB received until usable\n"
         f"baseline, viser alone (a slider and a text) in the same run: usable {base_usable:.2f} s, "
         f"↑ in the number box {1000 * base:.0f} ms (median of 15)\n"
     )
@@ -165,10 +189,18 @@ def main(argv: list[str] | None = None) -> int:
     for label, times in latencies.items():
         median = statistics.median(times)
         verdict = "met" if median <= 0.1 else "NOT met"
-        if label == THUMB_KEYS:
-            verdict = "- (viser turns the 3D camera on arrow keys outside input fields)"
+        if label in KEYBOARD and camera_moved[label]:
+            verdict = "NOT met (the 3D camera turned)"
         print(
             f"| {label} → new window shown (median of 15) | {1000 * median:.0f} ms (max {1000 * max(times):.0f} ms) | {median / base:.1f} | ≤ 100 ms {verdict} |"
+        )
+    print(
+        "\n| path | server CPU per selection | received until shown | 3D camera |\n|---|---|---|---|"
+    )
+    for label in latencies:
+        still = "turned" if camera_moved[label] else "still"
+        print(
+            f"| {label} | {server_ms[label]:.1f} ms | {kilobytes[label]:.0f} kB | {still if label in KEYBOARD else '-'} |"
         )
     return 0
 

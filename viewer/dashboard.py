@@ -39,8 +39,10 @@ from trfc.viewer.text import (
     window_markdown,
 )
 
-CURSOR_DELAY_S = 0.15
-"""Quiet time after the last selector move before the time charts' cursors follow [s]."""
+CURSOR_DELAY_S = 0.3
+"""Quiet time after the last selector move before the time charts' cursors and the 3D
+highlight follow [s]: stepping through windows shows each at once, and these (325 kB of
+chart data on 1-hour results, a 3D frame) come once the stepping stops."""
 MAIN_WIDTH = 380
 """Width of the control panel [px]."""
 CHARTS_WIDTH = 620
@@ -195,6 +197,7 @@ class Session:
             self.index = index
             with self.client.atomic():
                 self._show_window()
+            self.client.flush()  # now, not at the end of viser's 16 ms batching window
         self._schedule_cursors()
 
     def _show_window(self) -> None:
@@ -237,7 +240,12 @@ class Session:
             self._update_cursors()
 
     def _update_cursors(self) -> None:
-        """Move the selection marks; the time charts' other series are sent again unchanged."""
+        """Move the selection marks; the time charts' other series are sent again unchanged.
+
+        The charts go first, in a batch of their own: the browser applies a batch that
+        touches the 3D scene only with its next frame, and a selection arriving meanwhile
+        would wait behind it.
+        """
         with self.client.atomic():
             rows = self.board.rows
             cursor = charts.mu_cursor(self.results, rows, self.index)
@@ -248,8 +256,11 @@ class Session:
                 cal = charts.calibration_chart(self.results, name, self.index)
                 if cal is not None:
                     handle.data = cal.data
+        self.client.flush()
+        with self.client.atomic():
             for name, line in self.lines.items():
                 line.points = self._selection_points(name)
+        self.client.flush()
 
     def _selection_points(self, name: str) -> NDArray[np.float32]:
         """The selected window's spectrum drawn on subsystem `name`'s waterfall."""
