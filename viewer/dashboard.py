@@ -156,7 +156,7 @@ class Session:
         with panel.add_tab("over time"):
             mu = charts.mu_chart(self.results, rows, self.index, self.compare)
             self.mu_chart = _add_chart(gui, mu, HEIGHTS["time"])
-            self.mu_data = mu.data
+            self.mu_data: tuple[FloatArray, ...] | None = mu.data
             self.f0_charts: dict[str, tuple[viser.GuiUplotHandle, tuple[FloatArray, ...]]] = {}
             for name in STEMS:
                 chart = charts.f0_chart(self.results, name, rows, self.index)
@@ -248,6 +248,8 @@ class Session:
         """
         with self.client.atomic():
             rows = self.board.rows
+            if self.mu_data is None:
+                self.mu_data = charts.mu_chart(self.results, rows, self.index, self.compare).data
             cursor = charts.mu_cursor(self.results, rows, self.index)
             self.mu_chart.data = (*self.mu_data[:-1], cursor)
             for name, (handle, data) in self.f0_charts.items():
@@ -295,9 +297,7 @@ class Session:
             )
         with self._lock, self.client.atomic():
             self._show_window()
-            self.mu_data = charts.mu_chart(
-                self.results, self.board.rows, self.index, self.compare
-            ).data
+            self.mu_data = None  # the compared folder's line changes: rebuilt with the cursor
         self._move_cursors()
 
     def _downloader(self, name: str) -> Callable[[viser.GuiEvent[Any]], None]:
