@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import viser
+from playwright.sync_api import TimeoutError as PlaywrightTimeout
 from trfc.pipeline.analyze import analyze_log
 from trfc.reports.results import write_results
 from trfc.simulation.writers import write_drive
@@ -160,9 +161,16 @@ def main(argv: list[str] | None = None) -> int:
                         before = len(received)
                         start = time.perf_counter()
                         act(k)
-                        page.wait_for_function(
-                            moved.format(current, rows), timeout=60000, polling=5
-                        )
+                        try:
+                            page.wait_for_function(
+                                moved.format(current, rows), timeout=60000, polling=5
+                            )
+                        except PlaywrightTimeout as err:
+                            message = (
+                                f"{label}, move {k + 1}: the page still shows window {current} "
+                                f"after 60 s (server: window {session.index + 1})"
+                            )
+                            raise SystemExit(message) from err
                         times.append(time.perf_counter() - start)
                         selections.append(max(cpu, default=0.0))  # select nests on the slider
                         sizes.append(sum(received[before:]))
