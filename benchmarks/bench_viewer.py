@@ -122,8 +122,13 @@ def main(argv: list[str] | None = None) -> int:
                 page.wait_for_function(f"{DRAWN} >= 5", timeout=60000)
                 usable = time.perf_counter() - start
                 at_start = sum(received)
-                for note in page.locator(".mantine-Notification-closeButton").all():
-                    note.click()
+
+                def dismiss() -> None:
+                    """Close viser's notices ("WebGL is running in software" may come late and
+                    cover the ◀ ▶ buttons)."""
+                    for note in page.locator(".mantine-Notification-closeButton").all():
+                        note.click()
+
                 session = next(iter(board.sessions.values()))
                 # the page numbers windows from 1; wait until it no longer shows the current one
                 moved = "!document.body.innerText.includes('({} of {})')"
@@ -157,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
                     camera = np.array(session.client.camera.position)
                     for k in range(15):
                         current = session.index + 1
+                        dismiss()
                         cpu.clear()
                         before = len(received)
                         start = time.perf_counter()
