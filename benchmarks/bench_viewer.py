@@ -126,8 +126,10 @@ def main(argv: list[str] | None = None) -> int:
                 def dismiss() -> None:
                     """Close viser's notices ("WebGL is running in software" may come late and
                     cover the ◀ ▶ buttons)."""
-                    for note in page.locator(".mantine-Notification-closeButton").all():
-                        note.click()
+                    page.evaluate(  # a script's click: no wait on a notice already closing
+                        "document.querySelectorAll('.mantine-Notification-closeButton')"
+                        ".forEach(b => b.click())"
+                    )
 
                 session = next(iter(board.sessions.values()))
                 # the page numbers windows from 1; wait until it no longer shows the current one
