@@ -130,6 +130,10 @@ def main(argv: list[str] | None = None) -> int:
                         "document.querySelectorAll('.mantine-Notification-closeButton')"
                         ".forEach(b => b.click())"
                     )
+                    # gone, not fading out: a fading notice still takes the clicks under it
+                    page.wait_for_function(
+                        "!document.querySelector('.mantine-Notification-root')", timeout=10000
+                    )
 
                 session = next(iter(board.sessions.values()))
                 # the page numbers windows from 1; wait until it no longer shows the current one
