@@ -51,17 +51,20 @@ def results_folder(tmp: Path, minutes: int) -> Path:
     return out
 
 
-def baseline() -> tuple[float, list[float]]:
-    """viser alone, in the same browser at the same moment: a slider and a text it updates.
+def baseline() -> tuple[float, list[float], list[float]]:
+    """viser alone, in the same browser at the same moment: a slider, a button and a text.
 
-    The time until that page is usable and the median latency of ↑ in the slider's number
-    box are what any viser dashboard costs here; the dashboard's numbers are given as
-    ratios to them (the machine's load changes both alike).
+    The time until that page is usable, the latency of ↑ in the slider's number box and of
+    a mouse click on the button (which steps the slider) are what any viser dashboard costs
+    here; the dashboard's numbers are given as ratios to them (the machine's load changes
+    both alike): keyboard paths to the key, mouse paths to the click.
     """
     server = viser.ViserServer(host="127.0.0.1", port=8766, verbose=False)
     slider = server.gui.add_slider("window", min=1, max=100000, step=1, initial_value=500)
+    button = server.gui.add_button("next")
     text = server.gui.add_markdown("(500 of 100000)")
     slider.on_update(lambda _: setattr(text, "content", f"({slider.value} of 100000)"))
+    button.on_click(lambda _: setattr(slider, "value", slider.value + 1))
     try:
         with browser_page(1600, 1000) as page:
             start = time.perf_counter()
@@ -69,16 +72,23 @@ def baseline() -> tuple[float, list[float]]:
             page.wait_for_function(SHOWN.format(500, 100000), timeout=60000)
             usable = time.perf_counter() - start
             box = page.locator(".mantine-NumberInput-input").first
-            times = []
+            keys, clicks = [], []
             for _ in range(15):
                 current = int(slider.value)
                 start = time.perf_counter()
                 box.press("ArrowUp")
                 page.wait_for_function(SHOWN.format(current + 1, 100000), timeout=60000, polling=5)
-                times.append(time.perf_counter() - start)
+                keys.append(time.perf_counter() - start)
+            place = page.get_by_role("button", name="next").bounding_box()
+            for _ in range(15):
+                current = int(slider.value)
+                start = time.perf_counter()
+                page.mouse.click(place["x"] + place["width"] / 2, place["y"] + place["height"] / 2)
+                page.wait_for_function(SHOWN.format(current + 1, 100000), timeout=60000, polling=5)
+                clicks.append(time.perf_counter() - start)
     finally:
         server.stop()
-    return usable, times
+    return usable, keys, clicks
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -194,15 +204,16 @@ def main(argv: list[str] | None = None) -> int:
                     )
         finally:
             board.stop()
-    base_usable, base_times = baseline()
-    base = statistics.median(base_times)
+    base_usable, base_keys, base_clicks = baseline()
+    key, click = statistics.median(base_keys), statistics.median(base_clicks)
     print(
         f"results of a {args.minutes}-minute log: {rows} estimate times; server start {ready:.2f} s; "
         f"{at_start / 1e6:.2f} MB received until usable\n"
         f"baseline, viser alone (a slider and a text) in the same run: usable {base_usable:.2f} s, "
-        f"↑ in the number box {1000 * base:.0f} ms (median of 15)\n"
+        f"↑ in the number box {1000 * key:.0f} ms, mouse click on a button {1000 * click:.0f} ms "
+        "(medians of 15)\n"
     )
-    print("| measure | value | × baseline | target |\n|---|---|---|---|")
+    print("| measure | value | × baseline (its key or click) | target |\n|---|---|---|---|")
     print(
         f"| page usable (connected, charts drawn) | {usable:.2f} s | {usable / base_usable:.1f} | ≤ 3 s {'met' if usable <= 3 else 'NOT met'} |"
     )
@@ -212,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
         if label in KEYBOARD and camera_moved[label]:
             verdict = "NOT met (the 3D camera turned)"
         print(
-            f"| {label} → new window shown (median of 15) | {1000 * median:.0f} ms (max {1000 * max(times):.0f} ms) | {median / base:.1f} | ≤ 100 ms {verdict} |"
+            f"| {label} → new window shown (median of 15) | {1000 * median:.0f} ms (max {1000 * max(times):.0f} ms) | {median / (key if label in KEYBOARD else click):.1f} | ≤ 100 ms {verdict} |"
         )
     print(
         "\n| path | server CPU per selection | received until shown | 3D camera |\n|---|---|---|---|"
