@@ -9,14 +9,28 @@ with the same effects, calibrate on them as `trfc calibrate` does, then analyze 
 with μ 0.8 → 0.2 at 12 s → 0.5 at 24 s as `trfc analyze` does (its library calls on the
 signals in memory: writing and reading the MCAP would only add time; the ct method only).
 
-Per row (worst over vehicles and seeds; --by-vehicle splits them):
+Per row, the worst and (second table) the median over vehicles and seeds (--by-vehicle
+splits them by vehicle):
 - f0 error: median |f0 / f0_true - 1| of the valid straight windows per subsystem, against
   the true f0 at the window's middle (it changes with speed and, in curves, utilisation);
 - calibration f0: largest |f0 / f0_true - 1| of the calibration points (both subsystems);
 - per estimator (lateral, longitudinal, fused): RMSE against μ on straight rows settled
-  after each step (one steering window plus 1 s), the valid share of those rows, the worst
-  convergence after a step (time until the estimate stays within 0.1), and the share of curve
-  rows (a window touching |ay| > 0.3 m/s²) that are valid yet more than 0.15 off.
+  after each step (one steering window plus 1 s), the valid share of those rows, the
+  share of curve rows (a window touching |ay| > 0.3 m/s²) that are valid yet more than 0.15
+  off, and the convergence after each step (the worst over the steps; time until the
+  estimate stays within 0.1) measured two ways:
+  - "from the step": seconds from the step;
+  - "from straight": seconds from the first moment after the step at which the vehicle is
+    straight again (true |ay| ≤ 0.3 m/s², the curve gate's limit); the same as from the
+    step where the step falls on a straight. A step inside a curve cannot be seen there:
+    the curve gate refuses the lateral windows by design, and the wheel's too;
+- dropout recovery: per dropout (sensors effect), seconds from the signals' return (or the
+  straight moment after it, if it ends in a curve) until the estimate is valid and within
+  0.1 of μ again; the worst over the dropouts. Target: one window of that subsystem
+  (steering 2 s, wheel 0.25 s; the fused value the wheel's).
+
+Drives run in a process pool (--jobs, default the machine's cores): each is independent.
+The lines "Targets" at the end say met / NOT met per target on the worst values.
 
 With --compare, the estimator choices are compared on the cases they are for (one seed):
 the ct fit without and with the linear trend regressor (the wheel's default; also on the
@@ -33,14 +47,16 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
 import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 from trfc.friction.calibration import Calibration, fit
 from trfc.friction.estimate import friction
-from trfc.friction.evaluation import convergence_time, segments
+from trfc.friction.evaluation import CONVERGED_WITHIN, convergence_time, segments
 from trfc.friction.fusion import FusionSettings
 from trfc.identification.identify import identify
 from trfc.identification.settings import STEERING, WHEEL
@@ -62,6 +78,14 @@ CURVE_AY_MPS2 = 0.3
 WRONG_MU = 0.15
 """A valid estimate this far off is confidently wrong."""
 CASES = (*((e,) for e in EFFECTS), EFFECTS)
+ESTIMATE_OF = {"steering": "lateral", "wheel": "longitudinal"}
+"""Which estimator a subsystem's dropout interrupts."""
+DROPOUT_WINDOW_S = {
+    "lateral": STEERING.window_s,
+    "longitudinal": WHEEL.window_s,
+    "fused": WHEEL.window_s,
+}
+"""Dropout recovery target: one window of the estimator's subsystem [s]."""
 
 
 def _simulate(vehicle: str, profile, duration: float, effects: tuple[str, ...], seed: int):
@@ -73,6 +97,21 @@ def _simulate(vehicle: str, profile, duration: float, effects: tuple[str, ...], 
         effects=fx,
     )
     return simulate_drive(PRESETS[vehicle], settings)
+
+
+def _straight_after(drive: SimulatedDrive, time_s: float) -> float:
+    """The first time at or after `time_s` at which the true |ay| is within the curve gate."""
+    track = drive.truth_track
+    if track is None:
+        return time_s
+    later = (track.time_s >= time_s) & (np.abs(track.lateral_acceleration_mps2) <= CURVE_AY_MPS2)
+    return float(track.time_s[later][0]) if later.any() else math.inf
+
+
+def _recovery(t, est, mu_ref, start_s: float) -> float:
+    """Seconds from `start_s` until `est` is valid and within 0.1 of `mu_ref` (inf: never)."""
+    good = (t >= start_s) & np.isfinite(est) & (np.abs(est - mu_ref) <= CONVERGED_WITHIN)
+    return float(t[good][0] - start_s) if good.any() else math.inf
 
 
 def _true_at(drive: SimulatedDrive, t: np.ndarray, attr: str) -> np.ndarray:
@@ -146,7 +185,6 @@ def run_one(vehicle: str, effects: tuple[str, ...], seed: int, settings: Analysi
     mu_ref = reference_at(log, t)
     assert mu_ref is not None
     table = results_table(identification, main_method="ct", mu=mu, mu_ref=mu_ref)
-    analysis = SimpleNamespace(friction=mu, table=table)
     steer_window = settings.steering.window_s
     curve = _curve_rows(drive, t, steer_window)
     settled = np.zeros(t.size, dtype=bool)
@@ -160,64 +198,166 @@ def run_one(vehicle: str, effects: tuple[str, ...], seed: int, settings: Analysi
     ):
         window = getattr(settings, sub).window_s
         truth = _true_at(drive, t - window / 2, attr)
-        est = analysis.table[column].to_numpy()
+        est = table[column].to_numpy()
         keep = straight & np.isfinite(est)
         out[f"f0_{sub}"] = (
             float(np.median(np.abs(est[keep] / truth[keep] - 1))) if keep.any() else math.nan
         )
+    faults = drive.settings.effects.sensors
+    returns = [
+        (sub, _straight_after(drive, start + length))
+        for sub, start, length in (faults.dropouts if faults is not None else ())
+        if start + length < DURATION_S - steer_window
+    ]
+    steps = segments(t, mu_ref)[1:]
     for label, attr in ESTIMATORS.items():
-        est = getattr(analysis.friction, attr)
+        est = getattr(mu, attr)
         valid = np.isfinite(est)
         keep = straight & valid
         rmse = float(np.sqrt(np.mean((est[keep] - mu_ref[keep]) ** 2))) if keep.any() else math.nan
-        conv = [convergence_time(t, est, seg) for seg in segments(t, mu_ref)[1:]]
+        conv = [convergence_time(t, est, seg) for seg in steps]
+        # the same, from the first moment the vehicle is straight again after the step
+        seen = [
+            c - (_straight_after(drive, seg.start_s) - seg.start_s)
+            for c, seg in zip(conv, steps, strict=True)
+        ]
         wrong = curve & valid & (np.abs(est - mu_ref) > WRONG_MU)
+        own = [back for sub, back in returns if label == "fused" or ESTIMATE_OF[sub] == label]
         out[label] = {
             "rmse": rmse,
             "valid": float(keep.sum() / max(straight.sum(), 1)),
-            "conv": max(conv) if conv and not any(math.isnan(c) for c in conv) else math.nan,
+            "conv": _worst_of(conv),
+            "seen": _worst_of([max(v, 0.0) if not math.isnan(v) else v for v in seen]),
             "wrong": float(wrong.sum() / curve.sum()) if curve.any() else math.nan,
+            "recovery": max(_recovery(t, est, mu_ref, back) for back in own) if own else math.nan,
         }
     return out
 
 
-def _worst(values, *, low_is_bad: bool = False) -> float:
+def _worst_of(values: list[float]) -> float:
+    """The largest, NaN (never converged) if any is NaN, NaN for none."""
+    if not values or any(math.isnan(v) for v in values):
+        return math.nan
+    return max(values)
+
+
+def _run(job: tuple[str, tuple[str, ...], int, AnalysisSettings]) -> dict:
+    return run_one(*job)
+
+
+def run_all(
+    jobs: dict[tuple, tuple[str, tuple[str, ...], int, AnalysisSettings]], workers: int
+) -> dict:
+    """`run_one` for every job, in a pool of `workers` processes (1: in this one)."""
+    if workers <= 1:
+        return {key: _run(job) for key, job in jobs.items()}
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return dict(zip(jobs, pool.map(_run, jobs.values()), strict=True))
+
+
+def _stat(values, how: str, *, low_is_bad: bool = False) -> float:
+    """The worst (NaN if any is NaN: never converged) or the median of `values`."""
     a = np.array(values, dtype=float)
+    if how == "median":
+        return float(np.median(a))  # a NaN among them makes it NaN too: never converged
     if np.isnan(a).any():
         return math.nan
     return float(a.min() if low_is_bad else a.max())
 
 
-def _fmt(x: float, *, pct: bool = False, never: str = "-") -> str:
+def _fmt(x: float, *, pct: bool = False, digits: int = 3, never: str = "-") -> str:
+    if math.isinf(x) or (math.isnan(x) and never != "-"):
+        return never if never != "-" else "inf"
     if not np.isfinite(x):
-        return never
-    return f"{100 * x:.1f}" if pct else f"{x:.3f}"
+        return "-"
+    return f"{100 * x:.1f}" if pct else f"{x:.{digits}f}"
 
 
-def table(results: dict, cases, vehicles_list) -> None:
+COLUMNS = (
+    ("RMSE", "rmse", {}),
+    ("valid [%]", "valid", {"pct": True}),
+    ("conv. from the step [s]", "conv", {"digits": 2, "never": "never"}),
+    ("conv. from straight [s]", "seen", {"digits": 2, "never": "never"}),
+    ("curve rows wrong [%]", "wrong", {"pct": True}),
+    ("dropout recovery [s]", "recovery", {"digits": 2, "never": "never"}),
+)
+
+
+def _runs(results: dict, case, vehicles_list) -> list[dict]:
+    return [r for (c, v, _), r in results.items() if c == case and v in vehicles_list]
+
+
+def table(results: dict, cases, vehicles_list, how: str = "worst") -> None:
+    """One row per case; per column lateral / longitudinal / fused, the `how` over runs."""
     head = "| effects | f0 err steer / wheel [%] | cal f0 err [%] |"
-    for e in ESTIMATORS:
-        head += f" {e} RMSE / valid [%] / conv [s] / curve wrong [%] |"
+    head += "".join(f" {name}: lat / lon / fused |" for name, _, _ in COLUMNS)
     print(head)
-    print("|---|---|---|" + "---|" * len(ESTIMATORS))
+    print("|---|---|---|" + "---|" * len(COLUMNS))
     for case in cases:
         label = "all" if len(case) > 1 else case[0]
-        runs = [r for (c, v, _), r in results.items() if c == case and v in vehicles_list]
+        runs = _runs(results, case, vehicles_list)
         if not runs:
             continue
-        f0s = _worst([r["f0_steering"] for r in runs])
-        f0w = _worst([r["f0_wheel"] for r in runs])
-        cal = _worst([r["cal_f0"] for r in runs])
+        f0s = _stat([r["f0_steering"] for r in runs], how)
+        f0w = _stat([r["f0_wheel"] for r in runs], how)
+        cal = _stat([r["cal_f0"] for r in runs], how)
         cells = [f"{_fmt(f0s, pct=True)} / {_fmt(f0w, pct=True)}", _fmt(cal, pct=True)]
-        for e in ESTIMATORS:
-            rm = _worst([r[e]["rmse"] for r in runs])
-            va = _worst([r[e]["valid"] for r in runs], low_is_bad=True)
-            co = _worst([r[e]["conv"] for r in runs])
-            wr = _worst([r[e]["wrong"] for r in runs])
-            cells.append(
-                f"{_fmt(rm)} / {_fmt(va, pct=True)} / {_fmt(co, never='never')} / {_fmt(wr, pct=True)}"
-            )
+        for _, key, style in COLUMNS:
+            low = key == "valid"
+            values = [_stat([r[e][key] for r in runs], how, low_is_bad=low) for e in ESTIMATORS]
+            cells.append(" / ".join(_fmt(v, **style) for v in values))
         print(f"| {label} | " + " | ".join(cells) + " |")
+
+
+def targets(results: dict, cases, vehicles_list) -> list[tuple[str, float, str, bool]]:
+    """(target, worst value, limit, met) for each of the issue's targets the run covers."""
+    out = []
+
+    def check(name: str, value: float, limit: float, *, at_least: bool = False) -> None:
+        met = bool(np.isfinite(value)) and (value >= limit if at_least else value <= limit)
+        out.append((name, value, f"{'≥' if at_least else '≤'} {limit:g}", met))
+
+    for case in cases:
+        runs = _runs(results, case, vehicles_list)
+        if not runs:
+            continue
+        if len(case) == 1:
+            check(
+                f"{case[0]}: fused RMSE", _stat([r["fused"]["rmse"] for r in runs], "worst"), 0.03
+            )
+            check(
+                f"{case[0]}: fused valid",
+                _stat([r["fused"]["valid"] for r in runs], "worst", low_is_bad=True),
+                0.9,
+                at_least=True,
+            )
+            continue
+        for e in ESTIMATORS:
+            check(f"all: {e} RMSE", _stat([r[e]["rmse"] for r in runs], "worst"), 0.05)
+        for e in ESTIMATORS:
+            valid = _stat([r[e]["valid"] for r in runs], "worst", low_is_bad=True)
+            check(f"all: {e} valid", valid, 0.7, at_least=True)
+        for key, how in (("conv", "from the step"), ("seen", "from straight")):
+            for e in ESTIMATORS:
+                check(
+                    f"all: {e} convergence {how} [s]",
+                    _stat([r[e][key] for r in runs], "worst"),
+                    2.0,
+                )
+        for e in ESTIMATORS:
+            check(f"all: {e} curve rows wrong", _stat([r[e]["wrong"] for r in runs], "worst"), 0.02)
+        check("all: calibration f0 error", _stat([r["cal_f0"] for r in runs], "worst"), 0.02)
+        for e, window in DROPOUT_WINDOW_S.items():
+            value = _stat([r[e]["recovery"] for r in runs], "worst")
+            check(f"all: {e} dropout recovery [s]", value, window)
+    return out
+
+
+def print_targets(results: dict, cases, vehicles_list) -> None:
+    print("\nTargets (issue #11; worst over vehicles and seeds):\n")
+    for name, value, limit, met in targets(results, cases, vehicles_list):
+        shown = f"{value:.3g}" if np.isfinite(value) else ("never" if np.isnan(value) else "inf")
+        print(f"- {name}: {shown} (target {limit}) {'met' if met else 'NOT met'}")
 
 
 def variants() -> dict[str, AnalysisSettings]:
@@ -239,15 +379,13 @@ def variants() -> dict[str, AnalysisSettings]:
     }
 
 
-def compare(vehicles: tuple[str, ...]) -> None:
+def compare(vehicles: tuple[str, ...], workers: int) -> None:
     cases = (("speed-ramp",), ("roughness",), ("sensors",), EFFECTS)
     print(f"\n## Estimator choices: worst over {len(vehicles)} vehicles × 1 seed\n")
     for label, settings in variants().items():
         print(f"\n### {label}\n")
-        results = {
-            (case, v, 0): run_one(v, case, 100, settings) for case in cases for v in vehicles
-        }
-        table(results, cases, vehicles)
+        jobs = {(case, v, 0): (v, case, 100, settings) for case in cases for v in vehicles}
+        table(run_all(jobs, workers), cases, vehicles)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -258,33 +396,38 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--vehicles", default=",".join(VEHICLES))
     parser.add_argument("--by-vehicle", action="store_true")
     parser.add_argument("--compare", action="store_true", help="estimator choices only")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes")
     args = parser.parse_args(argv)
     seeds = 1 if args.quick else args.seeds
     vehicles = tuple(args.vehicles.split(","))
     if args.compare:
-        compare(vehicles)
+        compare(vehicles, args.jobs)
         return 0
     cases = CASES
     if args.effects:
         wanted = args.effects.split(",")
         cases = tuple(c for c in CASES if ("all" if len(c) > 1 else c[0]) in wanted)
-    results = {}
     settings = AnalysisSettings()
-    for case in cases:
-        for vehicle in vehicles:
-            for k in range(seeds):
-                results[(case, vehicle, k)] = run_one(vehicle, case, 100 + 17 * k, settings)
-    print(f"\n## Realistic drives: worst over {len(vehicles)} vehicles × {seeds} seeds\n")
+    jobs = {
+        (case, vehicle, k): (vehicle, case, 100 + 17 * k, settings)
+        for case in cases
+        for vehicle in vehicles
+        for k in range(seeds)
+    }
+    started = time.perf_counter()
+    results = run_all(jobs, args.jobs)
+    elapsed = time.perf_counter() - started
+    size = f"{len(vehicles)} vehicles × {seeds} seeds"
+    print(f"\n## Realistic drives: worst over {size}\n")
     table(results, cases, vehicles)
+    print(f"\n## Realistic drives: median over {size}\n")
+    table(results, cases, vehicles, how="median")
     if args.by_vehicle:
         for v in vehicles:
-            print(f"\n### {v}\n")
+            print(f"\n### {v} (worst over {seeds} seeds)\n")
             table(results, cases, (v,))
-    print(
-        "\nTargets: each effect alone: fused RMSE ≤ 0.03, ≥ 90 % valid; all: lateral, "
-        "longitudinal and fused RMSE ≤ 0.05, ≥ 70 % valid, convergence ≤ 2 s, curve wrong "
-        "≤ 2 %, calibration f0 within 2 %."
-    )
+    print_targets(results, cases, vehicles)
+    print(f"\n{len(jobs)} drives in {elapsed:.0f} s with {args.jobs} worker(s)")
     return 0
 
 

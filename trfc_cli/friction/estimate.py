@@ -27,6 +27,7 @@ from trfc.identification.ct import (
 from trfc.identification.identify import Identification, SubsystemIdentification
 from trfc.identification.modes import Flag, FlagArray, ModeTrack
 from trfc.identification.settings import SubsystemSettings
+from trfc.identification.windows import runs
 
 FloatArray = NDArray[np.float64]
 RESTART_METHOD = "ct"
@@ -89,10 +90,16 @@ def friction(
         samples=fusion.step_samples,
         noise_factor=fusion.step_noise_factor,
         noise_samples=fusion.step_noise_samples,
+        reference_samples=fusion.step_reference_samples,
     )
     steering = identification.subsystems.get("steering")
     restart = None
-    if steering is not None and method == RESTART_METHOD and fusion.restart_s > 0 and steps:
+    if (
+        steering is not None
+        and method == RESTART_METHOD
+        and fusion.restart_s > 0
+        and (steps or lateral_gaps(steering))
+    ):
         wheel = identification.subsystems.get("wheel")
         margin = wheel.settings.window_s if wheel else 0.0
         restart = restart_lateral(
@@ -196,6 +203,26 @@ def _subsystem_mu(
     return mu, std, flags
 
 
+@dataclass(frozen=True)
+class _Restart:
+    """A point from which the lateral fit starts afresh."""
+
+    onset: int
+    """Clock sample from which the new data may be used (a step's onset, a gap's end)."""
+    known_s: float
+    """Estimate time from which the restart may be used (causal) [s]."""
+    held_until: int
+    """Clock sample by which the window lending the other parameters must end."""
+    refuse: Flag
+    """Flag of the windows that straddle it before `restart_s` of clean data are in."""
+
+
+def lateral_gaps(steering: SubsystemIdentification) -> list[tuple[int, int]]:
+    """[start, stop) clock samples of every gap (missing current or speed) of the steering."""
+    missing = ~(np.isfinite(steering.current) & np.isfinite(steering.speed))
+    return [(int(lo), int(hi)) for lo, hi in runs(missing)]
+
+
 def restart_lateral(
     steering: SubsystemIdentification,
     time_s: FloatArray,
@@ -203,16 +230,22 @@ def restart_lateral(
     restart_s: float,
     onset_margin_s: float,
 ) -> ModeTrack:
-    """The steering ct track with windows that straddle a detected step refitted after it.
+    """The steering ct track with windows that straddle a step or a gap refitted after it.
 
-    From the estimate at which a step is known, estimates whose window (or the prefilter's
-    memory before it) straddles the step are replaced: within `restart_s` of the step's
-    onset they are refused (AFTER_STEP), later ones refit the stiffness on the data since
-    the onset with the other parameters held at their values before the step
-    (`ct.refit_stiffness`).
+    A restart is a detected friction step (from the estimate at which it is known) or the
+    end of a gap (a dropout). Estimates whose window (or the prefilter's memory before it)
+    reaches back past the restart are replaced: until `restart_s` of clean data are in they
+    are refused (AFTER_STEP after a step; a gap's keep GAP), later ones refit the stiffness
+    on the data since the restart with the other parameters held at their values before it
+    (`ct.refit_stiffness`; the prefilter's free responses take what came before).
+    Clean means straight and complete: where the step falls in a curve (or a gap), whose
+    windows are refused by design, the fit restarts where the vehicle is straight again
+    (`Gates.turning`, the samples IN_CURVE and NOT_STRAIGHT look at), so it gives μ
+    `restart_s` after the curve's end instead of a whole window and the prefilter's memory.
+
     The onset is where the fast estimate first shows the move, so the step itself may lie up
     to `onset_margin_s` (its window) earlier: the parameters come from the window ending
-    that much before the onset. A step less than a window after the previous one reuses
+    that much before the onset. A restart less than a window after the previous one reuses
     that one's parameters.
     """
     settings = steering.settings
@@ -222,48 +255,93 @@ def restart_lateral(
     clock = _Clock(steering.clock_start_s, settings.rate_hz)
     window = round(settings.window_s * clock.rate_hz)  # samples
     margin = math.ceil(onset_margin_s * clock.rate_hz)  # samples
-    # a window straddles the step while it, or the prefilter's memory of the data before its
-    # start (`settle`), reaches back past the onset
-    settle = SETTLING_TIME_CONSTANTS / (2 * math.pi * settings.ct_prefilter_hz)
-    reach_s = settings.window_s + settle
-    columns = regression_columns(steering.current, steering.speed, settings)
-    held: FloatArray | None = None  # [a1, a0, b1, b0, c] from before the step
+    # a window straddles a restart while it, or the prefilter's memory of the data before
+    # its start, reaches back past it
+    reach = window + math.ceil(
+        SETTLING_TIME_CONSTANTS * clock.rate_hz / (2 * math.pi * settings.ct_prefilter_hz)
+    )
+    columns = regression_columns(steering.current, steering.speed, settings, settling=False)
+    n = columns.shape[0]
+    blocked = ~np.isfinite(columns).all(axis=1)
+    turning = steering.gates.turning if steering.gates is not None else None
+    if turning is not None and turning.size == n:
+        blocked |= turning
+    # per sample, the latest blocked sample up to it (-1: none)
+    latest_blocked = np.maximum.accumulate(np.where(blocked, np.arange(n), -1))
+    ends = clock.samples_until(time_s)  # one past each window's last sample
+    n_est = time_s.size
+    last = latest_blocked[np.clip(ends, 1, n) - 1]
+    events = [
+        _Restart(onset, float(time_s[step.known]), onset - margin, Flag.AFTER_STEP)
+        for step in steps
+        for onset in [clock.first_sample_at(float(time_s[step.onset]))]
+    ]
+    events += [
+        _Restart(hi, clock.start_s + hi / clock.rate_hz, lo, Flag.GAP)
+        for lo, hi in lateral_gaps(steering)
+        if hi < n
+    ]
+    held: FloatArray | None = None  # [a1, a0, b1, b0, c] from before the restart
     previous_onset: int | None = None
-    for step in steps:
-        onset_s = float(time_s[step.onset])
-        onset = clock.first_sample_at(onset_s)
-        held_until = onset - margin  # the step itself may lie up to a wheel window earlier
-        if previous_onset is None or held_until - window >= previous_onset:
-            clean = _last_clean_end(track.flags, time_s, held_until, clock=clock)
+    for event in sorted(events, key=lambda e: e.onset):
+        if previous_onset is None or event.held_until - window >= previous_onset:
+            clean = _last_clean_end(track.flags, time_s, event.held_until, clock=clock)
             held = None if clean is None else _parameters_before(columns, clean, window, settings)
-        previous_onset = onset  # a window reaching back past this step would mix two roads
-        after = time_s - onset_s
-        straddling = (time_s >= time_s[step.known]) & (after > 0) & (time_s - reach_s < onset_s)
+        previous_onset = event.onset  # a window reaching back past this one would mix two roads
+        restart = np.maximum(event.onset, last + 1)  # after a curve or gap since the onset
+        candidate = (time_s >= event.known_s) & (ends > event.onset)
+        # until the first window that reaches past neither: the sliding fit is clean again
+        over = np.flatnonzero(candidate & (ends - reach >= restart))
+        straddling = candidate & (np.arange(time_s.size) < (over[0] if over.size else n_est))
         if held is None:
-            # nothing clean to hold the other parameters at: refuse the windows that mix the
-            # two roads rather than report what they mix them to
-            mixed = np.flatnonzero(straddling)
-            flags[mixed] |= Flag.AFTER_STEP
-            f0[mixed] = std[mixed] = zeta[mixed] = np.nan
+            if event.refuse == Flag.AFTER_STEP:
+                # nothing clean to hold the other parameters at: refuse the windows that mix
+                # the two roads rather than report what they mix them to
+                mixed = np.flatnonzero(straddling)
+                flags[mixed] |= Flag.AFTER_STEP
+                f0[mixed] = std[mixed] = zeta[mixed] = np.nan
             continue
-        early = np.flatnonzero(straddling & (after < restart_s))
-        flags[early] |= Flag.AFTER_STEP
+        clean_s = (ends - restart) / clock.rate_hz
+        early = np.flatnonzero(straddling & (clean_s < restart_s))
+        flags[early] |= event.refuse
         f0[early] = std[early] = zeta[early] = np.nan
-        later = np.flatnonzero(straddling & (after >= restart_s))
-        stop = np.minimum(clock.samples_until(time_s[later]), columns.shape[0])
-        if later.size == 0 or stop.max() <= onset:
-            continue
-        fits = refit_stiffness(columns, held, onset, stop, settings)
-        base = track.flags[later] & ~(Flag.NO_MODE | Flag.POOR_FIT | Flag.GAP)
-        new_flags = base | judge(fits.f0_hz, fits.input_share, settings, fitted=~fits.spoiled)
-        new_flags[fits.spoiled] |= Flag.GAP
-        flags[later] = new_flags
-        ok = new_flags == 0
-        f0[later] = np.where(ok, fits.f0_hz, np.nan)
-        std[later] = np.where(ok, fits.f0_std_hz, np.nan)
-        zeta[later] = np.where(ok, fits.zeta, np.nan)
-        quality[later] = fits.input_share
+        later = straddling & (clean_s >= restart_s)
+        for start in np.unique(restart[later]).tolist():
+            rows = np.flatnonzero(later & (restart == start))
+            fit = _refit(
+                track.flags[rows], columns, held, start=start, stop=ends[rows], settings=settings
+            )
+            flags[rows], f0[rows], std[rows], zeta[rows], quality[rows] = fit
     return ModeTrack(track.method, f0, std, zeta, quality, flags)
+
+
+REFIT_CLEARS = Flag.NO_MODE | Flag.POOR_FIT | Flag.GAP | Flag.IN_CURVE | Flag.NOT_STRAIGHT
+"""Flags of a sliding window that a refit on clean data since its restart judges anew."""
+
+
+def _refit(
+    old_flags: FlagArray,
+    columns: FloatArray,
+    held: FloatArray,
+    *,
+    start: int,
+    stop: NDArray[np.int64],
+    settings: SubsystemSettings,
+) -> tuple[FlagArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Flags, f0, its std, ζ and input share of the stiffness refits on [start, stop)."""
+    fits = refit_stiffness(columns, held, start, np.minimum(stop, columns.shape[0]), settings)
+    new_flags = (old_flags & ~REFIT_CLEARS) | judge(
+        fits.f0_hz, fits.input_share, settings, fitted=~fits.spoiled
+    )
+    new_flags[fits.spoiled] |= Flag.GAP
+    ok = new_flags == 0
+    return (
+        new_flags,
+        np.where(ok, fits.f0_hz, np.nan),
+        np.where(ok, fits.f0_std_hz, np.nan),
+        np.where(ok, fits.zeta, np.nan),
+        fits.input_share,
+    )
 
 
 @dataclass(frozen=True)

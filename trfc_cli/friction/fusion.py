@@ -47,6 +47,11 @@ class FusionSettings:
     (noisy wheel estimates, e.g. on a rough road, raise the bar instead of raising steps)."""
     step_noise_samples: int = 40
     """Estimates over which that scatter is measured (2 s at the 0.05 s hop)."""
+    step_reference_samples: int = 10
+    """Estimates before a candidate move whose median is the level it moved from (0.5 s at
+    the 0.05 s hop): a reference of only `step_samples` estimates is itself moved by a short
+    transient of μx (a bump where an acceleration starts, two low estimates), and the
+    return from it then looks like a step."""
     restart_s: float = LATERAL_RESTART_S
     """After a detected step the lateral fit restarts from it, once this much data is in [s]
     (0 turns the restart off: windows then straddle the step until they have passed it)."""
@@ -129,6 +134,7 @@ def adaptive(
             samples=settings.step_samples,
             noise_factor=settings.step_noise_factor,
             noise_samples=settings.step_noise_samples,
+            reference_samples=settings.step_reference_samples,
         )
     stale = np.zeros(n, dtype=bool)
     hold = math.ceil(lateral_window_s / hop_s) + settings.step_samples
@@ -161,13 +167,14 @@ def detect_steps(
     samples: int,
     noise_factor: float = 0.0,
     noise_samples: int = 40,
+    reference_samples: int | None = None,
 ) -> list[Step]:
     """Where μx starts a lasting move of more than `step_mu` against its recent past.
 
-    The reference is the median of the `samples` estimates before the candidate run; the
-    run's own median must differ from it by `step_mu` for `samples` estimates in a row. A
-    step is known at the estimate that completes that run (causal), and its onset is the
-    run's first estimate.
+    The reference is the median of the `reference_samples` (default `samples`) estimates
+    before the candidate run; the run's own median (of `samples` estimates) must differ from
+    it by `step_mu`. A step is known at the estimate that completes that run (causal), and
+    its onset is the run's first estimate.
 
     With `noise_factor` > 0 the move must also exceed `noise_factor` robust standard
     deviations (1.4826 · median absolute deviation from the running median) of the
@@ -176,7 +183,8 @@ def detect_steps(
     """
     series = pd.Series(mu_x).ffill()  # a refused estimate (NaN) keeps the last value
     recent = series.rolling(samples, min_periods=samples).median()
-    reference = recent.shift(samples)
+    span = samples if reference_samples is None else reference_samples
+    reference = series.rolling(span, min_periods=span).median().shift(samples)
     threshold = np.full(mu_x.size, step_mu)
     if noise_factor > 0:
         centre = series.rolling(noise_samples, min_periods=samples).median()

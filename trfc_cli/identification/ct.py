@@ -103,12 +103,20 @@ class SpanFit:
     """Covariance of [a1, a0] per span, shape (spans, 2, 2) [1/s², 1/s³; 1/s³, 1/s⁴]."""
 
 
-def regression_columns(u: FloatArray, y: FloatArray, settings: SubsystemSettings) -> FloatArray:
-    """Columns [-sFy, -Fy, sFu, Fu, 1, s²Fy] of the continuous-time regression, per sample."""
+def regression_columns(
+    u: FloatArray, y: FloatArray, settings: SubsystemSettings, *, settling: bool = True
+) -> FloatArray:
+    """Columns [-sFy, -Fy, sFu, Fu, 1, s²Fy] of the continuous-time regression, per sample.
+
+    With `settling` the samples while the prefilter settles after a start or gap are NaN;
+    without, they are kept, for a fit that models the settling (`free_response`).
+    """
     bank = prefilter_bank(settings.rate_hz, settings.ct_prefilter_hz)
     settle = math.ceil(
         SETTLING_TIME_CONSTANTS * settings.rate_hz / (2 * math.pi * settings.ct_prefilter_hz)
     )
+    if not settling:
+        settle = 0
     # Removing the record means keeps the offsets (cruise current, wheel speed near vx / R)
     # from swamping the variations in the window sums; the constant regressor takes the rest.
     fu = filtered(u - np.nanmean(u), bank, settle)

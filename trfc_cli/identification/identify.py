@@ -72,6 +72,10 @@ class Gates:
     acceleration_mps2: FloatArray | None
     """Least-squares slope of the vehicle speed over the window, or over
     `ACCELERATION_SPAN_S` when that is longer [m/s²] (SPEED_NOT_STEADY above the setting)."""
+    turning: NDArray[np.bool_] | None = None
+    """Per sample of the analysis clock, True where the vehicle corners (IN_CURVE's signals)
+    or its yaw rate is past NOT_STRAIGHT's limit: where a fit that restarts (after a
+    friction step) must not take data from. None when the log has no such signal."""
 
 
 @dataclass(frozen=True)
@@ -367,7 +371,11 @@ def _base_flags(
     cornering = _cornering(data, clock_s, speed, yaw, settings)
     if cornering is not None:
         flags[_touches(cornering, windows, settings)] |= Flag.IN_CURVE
-    return flags, Gates(input_std, threshold, worst, mean, slope)
+    turning = cornering
+    if yaw is not None:
+        fast_yaw = np.abs(yaw) > settings.max_yaw_rate
+        turning = fast_yaw if turning is None else turning | fast_yaw
+    return flags, Gates(input_std, threshold, worst, mean, slope, turning)
 
 
 def _unsteady(
