@@ -24,10 +24,11 @@ splits them by vehicle):
     straight again (true |ay| ≤ 0.3 m/s², the curve gate's limit); the same as from the
     step where the step falls on a straight. A step inside a curve cannot be seen there:
     the curve gate refuses the lateral windows by design, and the wheel's too;
-- dropout recovery: per dropout (sensors effect), seconds from the signals' return (or the
-  straight moment after it, if it ends in a curve) until the estimate is valid and within
-  0.1 of μ again; the worst over the dropouts. Target: one window of that subsystem
-  (steering 2 s, wheel 0.25 s; the fused value the wheel's).
+- dropout recovery: per dropout (sensors effect) that ends on a straight (not in the curve
+  rows), seconds from the signals' return until the estimate is valid and within 0.1 of μ
+  again; the worst over the dropouts ("-": none ended on a straight). Target: one window
+  of that subsystem (steering 2 s, wheel 0.25 s; the fused value the wheel's). A dropout
+  ending in a curve is left out: there the curve gate refuses the estimates by design.
 
 Drives run in a process pool (--jobs, default the machine's cores): each is independent.
 The lines "Targets" at the end say met / NOT met per target on the worst values.
@@ -204,10 +205,13 @@ def run_one(vehicle: str, effects: tuple[str, ...], seed: int, settings: Analysi
             float(np.median(np.abs(est[keep] / truth[keep] - 1))) if keep.any() else math.nan
         )
     faults = drive.settings.effects.sensors
+    # dropouts that end on a straight (not in the curve rows): after a curve the curve gate
+    # holds the estimates refused by design, which the curve columns measure
     returns = [
-        (sub, _straight_after(drive, start + length))
+        (sub, start + length)
         for sub, start, length in (faults.dropouts if faults is not None else ())
         if start + length < DURATION_S - steer_window
+        and not curve[min(np.searchsorted(t, start + length), t.size - 1)]
     ]
     steps = segments(t, mu_ref)[1:]
     for label, attr in ESTIMATORS.items():
@@ -229,6 +233,7 @@ def run_one(vehicle: str, effects: tuple[str, ...], seed: int, settings: Analysi
             "conv": _worst_of(conv),
             "seen": _worst_of([max(v, 0.0) if not math.isnan(v) else v for v in seen]),
             "wrong": float(wrong.sum() / curve.sum()) if curve.any() else math.nan,
+            # NaN: no dropout of this estimator's signals ended on a straight
             "recovery": max(_recovery(t, est, mu_ref, back) for back in own) if own else math.nan,
         }
     return out
@@ -255,9 +260,17 @@ def run_all(
         return dict(zip(jobs, pool.map(_run, jobs.values()), strict=True))
 
 
-def _stat(values, how: str, *, low_is_bad: bool = False) -> float:
-    """The worst (NaN if any is NaN: never converged) or the median of `values`."""
+def _stat(values, how: str, *, low_is_bad: bool = False, key: str = "") -> float:
+    """The worst (NaN if any is NaN: never converged) or the median of `values`.
+
+    Dropout recoveries are NaN where a run had no dropout on a straight: left out (NaN if
+    none is left); inf is a recovery that never came.
+    """
     a = np.array(values, dtype=float)
+    if key == "recovery":
+        a = a[~np.isnan(a)]
+        if a.size == 0:
+            return math.nan
     if how == "median":
         return float(np.median(a))  # a NaN among them makes it NaN too: never converged
     if np.isnan(a).any():
@@ -265,9 +278,12 @@ def _stat(values, how: str, *, low_is_bad: bool = False) -> float:
     return float(a.min() if low_is_bad else a.max())
 
 
-def _fmt(x: float, *, pct: bool = False, digits: int = 3, never: str = "-") -> str:
-    if math.isinf(x) or (math.isnan(x) and never != "-"):
-        return never if never != "-" else "inf"
+def _fmt(
+    x: float, *, pct: bool = False, digits: int = 3, never: str = "-", gone: bool = False
+) -> str:
+    """`x` for the table: "never" for NaN (`gone`: for inf) where `never` says so, "-" if unset."""
+    if (math.isinf(x) if gone else math.isnan(x)) and never != "-":
+        return never
     if not np.isfinite(x):
         return "-"
     return f"{100 * x:.1f}" if pct else f"{x:.{digits}f}"
@@ -279,7 +295,7 @@ COLUMNS = (
     ("conv. from the step [s]", "conv", {"digits": 2, "never": "never"}),
     ("conv. from straight [s]", "seen", {"digits": 2, "never": "never"}),
     ("curve rows wrong [%]", "wrong", {"pct": True}),
-    ("dropout recovery [s]", "recovery", {"digits": 2, "never": "never"}),
+    ("dropout recovery [s]", "recovery", {"digits": 2, "never": "never", "gone": True}),
 )
 
 
@@ -304,7 +320,9 @@ def table(results: dict, cases, vehicles_list, how: str = "worst") -> None:
         cells = [f"{_fmt(f0s, pct=True)} / {_fmt(f0w, pct=True)}", _fmt(cal, pct=True)]
         for _, key, style in COLUMNS:
             low = key == "valid"
-            values = [_stat([r[e][key] for r in runs], how, low_is_bad=low) for e in ESTIMATORS]
+            values = [
+                _stat([r[e][key] for r in runs], how, low_is_bad=low, key=key) for e in ESTIMATORS
+            ]
             cells.append(" / ".join(_fmt(v, **style) for v in values))
         print(f"| {label} | " + " | ".join(cells) + " |")
 
@@ -347,16 +365,21 @@ def targets(results: dict, cases, vehicles_list) -> list[tuple[str, float, str, 
         for e in ESTIMATORS:
             check(f"all: {e} curve rows wrong", _stat([r[e]["wrong"] for r in runs], "worst"), 0.02)
         check("all: calibration f0 error", _stat([r["cal_f0"] for r in runs], "worst"), 0.02)
-        for e, window in DROPOUT_WINDOW_S.items():
-            value = _stat([r[e]["recovery"] for r in runs], "worst")
-            check(f"all: {e} dropout recovery [s]", value, window)
+    for e, window in DROPOUT_WINDOW_S.items():
+        # every run with sensor faults, alone or with the others: dropouts are rare per drive
+        runs = [
+            r for case in cases if "sensors" in case for r in _runs(results, case, vehicles_list)
+        ]
+        value = _stat([r[e]["recovery"] for r in runs], "worst", key="recovery")
+        if runs and not math.isnan(value):
+            check(f"sensors and all: {e} dropout recovery [s]", value, window)
     return out
 
 
 def print_targets(results: dict, cases, vehicles_list) -> None:
     print("\nTargets (issue #11; worst over vehicles and seeds):\n")
     for name, value, limit, met in targets(results, cases, vehicles_list):
-        shown = f"{value:.3g}" if np.isfinite(value) else ("never" if np.isnan(value) else "inf")
+        shown = f"{value:.3g}" if np.isfinite(value) else "never"
         print(f"- {name}: {shown} (target {limit}) {'met' if met else 'NOT met'}")
 
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from trfc.friction.agreement import DISAGREE_MODE, Disagreement, disagreement
-from trfc.friction.calibration import MU_RANGE, Calibration
+from trfc.friction.calibration import MU_RANGE, Calibration, SubsystemCalibration
 from trfc.friction.fusion import (
     Fused,
     FusionSettings,
@@ -17,6 +17,7 @@ from trfc.friction.fusion import (
     complementary,
     detect_steps,
 )
+from trfc.friction.recovery import refit_across_gaps
 from trfc.identification.ct import (
     SETTLING_TIME_CONSTANTS,
     fit_spans,
@@ -83,7 +84,11 @@ def friction(
     """
     n = identification.time_s.size
     hop = float(np.median(np.diff(identification.time_s))) if n > 1 else 1.0
-    mu_x, sx, fx = _subsystem_mu(identification, calibration, "wheel", method, None)
+    wheel = identification.subsystems.get("wheel")
+    recovered = None
+    if wheel is not None and method == RESTART_METHOD:
+        recovered = refit_across_gaps(wheel, identification.time_s)
+    mu_x, sx, fx = _subsystem_mu(identification, calibration, "wheel", method, recovered)
     steps = detect_steps(
         mu_x,
         step_mu=fusion.step_mu,
@@ -100,10 +105,14 @@ def friction(
         and fusion.restart_s > 0
         and (steps or lateral_gaps(steering))
     ):
-        wheel = identification.subsystems.get("wheel")
         margin = wheel.settings.window_s if wheel else 0.0
         restart = restart_lateral(
-            steering, identification.time_s, steps, fusion.restart_s, onset_margin_s=margin
+            steering,
+            identification.time_s,
+            steps,
+            fusion.restart_s,
+            onset_margin_s=margin,
+            calibration=calibration.lateral,
         )
     mu_y, sy, fy = _subsystem_mu(identification, calibration, "steering", method, restart)
     paper, paper_mode = complementary(mu_y, mu_x, hop_s=hop, tau0_s=fusion.tau0_s)
@@ -229,6 +238,8 @@ def restart_lateral(
     steps: list[Step],
     restart_s: float,
     onset_margin_s: float,
+    *,
+    calibration: SubsystemCalibration | None = None,
 ) -> ModeTrack:
     """The steering ct track with windows that straddle a step or a gap refitted after it.
 
@@ -246,7 +257,8 @@ def restart_lateral(
     The onset is where the fast estimate first shows the move, so the step itself may lie up
     to `onset_margin_s` (its window) earlier: the parameters come from the window ending
     that much before the onset. A restart less than a window after the previous one reuses
-    that one's parameters.
+    that one's parameters. With the lateral `calibration`, a refit is given only once its μ
+    uncertainty is at most `REFIT_MAX_MU_STD`.
     """
     settings = steering.settings
     track = steering.tracks[RESTART_METHOD]
@@ -309,12 +321,23 @@ def restart_lateral(
         for start in np.unique(restart[later]).tolist():
             rows = np.flatnonzero(later & (restart == start))
             fit = _refit(
-                track.flags[rows], columns, held, start=start, stop=ends[rows], settings=settings
+                track.flags[rows],
+                columns,
+                held,
+                start=start,
+                stop=ends[rows],
+                settings=settings,
+                calibration=calibration,
             )
             flags[rows], f0[rows], std[rows], zeta[rows], quality[rows] = fit
     return ModeTrack(track.method, f0, std, zeta, quality, flags)
 
 
+REFIT_MAX_MU_STD = 0.05
+"""A refit after a restart is given once its μ uncertainty is at most this (until then it is
+AFTER_STEP: too little data since the restart yet): a sliding steering window's is 0.01-0.04
+(bench_realistic), a refit on the first fraction of a second after a curve or under the
+driver's torque 0.1-0.5, and such a wide number would only be wrong with a flag of valid."""
 REFIT_CLEARS = Flag.NO_MODE | Flag.POOR_FIT | Flag.GAP | Flag.IN_CURVE | Flag.NOT_STRAIGHT
 """Flags of a sliding window that a refit on clean data since its restart judges anew."""
 
@@ -327,6 +350,7 @@ def _refit(
     start: int,
     stop: NDArray[np.int64],
     settings: SubsystemSettings,
+    calibration: SubsystemCalibration | None,
 ) -> tuple[FlagArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """Flags, f0, its std, ζ and input share of the stiffness refits on [start, stop)."""
     fits = refit_stiffness(columns, held, start, np.minimum(stop, columns.shape[0]), settings)
@@ -334,6 +358,11 @@ def _refit(
         fits.f0_hz, fits.input_share, settings, fitted=~fits.spoiled
     )
     new_flags[fits.spoiled] |= Flag.GAP
+    if calibration is not None:
+        # too little data since the restart to pin μ down yet (right after a curve, or with
+        # an unmeasured driver torque): wait for more rather than give a number that wide
+        _, mu_std = calibration.mu(fits.f0_hz, fits.f0_std_hz)
+        new_flags[(new_flags == 0) & ~(mu_std <= REFIT_MAX_MU_STD)] |= Flag.AFTER_STEP
     ok = new_flags == 0
     return (
         new_flags,
