@@ -155,3 +155,19 @@ def test_noisy_wheel_estimate_raises_no_false_steps():
     found = detect_steps(stepped, step_mu=0.1, samples=3, noise_factor=4.0, noise_samples=40)
     assert len(found) == 1
     assert 2000 <= found[0].known <= 2004
+
+
+def test_a_short_transient_of_the_wheel_estimate_is_no_step():
+    """Where an acceleration starts, μx bumps up for a few estimates and dips below for two
+    (seen in bench_realistic): against a reference of only the 3 estimates before, the
+    return from the bump is a move of 0.11 and a false step; against the median of the 10
+    before it is 0.06, no step. A real step of 0.6 is found at the same estimate either way."""
+    bump = [0.53, 0.56, 0.58, 0.57, 0.55, 0.58, 0.45, 0.44]
+    x = np.r_[np.full(40, 0.5), bump, np.full(40, 0.5)]
+    assert len(detect_steps(x, step_mu=0.1, samples=3)) == 1
+    assert detect_steps(x, step_mu=0.1, samples=3, reference_samples=10) == []
+    stepped = np.r_[np.full(40, 0.8), np.full(40, 0.2)]
+    short = detect_steps(stepped, step_mu=0.1, samples=3)
+    long = detect_steps(stepped, step_mu=0.1, samples=3, reference_samples=10)
+    assert short == long
+    assert len(long) == 1
