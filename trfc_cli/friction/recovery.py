@@ -50,6 +50,8 @@ def refit_across_gaps(sub: SubsystemIdentification, time_s: FloatArray) -> ModeT
     """
     settings = sub.settings
     track = sub.tracks[METHOD]
+    if np.isfinite(sub.current).all() and np.isfinite(sub.speed).all():
+        return None  # no gap: nothing to refit (and no need to filter the record again)
     columns = regression_columns(sub.current, sub.speed, settings, settling=False)
     n = columns.shape[0]
     finite = np.asarray(np.isfinite(columns).all(axis=1), dtype=bool)
