@@ -250,7 +250,7 @@ def _chunk(chunk: Chunk, state: _State) -> None:
         return
     channel_ids = gather(buf, messages + 9, "<u2").astype(np.int64)
     log_times = log_times_ns(np.asarray(gather(buf, messages + 15, "<u8"), dtype=np.uint64))
-    for cid in np.unique(channel_ids).tolist():
+    for cid in np.flatnonzero(np.bincount(channel_ids)).tolist():  # np.unique, cheaper
         mine = channel_ids == cid
         rec = messages[mine]
         first = int(rec[0])

@@ -152,9 +152,27 @@ def gather(buf: ByteArray, offsets: IntArray, dtype: str) -> NDArray[np.generic]
     """Values of `dtype` (with byte order, e.g. ``<f8``) starting at each of `offsets`."""
     size = np.dtype(dtype).itemsize
     flat = np.ascontiguousarray(buf)
+    stride = _common_step(offsets)
+    if stride is not None and stride >= size:  # records of one length: one strided copy
+        first = int(offsets[0])
+        if first >= 0 and first + stride * (offsets.size - 1) + size <= flat.size:
+            values = np.ndarray(
+                (offsets.size,), np.dtype(dtype), buffer=flat, offset=first, strides=(stride,)
+            )
+            return values.copy()
     # a view whose row k is flat[k : k + size]: one fancy index takes every value's bytes
     rows = np.ndarray((max(flat.size - size + 1, 0), size), np.uint8, buffer=flat, strides=(1, 1))
     return rows[offsets].view(dtype).reshape(offsets.size)
+
+
+def _common_step(offsets: IntArray) -> int | None:
+    """The step between consecutive `offsets` when it is one positive number, else None."""
+    if offsets.size < 2:  # noqa: PLR2004 - a step needs two offsets
+        return None
+    step = int(offsets[1] - offsets[0])
+    if step <= 0 or int(offsets[-1] - offsets[0]) != step * (offsets.size - 1):
+        return None
+    return step if bool(np.all(np.diff(offsets) == step)) else None
 
 
 def gather_u64(buf: ByteArray, offsets: IntArray) -> NDArray[np.uint64]:
