@@ -82,6 +82,7 @@ def spectral_track(
     flags = base_flags.copy()
     covered = np.flatnonzero(windows.covered)
     frames_u, frames_y = windows.frame(u), windows.frame(y)
+    zeroed_u, zeroed_y = np.nan_to_num(u), np.nan_to_num(y)
     h_rows, c_rows, peaks, proms = [], [], [], []
     for start in range(0, covered.size, CHUNK):
         idx = covered[start : start + CHUNK]
@@ -89,11 +90,21 @@ def spectral_track(
         spoiled = ~(np.isfinite(fu).all(axis=1) & np.isfinite(fy).all(axis=1))
         flags[idx[spoiled]] |= Flag.GAP
         sxx, syy, sxy = _cross_spectra(
-            np.nan_to_num(fu), np.nan_to_num(fy), nperseg=nperseg, step=step, nfft=nfft, taper=taper
+            zeroed_u,
+            zeroed_y,
+            windows.start_index[idx],
+            n_segments=(windows.length - nperseg) // step + 1,
+            nperseg=nperseg,
+            step=step,
+            nfft=nfft,
+            taper=taper,
+            band=band,
         )
         with np.errstate(invalid="ignore", divide="ignore"):
-            h = (sxy / sxx)[:, band]
-            coh = (np.abs(sxy) ** 2 / (sxx * syy))[:, band]
+            # in the column-major layout the band selection gave them before issue 16:
+            # numpy's loops over strided and contiguous arrays round differently
+            h = np.asfortranarray(sxy / sxx)
+            coh = np.asfortranarray(np.abs(sxy) ** 2 / (sxx * syy))
         peak, prominence = _peak(f_band, np.asarray(np.abs(h), dtype=np.float64))
         theta[idx], cov_a[idx] = _fit(
             f_band,
@@ -147,16 +158,37 @@ def _band_mean(coh: FloatArray) -> FloatArray:
 
 
 def _cross_spectra(
-    fu: FloatArray, fy: FloatArray, *, nperseg: int, step: int, nfft: int, taper: FloatArray
+    u: FloatArray,
+    y: FloatArray,
+    window_start: NDArray[np.int64],
+    *,
+    n_segments: int,
+    nperseg: int,
+    step: int,
+    nfft: int,
+    taper: FloatArray,
+    band: NDArray[np.bool_],
 ) -> tuple[FloatArray, FloatArray, ComplexArray]:
-    """Segment-averaged auto and cross spectra per window (constant detrend per segment)."""
-    n_seg = (fu.shape[1] - nperseg) // step + 1
-    index = np.arange(n_seg)[:, None] * step + np.arange(nperseg)[None, :]
-    su, sy = fu[:, index], fy[:, index]  # (windows, segments, nperseg)
-    su = (su - su.mean(axis=2, keepdims=True)) * taper
-    sy = (sy - sy.mean(axis=2, keepdims=True)) * taper
-    xu = np.fft.rfft(su, n=nfft, axis=2)
-    xy = np.fft.rfft(sy, n=nfft, axis=2)
+    """Segment-averaged auto and cross spectra on the band's bins, per window.
+
+    Segments of `nperseg` samples start every `step` samples from each window's start in
+    `u` and `y` (gap-free: NaN set to 0); each has its mean removed (constant detrend). A
+    segment that several windows share (windows a segment hop apart) is transformed once.
+    """
+    starts = window_start[:, None] + step * np.arange(n_segments)[None, :]
+    unique, which = np.unique(starts, return_inverse=True)
+
+    def transformed(x: FloatArray) -> ComplexArray:
+        segments = sliding_window_view(x, nperseg)[unique]
+        # the mean summed sample by sample, as numpy sums it over the strided frames of
+        # the per-window layout this replaces (the results stay bit-identical)
+        total = segments[:, 0].copy()
+        for k in range(1, nperseg):
+            total += segments[:, k]
+        segments = (segments - (total / nperseg)[:, None]) * taper
+        return np.fft.rfft(segments, n=nfft, axis=1)[:, band][which.reshape(starts.shape)]
+
+    xu, xy = transformed(u), transformed(y)  # (windows, segments, band bins)
     sxx = np.mean(np.abs(xu) ** 2, axis=1)
     syy = np.mean(np.abs(xy) ** 2, axis=1)
     sxy = np.mean(np.conj(xu) * xy, axis=1)
