@@ -110,8 +110,9 @@ def to_uniform_clock(
     gaps: list[Gap] = []
     for s, (t, v) in zip(series, cleaned, strict=True):
         out = np.full(n, np.nan)
-        period = float(np.median(np.diff(t)))
-        breaks = np.flatnonzero(np.diff(t) > max_gap_periods * period)
+        steps = np.diff(t)
+        period = float(np.median(steps))
+        breaks = np.flatnonzero(steps > max_gap_periods * period)
         gaps.extend(Gap(s.name, float(t[k]), float(t[k + 1])) for k in breaks)
         for lo, hi in zip(np.r_[0, breaks + 1], np.r_[breaks + 1, t.size], strict=True):
             _fill(out, clock, t[lo:hi], v[lo:hi], source_period=period, rate_hz=rate_hz)
@@ -128,10 +129,11 @@ def _clean(s: TimeSeries) -> tuple[FloatArray, FloatArray]:
             f"(the others are NaN or ±inf); at least 2 are needed ({s.source})"
         )
     t, v = s.time_s[keep], s.values[keep]
-    order = np.argsort(t, kind="stable")
-    t, v = t[order], v[order]
-    first = np.r_[True, np.diff(t) > 0]
-    t, v = t[first], v[first]
+    if not bool(np.all(t[1:] > t[:-1])):  # sorting and dropping repeats change nothing else
+        order = np.argsort(t, kind="stable")
+        t, v = t[order], v[order]
+        first = np.r_[True, np.diff(t) > 0]
+        t, v = t[first], v[first]
     if t.size < 2:  # noqa: PLR2004
         raise LogFormatError(f"{s.name} has {t.size} usable sample(s); at least 2 are needed")
     return t, v
