@@ -435,11 +435,237 @@ def bench_pipeline(tmp: Path, minutes: int, repeats: int) -> None:
             write_drive(drive, path, encoding="ros2", scenario=None)
     print(load() + "\n")
     t = medians({k: lambda p=p: analyze_log(p) for k, p in paths.items()}, repeats)
-    print("| log | analyze [s] | x real time |")
-    print("|---|---|---|")
+    cpu = {k: _cpu(lambda p=p: analyze_log(p)) for k, p in paths.items()}
+    duration = 60 * minutes
+    target = duration / 1000
+    print(
+        "| log | analyze wall [s] | CPU [s] | x real time | / 1000x target | wall / target time |"
+    )
+    print("|---|---|---|---|---|---|")
     for kind in paths:
-        print(f"| {kind} | {t[kind]:.2f} | {60 * minutes / t[kind]:.0f} |")
+        factor = duration / t[kind]
+        print(
+            f"| {kind} | {t[kind]:.2f} | {cpu[kind]:.2f} | {factor:.0f} | {factor / 1000:.2f} "
+            f"| {t[kind] / target:.2f} |"
+        )
     print()
+    _stages(paths, repeats)
+
+
+def _cpu(fn: Callable[[], object]) -> float:
+    """CPU seconds of all threads of this process while `fn` runs."""
+    start = time.process_time()
+    fn()
+    return time.process_time() - start
+
+
+def _cpu_median(fn: Callable[[], object], repeats: int) -> float:
+    return statistics.median(_cpu(fn) for _ in range(repeats))
+
+
+def _stages(paths: dict[str, Path], repeats: int) -> None:
+    """Each stage's CPU time against a floor of its own arithmetic, serial, in the same run."""
+    from scipy import signal
+    from threadpoolctl import threadpool_limits
+    from trfc.identification import ct, spectral
+    from trfc.identification.settings import STEERING, WHEEL
+    from trfc.parsers.registry import read_log
+    from trfc.parsers.resample import to_uniform_clock
+
+    print(
+        "Stages (CPU seconds, serial, BLAS 1 thread, medians; floor = the arithmetic the "
+        "stage cannot avoid, built here):\n"
+    )
+    rows: list[tuple[str, float, float, str]] = []
+    log = read_log(paths["CSV"])
+    rows.append(
+        (
+            "read CSV",
+            _cpu_median(lambda: read_log(paths["CSV"]), repeats),
+            _cpu_median(lambda: pd.read_csv(paths["CSV"]), repeats),
+            "pandas.read_csv of the file",
+        )
+    )
+    rows.append(
+        (
+            "read ROS 2 MCAP",
+            _cpu_median(lambda: read_mcap(paths["ROS 2 MCAP"]), repeats),
+            _cpu_median(lambda: cdr_floor(paths["ROS 2 MCAP"]), repeats),
+            "decompress, CRC, one reshape per chunk of fixed-length records",
+        )
+    )
+    with threadpool_limits(limits=1, user_api="blas"):
+        for settings in (STEERING, WHEEL):
+            series = [log.signals[settings.input_signal], log.signals[settings.output_signal]]
+            clock = to_uniform_clock(series, settings.rate_hz)
+            u, y = clock.values[settings.input_signal], clock.values[settings.output_signal]
+
+            def floor(series=series, settings=settings, clock=clock) -> None:
+                # the anti-alias filter at the source rate and one interpolation per signal
+                cutoff = 0.8 * settings.rate_hz / 2
+                for s in series:
+                    rate = 1.0 / float(np.median(np.diff(s.time_s)))
+                    sos = signal.butter(6, cutoff, fs=rate, output="sos")
+                    smooth = signal.sosfiltfilt(sos, s.values, padlen=round(10 * rate / cutoff))
+                    np.interp(clock.time_s, s.time_s, smooth)
+
+            rows.append(
+                (
+                    f"resample {settings.name}",
+                    _cpu_median(
+                        lambda s=series, st=settings: to_uniform_clock(s, st.rate_hz), repeats
+                    ),
+                    _cpu_median(floor, repeats),
+                    "sosfiltfilt at the source rate + np.interp",
+                )
+            )
+            prepared = identify_module._prepare(log, settings, _times(log))  # noqa: SLF001
+            for method, floor_fn, what in (
+                (
+                    "ct",
+                    lambda p=prepared: _ct_floor(p, ct),
+                    "prefilter + prefix-sum moments + solves",
+                ),
+                (
+                    "arx",
+                    lambda p=prepared: _arx_floor(p),
+                    "decimation + prefix-sum lagged moments + inverses + poles",
+                ),
+                (
+                    "spectral",
+                    lambda p=prepared: _spectral_floor(p, spectral),
+                    "segment FFTs + 3 batched 4x4 solves",
+                ),
+            ):
+                rows.append(
+                    (
+                        f"{method} {settings.name}",
+                        _cpu_median(
+                            lambda p=prepared, m=method: identify_module._run(p, m),  # noqa: SLF001
+                            repeats,
+                        ),
+                        _cpu_median(floor_fn, repeats),
+                        what,
+                    )
+                )
+            segment = round(settings.window_s * settings.rate_hz)
+            rows.append(
+                (
+                    f"direction gate {settings.name}",
+                    _cpu_median(
+                        lambda u=u, y=y, st=settings, n=segment: _direction(u, y, st, n), repeats
+                    ),
+                    _cpu_median(lambda u=u, y=y, n=segment: _segment_ffts(u, y, n), repeats),
+                    "the Welch segment FFTs",
+                )
+            )
+    print("| stage | CPU [s] | floor [s] | / floor | floor is |")
+    print("|---|---|---|---|---|")
+    for name, spent, floor_s, what in rows:
+        print(f"| {name} | {spent:.2f} | {floor_s:.2f} | {spent / floor_s:.2f} | {what} |")
+    print()
+
+
+def _times(log: LogData) -> np.ndarray:
+    from trfc.identification.windows import estimate_times
+
+    first = min(s.time_s[0] for s in log.signals.values())
+    last = max(s.time_s[-1] for s in log.signals.values())
+    return estimate_times(first, last, 0.05)
+
+
+def _direction(u: np.ndarray, y: np.ndarray, settings, segment: int) -> None:
+    from trfc.identification.spectral import welch_spectra
+
+    finite = np.isfinite(u) & np.isfinite(y)
+    welch_spectra(u[finite], y[finite], nperseg=segment, rate_hz=settings.rate_hz)
+
+
+def _segment_ffts(u: np.ndarray, y: np.ndarray, segment: int) -> None:
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    finite = np.isfinite(u) & np.isfinite(y)
+    for x in (u[finite], y[finite]):
+        np.fft.rfft(sliding_window_view(x, segment)[:: segment - segment // 2], axis=1)
+
+
+def _ct_floor(p, ct) -> None:
+    from trfc.identification.lsq import solve_moments, span_moments
+
+    columns = ct.regression_columns(p.u, p.y, p.settings)
+    start = p.windows.start_index[p.windows.covered]
+    moments = span_moments(columns, start, start + p.windows.length, trend=p.settings.ct_trend)
+    solve_moments(moments, [0, 1, 2, 3, 4], 5)
+
+
+def _arx_floor(p) -> None:
+    """Normal equations of every window from prefix sums of lagged products, inverted."""
+    from trfc.identification.arx import decimate
+
+    s = p.settings
+    factor = max(round(s.rate_hz / s.arx_rate_hz), 1)
+    ud = np.nan_to_num(decimate(p.u, factor, rate_hz=s.rate_hz))
+    yd = np.nan_to_num(decimate(p.y, factor, rate_hz=s.rate_hz))
+    order = 4
+    length = round(s.window_s * s.rate_hz / factor)
+    start = np.clip(p.windows.start_index[p.windows.covered] // factor, 0, ud.size - length)
+    signals = [yd, ud]
+    columns = [(0, k) for k in range(1, order + 1)] + [(1, k) for k in range(order + 1)]
+    n = len(columns) + 1
+    gram = np.empty((start.size, n, n))
+    for i, (a, la) in enumerate(columns):
+        for j, (b, lb) in enumerate(columns[i:], start=i):
+            x, z = signals[a], signals[b]
+            prod = x[order - la : x.size - la] * z[order - lb : z.size - lb]
+            prefix = np.concatenate([[0.0], np.cumsum(prod)])
+            gram[:, i, j] = gram[:, j, i] = prefix[start + length - order] - prefix[start]
+    gram[:, -1, :] = gram[:, :, -1] = length - order
+    np.linalg.inv(gram + np.eye(n))
+    companion = np.zeros((start.size, order, order))
+    companion[:, 0, :] = gram[:, 0, 1 : order + 1]
+    companion[:, np.arange(1, order), np.arange(order - 1)] = 1.0
+    np.linalg.eigvals(companion)
+
+
+def _spectral_floor(p, spectral) -> None:
+    """The unique segment FFTs of the band, and three batched solves of 4x4 normal equations."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    s, w = p.settings, p.windows
+    nperseg = 2 * w.length // (s.welch_segments + 1)
+    step = nperseg // 2
+    nfft = int(2 ** np.ceil(np.log2(spectral.ZERO_PAD * nperseg)))
+    n_seg = (w.length - nperseg) // step + 1
+    starts = np.unique(w.start_index[w.covered][:, None] + step * np.arange(n_seg)[None, :])
+    for x in (np.nan_to_num(p.u), np.nan_to_num(p.y)):
+        np.fft.rfft(sliding_window_view(x, nperseg)[starts], n=nfft, axis=1)
+    gram = np.tile(np.eye(4), (int(w.covered.sum()), 1, 1))
+    for _ in range(spectral.SK_ITERATIONS + 1):
+        np.linalg.inv(gram)
+
+
+def cdr_floor(path: Path) -> int:
+    """Decompress and CRC every chunk, take each fixed-length record's fields by one reshape."""
+    total = 0
+    with path.open("rb") as f:
+        summary = make_reader(f).get_summary()
+        for index in summary.chunk_indexes:
+            f.seek(index.chunk_start_offset + 9)
+            chunk = Chunk.read(ReadDataStream(io.BytesIO(f.read(index.chunk_length - 9))))
+            data = zstandard.ZstdDecompressor().decompress(
+                chunk.data, max_output_size=chunk.uncompressed_size
+            )
+            assert zlib.crc32(data) == chunk.uncompressed_crc
+            buf = np.frombuffer(data, np.uint8)
+            step = 9 + int.from_bytes(data[1:9], "little")
+            records = buf[: buf.size // step * step].reshape(-1, step)
+            channel = records[:, 9:11].copy().view("<u2")[:, 0]
+            times = records[:, 15:23].copy().view("<u8")[:, 0]
+            values = records[:, step - 8 :].copy().view("<f8")[:, 0]
+            for cid in np.flatnonzero(np.bincount(channel)):
+                mine = channel == cid
+                total += times[mine].size + values[mine].size
+    return total
 
 
 SECTIONS = {

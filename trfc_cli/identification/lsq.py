@@ -58,10 +58,11 @@ def batched_lstsq(phi: FloatArray, target: FloatArray, *, coloured: bool = True)
     theta_s = (inverse @ rhs[:, :, None])[:, :, 0]
     residual = target - (phi_s @ theta_s[:, :, None])[:, :, 0]
     dof = max(rows - n_par, 1)
-    sigma2 = np.sum(residual**2, axis=1) / dof
+    ssr = np.sum(residual**2, axis=1)
+    sigma2 = ssr / dof
     centred = target - target.mean(axis=1, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
-        r2 = 1.0 - np.sum(residual**2, axis=1) / np.sum(centred**2, axis=1)
+        r2 = 1.0 - ssr / np.sum(centred**2, axis=1)
     if not coloured:
         inflation = np.ones(n_windows)
     elif n_windows > INFLATION_SAMPLE:
