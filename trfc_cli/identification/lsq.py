@@ -48,14 +48,7 @@ def batched_lstsq(phi: FloatArray, target: FloatArray, *, coloured: bool = True)
             white and plain σ²(ΦᵀΦ)⁻¹ would understate the uncertainty.
     """
     n_windows, rows, n_par = phi.shape
-    scale = np.sqrt(np.mean(phi**2, axis=(0, 1)))
-    scale[scale == 0] = 1.0
-    phi_s = phi / scale
-    phi_t = phi_s.transpose(0, 2, 1)
-    gram = phi_t @ phi_s
-    rhs = (phi_t @ target[:, :, None])[:, :, 0]
-    _, inverse = _invert(gram)
-    theta_s = (inverse @ rhs[:, :, None])[:, :, 0]
+    scale, phi_s, inverse, theta_s = _scaled_solve(phi, target)
     residual = target - (phi_s @ theta_s[:, :, None])[:, :, 0]
     dof = max(rows - n_par, 1)
     ssr = np.sum(residual**2, axis=1)
@@ -80,6 +73,27 @@ def batched_lstsq(phi: FloatArray, target: FloatArray, *, coloured: bool = True)
     theta = theta_s / scale
     covariance = cov_s / np.outer(scale, scale)
     return BatchFit(theta=theta, covariance=covariance, r_squared=r2, residual_variance=sigma2)
+
+
+def batched_theta(phi: FloatArray, target: FloatArray) -> FloatArray:
+    """The parameters of `batched_lstsq` alone (bit-identical), without residuals or covariance."""
+    scale, _, _, theta_s = _scaled_solve(phi, target)
+    return np.asarray(theta_s / scale, dtype=np.float64)
+
+
+def _scaled_solve(
+    phi: FloatArray, target: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Column scales, scaled regressors, inverse Gram matrices and scaled parameters."""
+    scale = np.sqrt(np.mean(phi**2, axis=(0, 1)))
+    scale[scale == 0] = 1.0
+    phi_s = phi / scale
+    phi_t = phi_s.transpose(0, 2, 1)
+    gram = phi_t @ phi_s
+    rhs = (phi_t @ target[:, :, None])[:, :, 0]
+    _, inverse = _invert(gram)
+    theta_s = (inverse @ rhs[:, :, None])[:, :, 0]
+    return scale, phi_s, inverse, theta_s
 
 
 def _inflation(residual: FloatArray) -> FloatArray:

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
 from scipy import fft, signal
-from trfc.identification.lsq import batched_lstsq
+from trfc.identification.lsq import batched_lstsq, batched_theta
 from trfc.identification.modes import (
     Flag,
     FlagArray,
@@ -264,15 +264,19 @@ def _fit(
     var_h = (1 - gamma2) * np.abs(h) ** 2 / (2 * n_segments * gamma2) + 1e-30
     w_peak = 2 * np.pi * np.where(np.isfinite(peak_hz), peak_hz, np.sqrt(f[0] * f[-1]))
     a_prev = s**2 + w_peak[:, None] * s + w_peak[:, None] ** 2  # ζ = 0.5 start
-    for _ in range(SK_ITERATIONS + 1):
+    columns = np.stack([-s * h, -h, s * np.ones_like(h), np.ones_like(h)], axis=2)
+    for iteration in range(SK_ITERATIONS + 1):
         weight = 1.0 / np.sqrt(var_h * np.abs(a_prev) ** 2)
-        columns = [-s * h, -h, s * np.ones_like(h), np.ones_like(h)]
-        complex_phi = np.stack(columns, axis=2) * weight[:, :, None]
+        complex_phi = columns * weight[:, :, None]
         complex_target = (s**2 * h) * weight
         phi = np.concatenate([complex_phi.real, complex_phi.imag], axis=1)
         target = np.concatenate([complex_target.real, complex_target.imag], axis=1)
-        fit = batched_lstsq(phi, target, coloured=False)
-        a1, a0 = fit.theta[:, 0], fit.theta[:, 1]
+        if iteration < SK_ITERATIONS:  # only the denominator is carried to the next pass
+            theta = batched_theta(phi, target)
+        else:
+            fit = batched_lstsq(phi, target, coloured=False)
+            theta = fit.theta
+        a1, a0 = theta[:, 0], theta[:, 1]
         a_prev = s**2 + a1[:, None] * s + a0[:, None]
         a_prev = np.where(np.isfinite(a_prev), a_prev, 1.0)
     # Zero-padded and Hann-tapered bins are correlated: widen by the bins per independent one.
