@@ -115,7 +115,7 @@ def _peak_ratio(
     """|H1(f0)| over the larger of |H1| at the band's two edges (NaN if too little data)."""
     segment = round(settings.window_s * settings.rate_hz)
     finite = np.isfinite(current) & np.isfinite(speed)
-    s_uy: complex | FloatArray = 0.0
+    s_uy: complex | NDArray[np.complex128] = 0.0
     s_uu: FloatArray | float = 0.0
     freq: FloatArray | None = None
     for lo, hi in runs(finite):

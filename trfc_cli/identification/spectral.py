@@ -186,7 +186,8 @@ def _cross_spectra(
         for k in range(1, nperseg):
             total += segments[:, k]
         segments = (segments - (total / nperseg)[:, None]) * taper
-        return np.fft.rfft(segments, n=nfft, axis=1)[:, band][which.reshape(starts.shape)]
+        spectra = np.fft.rfft(segments, n=nfft, axis=1)[:, band]
+        return np.asarray(spectra[which.reshape(starts.shape)], dtype=np.complex128)
 
     xu, xy = transformed(u), transformed(y)  # (windows, segments, band bins)
     sxx = np.mean(np.abs(xu) ** 2, axis=1)
@@ -223,9 +224,10 @@ def welch_spectra(
     scale[0] /= 2
     if nperseg % 2 == 0:
         scale[-1] /= 2  # the Nyquist bin, like DC, is not doubled
-    s_uy = (np.conj(xu) * xy).mean(axis=0) * scale
-    s_uu = (xu.real**2 + xu.imag**2).mean(axis=0) * scale
-    return np.fft.rfftfreq(nperseg, d=1.0 / rate_hz), s_uy, s_uu
+    s_uy = np.asarray((np.conj(xu) * xy).mean(axis=0) * scale, dtype=np.complex128)
+    s_uu = np.asarray((xu.real**2 + xu.imag**2).mean(axis=0) * scale, dtype=np.float64)
+    freq = np.asarray(np.fft.rfftfreq(nperseg, d=1.0 / rate_hz), dtype=np.float64)
+    return freq, s_uy, s_uu
 
 
 def _peak(f: FloatArray, magnitude: FloatArray) -> tuple[FloatArray, FloatArray]:
