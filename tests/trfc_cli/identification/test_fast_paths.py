@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from scipy import signal
 from trfc.identification import sanity, spectral
+from trfc.identification.lsq import batched_lstsq, batched_theta
 from trfc.identification.settings import STEERING, WHEEL
 from trfc.identification.spectral import welch_spectra
 from trfc.identification.windows import estimate_times, make_windows, runs
@@ -154,3 +155,13 @@ def test_resampling_a_shuffled_signal_with_repeats_gives_the_sorted_clock():
     plain = to_uniform_clock([TimeSeries("x", "1", t, v, "test")], 250.0)
     again = to_uniform_clock([shuffled], 250.0)
     np.testing.assert_array_equal(again.values["x"], plain.values["x"])  # the sorted path's input
+
+
+def test_batched_theta_is_batched_lstsqs_theta():
+    rng = np.random.default_rng(9)
+    phi = rng.standard_normal((300, 24, 4))
+    target = phi @ np.array([1.0, -2.0, 0.5, 3.0]) + 0.1 * rng.standard_normal((300, 24))
+    phi[5] = 0.0  # a singular window: NaN in both
+    np.testing.assert_array_equal(
+        batched_theta(phi, target), batched_lstsq(phi, target, coloured=False).theta
+    )
