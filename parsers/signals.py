@@ -38,6 +38,12 @@ CANONICAL_SIGNALS: dict[str, CanonicalSignal] = {
         CanonicalSignal(
             "steering_angle", "rad", "steering-wheel (column) angle", "gating, optional"
         ),
+        CanonicalSignal(
+            "steer_torque",
+            "N m",
+            "torsion-bar (driver) torque on the column",
+            "lateral μ, optional (second input of the column model)",
+        ),
         CanonicalSignal("mu_ref", "1", "reference friction coefficient", "evaluation, optional"),
     )
 }

@@ -226,8 +226,8 @@ def restart_lateral(
     # start (`settle`), reaches back past the onset
     settle = SETTLING_TIME_CONSTANTS / (2 * math.pi * settings.ct_prefilter_hz)
     reach_s = settings.window_s + settle
-    columns = regression_columns(steering.current, steering.speed, settings)
-    held: FloatArray | None = None  # [a1, a0, b1, b0, c] from before the step
+    columns = regression_columns(steering.current, steering.speed, settings, torque=steering.torque)
+    held: FloatArray | None = None  # [a1, a0, b1, b0, c(, g1, g0)] from before the step
     previous_onset: int | None = None
     for step in steps:
         onset_s = float(time_s[step.onset])

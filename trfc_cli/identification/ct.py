@@ -8,7 +8,17 @@ first and second derivatives, so per window
     s²F y = -a1 sF y - a0 F y + b1 sF u + b0 F u + c
 
 is linear least squares. Then f0 = √a0 / 2π and ζ = a1 / (2√a0) directly, for lightly and
-over-damped modes alike: no poles to pick. The prefilter is discretised with a first-order
+over-damped modes alike: no poles to pick.
+
+A second measured input. On the column the driver's hands add a torque Th beside the
+motor's Gm K iq (eq. 2 with Th ≠ 0), and an EPS adds assist current in proportion to it:
+unmeasured, Th leaves an equation error that is correlated with both the speed and the
+current, and biases a0 (the paper's vehicle on snow, whose over-damped 1 Hz mode shares its
+band with the driver's corrections: f0 20 % low). Every EPS measures Th with its torsion bar
+(`steer_torque`); where the log has it, it enters the fit through the same denominator,
+with its own numerator: + g1 sF Th + g0 F Th. Its gain 1/Jd is not needed: the two extra
+parameters are linear.
+ The prefilter is discretised with a first-order
 hold, which keeps the frequency scale exact for smooth signals (a bilinear map would shift
 f0 by (π f0 / fs)² / 3, 0.5 % for 2 Hz at 50 Hz).
 """
@@ -98,13 +108,30 @@ class SpanFit:
     spoiled: NDArray[np.bool_]
     """True where the span holds missing or settling samples."""
     theta: FloatArray
-    """Parameters [a1, a0, b1, b0, c] per span, shape (spans, 5)."""
+    """Parameters [a1, a0, b1, b0, c] per span, then the torque's [g1, g0] where a second
+    input was fitted, shape (spans, 5) or (spans, 7)."""
     a_covariance: FloatArray | None = None
     """Covariance of [a1, a0] per span, shape (spans, 2, 2) [1/s², 1/s³; 1/s³, 1/s⁴]."""
 
 
-def regression_columns(u: FloatArray, y: FloatArray, settings: SubsystemSettings) -> FloatArray:
-    """Columns [-sFy, -Fy, sFu, Fu, 1, s²Fy] of the continuous-time regression, per sample."""
+TARGET = 5
+"""Column of the regression target s²Fy; the torque's columns, if any, follow it."""
+PHYSICAL = 5
+"""Parameters [a1, a0, b1, b0, c] of the plain model."""
+
+
+def regression_columns(
+    u: FloatArray,
+    y: FloatArray,
+    settings: SubsystemSettings,
+    *,
+    torque: FloatArray | None = None,
+) -> FloatArray:
+    """Columns [-sFy, -Fy, sFu, Fu, 1, s²Fy] of the continuous-time regression, per sample.
+
+    With a second measured input `torque` [N m] on the same inertia, its columns
+    [sF Th, F Th] follow (`fit_spans` then fits them beside the current's).
+    """
     bank = prefilter_bank(settings.rate_hz, settings.ct_prefilter_hz)
     settle = math.ceil(
         SETTLING_TIME_CONSTANTS * settings.rate_hz / (2 * math.pi * settings.ct_prefilter_hz)
@@ -113,7 +140,16 @@ def regression_columns(u: FloatArray, y: FloatArray, settings: SubsystemSettings
     # from swamping the variations in the window sums; the constant regressor takes the rest.
     fu = filtered(u - np.nanmean(u), bank, settle)
     fy = filtered(y - np.nanmean(y), bank, settle)
-    return np.column_stack([-fy[1], -fy[0], fu[1], fu[0], np.ones(u.size), fy[2]])
+    columns = [-fy[1], -fy[0], fu[1], fu[0], np.ones(u.size), fy[2]]
+    if torque is not None:
+        ft = filtered(torque - np.nanmean(torque), bank, settle)
+        columns += [ft[1], ft[0]]
+    return np.column_stack(columns)
+
+
+def torque_columns(columns: FloatArray) -> list[int]:
+    """Indices of a second input's columns in `regression_columns` output (none: [])."""
+    return list(range(TARGET + 1, columns.shape[1]))
 
 
 def fit_spans(
@@ -133,24 +169,29 @@ def fit_spans(
     freedom at 0.1 %). `theta` keeps the five model parameters.
     """
     moments = span_moments(columns, start, stop, trend=trend)
-    full = solve_moments(moments, [0, 1, 2, 3, 4], 5)
-    own = solve_moments(moments, [0, 1, 4], 5)
+    second = torque_columns(columns)
+    regressors = [0, 1, 2, 3, 4, *second]
+    p = len(regressors)
+    # "own" keeps the torque: the share is what the current explains beyond the driver
+    full = solve_moments(moments, regressors, TARGET)
+    own = solve_moments(moments, [0, 1, 4, *second], TARGET)
     inflation: float | FloatArray = _inflation_sample(
-        columns, start, stop, full.theta[:, :5], moments.spoiled, sample=sample
+        columns, start, stop, full.theta[:, :p], moments.spoiled, sample=sample
     )
     theta, covariance = full.theta, full.covariance
     residual, residual_own = full.residual_variance, own.residual_variance
     if trend:
-        with_trend = solve_moments(moments, [0, 1, 2, 3, 4, 6], 5)
-        own_trend = solve_moments(moments, [0, 1, 4, 6], 5)
+        line = columns.shape[1]  # span_moments puts the trend column after the given ones
+        with_trend = solve_moments(moments, [*regressors, line], TARGET)
+        own_trend = solve_moments(moments, [0, 1, 4, *second, line], TARGET)
         rows = moments.rows.astype(np.float64)
-        ssr_plain = full.residual_variance * (rows - 5)
-        ssr_trend = with_trend.residual_variance * (rows - 6)
+        ssr_plain = full.residual_variance * (rows - p)
+        ssr_trend = with_trend.residual_variance * (rows - p - 1)
         inflation_trend = _inflation_sample(
             columns,
             start,
             stop,
-            with_trend.theta[:, :5],
+            with_trend.theta[:, :p],
             moments.spoiled,
             sample=sample,
             trend=True,
@@ -160,8 +201,8 @@ def fit_spans(
         # the trend only where the window needs it: a sixth parameter costs precision
         use = statistic > TREND_CHI2
         inflation = np.where(use, inflation_trend, inflation)
-        theta = np.where(use[:, None], with_trend.theta[:, :5], full.theta)
-        covariance = np.where(use[:, None, None], with_trend.covariance[:, :5, :5], covariance)
+        theta = np.where(use[:, None], with_trend.theta[:, :p], full.theta)
+        covariance = np.where(use[:, None, None], with_trend.covariance[:, :p, :p], covariance)
         residual = np.where(use, with_trend.residual_variance, residual)
         residual_own = np.where(use, own_trend.residual_variance, residual_own)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -182,9 +223,11 @@ def ct_track(
     windows: Windows,
     settings: SubsystemSettings,
     base_flags: FlagArray,
+    *,
+    torque: FloatArray | None = None,
 ) -> ModeTrack:
-    """Natural frequency per window by the continuous-time fit."""
-    columns = regression_columns(u, y, settings)
+    """Natural frequency per window by the continuous-time fit (`torque`: a second input)."""
+    columns = regression_columns(u, y, settings, torque=torque)
     covered = windows.covered
     start = windows.start_index[covered]
     spans = fit_spans(
@@ -244,8 +287,9 @@ def _inflation_sample(
     pick = usable[np.unique(np.linspace(0, usable.size - 1, sample).astype(int))]
     length = int(np.min(stop[pick] - start[pick]))
     rows = start[pick][:, None] + np.arange(length)[None, :]
-    phi = columns[rows][:, :, :5]
-    target = columns[rows][:, :, 5]
+    framed = columns[rows]
+    phi = framed[:, :, [0, 1, 2, 3, 4, *torque_columns(columns)]]
+    target = framed[:, :, TARGET]
     residual = target - np.einsum("wri,wi->wr", phi, theta[pick])
     if trend and length > 2:  # noqa: PLR2004 - a line needs two points and a residual
         tau = np.arange(length) - (length - 1) / 2
@@ -277,16 +321,20 @@ def refit_stiffness(
 
     A friction step changes the tire's stiffness term and nothing else: in both models
     a1 (damping), b1 and b0 (motor gain, relaxation) are properties of the vehicle and its
-    speed. So they are held at `before` ([a1, a0, b1, b0, c] of a window before the step)
-    and only a0, the offset and the prefilter's free responses (`free_response`)
-    are fitted to the new data: one physical unknown instead of five, which is what lets
-    a fraction of a steering window pin f0 down. Spans are the samples [step, stop) for
+    speed. So they are held at `before` ([a1, a0, b1, b0, c] of a window before the step,
+    then a second input's [g1, g0] where `columns` have one) and only a0, the offset and
+    the prefilter's free responses (`free_response`) are fitted to the new data: one
+    physical unknown instead of five, which is what lets a fraction of a steering window
+    pin f0 down. Spans are the samples [step, stop) for
     each stop, all starting at the step.
     """
-    a1, _, b1, b0, _ = before
+    a1, _, b1, b0, _ = before[:PHYSICAL]
     lengths = stop - step  # samples since the step of each span
     seg = columns[step : step + int(lengths.max())]
-    own = seg[:, 5] - a1 * seg[:, 0]  # s²Fy + a1 sFy = a0 Fy + b1 sFu + b0 Fu + c + free
+    second = torque_columns(columns)
+    own = seg[:, TARGET] - a1 * seg[:, 0]  # s²Fy + a1 sFy = a0 Fy + b1 sFu + b0 Fu + c + free
+    if second and before.size > PHYSICAL:  # the torque's gains are the column's, held too
+        own = own - seg[:, second] @ before[PHYSICAL : PHYSICAL + len(second)]
     target = own - b1 * seg[:, 2] - b0 * seg[:, 3]
     # z: regressors [Fy, 1, three free responses], then the target, then `own`
     z = np.column_stack([seg[:, 1], seg[:, 4], free_response(settings, seg.shape[0]), target, own])

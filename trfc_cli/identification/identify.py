@@ -101,6 +101,9 @@ class SubsystemIdentification:
     (the loggers' relative latency, `latency.estimate_delay`)."""
     gates: Gates | None = None
     """The values the shared validity gates compared."""
+    torque: FloatArray | None = None
+    """The second input (`SubsystemSettings.torque_signal`) on the analysis clock [N m],
+    None where the log has none."""
 
 
 @dataclass(frozen=True)
@@ -256,11 +259,19 @@ class _Prepared:
     def y(self) -> FloatArray:
         return self.clock.values[self.settings.output_signal]
 
+    @property
+    def torque(self) -> FloatArray | None:
+        return self.clock.values.get(self.settings.torque_signal or "")
+
 
 def _prepare(data: LogData, settings: SubsystemSettings, times: FloatArray) -> _Prepared:
     u_series, y_series = data.signals[settings.input_signal], data.signals[settings.output_signal]
-    delay = estimate_delay(u_series, y_series, settings)
-    clock = to_uniform_clock([shifted(u_series, delay), y_series], settings.rate_hz)
+    torque_series = data.signals.get(settings.torque_signal or "")
+    delay = estimate_delay(u_series, y_series, settings, torque=torque_series)
+    inputs = [shifted(u_series, delay), y_series]
+    if torque_series is not None:  # reported with the current by the same controller
+        inputs.append(shifted(torque_series, delay))
+    clock = to_uniform_clock(inputs, settings.rate_hz)
     u, y = clock.values[settings.input_signal], clock.values[settings.output_signal]
     windows = make_windows(
         times,
@@ -270,6 +281,8 @@ def _prepare(data: LogData, settings: SubsystemSettings, times: FloatArray) -> _
         window_s=settings.window_s,
     )
     flags, gates = _base_flags(u, y, windows, settings=settings, data=data, clock_s=clock.time_s)
+    if torque_series is not None and math.isfinite(settings.max_hands_on_torque_nm):
+        flags[_hands_on(clock.values[torque_series.name], windows, settings)] |= Flag.HANDS_ON
     too_slow = sample_rate_problem(u_series, y_series, settings)
     if too_slow is not None:
         flags |= Flag.LOW_RATE
@@ -279,7 +292,9 @@ def _prepare(data: LogData, settings: SubsystemSettings, times: FloatArray) -> _
 
 def _run(p: _Prepared, name: str) -> MethodRun:
     """One method on a prepared subsystem."""
-    return ESTIMATORS[name](p.u, p.y, p.windows, p.settings, p.flags, clock_start_s=p.clock.start_s)
+    return ESTIMATORS[name](
+        p.u, p.y, p.windows, p.settings, p.flags, clock_start_s=p.clock.start_s, torque=p.torque
+    )
 
 
 def _assemble(
@@ -311,6 +326,7 @@ def _assemble(
         speed=p.y,
         input_delay_s=p.delay_s,
         gates=p.gates,
+        torque=p.torque,
     )
 
 
@@ -368,6 +384,21 @@ def _base_flags(
     if cornering is not None:
         flags[_touches(cornering, windows, settings)] |= Flag.IN_CURVE
     return flags, Gates(input_std, threshold, worst, mean, slope)
+
+
+def _hands_on(
+    torque: FloatArray, windows: Windows, settings: SubsystemSettings
+) -> NDArray[np.bool_]:
+    """Windows whose torque standard deviation exceeds `max_hands_on_torque_nm`."""
+    out = np.zeros(windows.end_s.size, dtype=bool)
+    ok = windows.covered
+    framed = windows.frame(torque)
+    finite = np.isfinite(framed)
+    count = np.maximum(finite.sum(axis=1), 1)
+    mean = np.where(finite, framed, 0.0).sum(axis=1) / count
+    spread = np.where(finite, framed - mean[:, None], 0.0)
+    out[ok] = np.sqrt((spread**2).sum(axis=1) / count) > settings.max_hands_on_torque_nm
+    return out
 
 
 def _unsteady(

@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from trfc.identification.ct import regression_columns
+from trfc.identification.ct import TARGET, regression_columns, torque_columns
 from trfc.identification.lsq import solve_moments, span_moments
 from trfc.identification.settings import SubsystemSettings
 from trfc.identification.windows import runs
@@ -49,19 +49,27 @@ def shifted(series: TimeSeries, delay_s: float) -> TimeSeries:
     return dataclasses.replace(series, time_s=series.time_s + delay_s)
 
 
-def estimate_delay(current: TimeSeries, speed: TimeSeries, settings: SubsystemSettings) -> float:
+def estimate_delay(
+    current: TimeSeries,
+    speed: TimeSeries,
+    settings: SubsystemSettings,
+    *,
+    torque: TimeSeries | None = None,
+) -> float:
     """The shift of the current's timestamps [s] that best aligns it with the speed.
 
     Searched over ±`settings.max_latency_s`; 0 when the search is off, the log too short or
-    the estimate inside `DEADBAND_S`.
+    the estimate inside `DEADBAND_S`. A second input `torque` (reported with the current,
+    so shifted with it) enters the fit as in `ct.regression_columns`: unmeasured, the
+    driver's torque is what disturbed the steering's search.
     """
-    delay = _search(current, speed, settings)
+    delay = _search(current, speed, settings, torque)
     deadband = max(DEADBAND_S, DEADBAND_RAD / (2 * math.pi * settings.band_hz[1]))
     return 0.0 if abs(delay) < deadband else delay
 
 
 def _search(  # noqa: PLR0911 - each early return is a case with nothing to search
-    current: TimeSeries, speed: TimeSeries, settings: SubsystemSettings
+    current: TimeSeries, speed: TimeSeries, settings: SubsystemSettings, torque: TimeSeries | None
 ) -> float:
     limit = settings.max_latency_s
     if limit <= 0:
@@ -71,18 +79,34 @@ def _search(  # noqa: PLR0911 - each early return is a case with nothing to sear
     window = round(settings.window_s * settings.rate_hz)
     if (end - start) * settings.rate_hz < 4 * window:
         return 0.0
-    clock = to_uniform_clock([_cut(current, start, end), _cut(speed, start, end)], settings.rate_hz)
+    series = [_cut(current, start, end), _cut(speed, start, end)]
+    if torque is not None:
+        series.append(_cut(torque, start, end))
+    clock = to_uniform_clock(series, settings.rate_hz)
     u = clock.values[settings.input_signal]
     y = clock.values[settings.output_signal]
-    spans = runs(np.isfinite(u) & np.isfinite(y))
+    t = None if torque is None else clock.values[torque.name]
+    finite = np.isfinite(u) & np.isfinite(y) & (True if t is None else np.isfinite(t))
+    spans = runs(finite)
     lo, hi = max(spans, key=lambda r: r[1] - r[0]) if spans else (0, 0)
     if hi - lo < 4 * window:
         return 0.0
     u_run, y_run = u[lo:hi], y[lo:hi]
+    t_run = None if t is None else t[lo:hi]
 
     def costs(delays: FloatArray) -> FloatArray:
+        rate = settings.rate_hz
         return np.array(
-            [_misfit(delayed(u_run, d, settings.rate_hz), y_run, settings, window) for d in delays]
+            [
+                _misfit(
+                    delayed(u_run, d, rate),
+                    y_run,
+                    settings,
+                    window,
+                    None if t_run is None else delayed(t_run, d, rate),
+                )
+                for d in delays
+            ]
         )
 
     coarse = np.linspace(-limit, limit, COARSE_STEPS)
@@ -125,9 +149,15 @@ def _cut(series: TimeSeries, start: float, end: float) -> TimeSeries:
     return dataclasses.replace(series, time_s=series.time_s[keep], values=series.values[keep])
 
 
-def _misfit(u: FloatArray, y: FloatArray, settings: SubsystemSettings, window: int) -> float:
+def _misfit(
+    u: FloatArray,
+    y: FloatArray,
+    settings: SubsystemSettings,
+    window: int,
+    torque: FloatArray | None = None,
+) -> float:
     """Mean residual variance of the ct fit over non-overlapping windows (NaN if none)."""
-    columns = regression_columns(u, y, settings)
+    columns = regression_columns(u, y, settings, torque=torque)
     good = np.asarray(np.isfinite(columns).all(axis=1), dtype=bool)
     starts = [
         lo + j * window for lo, hi in runs(good) for j in range(math.floor((hi - lo) / window))
@@ -136,6 +166,6 @@ def _misfit(u: FloatArray, y: FloatArray, settings: SubsystemSettings, window: i
         return math.nan
     begin = np.array(starts, dtype=np.int64)
     moments = span_moments(columns, begin, begin + window, trend=settings.ct_trend)
-    extra = [6] if settings.ct_trend else []
-    fit = solve_moments(moments, [0, 1, 2, 3, 4, *extra], 5)
+    extra = [columns.shape[1]] if settings.ct_trend else []  # the trend follows the columns
+    fit = solve_moments(moments, [0, 1, 2, 3, 4, *torque_columns(columns), *extra], TARGET)
     return float(np.nanmean(fit.residual_variance))

@@ -49,8 +49,13 @@ class Estimator(Protocol):
         flags: FlagArray,
         *,
         clock_start_s: float,
+        torque: FloatArray | None = None,
     ) -> MethodRun:
-        """Identify every window of current `u` [A] and speed `y` [rad/s]."""
+        """Identify every window of current `u` [A] and speed `y` [rad/s].
+
+        `torque` [N m] is a second measured input on the same inertia where the log has
+        one (the column's torsion-bar torque); only the ct fit uses it.
+        """
         ...
 
 
@@ -62,8 +67,9 @@ def _ct(
     flags: FlagArray,
     *,
     clock_start_s: float,  # noqa: ARG001 - the protocol's
+    torque: FloatArray | None = None,
 ) -> MethodRun:
-    return MethodRun(ct_track(u, y, windows, settings, flags))
+    return MethodRun(ct_track(u, y, windows, settings, flags, torque=torque))
 
 
 def _arx(
@@ -74,6 +80,7 @@ def _arx(
     flags: FlagArray,
     *,
     clock_start_s: float,
+    torque: FloatArray | None = None,  # noqa: ARG001 - the protocol's; single-input fit
 ) -> MethodRun:
     track, order = arx_track(u, y, windows, settings, flags, clock_start_s=clock_start_s)
     return MethodRun(track, arx_order=order)
@@ -87,6 +94,7 @@ def _spectral(
     flags: FlagArray,
     *,
     clock_start_s: float,  # noqa: ARG001 - the protocol's
+    torque: FloatArray | None = None,  # noqa: ARG001 - the protocol's; single-input H1
 ) -> MethodRun:
     track, spectra = spectral_track(u, y, windows, settings, flags)
     return MethodRun(track, spectra=spectra)
@@ -100,6 +108,7 @@ def _rls(
     flags: FlagArray,
     *,
     clock_start_s: float,  # noqa: ARG001 - the protocol's
+    torque: FloatArray | None = None,  # noqa: ARG001 - the protocol's; single-input fit
 ) -> MethodRun:
     return MethodRun(rls_track(u, y, windows, settings, flags))
 

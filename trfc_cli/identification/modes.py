@@ -49,6 +49,9 @@ class Flag(IntFlag):
     IN_CURVE = 8192
     """Cornering (lateral acceleration, yaw rate × speed or steering angle) in or just before
     the window: the tire is past its linear range, its stiffness lower than on the straight."""
+    HANDS_ON = 16384
+    """The driver's torque (torsion bar) varies more than the setting in the window
+    (`max_hands_on_torque_nm`; off by default, where it is a second input instead)."""
 
 
 MIN_INPUT_SHARE = 0.2

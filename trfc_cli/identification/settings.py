@@ -84,6 +84,15 @@ class SubsystemSettings:
     is 49° at 27 Hz and 2-3 % of f0; off for the steering, where 5 ms is under 4° and the
     search on its slow clock, disturbed by the driver's torque, cost more than it gained
     (bench_realistic --compare: all effects, lateral RMSE 0.049 without, 0.063 with)."""
+    torque_signal: str | None = None
+    """Canonical name of a measured torque on the same inertia [N m], a second input of the
+    ct fit where the log has it (the steering's torsion-bar torque `steer_torque`: the
+    driver's hands, which the EPS assists; `ct` module). None: single input."""
+    max_hands_on_torque_nm: float = math.inf
+    """Largest standard deviation of `torque_signal` in a window [N m] beyond which it is
+    refused as HANDS_ON (when the log has it); inf: no gate. The alternative to the second
+    input, kept for comparison (bench_realistic --compare): the gate loses every window the
+    driver touches."""
     min_speed_mps: float = 2.0
     """Slowest vehicle speed at which the tire models hold [m/s]."""
     rls_memory_s: float = 1.0
@@ -145,6 +154,7 @@ STEERING = SubsystemSettings(
     hop_s=0.05,
     arx_rate_hz=25.0,
     ct_prefilter_hz=2.0,
+    torque_signal="steer_torque",
 )
 """Steering: 1-3 Hz mode, robust but slow."""
 

@@ -9,8 +9,10 @@ seeded generator, so that a benchmark over seeds covers the ranges instead of on
   with speed, τ = ry / vx and τx = σx / vx, so the models' matrices change continuously; the
   wheel speed follows vx / R, and the in-wheel motor carries the drive current that goes
   with the acceleration (`drive_current`).
-- ``driver-torque`` (`DriverTorque`): an unmeasured torque of the driver's hands on the
-  column: slow band-limited corrections, present only while the hands are on.
+- ``driver-torque`` (`DriverTorque`): a torque of the driver's hands on the column: slow
+  band-limited corrections, present only while the hands are on. The motor current does
+  not carry it; the torsion-bar sensor every EPS has does (logged as ``steer_torque``,
+  also with ``eps``), so an estimator may take it as a second input or ignore it.
 - ``curves`` (`Curves`): curves of trapezoidal curvature. The tire works at a lateral
   utilisation u = |ay| / (μ g) beyond the linear range, where the brush model's aligning
   stiffness and the longitudinal slip stiffness fall (`aligning_factor`, `slip_factor`);
@@ -21,8 +23,8 @@ seeded generator, so that a benchmark over seeds covers the ranges instead of on
   small band-limited dither, the only deliberate excitation.
 - ``roughness`` (`Roughness`): road unevenness as an unmeasured torque on the wheel.
 - ``sensors`` (`SensorFaults`): quantisation (column speed encoder, current ADCs, wheel
-  speed in whole rpm), a latency of a few ms of each signal, CAN-like 100 Hz steering
-  signals, dropped messages and dropouts of whole subsystems.
+  speed in whole rpm, torsion-bar torque), a latency of a few ms of each signal, CAN-like
+  100 Hz steering signals, dropped messages and dropouts of whole subsystems.
 """
 
 from __future__ import annotations
@@ -192,6 +194,8 @@ class SensorFaults:
     """ADC step of the in-wheel-motor current [A]; 0 off."""
     wheel_speed_lsb_rad_s: float = 0.0
     """Quantisation of the wheel speed [rad/s]; whole rpm is 2π/60 = 0.1047; 0 off."""
+    steer_torque_lsb_nm: float = 0.0
+    """Quantisation step of the torsion-bar torque [N m]; 0 off."""
     latency_s: tuple[tuple[str, float], ...] = ()
     """Per canonical signal, how late its samples are stamped [s]."""
     steer_rate_hz: float | None = None
@@ -241,6 +245,7 @@ RANGES: dict[str, str] = {
     "dither 0.08-0.15 A RMS in 0.5-8 Hz, EPS speed noise 0.005-0.02 rad/s",
     "roughness": "1-4 N m RMS below 20-60 Hz",
     "sensors": "column speed 0.002-0.008 rad/s, currents 0.005-0.02 A / 0.05-0.2 A steps, "
+    "torsion-bar torque 0.005-0.02 N m steps, "
     "wheel speed in whole rpm, latency 0-5 ms per signal, steering at 100 Hz, "
     "0.2-1 % messages dropped, one 0.3-0.8 s dropout per subsystem",
 }
@@ -354,6 +359,7 @@ def _draw_sensors(r: np.random.Generator, duration_s: float) -> SensorFaults:
         steer_rate_hz=100.0,
         drop_probability=r.uniform(0.002, 0.01),
         dropouts=tuple(dropouts),
+        steer_torque_lsb_nm=r.uniform(0.005, 0.02),  # drawn last: the others' draws unchanged
     )
 
 

@@ -58,6 +58,8 @@ LATERAL_NOISE_MPS2 = 0.05
 """Lateral-acceleration sensor noise [m/s²]."""
 ANGLE_NOISE_RAD = 0.002
 """Steering-angle sensor noise [rad]."""
+TORQUE_NOISE_NM = 0.01
+"""Torsion-bar torque sensor noise [N m] (sensors resolve about 0.01-0.05 N m)."""
 
 
 @dataclass(frozen=True)
@@ -209,6 +211,7 @@ def degrade(
     lsb = {
         "steer_speed": faults.steer_speed_lsb_rad_s,
         "steer_current": faults.steer_current_lsb_a,
+        "steer_torque": faults.steer_torque_lsb_nm,
         "wheel_current": faults.wheel_current_lsb_a,
         "wheel_speed": faults.wheel_speed_lsb_rad_s,
     }.get(name, 0.0)
@@ -325,8 +328,18 @@ class RealisticRun:
 
 
 STEERING_SIGNALS = ("steer_current", "steer_speed")
+TORQUE_SIGNAL = "steer_torque"
+"""The torsion-bar torque, logged when the drive has a driver's torque or an EPS."""
 WHEEL_SIGNALS = ("wheel_current", "wheel_speed")
-EXTRA_STREAMS = ("driver", "dither", "eps_noise", "roughness", "faults", "curve_sensors")
+EXTRA_STREAMS = (
+    "driver",
+    "dither",
+    "eps_noise",
+    "roughness",
+    "faults",
+    "curve_sensors",
+    "torque_sensor",
+)
 """Random streams of the effects, spawned apart from the ideal drive's."""
 
 
@@ -341,13 +354,8 @@ def run_realistic(
     `clocks` are the sensors' nominal stamps; `rngs` the ideal drive's streams (its
     excitation and sensor noise draws are reused, so an effect alone changes only itself).
     """
-    extra = dict(
-        zip(
-            EXTRA_STREAMS,
-            (np.random.default_rng(s) for s in np.random.SeedSequence([seed, 7]).spawn(6)),
-            strict=True,
-        )
-    )
+    children = np.random.SeedSequence([seed, 7]).spawn(len(EXTRA_STREAMS))
+    extra = dict(zip(EXTRA_STREAMS, (np.random.default_rng(s) for s in children), strict=True))
     fx, h, n = run.effects, run.step_s, run.n_steps
     grid = np.arange(n, dtype=np.float64) * h
     n_blocks = math.ceil(n * h / BLOCK_S - 1e-9)
@@ -367,9 +375,12 @@ def run_realistic(
     out |= _wheel(run, clocks=clocks, rngs=rngs, extra=extra, cond=on_grid, segments=wheel_segments)
     out |= _vehicle(run, clocks=clocks, rngs=rngs, extra=extra, cond=on_grid)
     faults = fx.sensors
-    for name in (*STEERING_SIGNALS, *WHEEL_SIGNALS):
+    for name in (*STEERING_SIGNALS, TORQUE_SIGNAL, *WHEEL_SIGNALS):
+        if name not in out:
+            continue
         t, v = out[name]
-        if run.raster and faults is not None and faults.steer_rate_hz and name in STEERING_SIGNALS:
+        steering = name in STEERING_SIGNALS or name == TORQUE_SIGNAL
+        if run.raster and faults is not None and faults.steer_rate_hz and steering:
             message = np.floor(t * faults.steer_rate_hz)
             first = np.r_[0, np.flatnonzero(np.diff(message)) + 1]
             v = v[first][np.searchsorted(first, np.arange(t.size), side="right") - 1]
@@ -403,9 +414,11 @@ def _steering(
         )
         torque = fx.driver.rms_nm * shaped * hands_envelope(fx.driver.hands_on, grid)
     hold = np.zeros(n)
+    driver_hold = np.zeros(n)
     if fx.curves is not None:
         column_torque = fx.curves.trail_torque_nm_per_mps2 * cond.lateral_acceleration_mps2
         hold = HOLD_SHARE * column_torque / (p.gm * p.k_nm_per_a)
+        driver_hold = (1.0 - HOLD_SHARE) * column_torque
     eps_noise = np.zeros(n)
     kd = 0.0
     if fx.eps is not None:
@@ -443,10 +456,18 @@ def _steering(
     _, column_speed = kinematic_column(run.vehicle, cond, fx)
     speed = omega_o + sample_at(t_o, grid, column_speed)
     speed += run.output_noise * np.std(omega_o) * rngs["steer_speed"].standard_normal(t_o.size)
-    return {
+    out = {
         "steer_current": (clocks["steer_current"], current),
         "steer_speed": (clocks["steer_speed"], speed),
     }
+    if fx.driver is not None or fx.eps is not None:
+        # The torsion bar between steering wheel and column measures the driver's torque
+        # (the steering wheel's inertia neglected, as in the column model): the torque the
+        # EPS computes its assist from, reported with the current by the same controller.
+        measured = held(torque + driver_hold, t_i)
+        measured += TORQUE_NOISE_NM * extra["torque_sensor"].standard_normal(t_i.size)
+        out[TORQUE_SIGNAL] = (clocks["steer_current"], measured)
+    return out
 
 
 def _wheel(

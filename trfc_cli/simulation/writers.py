@@ -33,6 +33,7 @@ START_TIME_NS = 1_767_225_600 * 10**9
 TOPICS: dict[str, str] = {
     "steer_current": "/eps/steer_current",
     "steer_speed": "/eps/steer_speed",
+    "steer_torque": "/eps/steer_torque",
     "wheel_current": "/wheel_fl/wheel_current",
     "wheel_speed": "/wheel_fl/wheel_speed",
     "speed": "/vehicle/speed",

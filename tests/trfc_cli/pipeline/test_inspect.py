@@ -24,9 +24,10 @@ def test_inspect_lists_every_simulated_signal(tmp_path, name):
     lines = result.stdout.splitlines()
     assert lines[0].startswith(f"{name}: {name[-4:].upper().strip('.')}, ")
     found = [line for line in lines if "←" in line]
-    curve_only = {"lateral_acceleration", "steering_angle"}  # realistic drives log them
+    # realistic drives log these (curves; driver's torque or EPS)
+    realistic_only = {"lateral_acceleration", "steering_angle", "steer_torque"}
     assert [line.split()[0] for line in found] == [
-        n for n in CANONICAL_SIGNALS if n not in curve_only
+        n for n in CANONICAL_SIGNALS if n not in realistic_only
     ]
     if name.endswith(".mcap"):
         assert "  steer_speed    [rad/s]  ← /eps/steer_speed data  (749 samples)" in lines
