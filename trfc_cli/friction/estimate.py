@@ -307,6 +307,6 @@ def _parameters_before(
     if end - window < 0:
         return None
     rows = columns[end - window : end]  # its rows only: prefix sums over the record cost more
-    fit = fit_spans(rows, np.array([0]), np.array([window]), sample=1)
+    fit = fit_spans(rows, np.array([0]), np.array([window]), sample=1, zero_dc=settings.ct_zero_dc)
     clean = judge(fit.f0_hz, fit.input_share, settings, fitted=~fit.spoiled)[0] == 0
     return fit.theta[0] if clean and not fit.spoiled[0] else None

@@ -152,6 +152,29 @@ def torque_columns(columns: FloatArray) -> list[int]:
     return list(range(TARGET + 1, columns.shape[1]))
 
 
+def model_columns(columns: FloatArray, *, zero_dc: bool = False) -> list[int]:
+    """The regressors of the fit: [a1, a0, b1, b0, c] and a second input's [g1, g0].
+
+    With `zero_dc` the inputs' F u terms (b0, g0) are left out: the speed responds to the
+    input's derivative only, as the column's does (eq. 2: a constant torque turns the
+    column until the aligning torque balances it, then it stands still; the transfer
+    function has a zero at s = 0 for any τ, Jd, Bd, kα).
+    """
+    second = torque_columns(columns)
+    if zero_dc:
+        return [0, 1, 2, 4, *second[:1]]
+    return [0, 1, 2, 3, 4, *second]
+
+
+def _full_layout(theta: FloatArray, regressors: list[int], columns: FloatArray) -> FloatArray:
+    """Parameters in the layout [a1, a0, b1, b0, c(, g1, g0)], zero where not fitted."""
+    layout = [0, 1, 2, 3, 4, *torque_columns(columns)]
+    out = np.zeros((theta.shape[0], len(layout)))
+    for k, column in enumerate(regressors):
+        out[:, layout.index(column)] = theta[:, k]
+    return out
+
+
 def fit_spans(
     columns: FloatArray,
     start: NDArray[np.int64],
@@ -159,8 +182,11 @@ def fit_spans(
     *,
     sample: int,
     trend: bool = False,
+    zero_dc: bool = False,
 ) -> SpanFit:
     """Fit every span [start, stop) of the regression `columns` at once.
+
+    `zero_dc`: no F u terms (`model_columns`).
 
     The residual inflation for coloured residuals is measured on up to `sample` spans.
     With `trend` a linear trend local to each span (`lsq.span_moments`) is added where it
@@ -169,14 +195,14 @@ def fit_spans(
     freedom at 0.1 %). `theta` keeps the five model parameters.
     """
     moments = span_moments(columns, start, stop, trend=trend)
-    second = torque_columns(columns)
-    regressors = [0, 1, 2, 3, 4, *second]
+    regressors = model_columns(columns, zero_dc=zero_dc)
+    second = [c for c in regressors if c > TARGET]
     p = len(regressors)
     # "own" keeps the torque: the share is what the current explains beyond the driver
     full = solve_moments(moments, regressors, TARGET)
     own = solve_moments(moments, [0, 1, 4, *second], TARGET)
     inflation: float | FloatArray = _inflation_sample(
-        columns, start, stop, full.theta[:, :p], moments.spoiled, sample=sample
+        columns, start, stop, full.theta[:, :p], moments.spoiled, sample=sample, used=regressors
     )
     theta, covariance = full.theta, full.covariance
     residual, residual_own = full.residual_variance, own.residual_variance
@@ -195,6 +221,7 @@ def fit_spans(
             moments.spoiled,
             sample=sample,
             trend=True,
+            used=regressors,
         )
         with np.errstate(invalid="ignore", divide="ignore"):
             statistic = (ssr_plain - ssr_trend) / with_trend.residual_variance / inflation_trend
@@ -205,6 +232,7 @@ def fit_spans(
         covariance = np.where(use[:, None, None], with_trend.covariance[:, :p, :p], covariance)
         residual = np.where(use, with_trend.residual_variance, residual)
         residual_own = np.where(use, own_trend.residual_variance, residual_own)
+    theta = _full_layout(theta, regressors, columns)
     with np.errstate(invalid="ignore", divide="ignore"):
         # Share of what the output's own dynamics leave unexplained that the current
         # explains: near 0 when speed and current are unrelated, whatever R² says.
@@ -231,7 +259,12 @@ def ct_track(
     covered = windows.covered
     start = windows.start_index[covered]
     spans = fit_spans(
-        columns, start, start + windows.length, sample=INFLATION_SAMPLE, trend=settings.ct_trend
+        columns,
+        start,
+        start + windows.length,
+        sample=INFLATION_SAMPLE,
+        trend=settings.ct_trend,
+        zero_dc=settings.ct_zero_dc,
     )
     n = windows.end_s.size
     f0, std, zeta, quality = (np.full(n, np.nan) for _ in range(4))
@@ -276,8 +309,11 @@ def _inflation_sample(
     *,
     sample: int,
     trend: bool = False,
+    used: list[int],
 ) -> float:
     """Residual variance inflation, estimated on up to `sample` evenly spread spans.
+
+    `theta` holds the parameters of the regressor columns `used`, in that order.
 
     With `trend`, each span's residual has its own straight line removed, as the fit did.
     """
@@ -288,7 +324,7 @@ def _inflation_sample(
     length = int(np.min(stop[pick] - start[pick]))
     rows = start[pick][:, None] + np.arange(length)[None, :]
     framed = columns[rows]
-    phi = framed[:, :, [0, 1, 2, 3, 4, *torque_columns(columns)]]
+    phi = framed[:, :, used]
     target = framed[:, :, TARGET]
     residual = target - np.einsum("wri,wi->wr", phi, theta[pick])
     if trend and length > 2:  # noqa: PLR2004 - a line needs two points and a residual

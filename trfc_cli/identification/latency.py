@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from trfc.identification.ct import TARGET, regression_columns, torque_columns
+from trfc.identification.ct import TARGET, model_columns, regression_columns
 from trfc.identification.lsq import solve_moments, span_moments
 from trfc.identification.settings import SubsystemSettings
 from trfc.identification.windows import runs
@@ -167,5 +167,6 @@ def _misfit(
     begin = np.array(starts, dtype=np.int64)
     moments = span_moments(columns, begin, begin + window, trend=settings.ct_trend)
     extra = [columns.shape[1]] if settings.ct_trend else []  # the trend follows the columns
-    fit = solve_moments(moments, [0, 1, 2, 3, 4, *torque_columns(columns), *extra], TARGET)
+    regressors = model_columns(columns, zero_dc=settings.ct_zero_dc)
+    fit = solve_moments(moments, [*regressors, *extra], TARGET)
     return float(np.nanmean(fit.residual_variance))

@@ -55,6 +55,9 @@ class SubsystemSettings:
     equation: a ramp while accelerating; without it the wheel fit fails then). Off for the
     steering, which vx does not drive: there it costs precision (bench: f0 scatter 0.6 →
     1.0 % light damping, 2.4 → 3.8 % paper at μ 0.2) for nothing."""
+    ct_zero_dc: bool = False
+    """Fit no F u terms (b0 = 0, and g0 = 0 for a second input): the speed responds to the
+    inputs' derivatives only, exact for the steering column (`ct.model_columns`)."""
     welch_segments: int = 3
     """Half-overlapping Welch segments per window (Δf = (segments + 1) / (2 · window))."""
     min_coherence: float = 0.5

@@ -5,9 +5,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from scipy import signal
 from trfc.identification.ct import fit_spans, regression_columns, torque_columns
+from trfc.identification.latency import estimate_delay
 from trfc.identification.settings import STEERING
+from trfc.parsers.series import TimeSeries
 
 RATE_HZ = STEERING.rate_hz
 F0_HZ = 1.0
@@ -84,3 +87,30 @@ def test_a_torque_that_is_only_sensor_noise_costs_little():
     assert abs(alone / F0_HZ - 1) < 0.01  # the model is exact: speed noise only
     # two regressors of pure noise move it by under 0.1 % (measured on four seeds)
     assert abs(with_noise / alone - 1) < 0.003
+
+
+def test_without_the_static_terms_the_column_fit_is_as_exact():
+    """`zero_dc` drops b0 and g0 (the column's speed has a zero at s = 0): on the exact
+    system f0 stays within 0.5 % (measured 0.02 %) and b0, g0 are reported as 0."""
+    u, y, torque = _two_input_drive(seed=5)
+    columns = regression_columns(u, y, STEERING, torque=torque)
+    window = round(STEERING.window_s * RATE_HZ)
+    start = np.arange(200, columns.shape[0] - window, 10)
+    fit = fit_spans(columns, start, start + window, sample=50, zero_dc=True)
+    assert fit.theta.shape == (start.size, 7)
+    assert np.all(fit.theta[:, 3] == 0.0) and np.all(fit.theta[:, 6] == 0.0)
+    assert abs(float(np.nanmedian(fit.f0_hz)) / F0_HZ - 1) < 0.005
+
+
+def test_the_latency_search_takes_the_torque_along_with_the_current():
+    """Current and torque stamped 4 ms late (one controller): the search on the steering's
+    50 Hz clock finds -4 ms within 0.5 ms (measured 0.39 ms on three seeds)."""
+    u, y, torque = _two_input_drive(seed=6)
+    t = np.arange(u.size) / RATE_HZ
+    late = 0.004
+    current = TimeSeries("steer_current", "A", t + late, u, "test")
+    speed = TimeSeries("steer_speed", "rad/s", t, y, "test")
+    measured = TimeSeries("steer_torque", "N m", t + late, torque, "test")
+    settings = STEERING.with_changes(max_latency_s=0.01)
+    delay = estimate_delay(current, speed, settings, torque=measured)
+    assert delay == pytest.approx(-late, abs=5e-4)
