@@ -3,11 +3,11 @@
 Loggers stamp signals late by a few ms, each by its own amount. A relative delay δ of the
 speed against the current multiplies the measured FRF by e^(-jωδ): 5 ms is 49° of phase
 at 27 Hz and biases the continuous-time fit's f0 by 2-3 % (bench_realistic, sensors alone);
-the steering's 1-3 Hz mode loses 1.5-2.7 % to it, but there the search is off by default
-(`SubsystemSettings.max_latency_s`). Since δ is a property of the logger and not of the
+the steering's over-damped snow mode, whose phase changes slowly with frequency, loses up
+to 5 % to 1.4 ms (paper vehicle, all effects). Since δ is a property of the logger and not of the
 road, one value per log and subsystem is estimated on the analysis clock of the log's first
 `SEARCH_SPAN_S`, and the δ whose windows the
-continuous-time model fits best (smallest residual of the filtered equation, summed over
+continuous-time model fits best (smallest median residual of the filtered equation over
 the windows; the current shifted by a fractional delay in the frequency domain) is kept:
 a coarse pass over ±max, a fine one around its best, and a parabola through the best three.
 """
@@ -156,7 +156,7 @@ def _misfit(
     window: int,
     torque: FloatArray | None = None,
 ) -> float:
-    """Mean residual variance of the ct fit over non-overlapping windows (NaN if none)."""
+    """Median residual variance of the ct fit over non-overlapping windows (NaN if none)."""
     columns = regression_columns(u, y, settings, torque=torque)
     good = np.asarray(np.isfinite(columns).all(axis=1), dtype=bool)
     starts = [
@@ -169,4 +169,6 @@ def _misfit(
     extra = [columns.shape[1]] if settings.ct_trend else []  # the trend follows the columns
     regressors = model_columns(columns, zero_dc=settings.ct_zero_dc)
     fit = solve_moments(moments, [*regressors, *extra], TARGET)
-    return float(np.nanmean(fit.residual_variance))
+    # the median: windows in a curve, or with the driver's torque where the log has none,
+    # misfit for reasons a delay does not change, and a mean lets them choose it
+    return float(np.nanmedian(fit.residual_variance))

@@ -84,9 +84,11 @@ class SubsystemSettings:
     max_latency_s: float = 0.0
     """Largest relative latency of speed against current searched for per log [s]
     (`latency.estimate_delay`); 0 turns the search off. On for the wheel (10 ms), where 5 ms
-    is 49° at 27 Hz and 2-3 % of f0; off for the steering, where 5 ms is under 4° and the
-    search on its slow clock, disturbed by the driver's torque, cost more than it gained
-    (bench_realistic --compare: all effects, lateral RMSE 0.049 without, 0.063 with)."""
+    is 49° at 27 Hz and 2-3 % of f0, and for the steering (10 ms), where 1.4 ms moves the
+    over-damped snow mode by 5 %: there the search needs the driver's torque as a second
+    input and the median misfit (bench_realistic, all effects, 3 vehicles × 3 seeds:
+    lateral RMSE 0.048 without, 0.033 with; before the torque input it cost more than it
+    gained, 0.049 without, 0.063 with)."""
     torque_signal: str | None = None
     """Canonical name of a measured torque on the same inertia [N m], a second input of the
     ct fit where the log has it (the steering's torsion-bar torque `steer_torque`: the
@@ -158,6 +160,7 @@ STEERING = SubsystemSettings(
     arx_rate_hz=25.0,
     ct_prefilter_hz=2.0,
     torque_signal="steer_torque",
+    max_latency_s=0.01,
 )
 """Steering: 1-3 Hz mode, robust but slow."""
 

@@ -40,7 +40,7 @@ def test_latency_is_found_and_f0_is_unbiased(late):
     moved +4 ms and -3 ms. Found within 0.3 ms (the grid's hold and noise leave ~0.1 ms);
     f0 then within 0.5 %, where without the search the wheel's is off by 1.3 %."""
     log, drive = late
-    searched = (STEERING.with_changes(max_latency_s=0.01), WHEEL)  # the wheel's default
+    searched = (STEERING, WHEEL)  # both search ±10 ms by default
     result = identify(log, subsystems=searched, methods=("ct",))
     assert result.subsystems["wheel"].input_delay_s == pytest.approx(0.004, abs=3e-4)
     assert result.subsystems["steering"].input_delay_s == pytest.approx(-0.003, abs=3e-4)
