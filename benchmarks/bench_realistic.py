@@ -21,7 +21,8 @@ Per row (worst over vehicles and seeds; --by-vehicle splits them):
 With --compare, the estimator choices are compared on the cases they are for (one seed):
 the ct fit without and with the linear trend regressor (the wheel's default; also on the
 steering), the step detector with a fixed threshold or also against μx's scatter (default),
-and the latency search off or on (default).
+the steering fit without the torsion-bar torque as second input (default with) or with a
+hands-on gate as well, and the latency search off or on (default).
 
 Targets (issue #11): each effect alone: fused RMSE ≤ 0.03 with ≥ 90 % valid; all together:
 lateral, longitudinal and fused RMSE ≤ 0.05 with ≥ 70 % valid, convergence ≤ 2 s, ≤ 2 % of
@@ -231,6 +232,12 @@ def variants() -> dict[str, AnalysisSettings]:
         "fixed step threshold (0.1)": dataclasses.replace(
             base, fusion=FusionSettings(step_noise_factor=0.0)
         ),
+        "steering without the torque input (the log's steer_torque ignored)": dataclasses.replace(
+            base, steering=STEERING.with_changes(torque_signal=None)
+        ),
+        "hands-on gate (0.05 N m) beside the torque input": dataclasses.replace(
+            base, steering=STEERING.with_changes(max_hands_on_torque_nm=0.05)
+        ),
         "no latency search": dataclasses.replace(
             base,
             steering=STEERING.with_changes(max_latency_s=0.0),
@@ -240,7 +247,7 @@ def variants() -> dict[str, AnalysisSettings]:
 
 
 def compare(vehicles: tuple[str, ...]) -> None:
-    cases = (("speed-ramp",), ("roughness",), ("sensors",), EFFECTS)
+    cases = (("speed-ramp",), ("driver-torque",), ("roughness",), ("sensors",), EFFECTS)
     print(f"\n## Estimator choices: worst over {len(vehicles)} vehicles × 1 seed\n")
     for label, settings in variants().items():
         print(f"\n### {label}\n")
