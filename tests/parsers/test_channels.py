@@ -28,9 +28,9 @@ def test_design_example_parses(tmp_path):
         ("[channels\n", LogFormatError, r"^map\.toml: not valid TOML"),
         ("[other]\nx = 1\n", LogFormatError, r"^map\.toml: no \[channels\] table"),
         (
-            '[channels]\nsteer_torque = { topic = "/a" }\n',
+            '[channels]\nsteer_torq = { topic = "/a" }\n',
             ChannelError,
-            r"^map\.toml: 'steer_torque' is not a canonical signal; use one of steer_current, ",
+            r"^map\.toml: 'steer_torq' is not a canonical signal; use one of steer_current, ",
         ),
         ("[channels]\nspeed = 3\n", ChannelError, r"^map\.toml: speed must be a table"),
         (

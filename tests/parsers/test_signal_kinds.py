@@ -37,8 +37,8 @@ def test_entries_of_every_kind(tmp_path):
     ("entry", "message"),
     [
         (
-            'steer_torque = { message = "A", signal = "B" }',
-            r"'steer_torque' is not a canonical signal",
+            'steer_torq = { message = "A", signal = "B" }',
+            r"'steer_torq' is not a canonical signal",
         ),
         (
             'speed = { derive = "integral", of = { column = "a" } }',

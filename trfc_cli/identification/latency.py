@@ -37,9 +37,11 @@ FINE_STEPS = 9
 DEADBAND_S = 3e-4
 """An estimate smaller than this is taken as no latency [s]: the search's own scatter is
 about 0.1 ms on the wheel, and 0.3 ms moves a 27 Hz mode's f0 by 0.15 % at most."""
-DEADBAND_RAD = math.radians(1.0)
+DEADBAND_RAD = math.radians(1.5)
 """Nor one whose phase at the top of the search band is below this: on the steering's
-slower clock the search scatters more, and 1° there (0.56 ms at 5 Hz) is harmless."""
+slower clock the search scatters more (0.4-0.6 ms: 0.59 ms found on a drive without any
+latency, 0.39 ms off on an exact two-input system), and 1.5° there (0.83 ms at 5 Hz) is
+harmless."""
 
 
 def shifted(series: TimeSeries, delay_s: float) -> TimeSeries:
