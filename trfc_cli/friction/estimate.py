@@ -272,7 +272,9 @@ def restart_lateral(
     reach = window + math.ceil(
         SETTLING_TIME_CONSTANTS * clock.rate_hz / (2 * math.pi * settings.ct_prefilter_hz)
     )
-    columns = regression_columns(steering.current, steering.speed, settings, settling=False)
+    columns = regression_columns(
+        steering.current, steering.speed, settings, torque=steering.torque, settling=False
+    )
     n = columns.shape[0]
     blocked = ~np.isfinite(columns).all(axis=1)
     turning = steering.gates.turning if steering.gates is not None else None
@@ -293,7 +295,7 @@ def restart_lateral(
         for lo, hi in lateral_gaps(steering)
         if hi < n
     ]
-    held: FloatArray | None = None  # [a1, a0, b1, b0, c] from before the restart
+    held: FloatArray | None = None  # [a1, a0, b1, b0, c(, g1, g0)] from before the restart
     previous_onset: int | None = None
     for event in sorted(events, key=lambda e: e.onset):
         if previous_onset is None or event.held_until - window >= previous_onset:
@@ -410,10 +412,10 @@ def _last_clean_end(flags: FlagArray, time_s: FloatArray, end: int, *, clock: _C
 def _parameters_before(
     columns: FloatArray, end: int, window: int, settings: SubsystemSettings
 ) -> FloatArray | None:
-    """[a1, a0, b1, b0, c] of the window of samples ending at `end`, None if it has none."""
+    """[a1, a0, b1, b0, c(, g1, g0)] of the window of samples ending at `end`, None if none."""
     if end - window < 0:
         return None
     rows = columns[end - window : end]  # its rows only: prefix sums over the record cost more
-    fit = fit_spans(rows, np.array([0]), np.array([window]), sample=1)
+    fit = fit_spans(rows, np.array([0]), np.array([window]), sample=1, zero_dc=settings.ct_zero_dc)
     clean = judge(fit.f0_hz, fit.input_share, settings, fitted=~fit.spoiled)[0] == 0
     return fit.theta[0] if clean and not fit.spoiled[0] else None

@@ -55,6 +55,9 @@ class SubsystemSettings:
     equation: a ramp while accelerating; without it the wheel fit fails then). Off for the
     steering, which vx does not drive: there it costs precision (bench: f0 scatter 0.6 →
     1.0 % light damping, 2.4 → 3.8 % paper at μ 0.2) for nothing."""
+    ct_zero_dc: bool = False
+    """Fit no F u terms (b0 = 0, and g0 = 0 for a second input): the speed responds to the
+    inputs' derivatives only, exact for the steering column (`ct.model_columns`)."""
     welch_segments: int = 3
     """Half-overlapping Welch segments per window (Δf = (segments + 1) / (2 · window))."""
     min_coherence: float = 0.5
@@ -81,9 +84,20 @@ class SubsystemSettings:
     max_latency_s: float = 0.0
     """Largest relative latency of speed against current searched for per log [s]
     (`latency.estimate_delay`); 0 turns the search off. On for the wheel (10 ms), where 5 ms
-    is 49° at 27 Hz and 2-3 % of f0; off for the steering, where 5 ms is under 4° and the
-    search on its slow clock, disturbed by the driver's torque, cost more than it gained
-    (bench_realistic --compare: all effects, lateral RMSE 0.049 without, 0.063 with)."""
+    is 49° at 27 Hz and 2-3 % of f0, and for the steering (10 ms), where 1.4 ms moves the
+    over-damped snow mode by 5 %: there the search needs the driver's torque as a second
+    input and the median misfit (bench_realistic, all effects, 3 vehicles × 3 seeds:
+    lateral RMSE 0.048 without, 0.033 with; before the torque input it cost more than it
+    gained, 0.049 without, 0.063 with)."""
+    torque_signal: str | None = None
+    """Canonical name of a measured torque on the same inertia [N m], a second input of the
+    ct fit where the log has it (the steering's torsion-bar torque `steer_torque`: the
+    driver's hands, which the EPS assists; `ct` module). None: single input."""
+    max_hands_on_torque_nm: float = math.inf
+    """Largest standard deviation of `torque_signal` in a window [N m] beyond which it is
+    refused as HANDS_ON (when the log has it); inf: no gate. The alternative to the second
+    input, kept for comparison (bench_realistic --compare): the gate loses every window the
+    driver touches."""
     min_speed_mps: float = 2.0
     """Slowest vehicle speed at which the tire models hold [m/s]."""
     rls_memory_s: float = 1.0
@@ -145,6 +159,8 @@ STEERING = SubsystemSettings(
     hop_s=0.05,
     arx_rate_hz=25.0,
     ct_prefilter_hz=2.0,
+    torque_signal="steer_torque",
+    max_latency_s=0.01,
 )
 """Steering: 1-3 Hz mode, robust but slow."""
 
