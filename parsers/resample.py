@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
 from trfc.errors import LogFormatError, UsageError
+from trfc.parsers import dsp
 from trfc.parsers.series import GAP_PERIODS, TimeSeries
 
 FloatArray = NDArray[np.float64]
@@ -159,10 +159,10 @@ def _fill(
         grid = t[0] + np.arange(m) / source_rate
         smooth = np.interp(grid, t, v)
         cutoff = ANTI_ALIAS_FRACTION * rate_hz / 2
-        sos = signal.butter(ANTI_ALIAS_ORDER, cutoff, fs=source_rate, output="sos")
+        sos = dsp.butter_lowpass_sos(ANTI_ALIAS_ORDER, cutoff, source_rate)
         # Odd extension over ten periods of the cut-off lets the edge transients die out.
         padlen = min(round(10 * source_rate / cutoff), m - 1)
         if padlen > 0:
-            smooth = signal.sosfiltfilt(sos, smooth, padlen=padlen)
+            smooth = dsp.sosfiltfilt(sos, smooth, padlen=padlen)
         t, v = grid, smooth
     out[lo:hi] = np.interp(clock[lo:hi], t, v)

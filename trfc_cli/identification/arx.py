@@ -16,7 +16,6 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
 from trfc.identification.lsq import BatchFit, batched_lstsq
 from trfc.identification.modes import (
     MIN_INPUT_SHARE,
@@ -28,6 +27,7 @@ from trfc.identification.modes import (
 )
 from trfc.identification.settings import SubsystemSettings
 from trfc.identification.windows import Windows, make_windows, runs
+from trfc.parsers import dsp
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -48,11 +48,11 @@ def decimate(x: FloatArray, factor: int, *, rate_hz: float) -> FloatArray:
     """
     if factor == 1:
         return x.copy()
-    sos = signal.butter(6, 0.8 * rate_hz / factor / 2, fs=rate_hz, output="sos")
+    sos = dsp.butter_lowpass_sos(6, 0.8 * rate_hz / factor / 2, rate_hz)
     out = np.full(x.size, np.nan)
     for lo, hi in runs(np.isfinite(x)):
         if hi - lo > _MIN_RUN * factor:
-            out[lo:hi] = signal.sosfiltfilt(sos, x[lo:hi])
+            out[lo:hi] = dsp.sosfiltfilt(sos, x[lo:hi])
     return out[::factor]
 
 

@@ -21,7 +21,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
 from trfc.identification.lsq import residual_inflation, solve_moments, span_moments
 from trfc.identification.modes import (
     MIN_INPUT_SHARE,
@@ -34,6 +33,7 @@ from trfc.identification.modes import (
 )
 from trfc.identification.settings import SubsystemSettings
 from trfc.identification.windows import Windows, runs
+from trfc.parsers import dsp
 
 FloatArray = NDArray[np.float64]
 
@@ -58,10 +58,10 @@ def _bank(rate_hz: float, corner_hz: float) -> tuple[tuple[FloatArray, FloatArra
     b = np.array([[0.0], [0.0], [wc**3]])
     c = np.eye(3)
     d = np.zeros((3, 1))
-    ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, d), 1.0 / rate_hz, method="foh")
+    ad, bd, cd, dd = dsp.cont2discrete_foh(a, b, c, d, 1.0 / rate_hz)
     bank = []
     for k in range(3):
-        num, den = signal.ss2tf(ad, bd, cd[k : k + 1], dd[k : k + 1])
+        num, den = dsp.ss2tf(ad, bd, cd[k : k + 1], dd[k : k + 1])
         bank.append((np.asarray(num[0], dtype=float), np.asarray(den, dtype=float)))
     return tuple(bank)
 
@@ -76,7 +76,7 @@ def filtered(x: FloatArray, bank: list[tuple[FloatArray, FloatArray]], settle: i
     for lo, hi in runs(np.isfinite(x)):
         run = x[lo:hi] - x[lo]  # start the filter from rest at the run's first value
         for k, (num, den) in enumerate(bank):
-            part = signal.lfilter(num, den, run)
+            part = dsp.lfilter(num, den, run)
             if k == 0:
                 part = part + x[lo]
             out[k, lo + settle : hi] = part[settle:]

@@ -16,11 +16,11 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
 from trfc.identification.ct import SETTLING_TIME_CONSTANTS, filtered, prefilter_bank
 from trfc.identification.modes import Flag, FlagArray, ModeTrack, continuous_mode, refuse
 from trfc.identification.settings import SubsystemSettings
 from trfc.identification.windows import Windows, runs
+from trfc.parsers import dsp
 
 FloatArray = NDArray[np.float64]
 
@@ -40,7 +40,7 @@ def _high_pass(x: FloatArray, corner_hz: float, rate_hz: float) -> FloatArray:
     out = np.full(x.size, np.nan)
     for lo, hi in runs(np.isfinite(x)):
         run = x[lo:hi] - x[lo]
-        out[lo:hi] = signal.lfilter([1.0, -1.0], [1.0, -pole], run) * (1 + pole) / 2
+        out[lo:hi] = dsp.lfilter([1.0, -1.0], [1.0, -pole], run) * (1 + pole) / 2
     return out
 
 
@@ -105,7 +105,7 @@ def _exponential_fit(
     decay = lam ** (pos[ok] + 1.0)
 
     def moment(values: FloatArray) -> FloatArray:
-        return np.asarray(signal.lfilter([1.0], [1.0, -lam], values)[pos[ok]], dtype=np.float64)
+        return np.asarray(dsp.lfilter([1.0], [1.0, -lam], values)[pos[ok]], dtype=np.float64)
 
     for i in range(p):
         rhs[ok, i] = moment(x[:, i] * y)

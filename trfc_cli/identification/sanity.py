@@ -18,10 +18,10 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
 from trfc.identification.modes import ModeTrack
 from trfc.identification.settings import SubsystemSettings
 from trfc.identification.windows import runs
+from trfc.parsers import dsp
 from trfc.parsers.series import TimeSeries
 
 FloatArray = NDArray[np.float64]
@@ -115,14 +115,15 @@ def _peak_ratio(
     """|H1(f0)| over the larger of |H1| at the band's two edges (NaN if too little data)."""
     segment = round(settings.window_s * settings.rate_hz)
     finite = np.isfinite(current) & np.isfinite(speed)
-    s_uy: complex | FloatArray = 0.0
+    s_uy: complex | NDArray[np.complex128] = 0.0
     s_uu: FloatArray | float = 0.0
     freq: FloatArray | None = None
     for lo, hi in runs(finite):
         if hi - lo < segment:
             continue
-        freq, cross = signal.csd(current[lo:hi], speed[lo:hi], fs=settings.rate_hz, nperseg=segment)
-        _, auto = signal.welch(current[lo:hi], fs=settings.rate_hz, nperseg=segment)
+        freq, cross, auto = dsp.welch_pair(
+            current[lo:hi], speed[lo:hi], rate_hz=settings.rate_hz, nperseg=segment
+        )
         s_uy = s_uy + cross * (hi - lo)
         s_uu = s_uu + auto * (hi - lo)
     if freq is None:

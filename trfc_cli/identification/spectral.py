@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
 from trfc.identification.lsq import batched_lstsq
 from trfc.identification.modes import (
     Flag,
@@ -27,6 +26,7 @@ from trfc.identification.modes import (
 )
 from trfc.identification.settings import SubsystemSettings
 from trfc.identification.windows import Windows
+from trfc.parsers import dsp
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -74,7 +74,7 @@ def spectral_track(
     lo, hi = settings.band_hz
     band = (freq >= lo) & (freq <= hi)
     f_band = freq[band]
-    taper = signal.get_window("hann", nperseg)
+    taper = dsp.hann(nperseg)
     n = windows.end_s.size
     f0, std, zeta, quality = (np.full(n, np.nan) for _ in range(4))
     theta, cov_a = np.full((n, 4), np.nan), np.full((n, 2, 2), np.nan)  # [a1, a0, b1, b0]
