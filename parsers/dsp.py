@@ -33,19 +33,19 @@ ComplexArray = NDArray[np.complex128]
 
 
 @functools.cache
-def _compiled(name: str) -> ModuleType:
-    """scipy.signal's compiled module `name`, without running scipy.signal's ``__init__``.
+def _compiled(name: str, package: str = "signal") -> ModuleType:
+    """The compiled module `name` of `scipy.<package>`, without running its ``__init__``.
 
-    Registered under its own name, so a later ``import scipy.signal`` reuses it.
+    Registered under its full name, so a later ``import scipy.signal`` reuses it.
     """
-    full = f"scipy.signal.{name}"
+    full = f"scipy.{package}.{name}"
     if full in sys.modules:
         return sys.modules[full]
-    if "scipy.signal" in sys.modules:
+    if f"scipy.{package}" in sys.modules:
         return importlib.import_module(full)
     import scipy  # noqa: PLC0415 - the bare package is cheap; its subpackages are not
 
-    folder = Path(scipy.__file__).parent / "signal"
+    folder = Path(scipy.__file__).parent / package
     found = importlib.machinery.PathFinder.find_spec(name, [str(folder)])
     spec = importlib.util.spec_from_file_location(full, found.origin) if found else None
     if spec is None or spec.loader is None:  # a scipy laid out differently: its public path
@@ -299,8 +299,6 @@ def cont2discrete_foh(
     a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray, dt: float
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """`scipy.signal.cont2discrete((a, b, c, d), dt, method="foh")`: (ad, bd, cd, dd)."""
-    from scipy.linalg import expm  # noqa: PLC0415 - scipy.linalg costs 0.1-0.3 s: only when used
-
     n, m = a.shape[0], b.shape[1]
     upper = np.zeros((n + m, n + 2 * m))
     upper[:n, : n + m] = np.block([a, b]) * dt  # block_diag(block([a, b]) dt, eye(m))
@@ -308,6 +306,40 @@ def cont2discrete_foh(
     ms = expm(np.block([[upper], [np.zeros((m, n + 2 * m))]]))
     ms11, ms12, ms13 = ms[:n, 0:n], ms[:n, n : n + m], ms[:n, n + m :]
     return ms11, ms12 - ms13 + ms11 @ ms13, c, d + c @ ms13
+
+
+def expm(a: FloatArray) -> FloatArray:
+    """`scipy.linalg.expm(a)` for a real square matrix, with scipy's compiled Padé kernels.
+
+    `import scipy.linalg` costs 0.1-0.3 s (it pulls in scipy's array-API layer, numpy.testing
+    and numpy.f2py); this is for one 5x5 matrix per analysis. A matrix that is diagonal or
+    triangular, or a scipy whose kernels differ, goes to scipy.linalg.expm itself.
+    """
+    a = np.asarray(a, dtype=np.float64)
+    n = a.shape[-1]
+    rows, cols = np.nonzero(a)
+    lower = int(max(0, (rows - cols).max(initial=0)))
+    upper = int(max(0, (cols - rows).max(initial=0)))
+    if a.ndim != 2 or n < 2 or a.shape[0] != n or lower == 0 or upper == 0:  # noqa: PLR2004
+        from scipy.linalg import expm as scipy_expm  # noqa: PLC0415 - the general case
+
+        return np.asarray(scipy_expm(a), dtype=np.float64)
+    am = np.empty((5, n, n), dtype=a.dtype)
+    am[0, :, :] = a
+    try:
+        kernels = _compiled("_matfuncs_expm", "linalg")
+        m, squarings = kernels.pick_pade_structure(am)
+        info = kernels.pade_UV_calc(am, m) if m >= 0 else -1
+    except (AttributeError, TypeError, ImportError):
+        info = -1
+    if info != 0:
+        from scipy.linalg import expm as scipy_expm  # noqa: PLC0415 - its errors and kernels
+
+        return np.asarray(scipy_expm(a), dtype=np.float64)
+    out: FloatArray = am[0]
+    for _ in range(squarings):
+        out = out @ out
+    return out
 
 
 def ss2tf(a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray) -> tuple[FloatArray, Any]:
