@@ -23,6 +23,8 @@ $(STAMP): pyproject.toml $(SOURCES_LIST)
 	rm -rf build/__editable__.*
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check \
 	    -e '.[test]' --config-settings editable_mode=strict
+	@# byte-compiled now: with PYTHONDONTWRITEBYTECODE set, every start would compile trfc anew
+	$(BIN)/python -m compileall -q build/__editable__.*/trfc > /dev/null
 	touch $(STAMP)
 
 ## demo: the main job on the bundled example (writes demo-output/)
