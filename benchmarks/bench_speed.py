@@ -294,71 +294,95 @@ def bench_selective(tmp: Path, minutes: int, repeats: int) -> None:
     print()
 
 
-def run_cli(args: list[str]) -> tuple[float, float]:
-    """Wall and CPU time [s] of `trfc ARGS` as a subprocess."""
+def timed_run(command: list[str]) -> tuple[float, float]:
+    """Wall and CPU time [s] of `command` as a subprocess (its output discarded)."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    subprocess.run(  # noqa: S603 - our own command
-        [str(Path(sys.executable).with_name("trfc")), *args], check=True, capture_output=True
-    )
+    subprocess.run(command, check=True, capture_output=True)  # noqa: S603 - our own commands
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
+HEAVY_MODULES = ("scipy.signal", "scipy.linalg", "scipy.stats", "plotly", "viser", "dask")
+"""Modules `trfc analyze` no longer imports (issue 16, target 5)."""
+
+
 def bench_startup(tmp: Path, minutes: int, repeats: int) -> None:
+    """`trfc --help` and `trfc analyze` of 60 s logs made by `trfc simulate`, as subprocesses."""
     del minutes
-    print("## 3. Start-up\n")
-    log = tmp / "short-60s.mcap"
-    if not log.exists():
-        write_drive(hour_like_drive(1), log, encoding="ros2", scenario=None)
+    print("## 3. Start-up: trfc --help, and trfc analyze of a 60 s log from trfc simulate\n")
+    trfc = str(Path(sys.executable).with_name("trfc"))
+    logs = {"CSV": tmp / "short-60s.csv", "JSON MCAP": tmp / "short-60s.mcap"}
+    for log in logs.values():
+        if not log.exists():
+            timed_run([trfc, "simulate", str(log), "--scenario", "paper", "--duration", "60"])
     out = tmp / "short-out"
-    cases = {
-        "trfc --help": ["--help"],
-        "trfc analyze (60 s ROS 2 MCAP)": ["analyze", str(log), "-o", str(out), "--force"],
-        "python -c pass": None,
+    cases: dict[str, list[str]] = {
+        'python -c "import numpy" (baseline)': [sys.executable, "-c", "import numpy"],
+        "trfc --help": [trfc, "--help"],
     }
-    rows = {}
-    print(load() + "\n")
-    for label, args in cases.items():
-        walls, cpus = [], []
-        for _ in range(max(repeats, 3)):
-            if args is None:
-                before = resource.getrusage(resource.RUSAGE_CHILDREN)
-                start = time.perf_counter()
-                subprocess.run([sys.executable, "-c", "pass"], check=True)
-                walls.append(time.perf_counter() - start)
-                after = resource.getrusage(resource.RUSAGE_CHILDREN)
-                cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
-            else:
-                wall, cpu = run_cli(args)
-                walls.append(wall)
-                cpus.append(cpu)
-        rows[label] = (statistics.median(walls), statistics.median(cpus))
-    print("| command | wall [s] | CPU [s] | target |")
-    print("|---|---|---|---|")
-    targets = {"trfc --help": 0.2, "trfc analyze (60 s ROS 2 MCAP)": 0.8}
-    for label, (wall, cpu) in rows.items():
-        print(f"| {label} | {wall:.2f} | {cpu:.2f} | {targets.get(label, '-')} |")
+    for kind, log in logs.items():
+        cases[f"trfc analyze (60 s {kind})"] = [
+            trfc,
+            "analyze",
+            str(log),
+            "-o",
+            str(out),
+            "--force",
+        ]
+    targets = {"trfc --help": 0.2} | {k: 0.8 for k in cases if k.startswith("trfc analyze")}
+    runs = max(repeats, 5)
+    print(f"{load()}; median of {runs} runs each, interleaved\n")
+    walls: dict[str, list[float]] = {k: [] for k in cases}
+    cpus: dict[str, list[float]] = {k: [] for k in cases}
+    for _ in range(runs):
+        for label, command in cases.items():
+            wall, cpu = timed_run(command)
+            walls[label].append(wall)
+            cpus[label].append(cpu)
+    base = statistics.median(walls['python -c "import numpy" (baseline)'])
+    print("| command | wall [s] | CPU [s] | wall / baseline | target wall [s] | met |")
+    print("|---|---|---|---|---|---|")
+    for label in cases:
+        wall, cpu = statistics.median(walls[label]), statistics.median(cpus[label])
+        target = targets.get(label)
+        met = "-" if target is None else ("met" if wall <= target else "NOT met")
+        shown = "-" if target is None else f"{target:.1f}"
+        print(f"| {label} | {wall:.2f} | {cpu:.2f} | {wall / base:.1f} | {shown} | {met} |")
+    probe = (
+        "import sys; from trfc.cli.app import main; sys.argv = ['trfc', *sys.argv[1:]]\n"
+        "try:\n    main()\nexcept SystemExit:\n    pass\n"
+        f"print(' '.join(m for m in {HEAVY_MODULES!r} if m in sys.modules) or 'none')"
+    )
+    heavy = subprocess.run(  # noqa: S603 - our own interpreter
+        [sys.executable, "-c", probe, "analyze", str(logs["CSV"]), "-o", str(out), "--force"],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.split("\n")[-2]
+    print(f"\nheavy modules imported by trfc analyze: {heavy} (of {', '.join(HEAVY_MODULES)})")
     imports = {}
-    for module in ("typer", "numpy", "scipy.signal", "pandas", "pyarrow.parquet"):
+    for module in ("typer", "pandas", "pyarrow.parquet", "scipy.signal"):
         code = (
-            f"import time; t = time.perf_counter(); import {module}; print(time.perf_counter() - t)"
+            "import time, numpy; t = time.process_time(); "
+            f"import {module}; print(time.process_time() - t)"
         )
         imports[module] = statistics.median(
-            float(
-                subprocess.run(  # noqa: S603 - our own interpreter
-                    [sys.executable, "-c", code], check=True, capture_output=True, text=True
-                ).stdout
-            )
-            for _ in range(3)
+            float(timed_run_output([sys.executable, "-c", code])) for _ in range(3)
         )
     print(
-        "\nimport times [s] (each alone, fresh interpreter): "
+        "import CPU [s] after numpy (each alone, fresh interpreter): "
         + ", ".join(f"{m} {v:.2f}" for m, v in imports.items())
+        + " (scipy.signal no longer imported)"
     )
     shutil.rmtree(out, ignore_errors=True)
     print()
+
+
+def timed_run_output(command: list[str]) -> str:
+    """Standard output of `command`."""
+    return subprocess.run(command, check=True, capture_output=True, text=True).stdout  # noqa: S603
 
 
 def bench_threads(tmp: Path, minutes: int, repeats: int) -> None:
