@@ -217,19 +217,40 @@ def heavy_bag(light: Path, heavy: Path, *, layout: str, frame_bytes: int, rate_h
 
 
 def selective_floor(path: Path, topics: set[str]) -> int:
-    """Summary, then only the chunks that hold `topics`, read and decompressed: no decoding."""
+    """The least work of reading `topics`: no decoding, no CRC, no hashing.
+
+    The summary and chunk indexes, then each chunk holding a mapped channel read and
+    decompressed; from a chunk that also holds other channels, the mapped messages'
+    records picked by its message indexes (numpy). Returns the bytes kept.
+    """
     total = 0
     with path.open("rb") as f:
         summary = read_summary(f, path.stat().st_size)
         wanted = {cid for cid, c in summary.channels.items() if c.topic in topics}
         for index in summary.chunks:
-            if wanted & set(index.message_index_offsets):
-                f.seek(index.chunk_start_offset + 9)
-                chunk = Chunk.read(ReadDataStream(io.BytesIO(f.read(index.chunk_length - 9))))
-                data = zstandard.ZstdDecompressor().decompress(
-                    chunk.data, max_output_size=chunk.uncompressed_size
-                )
+            if not wanted & set(index.message_index_offsets):
+                continue
+            f.seek(index.chunk_start_offset + 9)
+            chunk = Chunk.read(ReadDataStream(io.BytesIO(f.read(index.chunk_length - 9))))
+            data = zstandard.ZstdDecompressor().decompress(
+                chunk.data, max_output_size=chunk.uncompressed_size
+            )
+            if not set(index.message_index_offsets) - wanted:
                 total += len(data)
+                continue
+            first = min(index.message_index_offsets.values())
+            f.seek(first)
+            raw = f.read(index.message_index_length)
+            found = []
+            for cid in wanted & set(index.message_index_offsets):
+                at = index.message_index_offsets[cid] - first
+                pairs = int.from_bytes(raw[at + 11 : at + 15], "little") // 16
+                found.append(np.frombuffer(raw, "<u8", 2 * pairs, at + 15)[1::2])
+            offsets = np.sort(np.concatenate(found).astype(np.int64))
+            buf = np.frombuffer(data, np.uint8)
+            lengths = mcap_records.gather(buf, offsets + 1, "<u8").astype(np.int64) + 9
+            starts = np.repeat(offsets - np.concatenate(([0], np.cumsum(lengths)[:-1])), lengths)
+            total += buf[starts + np.arange(int(lengths.sum()))].size
     return total
 
 
@@ -279,17 +300,34 @@ def bench_selective(tmp: Path, minutes: int, repeats: int) -> None:
             print(f"{name}: read whole")
             continue
         print(
-            f"{name}: read {partial.bytes_read / 1e6:.1f} of {partial.file_size / 1e6:.0f} MB "
-            f"({partial.partly_read_chunks} chunks in part); identity = SHA-256 of those bytes"
+            f"{name}: hashed {partial.bytes_read / 1e6:.1f} of {partial.file_size / 1e6:.0f} MB "
+            f"(identity: SHA-256 of those bytes); {partial.partly_read_chunks} chunks read up to "
+            f"their last needed message; {partial.picked_chunks} chunks decompressed whole, "
+            f"CRC-checked and their needed records picked ({partial.picked_bytes / 1e6:.0f} MB "
+            "compressed, not hashed; their records' SHA-256 stated)"
         )
+    print(
+        "\nfloor with decoding = the light bag's read + (this layout's floor - the light "
+        "bag's floor): decoding the same messages, plus reading and decompressing what the "
+        "layout forces to be decompressed; likewise for analyze\n"
+    )
+    print(
+        "| layout | read / light read | read / floor with decoding (target <= 1.5) "
+        "| analyze / light analyze (target <= 1.2) | analyze floor / light analyze |"
+    )
+    print("|---|---|---|---|---|")
     for name in ("own", "closing", "mixed"):
-        read_ratio = t[f"read {name}"] / t["read light"]
+        extra = t[f"floor {name}"] - t["floor light"]
+        read_floor = t["read light"] + extra
+        analyze_floor = t["analyze light"] + extra
+        read_ratio = t[f"read {name}"] / read_floor
         analyze_ratio = t[f"analyze {name}"] / t["analyze light"]
-        ok = read_ratio <= 1.5 and analyze_ratio <= 1.2
+        inherent = analyze_floor / t["analyze light"]
         print(
-            f"{name}: read {read_ratio:.2f}x the light bag's (the selective floor with decoding: "
-            f"the same messages without the camera; target <= 1.5x), analyze {analyze_ratio:.2f}x "
-            f"(target <= 1.2x): {'met' if ok else 'NOT met'}"
+            f"| {name} | {t[f'read {name}'] / t['read light']:.2f} | {read_ratio:.2f} "
+            f"({'met' if read_ratio <= 1.5 else 'NOT met'}) | {analyze_ratio:.2f} "
+            f"({'met' if analyze_ratio <= 1.2 else 'NOT met'}) | {inherent:.2f}"
+            f"{' (the floor itself exceeds 1.2)' if inherent > 1.2 else ''} |"
         )
     print()
 

@@ -33,6 +33,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, ChunkIndex, Metadata, MetadataIndex, Schema, Statistics
 from trfc.parsers.channels import ChannelMap
 from trfc.parsers.mcap_decode import DECODABLE
+from trfc.parsers.mcap_records import gather
 from trfc.parsers.ros2_layout import NUMERIC, Definitions
 from trfc.parsers.series import LogData, PartialRead, SourceStats
 from trfc.parsers.signals import CANONICAL_SIGNALS
@@ -101,25 +102,11 @@ def select(stream: IO[bytes], size: int, channel_map: ChannelMap | None) -> Sele
     chunks = [c for c in summary.chunks if needed & set(c.message_index_offsets)]
     skipped = sorted(set(summary.channels) - needed)
     if not chunks or (
-        len(chunks) == len(summary.chunks) and not any(_in_part(c, needed, stream) for c in chunks)
+        len(chunks) == len(summary.chunks)
+        and not any(set(c.message_index_offsets) - needed for c in chunks)
     ):
         return None  # nothing to read or nothing to skip: the linear pass says what is there
     return Selection(summary, sorted(chunks, key=lambda c: c.chunk_start_offset), skipped, needed)
-
-
-def _in_part(index: ChunkIndex, needed: set[int], stream: IO[bytes]) -> bool:
-    """Whether the chunk can be read in part (it holds other channels after the needed ones)."""
-    if not set(index.message_index_offsets) - needed:
-        return False
-
-    def read(start: int, length: int) -> bytes:
-        stream.seek(start)
-        return stream.read(length)
-
-    try:
-        return _last_needed(index, needed, read) is not None
-    except ValueError:
-        return False
 
 
 def read_selected(
@@ -146,14 +133,13 @@ def read_selected(
         + [(m.offset, m.length, -1) for m in summary.metadata]
     )
     batch = _Batch(dispatch)
-    unchecked = 0
+    picked = _Picked()
     for offset, length, k in places:
         index = selection.chunks[k] if k >= 0 else None
         if index is not None and set(index.message_index_offsets) - selection.needed:
-            prefix = _needed_prefix(index, selection.needed, reader.read)
-            if prefix is not None:  # the part holding the needed messages, decompressed
-                batch.add(prefix)
-                unchecked += 1
+            part = _needed_part(index, selection.needed, reader, picked)
+            if part is not None:  # only the needed messages' records, decompressed
+                batch.add_records(part, index)
                 continue
         parsed = _record(reader, offset, length, Chunk if index is not None else Metadata)
         if isinstance(parsed, Chunk):
@@ -172,7 +158,10 @@ def read_selected(
         skipped_topics=tuple(
             sorted({summary.channels[c].topic for c in selection.skipped_channels})
         ),
-        partly_read_chunks=unchecked,
+        partly_read_chunks=picked.prefixes,
+        picked_chunks=picked.chunks,
+        picked_bytes=picked.compressed_bytes,
+        picked_sha256=picked.digest.hexdigest() if picked.chunks else "",
     )
 
 
@@ -185,17 +174,21 @@ class _HashingReader:
         self.ranges: list[tuple[int, int]] = []
 
     def read(self, start: int, length: int) -> bytes:
-        if start < 0 or length < 0 or start + length > self.size:
-            msg = f"a summary entry points outside the file (bytes {start}-{start + length})"
-            raise ValueError(msg)
-        self.stream.seek(start)
-        data = self.stream.read(length)
+        data = self.read_unhashed(start, length)
         self.digest.update(data)
         if self.ranges and self.ranges[-1][1] == start:
             self.ranges[-1] = (self.ranges[-1][0], start + length)
         else:
             self.ranges.append((start, start + length))
         return data
+
+    def read_unhashed(self, start: int, length: int) -> bytes:
+        """The bytes, neither hashed nor noted (a picked chunk's data: its CRC stands for them)."""
+        if start < 0 or length < 0 or start + length > self.size:
+            msg = f"a summary entry points outside the file (bytes {start}-{start + length})"
+            raise ValueError(msg)
+        self.stream.seek(start)
+        return self.stream.read(length)
 
 
 def _record(reader: _HashingReader, offset: int, length: int, kind: Any) -> object:  # noqa: ANN401
@@ -221,7 +214,7 @@ class _Batch:
     def __init__(self, dispatch: Callable[[object], None]) -> None:
         self.dispatch = dispatch
         self.pieces: list[bytes] = []
-        self.chunks: list[Chunk] = []
+        self.chunks: list[Chunk | ChunkIndex] = []
         self.size = 0
 
     def add(self, chunk: Chunk) -> None:
@@ -234,6 +227,14 @@ class _Batch:
         self.pieces.append(data)
         self.chunks.append(chunk)
         self.size += len(data)
+        if self.size >= BATCH_BYTES:
+            self.flush()
+
+    def add_records(self, records: bytes, index: ChunkIndex) -> None:
+        """Message records already picked from a checked (or prefix-read) chunk."""
+        self.pieces.append(records)
+        self.chunks.append(index)
+        self.size += len(records)
         if self.size >= BATCH_BYTES:
             self.flush()
 
@@ -254,69 +255,130 @@ class _Batch:
         self.pieces, self.chunks, self.size = [], [], 0
 
 
-def _needed_prefix(
-    index: ChunkIndex, needed: set[int], read: Callable[[int, int], bytes]
-) -> Chunk | None:
-    """The start of a chunk up to its last needed message, decompressed, or None to read it all.
+@dataclass
+class _Picked:
+    """Chunks of which only the needed messages' records were used."""
 
-    A camera frame usually closes the writer's chunk: the signals come first, the frame
-    last. The message indexes of the needed channels give the offset of the last needed
-    message; the compressed data is then read and decompressed only until that message
-    ends. The chunk's CRC covers all of its data, so it cannot be checked for such a part
-    (`PartialRead.partly_read_chunks` counts them).
+    prefixes: int = 0
+    """Read only up to their last needed message (their CRC could not be checked)."""
+    chunks: int = 0
+    """Decompressed whole and CRC-checked, the needed records picked by the message index."""
+    compressed_bytes: int = 0
+    """Their compressed data [bytes], read and decompressed but not hashed."""
+    digest: Any = dataclasses.field(default_factory=hashlib.sha256)
+    """SHA-256 of the records picked from those, in file order."""
+
+
+def _needed_part(
+    index: ChunkIndex, needed: set[int], reader: _HashingReader, picked: _Picked
+) -> bytes | None:
+    """The records of the needed messages of a chunk that also holds unneeded channels.
+
+    Their offsets come from the chunk's message indexes. A camera frame usually closes the
+    writer's chunk: when the needed messages end within the first `PREFIX_SHARE` of the
+    chunk, the compressed data is read and decompressed only that far (hashed, as the
+    header and the message indexes are; the chunk's CRC covers all of its data, so it
+    cannot be checked). Otherwise the chunk is decompressed whole (its compressed data is
+    read but not hashed), checked against its CRC and the needed records picked out: a
+    bag whose frames sit amid the signals costs the decompression, not the parsing of the
+    frames. None when the chunk fails its checks: the caller hands it to the reader whole,
+    which skips it with the warning of the linear pass.
+
+    Raises:
+        ValueError: the message indexes do not describe the chunk's records.
     """
     header_length = 8 + 8 + 8 + 4
     start = index.chunk_start_offset + 9
-    fixed = read(start, header_length + 4)
+    fixed = reader.read(start, header_length + 4)
     name_length = int.from_bytes(fixed[-4:], "little")
-    compression = read(start + header_length + 4, name_length).decode("utf-8", "replace")
+    compression = reader.read(start + header_length + 4, name_length).decode("utf-8", "replace")
     data_start = start + header_length + 4 + name_length + 8
-    data_length = int.from_bytes(read(data_start - 8, 8), "little")
-    if compression not in ("", "zstd"):
-        return None
-    last = _last_needed(index, needed, read)
-    if last is None:
-        return None  # most of the chunk is needed anyway: read it whole and check its CRC
-    source = _Source(read, data_start, data_length, compression)
-    data = source.take(last + 9)
-    if data is None:
-        return None
-    end = last + 9 + int.from_bytes(data[last + 1 : last + 9], "little")
-    if end > index.uncompressed_size:
-        return None
-    data = source.take(end)
-    if data is None:
-        return None
-    chunk_start = fixed[:16]
-    return Chunk(
-        message_start_time=int.from_bytes(chunk_start[:8], "little"),
-        message_end_time=int.from_bytes(chunk_start[8:16], "little"),
-        uncompressed_size=len(data),
-        uncompressed_crc=0,
-        compression="",
-        data=data,
+    data_length = int.from_bytes(reader.read(data_start - 8, 8), "little")
+    size = int.from_bytes(fixed[16:24], "little")
+    crc = int.from_bytes(fixed[24:28], "little")
+    offsets = _needed_offsets(index, needed, reader.read)
+    if offsets.size == 0:
+        return b""
+    last = int(offsets[-1])
+    if compression in ("", "zstd") and last + 9 <= PREFIX_SHARE * size:
+        source = _Source(reader.read, data_start, data_length, compression)
+        head = source.take(last + 9)
+        end = last + 9 + int.from_bytes(head[last + 1 : last + 9], "little") if head else 0
+        prefix = source.take(end) if head and end <= size else None
+        if prefix is None:
+            return None
+        picked.prefixes += 1
+        return _pick(prefix, offsets)  # its bytes are hashed as read
+    raw = reader.read_unhashed(data_start, data_length)
+    data = _decompressed(
+        Chunk(
+            message_start_time=index.message_start_time,
+            message_end_time=index.message_end_time,
+            uncompressed_size=size,
+            uncompressed_crc=crc,
+            compression=compression,
+            data=raw,
+        )
     )
+    if data is None:
+        return None
+    records = _pick(data, offsets)
+    picked.chunks += 1
+    picked.compressed_bytes += data_length
+    picked.digest.update(records)
+    return records
 
 
-def _last_needed(
+def _needed_offsets(
     index: ChunkIndex, needed: set[int], read: Callable[[int, int], bytes]
-) -> int | None:
-    """Offset of the chunk's last needed message, if it lies in the first `PREFIX_SHARE`."""
-    last = -1
-    for cid in needed & set(index.message_index_offsets):
+) -> np.ndarray:
+    """Offsets of the needed messages' records in the chunk's data, ascending.
+
+    Raises:
+        ValueError: a message index record is not where the chunk index says.
+    """
+    found = []
+    for cid in sorted(needed & set(index.message_index_offsets)):
         at = index.message_index_offsets[cid]
         head = read(at, 9 + 2 + 4)
+        if head[0] != Opcode.MESSAGE_INDEX or int.from_bytes(head[9:11], "little") != cid:
+            msg = f"the summary points at a message index that is not there (byte {at})"
+            raise ValueError(msg)
         count = int.from_bytes(head[11:15], "little") // 16
-        pairs = np.frombuffer(read(at + 15, 16 * count), "<u8")
-        if pairs.size:
-            last = max(last, int(pairs[1::2].max()))
-    if last < 0 or last + 9 > PREFIX_SHARE * index.uncompressed_size:
-        return None
-    return last
+        found.append(np.frombuffer(read(at + 15, 16 * count), "<u8")[1::2])
+    offsets = np.concatenate(found) if found else np.zeros(0, np.uint64)
+    return np.sort(offsets.astype(np.int64))
+
+
+def _pick(data: bytes, offsets: np.ndarray) -> bytes:
+    """The message records at `offsets` of a chunk's `data`, joined in order.
+
+    Raises:
+        ValueError: an offset is not the start of a message record inside `data`.
+    """
+    buf = np.frombuffer(data, np.uint8)
+    if int(offsets[0]) < 0 or int(offsets[-1]) + 9 > buf.size:
+        msg = "a message index points outside its chunk"
+        raise ValueError(msg)
+    if np.any(buf[offsets] != Opcode.MESSAGE):
+        msg = "a message index points at a record that is not a message"
+        raise ValueError(msg)
+    lengths = gather(buf, offsets + 1, "<u8").astype(np.uint64)
+    if int(lengths.max()) > buf.size:
+        msg = "a message record runs past the end of its chunk"
+        raise ValueError(msg)
+    ends = offsets + 9 + lengths.astype(np.int64)
+    if int(ends[-1]) > buf.size or np.any(offsets[1:] < ends[:-1]):
+        msg = "message records overlap or run past the end of their chunk"
+        raise ValueError(msg)
+    breaks = np.flatnonzero(offsets[1:] != ends[:-1]) + 1  # runs of adjacent records
+    starts = offsets[np.concatenate(([0], breaks))].tolist()
+    stops = ends[np.concatenate((breaks - 1, [ends.size - 1]))].tolist()
+    return b"".join([data[a:b] for a, b in zip(starts, stops, strict=True)])
 
 
 PREFIX_SHARE = 0.5
-"""A chunk whose needed part is longer than this share of it is read whole."""
+"""A chunk whose needed part is longer than this share of it is decompressed whole."""
 
 
 class _Source:

@@ -74,6 +74,13 @@ class PartialRead:
     partly_read_chunks: int = 0
     """Chunks read only up to their last needed message (their CRC, over all of a chunk's
     data, could not be checked)."""
+    picked_chunks: int = 0
+    """Chunks decompressed whole and checked against their CRC, of which only the needed
+    messages' records were used: their compressed data is not in `ranges`."""
+    picked_bytes: int = 0
+    """Compressed data of the picked chunks, read and decompressed but not hashed [bytes]."""
+    picked_sha256: str = ""
+    """SHA-256 of the records used from the picked chunks, decompressed, in file order."""
 
 
 @dataclass(frozen=True)

@@ -95,7 +95,11 @@ def input_identity(analysis: Analysis) -> dict[str, dict[str, Any]]:
     everything from the summary section to the end of the file. ``data_section_crc32`` is
     the CRC the writer recorded for the whole data section (not checked: that would read
     the skipped bytes); ``partly_read_chunks`` counts the chunks read in part, whose own CRC
-    could not be checked either.
+    could not be checked either. A chunk with frames amid the needed messages is
+    decompressed whole and checked against its CRC (``picked_chunks``); only its header and
+    message indexes are in ``ranges``, and ``picked_sha256`` is the SHA-256 of the message
+    records used from such chunks, decompressed and joined in file order: the compressed
+    frames (``picked_bytes``) are decompressed but not hashed.
     """
     partial = analysis.log.partial_read
     if partial is None:
@@ -110,6 +114,9 @@ def input_identity(analysis: Analysis) -> dict[str, dict[str, Any]]:
             "data_section_crc32": partial.data_section_crc,
             "skipped_topics": list(partial.skipped_topics),
             "partly_read_chunks": partial.partly_read_chunks,
+            "picked_chunks": partial.picked_chunks,
+            "picked_bytes": partial.picked_bytes,
+            "picked_sha256": partial.picked_sha256 or None,
         }
     }
 
