@@ -3,7 +3,9 @@
 import importlib.metadata
 import subprocess
 import sys
+from pathlib import Path
 
+import pytest
 import trfc
 from trfc.version import __version__
 
@@ -29,3 +31,31 @@ def test_help_imports_no_heavy_library():
 
 def test_the_version_literal_is_the_installed_one():
     assert trfc.__version__ == __version__ == importlib.metadata.version("trfc")
+
+
+ANALYZE_HEAVY = ("scipy.signal", "scipy.linalg", "scipy.stats", "plotly", "viser", "dask")
+"""What `trfc analyze` does not import (issue 16: scipy.signal alone cost 0.6-1 s)."""
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".mcap"])
+def test_analyze_imports_no_scipy_subpackage(tmp_path, suffix):
+    log = tmp_path / f"drive{suffix}"
+    trfc_command = str(Path(sys.executable).with_name("trfc"))
+    subprocess.run(
+        [trfc_command, "simulate", str(log), "--scenario", "paper", "--duration", "6"],
+        check=True,
+        capture_output=True,
+    )
+    code = (
+        "import sys\nfrom trfc.cli.app import app\n"
+        "try:\n    app(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
+        f"print('loaded:' + ','.join(m for m in {ANALYZE_HEAVY!r} if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, "analyze", str(log), "-o", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert (tmp_path / "out" / "summary.json").exists()  # the analysis ran
+    assert out.stdout.strip().endswith("loaded:")
