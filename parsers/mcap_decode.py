@@ -18,8 +18,6 @@ from typing import Any
 
 import numpy as np
 from mcap.records import Channel, Schema
-from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
-from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 from trfc.errors import ChannelError, LogFormatError
 from trfc.parsers.channels import ChannelMap, ChannelSpec
 from trfc.parsers.fieldpath import FieldPath, extract, field_names, format_field_path
@@ -265,7 +263,15 @@ def _reason(err: BaseException) -> str:
 
 def _new_decoder(encoding: str, schema: Schema | None) -> Decoder:
     """A decoder from a fresh factory: the libraries' factories cache by schema id."""
-    factory = Ros2DecoderFactory() if encoding == "cdr" else ProtobufDecoderFactory()
+    # imported here: protobuf and mcap_ros2 cost start-up time a JSON or CSV log never needs
+    if encoding == "cdr":
+        from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory  # noqa: PLC0415
+
+        factory: Ros2DecoderFactory | ProtobufDecoderFactory = Ros2DecoderFactory()
+    else:
+        from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory  # noqa: PLC0415
+
+        factory = ProtobufDecoderFactory()
     with contextlib.redirect_stderr(io.StringIO()):  # mcap_ros2 prints, then raises: one line
         decoder = factory.decoder_for(encoding, schema)
     if decoder is None:

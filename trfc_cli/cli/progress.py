@@ -6,9 +6,6 @@ import contextlib
 import sys
 from collections.abc import Callable, Iterator, Sequence
 
-from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
 
 @contextlib.contextmanager
 def steps(names: Sequence[str], *, label: str) -> Iterator[Callable[[str], None]]:
@@ -16,6 +13,9 @@ def steps(names: Sequence[str], *, label: str) -> Iterator[Callable[[str], None]
     if not sys.stderr.isatty():
         yield lambda _name: None
         return
+    from rich.console import Console  # noqa: PLC0415 - only for a terminal (start-up time)
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn  # noqa: PLC0415
+
     console = Console(stderr=True)
     columns = (
         TextColumn(f"{label} [progress.description]{{task.description}}"),
