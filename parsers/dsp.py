@@ -21,6 +21,7 @@ import importlib
 import importlib.util
 import math
 import sys
+import threading
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -32,12 +33,22 @@ FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 
 
-@functools.cache
+_LOADING = threading.Lock()
+"""Held while a compiled module loads: identify's threads filter at the same time, and a
+module is in sys.modules before its initialisation has finished."""
+
+
 def _compiled(name: str, package: str = "signal") -> ModuleType:
     """The compiled module `name` of `scipy.<package>`, without running its ``__init__``.
 
     Registered under its full name, so a later ``import scipy.signal`` reuses it.
     """
+    with _LOADING:
+        return _load(name, package)
+
+
+@functools.cache
+def _load(name: str, package: str) -> ModuleType:
     full = f"scipy.{package}.{name}"
     if full in sys.modules:
         return sys.modules[full]
@@ -51,8 +62,8 @@ def _compiled(name: str, package: str = "signal") -> ModuleType:
     if spec is None or spec.loader is None:  # a scipy laid out differently: its public path
         return importlib.import_module(full)
     module = importlib.util.module_from_spec(spec)
-    sys.modules[full] = module
     spec.loader.exec_module(module)
+    sys.modules[full] = module  # only once initialised: no thread can see it half-made
     return module
 
 

@@ -43,7 +43,7 @@ def test_zero_phase_filter_refuses_a_signal_shorter_than_its_padding():
     sos = dsp.butter_lowpass_sos(6, 10.0, 100.0)  # 3 sections: 3 * 7 taps of padding
     with pytest.raises(ValueError, match="greater than padlen, which is 21") as mine:
         dsp.sosfiltfilt(sos, np.ones(21))
-    with pytest.raises(ValueError) as scipy_error:
+    with pytest.raises(ValueError, match="padlen") as scipy_error:
         signal.sosfiltfilt(sos, np.ones(21))
     assert str(mine.value) == str(scipy_error.value)  # callers may match scipy's message
 
@@ -132,3 +132,29 @@ def test_the_compiled_loops_load_without_scipy_signal(tmp_path):
         ]
     )
     assert_array_equal(np.load(out), expected)
+
+
+def test_threads_filtering_at_once_load_the_compiled_loops_once():
+    """identify's threads filter at the same time, each possibly the first to load a loop.
+
+    Seen once under load before the lock: a thread took the module another thread had
+    registered but not yet initialised (AttributeError: no attribute '_sosfilt'). The race
+    is rare; this runs 16 threads released at once in three fresh interpreters.
+    """
+    code = (
+        "import sys, threading, numpy as np\nfrom trfc.parsers import dsp\n"
+        "sys.setswitchinterval(1e-6)\n"  # threads switch as often as they can
+        "x = np.ones(200); sos = dsp.butter_lowpass_sos(4, 10.0, 100.0)\n"
+        "barrier, errors = threading.Barrier(16), []\n"
+        "def run():\n    barrier.wait()\n    try:\n"
+        "        dsp._compiled('_sosfilt')._sosfilt, dsp._compiled('_sigtools')._linear_filter\n"
+        "        dsp.sosfiltfilt(sos, x); dsp.lfilter([1.0], [1.0, -0.5], x)\n"
+        "    except Exception as err:\n        errors.append(repr(err))\n"
+        "threads = [threading.Thread(target=run) for _ in range(16)]\n"
+        "[t.start() for t in threads]; [t.join() for t in threads]\nprint(errors)"
+    )
+    for _ in range(3):  # fresh interpreters: the loops load anew in each
+        run = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, check=True
+        )
+        assert run.stdout.strip() == "[]"
