@@ -8,11 +8,14 @@
    message offsets from the message index records (numpy), and one msgspec call per
    channel and chunk on the payloads joined into one JSON array.
 2. Selective reading of a bag with a large unmapped camera topic against the same drive
-   without it (the selective floor with decoding: the same messages, nothing else), and
-   against a floor without decoding (summary, chunk indexes, only the chunks that hold
-   mapped channels, decompressed). Two layouts: frames in chunks of their own, and frames
-   in the chunks of the signals (what the mcap library's writer does).
-3. Start-up: `trfc --help` and `trfc analyze` of a 60 s log, as subprocesses.
+   without it, and against each layout's floor (summary, chunk indexes, the chunks that
+   hold mapped channels decompressed, the mapped records picked by the message index; no
+   decoding) plus the light bag's decoding. Three layouts: frames in chunks of their own,
+   each frame closing the signals' chunk, several frames amid the signals in each chunk
+   (the mcap library writer's default). Target lines: the last table of section 2.
+3. Start-up: `trfc --help` and `trfc analyze` of 60 s CSV and JSON MCAP logs made by
+   `trfc simulate`, as subprocesses, against `python -c "import numpy"`. Target lines:
+   the table of section 3 (wall against 0.2 s and 0.8 s; CPU for a loaded machine).
 4. BLAS threads and the thread pool: identify() with BLAS threads limited and the
    subsystems and methods in parallel, against one thread and default BLAS threads.
 
@@ -380,14 +383,21 @@ def bench_startup(tmp: Path, minutes: int, repeats: int) -> None:
             walls[label].append(wall)
             cpus[label].append(cpu)
     base = statistics.median(walls['python -c "import numpy" (baseline)'])
-    print("| command | wall [s] | CPU [s] | wall / baseline | target wall [s] | met |")
-    print("|---|---|---|---|---|---|")
+    base_cpu = statistics.median(cpus['python -c "import numpy" (baseline)'])
+    print(
+        "| command | wall [s] | CPU [s] | wall / baseline | CPU / baseline "
+        "| target wall [s] | met |"
+    )
+    print("|---|---|---|---|---|---|---|")
     for label in cases:
         wall, cpu = statistics.median(walls[label]), statistics.median(cpus[label])
         target = targets.get(label)
         met = "-" if target is None else ("met" if wall <= target else "NOT met")
         shown = "-" if target is None else f"{target:.1f}"
-        print(f"| {label} | {wall:.2f} | {cpu:.2f} | {wall / base:.1f} | {shown} | {met} |")
+        print(
+            f"| {label} | {wall:.2f} | {cpu:.2f} | {wall / base:.1f} | {cpu / base_cpu:.1f} "
+            f"| {shown} | {met} |"
+        )
     probe = (
         "import sys; from trfc.cli.app import main; sys.argv = ['trfc', *sys.argv[1:]]\n"
         "try:\n    main()\nexcept SystemExit:\n    pass\n"

@@ -1,16 +1,23 @@
-"""Selective MCAP reading: only the chunks that hold channels trfc needs, found in the summary.
+"""Selective MCAP reading: only what the channels trfc needs occupy, found in the summary.
 
 A bag with a camera topic is mostly camera bytes that trfc never decodes. When the file
 has an intact summary (its CRC checks) with chunk indexes that list each chunk's channels,
-the chunks holding none of the needed channels are not read at all. Needed are the mapped
-topics with a channel map; without one, every channel except those that cannot carry a
-canonical signal (an encoding trfc does not decode, or a ROS 2 schema with no numeric field
-named like a canonical signal on a topic not named like one).
+the chunks holding none of the needed channels are not read at all. A chunk that holds
+both is read in part: up to its last needed message when that comes early (a frame
+closing the chunk), else decompressed whole, checked against its CRC, and only the needed
+messages' records, found by the chunk's message indexes, handed to the reader (frames amid
+the signals). Needed are the mapped topics with a channel map; without one, every channel
+except those that cannot carry a canonical signal (an encoding trfc does not decode, or a
+ROS 2 schema with no numeric field named like a canonical signal on a topic not named
+like one).
 
-The input identity of such a read (`PartialRead`) is the SHA-256 of the bytes read, with
-the byte ranges it covers, the file size and the data-section CRC the writer recorded.
-Anything unexpected (no summary, a damaged one, no chunk indexes, nothing to skip) returns
-None and `read_mcap` does its linear pass over the whole file.
+The input identity of such a read (`PartialRead`) is the SHA-256 of the bytes read as they
+are (magic, whole chunks, headers and message indexes, prefixes, summary), with the byte
+ranges it covers, the file size and the data-section CRC the writer recorded, and the
+SHA-256 of the records picked from chunks decompressed whole (their frames are not
+hashed). Anything unexpected (no summary, a damaged one, no chunk indexes, nothing to
+skip, a message index that does not match its chunk) returns None or raises, and
+`read_mcap` does its linear pass over the whole file.
 """
 
 from __future__ import annotations
