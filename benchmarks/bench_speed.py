@@ -8,11 +8,14 @@
    message offsets from the message index records (numpy), and one msgspec call per
    channel and chunk on the payloads joined into one JSON array.
 2. Selective reading of a bag with a large unmapped camera topic against the same drive
-   without it (the selective floor with decoding: the same messages, nothing else), and
-   against a floor without decoding (summary, chunk indexes, only the chunks that hold
-   mapped channels, decompressed). Two layouts: frames in chunks of their own, and frames
-   in the chunks of the signals (what the mcap library's writer does).
-3. Start-up: `trfc --help` and `trfc analyze` of a 60 s log, as subprocesses.
+   without it, and against each layout's floor (summary, chunk indexes, the chunks that
+   hold mapped channels decompressed, the mapped records picked by the message index; no
+   decoding) plus the light bag's decoding. Three layouts: frames in chunks of their own,
+   each frame closing the signals' chunk, several frames amid the signals in each chunk
+   (the mcap library writer's default). Target lines: the last table of section 2.
+3. Start-up: `trfc --help` and `trfc analyze` of 60 s CSV and JSON MCAP logs made by
+   `trfc simulate`, as subprocesses, against `python -c "import numpy"`. Target lines:
+   the table of section 3 (wall against 0.2 s and 0.8 s; CPU for a loaded machine).
 4. BLAS threads and the thread pool: identify() with BLAS threads limited and the
    subsystems and methods in parallel, against one thread and default BLAS threads.
 
@@ -217,19 +220,40 @@ def heavy_bag(light: Path, heavy: Path, *, layout: str, frame_bytes: int, rate_h
 
 
 def selective_floor(path: Path, topics: set[str]) -> int:
-    """Summary, then only the chunks that hold `topics`, read and decompressed: no decoding."""
+    """The least work of reading `topics`: no decoding, no CRC, no hashing.
+
+    The summary and chunk indexes, then each chunk holding a mapped channel read and
+    decompressed; from a chunk that also holds other channels, the mapped messages'
+    records picked by its message indexes (numpy). Returns the bytes kept.
+    """
     total = 0
     with path.open("rb") as f:
         summary = read_summary(f, path.stat().st_size)
         wanted = {cid for cid, c in summary.channels.items() if c.topic in topics}
         for index in summary.chunks:
-            if wanted & set(index.message_index_offsets):
-                f.seek(index.chunk_start_offset + 9)
-                chunk = Chunk.read(ReadDataStream(io.BytesIO(f.read(index.chunk_length - 9))))
-                data = zstandard.ZstdDecompressor().decompress(
-                    chunk.data, max_output_size=chunk.uncompressed_size
-                )
+            if not wanted & set(index.message_index_offsets):
+                continue
+            f.seek(index.chunk_start_offset + 9)
+            chunk = Chunk.read(ReadDataStream(io.BytesIO(f.read(index.chunk_length - 9))))
+            data = zstandard.ZstdDecompressor().decompress(
+                chunk.data, max_output_size=chunk.uncompressed_size
+            )
+            if not set(index.message_index_offsets) - wanted:
                 total += len(data)
+                continue
+            first = min(index.message_index_offsets.values())
+            f.seek(first)
+            raw = f.read(index.message_index_length)
+            found = []
+            for cid in wanted & set(index.message_index_offsets):
+                at = index.message_index_offsets[cid] - first
+                pairs = int.from_bytes(raw[at + 11 : at + 15], "little") // 16
+                found.append(np.frombuffer(raw, "<u8", 2 * pairs, at + 15)[1::2])
+            offsets = np.sort(np.concatenate(found).astype(np.int64))
+            buf = np.frombuffer(data, np.uint8)
+            lengths = mcap_records.gather(buf, offsets + 1, "<u8").astype(np.int64) + 9
+            starts = np.repeat(offsets - np.concatenate(([0], np.cumsum(lengths)[:-1])), lengths)
+            total += buf[starts + np.arange(int(lengths.sum()))].size
     return total
 
 
@@ -279,86 +303,134 @@ def bench_selective(tmp: Path, minutes: int, repeats: int) -> None:
             print(f"{name}: read whole")
             continue
         print(
-            f"{name}: read {partial.bytes_read / 1e6:.1f} of {partial.file_size / 1e6:.0f} MB "
-            f"({partial.partly_read_chunks} chunks in part); identity = SHA-256 of those bytes"
+            f"{name}: hashed {partial.bytes_read / 1e6:.1f} of {partial.file_size / 1e6:.0f} MB "
+            f"(identity: SHA-256 of those bytes); {partial.partly_read_chunks} chunks read up to "
+            f"their last needed message; {partial.picked_chunks} chunks decompressed whole, "
+            f"CRC-checked and their needed records picked ({partial.picked_bytes / 1e6:.0f} MB "
+            "compressed, not hashed; their records' SHA-256 stated)"
         )
+    print(
+        "\nfloor with decoding = the light bag's read + (this layout's floor - the light "
+        "bag's floor): decoding the same messages, plus reading and decompressing what the "
+        "layout forces to be decompressed; likewise for analyze\n"
+    )
+    print(
+        "| layout | read / light read | read / floor with decoding (target <= 1.5) "
+        "| analyze / light analyze (target <= 1.2) | analyze floor / light analyze |"
+    )
+    print("|---|---|---|---|---|")
     for name in ("own", "closing", "mixed"):
-        read_ratio = t[f"read {name}"] / t["read light"]
+        extra = t[f"floor {name}"] - t["floor light"]
+        read_floor = t["read light"] + extra
+        analyze_floor = t["analyze light"] + extra
+        read_ratio = t[f"read {name}"] / read_floor
         analyze_ratio = t[f"analyze {name}"] / t["analyze light"]
-        ok = read_ratio <= 1.5 and analyze_ratio <= 1.2
+        inherent = analyze_floor / t["analyze light"]
         print(
-            f"{name}: read {read_ratio:.2f}x the light bag's (the selective floor with decoding: "
-            f"the same messages without the camera; target <= 1.5x), analyze {analyze_ratio:.2f}x "
-            f"(target <= 1.2x): {'met' if ok else 'NOT met'}"
+            f"| {name} | {t[f'read {name}'] / t['read light']:.2f} | {read_ratio:.2f} "
+            f"({'met' if read_ratio <= 1.5 else 'NOT met'}) | {analyze_ratio:.2f} "
+            f"({'met' if analyze_ratio <= 1.2 else 'NOT met'}) | {inherent:.2f}"
+            f"{' (the floor itself exceeds 1.2)' if inherent > 1.2 else ''} |"
         )
     print()
 
 
-def run_cli(args: list[str]) -> tuple[float, float]:
-    """Wall and CPU time [s] of `trfc ARGS` as a subprocess."""
+def timed_run(command: list[str]) -> tuple[float, float]:
+    """Wall and CPU time [s] of `command` as a subprocess (its output discarded)."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    subprocess.run(  # noqa: S603 - our own command
-        [str(Path(sys.executable).with_name("trfc")), *args], check=True, capture_output=True
-    )
+    subprocess.run(command, check=True, capture_output=True)  # noqa: S603 - our own commands
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
+HEAVY_MODULES = ("scipy.signal", "scipy.linalg", "scipy.stats", "plotly", "viser", "dask")
+"""Modules `trfc analyze` no longer imports (issue 16, target 5)."""
+
+
 def bench_startup(tmp: Path, minutes: int, repeats: int) -> None:
+    """`trfc --help` and `trfc analyze` of 60 s logs made by `trfc simulate`, as subprocesses."""
     del minutes
-    print("## 3. Start-up\n")
-    log = tmp / "short-60s.mcap"
-    if not log.exists():
-        write_drive(hour_like_drive(1), log, encoding="ros2", scenario=None)
+    print("## 3. Start-up: trfc --help, and trfc analyze of a 60 s log from trfc simulate\n")
+    trfc = str(Path(sys.executable).with_name("trfc"))
+    logs = {"CSV": tmp / "short-60s.csv", "JSON MCAP": tmp / "short-60s.mcap"}
+    for log in logs.values():
+        if not log.exists():
+            timed_run([trfc, "simulate", str(log), "--scenario", "paper", "--duration", "60"])
     out = tmp / "short-out"
-    cases = {
-        "trfc --help": ["--help"],
-        "trfc analyze (60 s ROS 2 MCAP)": ["analyze", str(log), "-o", str(out), "--force"],
-        "python -c pass": None,
+    cases: dict[str, list[str]] = {
+        'python -c "import numpy" (baseline)': [sys.executable, "-c", "import numpy"],
+        "trfc --help": [trfc, "--help"],
     }
-    rows = {}
-    print(load() + "\n")
-    for label, args in cases.items():
-        walls, cpus = [], []
-        for _ in range(max(repeats, 3)):
-            if args is None:
-                before = resource.getrusage(resource.RUSAGE_CHILDREN)
-                start = time.perf_counter()
-                subprocess.run([sys.executable, "-c", "pass"], check=True)
-                walls.append(time.perf_counter() - start)
-                after = resource.getrusage(resource.RUSAGE_CHILDREN)
-                cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
-            else:
-                wall, cpu = run_cli(args)
-                walls.append(wall)
-                cpus.append(cpu)
-        rows[label] = (statistics.median(walls), statistics.median(cpus))
-    print("| command | wall [s] | CPU [s] | target |")
-    print("|---|---|---|---|")
-    targets = {"trfc --help": 0.2, "trfc analyze (60 s ROS 2 MCAP)": 0.8}
-    for label, (wall, cpu) in rows.items():
-        print(f"| {label} | {wall:.2f} | {cpu:.2f} | {targets.get(label, '-')} |")
+    for kind, log in logs.items():
+        cases[f"trfc analyze (60 s {kind})"] = [
+            trfc,
+            "analyze",
+            str(log),
+            "-o",
+            str(out),
+            "--force",
+        ]
+    targets = {"trfc --help": 0.2} | {k: 0.8 for k in cases if k.startswith("trfc analyze")}
+    runs = max(repeats, 5)
+    print(f"{load()}; median of {runs} runs each, interleaved\n")
+    walls: dict[str, list[float]] = {k: [] for k in cases}
+    cpus: dict[str, list[float]] = {k: [] for k in cases}
+    for _ in range(runs):
+        for label, command in cases.items():
+            wall, cpu = timed_run(command)
+            walls[label].append(wall)
+            cpus[label].append(cpu)
+    base = statistics.median(walls['python -c "import numpy" (baseline)'])
+    base_cpu = statistics.median(cpus['python -c "import numpy" (baseline)'])
+    print(
+        "| command | wall [s] | CPU [s] | wall / baseline | CPU / baseline "
+        "| target wall [s] | met |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for label in cases:
+        wall, cpu = statistics.median(walls[label]), statistics.median(cpus[label])
+        target = targets.get(label)
+        met = "-" if target is None else ("met" if wall <= target else "NOT met")
+        shown = "-" if target is None else f"{target:.1f}"
+        print(
+            f"| {label} | {wall:.2f} | {cpu:.2f} | {wall / base:.1f} | {cpu / base_cpu:.1f} "
+            f"| {shown} | {met} |"
+        )
+    probe = (
+        "import sys; from trfc.cli.app import main; sys.argv = ['trfc', *sys.argv[1:]]\n"
+        "try:\n    main()\nexcept SystemExit:\n    pass\n"
+        f"print(' '.join(m for m in {HEAVY_MODULES!r} if m in sys.modules) or 'none')"
+    )
+    heavy = subprocess.run(  # noqa: S603 - our own interpreter
+        [sys.executable, "-c", probe, "analyze", str(logs["CSV"]), "-o", str(out), "--force"],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.split("\n")[-2]
+    print(f"\nheavy modules imported by trfc analyze: {heavy} (of {', '.join(HEAVY_MODULES)})")
     imports = {}
-    for module in ("typer", "numpy", "scipy.signal", "pandas", "pyarrow.parquet"):
+    for module in ("typer", "pandas", "pyarrow.parquet", "scipy.signal"):
         code = (
-            f"import time; t = time.perf_counter(); import {module}; print(time.perf_counter() - t)"
+            "import time, numpy; t = time.process_time(); "
+            f"import {module}; print(time.process_time() - t)"
         )
         imports[module] = statistics.median(
-            float(
-                subprocess.run(  # noqa: S603 - our own interpreter
-                    [sys.executable, "-c", code], check=True, capture_output=True, text=True
-                ).stdout
-            )
-            for _ in range(3)
+            float(timed_run_output([sys.executable, "-c", code])) for _ in range(3)
         )
     print(
-        "\nimport times [s] (each alone, fresh interpreter): "
+        "import CPU [s] after numpy (each alone, fresh interpreter): "
         + ", ".join(f"{m} {v:.2f}" for m, v in imports.items())
+        + " (scipy.signal no longer imported)"
     )
     shutil.rmtree(out, ignore_errors=True)
     print()
+
+
+def timed_run_output(command: list[str]) -> str:
+    """Standard output of `command`."""
+    return subprocess.run(command, check=True, capture_output=True, text=True).stdout  # noqa: S603
 
 
 def bench_threads(tmp: Path, minutes: int, repeats: int) -> None:

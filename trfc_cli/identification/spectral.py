@@ -16,7 +16,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
-from scipy import fft, signal
 from trfc.identification.lsq import batched_lstsq, batched_theta
 from trfc.identification.modes import (
     Flag,
@@ -28,6 +27,7 @@ from trfc.identification.modes import (
 )
 from trfc.identification.settings import SubsystemSettings
 from trfc.identification.windows import Windows
+from trfc.parsers import dsp
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -75,7 +75,7 @@ def spectral_track(
     lo, hi = settings.band_hz
     band = (freq >= lo) & (freq <= hi)
     f_band = freq[band]
-    taper = signal.get_window("hann", nperseg)
+    taper = dsp.hann(nperseg)
     n = windows.end_s.size
     f0, std, zeta, quality = (np.full(n, np.nan) for _ in range(4))
     theta, cov_a = np.full((n, 4), np.nan), np.full((n, 2, 2), np.nan)  # [a1, a0, b1, b0]
@@ -212,12 +212,12 @@ def welch_spectra(
     noverlap = nperseg // 2
     hop = nperseg - noverlap
     count = (u.size - noverlap) // hop
-    taper = signal.get_window("hann", nperseg)
+    taper = dsp.hann(nperseg)
 
     def segment_spectra(x: FloatArray) -> ComplexArray:
         segments = sliding_window_view(x, nperseg)[::hop][:count]
         segments = segments - segments.mean(axis=1, keepdims=True)
-        return np.asarray(fft.rfft(segments * taper, axis=1), dtype=np.complex128)
+        return np.asarray(np.fft.rfft(segments * taper, axis=1), dtype=np.complex128)
 
     xu, xy = segment_spectra(u), segment_spectra(y)
     scale = np.full(nperseg // 2 + 1, 2.0 / (rate_hz * float(np.sum(taper**2))))
