@@ -127,6 +127,7 @@ def read_csv(
             sources.append(source_stats(col, str(frame[col].dtype), time_s[present]))
     specs = _specs(columns, tcol, channel_map, log=log)
     signals: dict[str, TimeSeries] = {}
+    time_s.flags.writeable = False  # shared by every column without empty cells (below)
     for name, (col, scale) in specs.items():
         values = numeric[col]
         bad = _first_non_numeric(frame[col], values)
@@ -139,10 +140,12 @@ def read_csv(
         if not keep.any():
             raise ChannelError(f"{log}: column {col!r} ({name}) has no values, only empty cells")
         where = f"{col}" + (f" × {scale:g}" if scale != 1.0 else "")
+        # a column without empty cells shares the one read-only time array: a copy per
+        # signal cost a sixth of a 1 kHz log's memory per signal (docs/memory.md)
         signals[name] = TimeSeries(
             name=name,
             unit=CANONICAL_SIGNALS[name].unit,
-            time_s=time_s[keep],
+            time_s=time_s if keep.all() else time_s[keep],
             values=values[keep] * scale,
             source=where,
         )
