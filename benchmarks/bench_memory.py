@@ -223,7 +223,7 @@ def peak_rss_mib(command: list[str]) -> tuple[float, float, int]:
 
 def predicted(points: list[tuple[float, float]], seconds: float) -> float:
     """Peak at `seconds` along the line through the last two measured points [MiB]."""
-    if len(points) < 2:  # noqa: PLR2004 - a line needs two
+    if len(points) < 2:
         return points[-1][1] if points else 0.0
     (t1, m1), (t2, m2) = points[-2], points[-1]
     slope = (m2 - m1) / (t2 - t1) if t2 > t1 else 0.0
@@ -253,7 +253,7 @@ def run_format(cache: Path, base: Path, fmt: str, durations: list[float]) -> Non
             continue
         points.append((seconds, peak))
         print(f"  {label(seconds):>8}  {peak:14.0f}  {cpu:7.1f}")
-    if len(points) < 2:  # noqa: PLR2004
+    if len(points) < 2:
         print(f"{fmt}: fewer than two durations measured, no ratio")
         return
     peaks = [m for _, m in points]
