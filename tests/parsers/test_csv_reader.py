@@ -234,3 +234,20 @@ def test_csv_round_trip_is_exact(tmp_path_factory, values, step):
     sig = read_csv(path).signals["wheel_current"]
     assert_array_equal(sig.values, np.array(values))
     assert_array_equal(sig.time_s, times)
+
+
+def test_full_columns_share_one_read_only_time_array(tmp_path):
+    # A column without empty cells takes the time column's array itself (a copy per signal
+    # was a sixth of a 1 kHz log's memory per signal); one with gaps keeps its own times.
+    path = _write(
+        tmp_path / "a.csv",
+        "time,steer_current,steer_speed,speed\n0.0,1,2,15\n0.01,3,4,\n0.02,5,6,15.5\n",
+    )
+    signals = read_csv(path).signals
+    current, speed_col, vehicle = signals["steer_current"], signals["steer_speed"], signals["speed"]
+    assert current.time_s is speed_col.time_s
+    assert not current.time_s.flags.writeable  # shared: nobody may change it in place
+    assert vehicle.time_s is not current.time_s
+    assert_array_equal(vehicle.time_s, [0.0, 0.02])
+    assert_array_equal(vehicle.values, [15, 15.5])
+    assert_array_equal(speed_col.values, [2, 4, 6])
