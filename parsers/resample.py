@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from scipy import signal
 from trfc.errors import LogFormatError, UsageError
 from trfc.parsers.series import GAP_PERIODS, TimeSeries
+from trfc.parsers.zero_phase import filtered_on_clock
 
 FloatArray = NDArray[np.float64]
 
@@ -127,11 +128,14 @@ def _clean(s: TimeSeries) -> tuple[FloatArray, FloatArray]:
             f"{s.name} has {np.count_nonzero(keep)} finite sample(s) of {s.values.size} "
             f"(the others are NaN or ±inf); at least 2 are needed ({s.source})"
         )
-    t, v = s.time_s[keep], s.values[keep]
-    order = np.argsort(t, kind="stable")
-    t, v = t[order], v[order]
-    first = np.r_[True, np.diff(t) > 0]
-    t, v = t[first], v[first]
+    t, v = s.time_s, s.values
+    if not keep.all():
+        t, v = t[keep], v[keep]
+    if not (np.diff(t) > 0).all():  # a log in order (the usual) is used as it is, no copies
+        order = np.argsort(t, kind="stable")
+        t, v = t[order], v[order]
+        first = np.r_[True, np.diff(t) > 0]
+        t, v = t[first], v[first]
     if t.size < 2:  # noqa: PLR2004
         raise LogFormatError(f"{s.name} has {t.size} usable sample(s); at least 2 are needed")
     return t, v
@@ -156,13 +160,15 @@ def _fill(
     source_rate = 1.0 / source_period
     if source_rate > DECIMATION_MARGIN * rate_hz and t.size > 1:
         m = math.floor((t[-1] - t[0]) * source_rate) + 1
-        grid = t[0] + np.arange(m) / source_rate
-        smooth = np.interp(grid, t, v)
         cutoff = ANTI_ALIAS_FRACTION * rate_hz / 2
         sos = signal.butter(ANTI_ALIAS_ORDER, cutoff, fs=source_rate, output="sos")
         # Odd extension over ten periods of the cut-off lets the edge transients die out.
         padlen = min(round(10 * source_rate / cutoff), m - 1)
-        if padlen > 0:
-            smooth = signal.sosfiltfilt(sos, smooth, padlen=padlen)
-        t, v = grid, smooth
+        if padlen > 0:  # block by block, one copy of the run instead of five (zero_phase)
+            out[lo:hi] = filtered_on_clock(
+                clock[lo:hi], t, v, source_rate_hz=source_rate, sos=sos, padlen=padlen
+            )
+            return
+        grid = t[0] + np.arange(m) / source_rate
+        t, v = grid, np.interp(grid, t, v)
     out[lo:hi] = np.interp(clock[lo:hi], t, v)

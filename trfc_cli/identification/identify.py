@@ -335,17 +335,10 @@ def _base_flags(
     flags = np.zeros(n, dtype=np.int64)
     flags[~windows.covered] |= Flag.NOT_COVERED
     cov = windows.covered
-    framed_u = windows.frame(u)
     gap = np.zeros(n, dtype=bool)
-    gap[cov] = ~(np.isfinite(framed_u).all(axis=1) & np.isfinite(windows.frame(y)).all(axis=1))
-    flags[gap] |= Flag.GAP
     input_std = np.full(n, np.nan)
-    finite = np.isfinite(framed_u)
-    count = finite.sum(axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean_u = np.where(finite, framed_u, 0.0).sum(axis=1) / count
-        spread = np.where(finite, framed_u - mean_u[:, None], 0.0)
-        input_std[cov] = np.where(count > 1, np.sqrt((spread**2).sum(axis=1) / count), np.nan)
+    gap[cov], input_std[cov] = _gap_and_spread(u, y, windows)
+    flags[gap] |= Flag.GAP
     good = cov & ~gap
     threshold = math.nan
     if good.any():
@@ -358,7 +351,9 @@ def _base_flags(
     worst = mean = slope = None
     if yaw is not None:
         worst = np.full(n, np.nan)
-        worst[cov] = np.nanmax(np.abs(windows.frame(yaw)), axis=1)
+        worst[cov] = np.concatenate(
+            [np.nanmax(np.abs(part.frame(yaw)), axis=1) for part in _parts(windows)] or [[]]
+        )
         flags[cov & (worst > settings.max_yaw_rate)] |= Flag.NOT_STRAIGHT
     speed = _on_clock(data.signals.get("speed"), clock_s)
     if speed is not None:
@@ -368,6 +363,42 @@ def _base_flags(
     if cornering is not None:
         flags[_touches(cornering, windows, settings)] |= Flag.IN_CURVE
     return flags, Gates(input_std, threshold, worst, mean, slope)
+
+
+FRAME_ROWS = 4096
+"""Windows framed at once by the shared gates (each row is reduced on its own, so the
+results do not depend on it; a frame of every window of a 1-hour log took 58 MiB)."""
+
+
+def _parts(windows: Windows) -> Iterator[Windows]:
+    """The covered windows, `FRAME_ROWS` at a time, in order."""
+    covered = np.flatnonzero(windows.covered)
+    for lo in range(0, covered.size, FRAME_ROWS):
+        rows = covered[lo : lo + FRAME_ROWS]
+        yield Windows(windows.end_s[rows], windows.start_index[rows], windows.length)
+
+
+def _gap_and_spread(
+    u: FloatArray, y: FloatArray, windows: Windows
+) -> tuple[NDArray[np.bool_], FloatArray]:
+    """Per covered window: whether `u` or `y` misses a sample, and the spread of `u`.
+
+    The spread is the standard deviation of the finite samples of `u` [A] (NaN with fewer
+    than two).
+    """
+    gaps: list[NDArray[np.bool_]] = [np.empty(0, dtype=bool)]
+    spreads: list[FloatArray] = [np.empty(0)]
+    for part in _parts(windows):
+        framed_u = part.frame(u)
+        finite = np.isfinite(framed_u)
+        whole = finite.all(axis=1) & np.isfinite(part.frame(y)).all(axis=1)
+        gaps.append(np.asarray(~whole, dtype=bool))
+        count = finite.sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean_u = np.where(finite, framed_u, 0.0).sum(axis=1) / count
+            spread = np.where(finite, framed_u - mean_u[:, None], 0.0)
+            spreads.append(np.where(count > 1, np.sqrt((spread**2).sum(axis=1) / count), np.nan))
+    return np.concatenate(gaps), np.concatenate(spreads)
 
 
 def _unsteady(

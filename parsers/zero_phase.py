@@ -1,0 +1,104 @@
+"""Anti-alias a fast run and interpolate it onto a slower clock, block by block.
+
+The same numbers as ``np.interp(clock, grid, sosfiltfilt(sos, np.interp(grid, t, v),
+padlen=padlen))`` with ``grid = t[0] + arange(m) / rate`` (what `resample` did in one pass),
+bit for bit, but holding one array of the run's length instead of five: the uniform grid
+and its interpolated values are made a block at a time, the forward pass of the filter runs
+over them with its state carried from block to block (a causal filter computes the same
+numbers whatever the blocks), its output is the one buffer, and the backward pass runs over
+that buffer from its end, in place. A 1-hour 1 kHz run held 144 MiB of such copies at once.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import signal
+
+FloatArray = NDArray[np.float64]
+
+BLOCK = 1 << 16
+"""Samples per block of the grid and of the clock."""
+
+
+def filtered_on_clock(
+    clock: FloatArray,
+    t: FloatArray,
+    v: FloatArray,
+    *,
+    source_rate_hz: float,
+    sos: FloatArray,
+    padlen: int,
+    block: int = BLOCK,
+) -> FloatArray:
+    """The run (t [s], v) anti-aliased by `sos` forward and backward, at `clock` [s].
+
+    The run goes onto a uniform grid at `source_rate_hz` from t[0], is low-passed as
+    `scipy.signal.sosfiltfilt` does (odd extension of `padlen` samples) and linearly
+    interpolated at `clock`.
+
+    `padlen` must be smaller than the grid's length, as sosfiltfilt requires.
+    """
+    m = math.floor((t[-1] - t[0]) * source_rate_hz) + 1
+    start = t[0]
+
+    def grid(a: int, b: int) -> FloatArray:
+        return np.asarray(start + np.arange(a, b) / source_rate_hz)
+
+    def smooth(a: int, b: int) -> FloatArray:
+        return np.asarray(np.interp(grid(a, b), t, v))
+
+    filtered = _filtfilt(sos, smooth, m, padlen=padlen, block=block)
+    out = np.empty(clock.size)
+    for lo in range(0, clock.size, block):
+        part = clock[lo : lo + block]
+        # the grid points around this part of the clock, with a margin for round-off
+        first = max(math.floor((part[0] - start) * source_rate_hz) - 2, 0)
+        last = min(math.ceil((part[-1] - start) * source_rate_hz) + 3, m)
+        out[lo : lo + part.size] = np.interp(part, grid(first, last), filtered[first:last])
+    return out
+
+
+def _filtfilt(
+    sos: FloatArray,
+    values: Callable[[int, int], FloatArray],
+    m: int,
+    *,
+    padlen: int,
+    block: int,
+) -> FloatArray:
+    """`scipy.signal.sosfiltfilt(sos, x, padlen=padlen)` of the `m` samples x, in blocks.
+
+    ``values(a, b)`` gives x[a:b]; one buffer of m + 2 padlen samples is held.
+    """
+    p = padlen
+    zi = signal.sosfilt_zi(sos)
+    buffer = np.empty(m + 2 * p)
+    x0 = values(0, 1)[0]
+    head = values(1, p + 1)  # odd extension: 2 x[0] - x[p], ..., 2 x[0] - x[1]
+    left = 2 * x0 - head[::-1]
+    tail = values(m - 1 - p, m)  # x[m-1-p], ..., x[m-1]
+    right = 2 * tail[-1] - tail[-2::-1]
+    # forward: the state carried across the pieces gives the one-pass numbers
+    state = zi * (left[0] if p > 0 else x0)
+    position = 0
+    middle = (values(a, min(a + block, m)) for a in range(0, m, block))  # made one at a time
+    for piece in itertools.chain([left], middle, [right]):
+        if piece.size == 0:
+            continue
+        buffer[position : position + piece.size], state = signal.sosfilt(sos, piece, zi=state)
+        position += piece.size
+    # backward, from the end, in place: each block is read before it is overwritten
+    state = zi * buffer[-1]
+    end = buffer.size
+    while end > 0:
+        begin = max(end - block, 0)
+        reversed_part = np.ascontiguousarray(buffer[begin:end][::-1])
+        out, state = signal.sosfilt(sos, reversed_part, zi=state)
+        buffer[begin:end] = out[::-1]
+        end = begin
+    return buffer[p : p + m]
