@@ -125,3 +125,26 @@ def test_bad_settings_are_refused():
         STEERING.with_changes(window_s=0.5)
     with pytest.raises(UsageError, match=r"wheel: hop 1 s must be in \(0, window\]"):
         WHEEL.with_changes(hop_s=1.0)
+
+
+def test_gates_framed_in_parts_give_the_same_numbers(base, monkeypatch):
+    # the shared gates frame FRAME_ROWS windows at a time; each window's row is reduced on
+    # its own, so parts of 7 windows give every number bit for bit (a gap and yaw included)
+    import trfc.identification.identify as identify_module  # noqa: PLC0415
+
+    log, _ = base
+    speed = log.signals["wheel_speed"]
+    keep = (speed.time_s < 10.0) | (speed.time_s > 10.3)
+    log = _replace(log, "wheel_speed", speed.values[keep], speed.time_s[keep])
+    assert "yaw_rate" in log.signals
+    whole = identify(log, methods=("ct",))
+    monkeypatch.setattr(identify_module, "FRAME_ROWS", 7)
+    parts = identify(log, methods=("ct",))
+    for name, sub in whole.subsystems.items():
+        other = parts.subsystems[name]
+        for field in ("input_std_a", "yaw_rate_max"):
+            np.testing.assert_array_equal(getattr(other.gates, field), getattr(sub.gates, field))
+        assert other.gates.excitation_threshold_a == sub.gates.excitation_threshold_a
+        np.testing.assert_array_equal(other.tracks["ct"].flags, sub.tracks["ct"].flags)
+        np.testing.assert_array_equal(other.tracks["ct"].f0_hz, sub.tracks["ct"].f0_hz)
+    assert np.any(whole.subsystems["wheel"].tracks["ct"].flags & Flag.GAP)

@@ -1,0 +1,46 @@
+"""The block-by-block anti-alias filter gives sosfiltfilt's numbers, bit for bit."""
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_array_equal
+from scipy import signal
+from trfc.parsers.zero_phase import filtered_on_clock
+
+
+def _one_pass(clock, t, v, *, source_rate_hz, sos, padlen):
+    """What resampling computed before: the whole grid, sosfiltfilt, then interp."""
+    m = math.floor((t[-1] - t[0]) * source_rate_hz) + 1
+    grid = t[0] + np.arange(m) / source_rate_hz
+    smooth = signal.sosfiltfilt(sos, np.interp(grid, t, v), padlen=padlen)
+    return np.interp(clock, grid, smooth)
+
+
+@pytest.mark.parametrize(
+    ("samples", "source_hz", "target_hz", "block"),
+    [
+        (200_000, 1000.0, 250.0, 1 << 16),  # several default blocks, wheel rates
+        (20_000, 250.0, 50.0, 1000),  # steering rates, blocks shorter than the padding
+        (3_000, 1000.0, 250.0, 7),  # tiny blocks
+        (40, 1000.0, 250.0, 5),  # a run shorter than the usual padding
+    ],
+)
+def test_blocks_give_the_one_pass_numbers(samples, source_hz, target_hz, block):
+    rng = np.random.default_rng(samples)
+    # jittered stamps (5 % of a period) and a noisy sine: interpolation and filter both matter
+    t = 3.3 + np.cumsum((1 + 0.05 * rng.standard_normal(samples)) / source_hz)
+    v = np.sin(2 * np.pi * 3 * t) + 0.1 * rng.standard_normal(samples)
+    cutoff = 0.8 * target_hz / 2
+    sos = signal.butter(6, cutoff, fs=source_hz, output="sos")
+    m = math.floor((t[-1] - t[0]) * source_hz) + 1
+    padlen = min(round(10 * source_hz / cutoff), m - 1)
+    clock = 3.0 + np.arange(math.floor((t[-1] - 3.0) * target_hz) + 1) / target_hz
+    clock = clock[(clock >= t[0] - 1e-6 / target_hz) & (clock <= t[-1] + 1e-6 / target_hz)]
+    expected = _one_pass(clock, t, v, source_rate_hz=source_hz, sos=sos, padlen=padlen)
+    got = filtered_on_clock(
+        clock, t, v, source_rate_hz=source_hz, sos=sos, padlen=padlen, block=block
+    )
+    # a causal filter's state carried across blocks computes the same operations in the
+    # same order, and interp reads the same two grid points: equal bit for bit, no tolerance
+    assert_array_equal(got, expected)
