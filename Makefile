@@ -53,6 +53,7 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks.bench_viewer
 	$(BIN)/python -m benchmarks.bench_speed
 	$(BIN)/python -m benchmarks.bench_batch
+	$(BIN)/python -m benchmarks.bench_memory
 
 ## fuzz: the long fuzz campaign of the readers (100,000 inputs; tests/fuzz)
 fuzz: $(STAMP)
