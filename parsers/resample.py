@@ -111,8 +111,9 @@ def to_uniform_clock(
     gaps: list[Gap] = []
     for s, (t, v) in zip(series, cleaned, strict=True):
         out = np.full(n, np.nan)
-        period = float(np.median(np.diff(t)))
-        breaks = np.flatnonzero(np.diff(t) > max_gap_periods * period)
+        steps = np.diff(t)
+        period = float(np.median(steps))
+        breaks = np.flatnonzero(steps > max_gap_periods * period)
         gaps.extend(Gap(s.name, float(t[k]), float(t[k + 1])) for k in breaks)
         for lo, hi in zip(np.r_[0, breaks + 1], np.r_[breaks + 1, t.size], strict=True):
             _fill(out, clock, t[lo:hi], v[lo:hi], source_period=period, rate_hz=rate_hz)
@@ -131,7 +132,7 @@ def _clean(s: TimeSeries) -> tuple[FloatArray, FloatArray]:
     t, v = s.time_s, s.values
     if not keep.all():
         t, v = t[keep], v[keep]
-    if not (np.diff(t) > 0).all():  # a log in order (the usual) is used as it is, no copies
+    if not bool(np.all(t[1:] > t[:-1])):  # a log in order (the usual) is used as is, no copies
         order = np.argsort(t, kind="stable")
         t, v = t[order], v[order]
         first = np.r_[True, np.diff(t) > 0]

@@ -14,9 +14,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
-from scipy import signal
-from trfc.identification.lsq import batched_lstsq
+from scipy import fft, signal
+from trfc.identification.lsq import batched_lstsq, batched_theta
 from trfc.identification.modes import (
     Flag,
     FlagArray,
@@ -81,6 +82,7 @@ def spectral_track(
     flags = base_flags.copy()
     covered = np.flatnonzero(windows.covered)
     frames_u, frames_y = windows.frame(u), windows.frame(y)
+    zeroed_u, zeroed_y = np.nan_to_num(u), np.nan_to_num(y)
     h_rows, c_rows, peaks, proms = [], [], [], []
     for start in range(0, covered.size, CHUNK):
         idx = covered[start : start + CHUNK]
@@ -88,11 +90,21 @@ def spectral_track(
         spoiled = ~(np.isfinite(fu).all(axis=1) & np.isfinite(fy).all(axis=1))
         flags[idx[spoiled]] |= Flag.GAP
         sxx, syy, sxy = _cross_spectra(
-            np.nan_to_num(fu), np.nan_to_num(fy), nperseg=nperseg, step=step, nfft=nfft, taper=taper
+            zeroed_u,
+            zeroed_y,
+            windows.start_index[idx],
+            n_segments=(windows.length - nperseg) // step + 1,
+            nperseg=nperseg,
+            step=step,
+            nfft=nfft,
+            taper=taper,
+            band=band,
         )
         with np.errstate(invalid="ignore", divide="ignore"):
-            h = (sxy / sxx)[:, band]
-            coh = (np.abs(sxy) ** 2 / (sxx * syy))[:, band]
+            # in the column-major layout the band selection gave them before issue 16:
+            # numpy's loops over strided and contiguous arrays round differently
+            h = np.asfortranarray(sxy / sxx)
+            coh = np.asfortranarray(np.abs(sxy) ** 2 / (sxx * syy))
         peak, prominence = _peak(f_band, np.asarray(np.abs(h), dtype=np.float64))
         theta[idx], cov_a[idx] = _fit(
             f_band,
@@ -146,20 +158,76 @@ def _band_mean(coh: FloatArray) -> FloatArray:
 
 
 def _cross_spectra(
-    fu: FloatArray, fy: FloatArray, *, nperseg: int, step: int, nfft: int, taper: FloatArray
+    u: FloatArray,
+    y: FloatArray,
+    window_start: NDArray[np.int64],
+    *,
+    n_segments: int,
+    nperseg: int,
+    step: int,
+    nfft: int,
+    taper: FloatArray,
+    band: NDArray[np.bool_],
 ) -> tuple[FloatArray, FloatArray, ComplexArray]:
-    """Segment-averaged auto and cross spectra per window (constant detrend per segment)."""
-    n_seg = (fu.shape[1] - nperseg) // step + 1
-    index = np.arange(n_seg)[:, None] * step + np.arange(nperseg)[None, :]
-    su, sy = fu[:, index], fy[:, index]  # (windows, segments, nperseg)
-    su = (su - su.mean(axis=2, keepdims=True)) * taper
-    sy = (sy - sy.mean(axis=2, keepdims=True)) * taper
-    xu = np.fft.rfft(su, n=nfft, axis=2)
-    xy = np.fft.rfft(sy, n=nfft, axis=2)
+    """Segment-averaged auto and cross spectra on the band's bins, per window.
+
+    Segments of `nperseg` samples start every `step` samples from each window's start in
+    `u` and `y` (gap-free: NaN set to 0); each has its mean removed (constant detrend). A
+    segment that several windows share (windows a segment hop apart) is transformed once.
+    """
+    starts = window_start[:, None] + step * np.arange(n_segments)[None, :]
+    unique, which = np.unique(starts, return_inverse=True)
+
+    def transformed(x: FloatArray) -> ComplexArray:
+        segments = sliding_window_view(x, nperseg)[unique]
+        # the mean summed sample by sample, as numpy sums it over the strided frames of
+        # the per-window layout this replaces (the results stay bit-identical)
+        total = segments[:, 0].copy()
+        for k in range(1, nperseg):
+            total += segments[:, k]
+        segments = (segments - (total / nperseg)[:, None]) * taper
+        spectra = np.fft.rfft(segments, n=nfft, axis=1)[:, band]
+        return np.asarray(spectra[which.reshape(starts.shape)], dtype=np.complex128)
+
+    xu, xy = transformed(u), transformed(y)  # (windows, segments, band bins)
     sxx = np.mean(np.abs(xu) ** 2, axis=1)
     syy = np.mean(np.abs(xy) ** 2, axis=1)
     sxy = np.mean(np.conj(xu) * xy, axis=1)
     return sxx, syy, sxy
+
+
+def welch_spectra(
+    u: FloatArray, y: FloatArray, *, nperseg: int, rate_hz: float
+) -> tuple[FloatArray, ComplexArray, FloatArray]:
+    """Welch cross spectrum S_uy and auto spectrum S_uu of a gap-free record, one-sided.
+
+    What `scipy.signal.csd` and `scipy.signal.welch` return with their defaults (periodic
+    Hann segments of `nperseg`, half overlap, constant detrend, density scaling), equal to
+    within round-off (about 1e-14 relative), all segments transformed in one batched FFT:
+    scipy transforms them one at a time in Python, 30x slower on an hour-long log.
+
+    Returns:
+        Bin frequencies [Hz], S_uy [output unit · A / Hz] and S_uu [A² / Hz].
+    """
+    noverlap = nperseg // 2
+    hop = nperseg - noverlap
+    count = (u.size - noverlap) // hop
+    taper = signal.get_window("hann", nperseg)
+
+    def segment_spectra(x: FloatArray) -> ComplexArray:
+        segments = sliding_window_view(x, nperseg)[::hop][:count]
+        segments = segments - segments.mean(axis=1, keepdims=True)
+        return np.asarray(fft.rfft(segments * taper, axis=1), dtype=np.complex128)
+
+    xu, xy = segment_spectra(u), segment_spectra(y)
+    scale = np.full(nperseg // 2 + 1, 2.0 / (rate_hz * float(np.sum(taper**2))))
+    scale[0] /= 2
+    if nperseg % 2 == 0:
+        scale[-1] /= 2  # the Nyquist bin, like DC, is not doubled
+    s_uy = np.asarray((np.conj(xu) * xy).mean(axis=0) * scale, dtype=np.complex128)
+    s_uu = np.asarray((xu.real**2 + xu.imag**2).mean(axis=0) * scale, dtype=np.float64)
+    freq = np.asarray(np.fft.rfftfreq(nperseg, d=1.0 / rate_hz), dtype=np.float64)
+    return freq, s_uy, s_uu
 
 
 def _peak(f: FloatArray, magnitude: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -198,15 +266,19 @@ def _fit(
     var_h = (1 - gamma2) * np.abs(h) ** 2 / (2 * n_segments * gamma2) + 1e-30
     w_peak = 2 * np.pi * np.where(np.isfinite(peak_hz), peak_hz, np.sqrt(f[0] * f[-1]))
     a_prev = s**2 + w_peak[:, None] * s + w_peak[:, None] ** 2  # ζ = 0.5 start
-    for _ in range(SK_ITERATIONS + 1):
+    columns = np.stack([-s * h, -h, s * np.ones_like(h), np.ones_like(h)], axis=2)
+    for iteration in range(SK_ITERATIONS + 1):
         weight = 1.0 / np.sqrt(var_h * np.abs(a_prev) ** 2)
-        columns = [-s * h, -h, s * np.ones_like(h), np.ones_like(h)]
-        complex_phi = np.stack(columns, axis=2) * weight[:, :, None]
+        complex_phi = columns * weight[:, :, None]
         complex_target = (s**2 * h) * weight
         phi = np.concatenate([complex_phi.real, complex_phi.imag], axis=1)
         target = np.concatenate([complex_target.real, complex_target.imag], axis=1)
-        fit = batched_lstsq(phi, target, coloured=False)
-        a1, a0 = fit.theta[:, 0], fit.theta[:, 1]
+        if iteration < SK_ITERATIONS:  # only the denominator is carried to the next pass
+            theta = batched_theta(phi, target)
+        else:
+            fit = batched_lstsq(phi, target, coloured=False)
+            theta = fit.theta
+        a1, a0 = theta[:, 0], theta[:, 1]
         a_prev = s**2 + a1[:, None] * s + a0[:, None]
         a_prev = np.where(np.isfinite(a_prev), a_prev, 1.0)
     # Zero-padded and Hann-tapered bins are correlated: widen by the bins per independent one.
