@@ -248,9 +248,9 @@ def sosfiltfilt(sos: FloatArray, x: FloatArray, *, padlen: int | None = None) ->
         msg = f"The length of the input vector x must be greater than padlen, which is {edge}."
         raise ValueError(msg)
     ext = _odd_ext(x, edge) if edge > 0 else x
-    zi = _sosfilt_zi(sos)
-    y, _ = _sosfilt(sos, ext, zi * ext[:1])
-    y, _ = _sosfilt(sos, y[::-1], zi * y[-1:])
+    zi = sosfilt_zi(sos)
+    y, _ = sosfilt(sos, ext, zi * ext[:1])
+    y, _ = sosfilt(sos, y[::-1], zi * y[-1:])
     y = y[::-1]
     return y[edge:-edge] if edge > 0 else y
 
@@ -267,7 +267,7 @@ def _odd_ext(x: FloatArray, n: int) -> FloatArray:
     return np.concatenate((2 * left_end - left_ext, x, 2 * right_end - right_ext))
 
 
-def _sosfilt(sos: FloatArray, x: FloatArray, zi: FloatArray) -> tuple[FloatArray, FloatArray]:
+def sosfilt(sos: FloatArray, x: FloatArray, zi: FloatArray) -> tuple[FloatArray, FloatArray]:
     """`scipy.signal.sosfilt(sos, x, zi=zi)` for a 1-D `x`: (y, final state)."""
     dtype = np.result_type(sos, x, zi)
     state = np.array(zi, dtype=dtype).reshape(1, sos.shape[0], 2)
@@ -276,7 +276,8 @@ def _sosfilt(sos: FloatArray, x: FloatArray, zi: FloatArray) -> tuple[FloatArray
     return y.reshape(-1), state.reshape(sos.shape[0], 2)
 
 
-def _sosfilt_zi(sos: FloatArray) -> FloatArray:
+def sosfilt_zi(sos: FloatArray) -> FloatArray:
+    """`scipy.signal.sosfilt_zi(sos)`: the sections' steady states for a unit step."""
     zi = np.empty((sos.shape[0], 2), dtype=sos.dtype)
     scale = 1.0
     for section in range(sos.shape[0]):
