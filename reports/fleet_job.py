@@ -17,8 +17,15 @@ from trfc.reports.results import write_results
 
 
 def analyze_into(task: LogTask, folder: Path) -> LogOutput:
-    """Analyze `task`'s log and write its results folder into `folder`, as `trfc analyze -o`."""
-    analysis = analyze_log(task.path, channel_map=task.channel_map, settings=task.settings)
+    """Analyze `task`'s log and write its results folder into `folder`, as `trfc analyze -o`.
+
+    In the worker's own thread, without trfc's thread pool and the hashing thread: the
+    cluster runs one log per worker side by side, and a worker using more than its core
+    would take it from the next one (see benchmarks/bench_batch.py).
+    """
+    analysis = analyze_log(
+        task.path, channel_map=task.channel_map, settings=task.settings, threads=1
+    )
     write_results(analysis, folder, force=True, report=task.report)
     return LogOutput(sha256=analysis.input_sha256, rows=fleet_rows(analysis))
 

@@ -120,10 +120,15 @@ def analyze_log(
     channel_map: ChannelMap | None = None,
     settings: AnalysisSettings | None = None,
     on_step: Callable[[str], None] | None = None,
+    threads: int | None = None,
 ) -> Analysis:
     """Identify both subsystems of `log` (a file, or a log already read), estimate μ, tabulate.
 
-    `channel_map` and the reader options of `settings` apply when `log` is a file.
+    `channel_map` and the reader options of `settings` apply when `log` is a file. `threads`
+    is what `identify` runs side by side on (default: one per core), with the file's SHA-256
+    computed meanwhile on a thread of its own; 1 does everything in the calling thread, for
+    a caller that runs many analyses side by side (`trfc batch`'s workers). The results do
+    not depend on it.
 
     Raises:
         UsageError: the main method is not among the methods run.
@@ -143,12 +148,19 @@ def analyze_log(
         path = Path(log)
         data = read_log(path, channel_map=channel_map, **settings.options)
     whole = path is not None and data.partial_read is None
+    hashed = path if whole else None
     with ThreadPoolExecutor(max_workers=1) as pool:  # hashlib and reads release the GIL
-        digest = pool.submit(file_sha256, path) if whole and path is not None else None
+        digest = pool.submit(file_sha256, hashed) if hashed and threads != 1 else None
         identification = identify(
-            data, subsystems=(settings.steering, settings.wheel), methods=methods, on_step=on_step
+            data,
+            subsystems=(settings.steering, settings.wheel),
+            methods=methods,
+            on_step=on_step,
+            workers=threads,
         )
         input_sha256 = digest.result() if digest is not None else None
+    if hashed is not None and digest is None:
+        input_sha256 = file_sha256(hashed)
     if not identification.subsystems:
         reasons = "; ".join(f"{k}: {v}" for k, v in identification.missing.items())
         found = ", ".join(data.signals) or "none"

@@ -57,6 +57,11 @@ def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Client]:
             "distributed.scheduler.allowed-failures": DASK_ALLOWED_FAILURES,
             # one log per single-threaded worker at a time: none waits behind a long one
             "distributed.scheduler.worker-saturation": 1.0,
+            # the nannies' MALLOC_TRIM_THRESHOLD_ also fixes glibc's mmap threshold: each
+            # array over 128 KiB is then mapped fresh and faulted in page by page (4-7x the
+            # page faults of `trfc analyze`, +40-60 % CPU per log): the workers get the
+            # allocator `trfc analyze` has
+            "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
         }
         with dask.config.set(config):
             cluster = LocalCluster(

@@ -2,11 +2,13 @@
 
 import json
 import math
+import threading
 
 import numpy as np
 import pandas as pd
 import pytest
 from trfc.cli.app import app
+from trfc.pipeline.analyze import analyze_log, file_sha256
 from typer.testing import CliRunner
 
 from tests.parsers.logs import write_ros2_mcap
@@ -99,6 +101,20 @@ def test_rerun_gives_identical_files(folder):
         outs.append(out)
     for file in ("results.csv", "results.parquet", "summary.json"):
         assert (outs[0] / file).read_bytes() == (outs[1] / file).read_bytes(), file
+
+
+def test_one_thread_gives_the_same_analysis_without_starting_a_thread(folder, monkeypatch):
+    log = folder / "paper.mcap"
+    pooled = analyze_log(log)  # trfc's thread pool, and the SHA-256 on a thread of its own
+
+    def no_thread(thread):
+        raise AssertionError(f"threads=1 started the thread {thread.name}")
+
+    monkeypatch.setattr(threading.Thread, "start", no_thread)
+    alone = analyze_log(log, threads=1)
+    pd.testing.assert_frame_equal(alone.table, pooled.table)
+    assert alone.segments == pooled.segments
+    assert alone.input_sha256 == pooled.input_sha256 == file_sha256(log)
 
 
 def test_existing_results_are_kept(folder):

@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import os
 import re
 import shutil
 
@@ -29,6 +30,7 @@ from trfc.pipeline.batch_store import (
     results_folder,
     settings_hash,
 )
+from trfc.pipeline.batch_dask import dask_client
 from trfc.reports.fleet_job import analyze_job
 from trfc.reports.results import RESULT_FILES, write_results
 
@@ -285,6 +287,17 @@ def test_a_rerun_skips_what_is_done_and_redoes_failed_and_changed_logs(campaign,
     other = dataclasses.replace(settings, method="arx")
     with pytest.raises(OutputExistsError, match="holds a batch of other settings"):
         run_batch(paths, out, job=analyze_job, settings=other, workers=1)
+
+
+def test_local_workers_have_the_memory_allocator_of_trfc_analyze(monkeypatch):
+    # Dask's nannies set MALLOC_TRIM_THRESHOLD_, which also fixes glibc's mmap threshold:
+    # every large array is then mapped and faulted in afresh, for 40-60 % more CPU per log
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    with dask_client(None, 1) as client:
+        seen = client.run(lambda: (os.environ.get("MALLOC_TRIM_THRESHOLD_"), os.getpid()))
+    ((trim, pid),) = seen.values()
+    assert trim is None
+    assert pid != os.getpid()  # a worker process, not this one
 
 
 def test_a_worker_that_dies_is_retried_once_then_its_log_fails(campaign, tmp_path):
