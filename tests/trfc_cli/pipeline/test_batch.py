@@ -22,6 +22,7 @@ from trfc.pipeline.batch import (
     run_batch,
     run_job,
 )
+from trfc.pipeline.batch_dask import dask_client
 from trfc.pipeline.batch_store import (
     MANIFEST,
     open_out,
@@ -30,7 +31,6 @@ from trfc.pipeline.batch_store import (
     results_folder,
     settings_hash,
 )
-from trfc.pipeline.batch_dask import dask_client
 from trfc.reports.fleet_job import analyze_job
 from trfc.reports.results import RESULT_FILES, write_results
 
