@@ -25,6 +25,7 @@ import hashlib
 import math
 import os
 import re
+import socket
 import time
 import uuid
 from collections.abc import Callable, Iterator, Sequence
@@ -235,7 +236,7 @@ def run_job(task: LogTask, analysis: Analysis) -> LogRecord:
     ``ok`` is not analyzed again. Errors become a failed record with their one-line message;
     a third start (the worker died on both tries) is refused as failed.
     """
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     state = file_state(task.path)
     size, mtime = state if state is not None else (None, None)
     base = LogRecord(
@@ -252,7 +253,12 @@ def run_job(task: LogTask, analysis: Analysis) -> LogRecord:
             record = replace(base, error=WORKER_DIED)
         else:
             record = _analyzed(task, analysis, base)
-        record = replace(record, seconds=time.perf_counter() - t0)
+        record = replace(
+            record,
+            seconds=time.perf_counter() - t0,
+            cpu_seconds=time.process_time() - cpu0,
+            worker=f"{socket.gethostname()}:{os.getpid()}",
+        )
         write_record(task.out_dir, record)
     return record
 

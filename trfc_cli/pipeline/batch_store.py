@@ -5,7 +5,7 @@ Layout::
     OUT/<key>/                 a log's results, as `trfc analyze -o` writes them
     OUT/manifest/batch.json    the settings every log of OUT was analyzed with, and their hash
     OUT/manifest/<key>.json    a log's record: input size, mtime and SHA-256, status, error,
-                               its fleet-table rows
+                               time and CPU time on its worker, its fleet-table rows
     OUT/manifest/<key>.starts  while a log is analyzed: how often its analysis was started
     OUT/.partial-<key>-*/      a results folder being written (renamed to OUT/<key> when whole)
 
@@ -73,6 +73,11 @@ class LogRecord:
     """Why it failed: one line."""
     seconds: float = math.nan
     """Time its analysis took on the worker [s]."""
+    cpu_seconds: float = math.nan
+    """CPU time the worker process spent meanwhile, all its threads [s]: over `seconds`, the
+    cores the analysis used (above 1 it takes them from the other workers of the machine)."""
+    worker: str | None = None
+    """Who analyzed it: host name and process id of the worker (``host:pid``)."""
     trfc_version: str = __version__
     """Version of trfc that analyzed it."""
     rows: tuple[dict[str, Any], ...] = field(default=())
@@ -82,7 +87,8 @@ class LogRecord:
         """Plain JSON data (NaN as null)."""
         data = dataclasses.asdict(self)
         data["rows"] = [_nulls(row) for row in self.rows]
-        data["seconds"] = None if math.isnan(self.seconds) else self.seconds
+        for name in ("seconds", "cpu_seconds"):
+            data[name] = None if math.isnan(data[name]) else data[name]
         return data
 
     @classmethod
@@ -90,7 +96,8 @@ class LogRecord:
         """The record `to_json` wrote."""
         data = dict(data)
         data["rows"] = tuple(data.get("rows", ()))
-        data["seconds"] = math.nan if data.get("seconds") is None else data["seconds"]
+        for name in ("seconds", "cpu_seconds"):
+            data[name] = math.nan if data.get(name) is None else data[name]
         return cls(**data)
 
 

@@ -2,9 +2,11 @@
 
 import dataclasses
 import json
+import math
 import os
 import re
 import shutil
+import socket
 
 import pytest
 from trfc.errors import InputFileError, LogFormatError, OutputExistsError, UsageError
@@ -25,6 +27,7 @@ from trfc.pipeline.batch import (
 from trfc.pipeline.batch_dask import dask_client
 from trfc.pipeline.batch_store import (
     MANIFEST,
+    LogRecord,
     open_out,
     read_record,
     remove_partials,
@@ -238,6 +241,22 @@ def test_each_log_gets_the_folder_analyze_writes(campaign, tmp_path):
     assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == sorted(
         [MANIFEST, *(folder_key(p) for p in campaign["logs"])]
     )
+
+
+def test_records_say_which_worker_took_how_long(campaign):
+    records = campaign["result"].records
+    workers = {r.worker for r in records}
+    assert 1 <= len(workers) <= 2  # the cluster's two worker processes, neither this one
+    for worker in workers:
+        host, pid = worker.rsplit(":", 1)
+        assert (host, pid != str(os.getpid())) == (socket.gethostname(), True)
+    for record in records:
+        assert record.seconds > 0
+        assert record.cpu_seconds > 0
+        back = read_record(campaign["out"], record.key)  # as the manifest holds it
+        assert (back.cpu_seconds, back.worker) == (record.cpu_seconds, record.worker)
+    old = {k: v for k, v in records[0].to_json().items() if k not in ("cpu_seconds", "worker")}
+    assert math.isnan(LogRecord.from_json(old).cpu_seconds)  # a record of an earlier version
 
 
 def test_fleet_rows_hold_the_known_friction(campaign):
