@@ -261,6 +261,11 @@ def main(argv: list[str] | None = None) -> int:
     fixed = w1 - runs[1].busy_s
     print("RESULTS (targets hold on 2 free cores; compare the load averages above)")
     print(f"speed-up, 2 workers against 1: {w1 / w2:.2f}x (target ≥ 1.7x)")
+    longest = max(busy for _, _, busy in runs[2].workers.values()) * w2
+    print(
+        f"  of the analyzing alone (once-per-batch costs apart): {runs[1].busy_s / longest:.2f}x; "
+        f"once per batch: {fixed:.1f} s with 1 worker, {w2 - longest:.1f} s with 2"
+    )
     print(
         "per-log overhead of the 1-worker batch against plain trfc analyze: "
         f"{100 * (w1 / n / plain_s - 1):+.1f} % (target ≤ 10 %)"
@@ -272,7 +277,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(
         f"  of it, once per batch (start-up, cluster, fleet table and report, shutdown): "
-        f"{fixed:.1f} s = {fixed / n:.2f} s per log; on the worker, a log "
+        f"{fixed / n:.2f} s per log; on the worker, a log "
         f"{100 * (runs[1].task_s / one_s - 1):+.1f} % against analyze_log(threads=1)"
     )
     print(

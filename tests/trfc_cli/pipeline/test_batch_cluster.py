@@ -25,6 +25,13 @@ from tests.trfc_cli.pipeline.batch_logs import dying_job, simulate_logs
 
 ROOT = Path(__file__).resolve().parents[3]
 DASK = Path(sys.executable).with_name("dask")
+WORKER_CONFIG = """\
+distributed:
+  nanny:
+    pre-spawn-environ:
+      MALLOC_TRIM_THRESHOLD_: null
+"""
+"""The README's Dask configuration for workers that run trfc batch."""
 
 
 def _free_port():
@@ -46,13 +53,19 @@ def _wait_for_port(port, process, timeout_s=60.0):
 
 @contextlib.contextmanager
 def dask_cluster(tmp_path, workers=2):
-    """A scheduler and `workers` single-threaded workers (with nannies), as `dask` commands."""
+    """A scheduler and `workers` single-threaded workers (with nannies), as `dask` commands.
+
+    The workers read the Dask configuration the README gives for them (WORKER_CONFIG).
+    """
     port = _free_port()
     env = {**os.environ, "PYTHONPATH": str(ROOT)}  # the workers import tests' jobs by name
+    config = tmp_path / "dask-config"
+    config.mkdir()
+    (config / "trfc.yaml").write_text(WORKER_CONFIG)
     started = []
     logs = []
 
-    def start(name, args):
+    def start(name, env, args):
         log = (tmp_path / f"{name}.log").open("w")
         logs.append(log)
         process = subprocess.Popen(
@@ -64,6 +77,7 @@ def dask_cluster(tmp_path, workers=2):
     try:
         scheduler = start(
             "scheduler",
+            env,
             [
                 "scheduler",
                 "--host",
@@ -79,6 +93,7 @@ def dask_cluster(tmp_path, workers=2):
         for k in range(workers):
             start(
                 f"worker{k}",
+                {**env, "DASK_CONFIG": str(config)},
                 [
                     "worker",
                     address,
@@ -97,6 +112,10 @@ def dask_cluster(tmp_path, workers=2):
 
         with Client(address, timeout="30s") as client:
             client.wait_for_workers(workers, timeout=120)
+            trim = client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_"))
+        # the README's worker configuration takes Dask's MALLOC_TRIM_THRESHOLD_ away (see
+        # trfc.pipeline.batch_dask); the workers would have it without
+        assert list(trim.values()) == [None] * workers
         yield address
     finally:
         family = []
