@@ -9,6 +9,7 @@ import contextlib
 import logging
 import signal
 import socket
+import warnings
 from collections.abc import Iterator
 
 import dask
@@ -58,12 +59,17 @@ def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Client]:
             # one log per single-threaded worker at a time: none waits behind a long one
             "distributed.scheduler.worker-saturation": 1.0,
             # the nannies' MALLOC_TRIM_THRESHOLD_ also fixes glibc's mmap threshold: each
-            # array over 128 KiB is then mapped fresh and faulted in page by page (4-7x the
-            # page faults of `trfc analyze`, +40-60 % CPU per log): the workers get the
-            # allocator `trfc analyze` has
+            # array over 128 KiB is then mapped fresh and faulted in page by page (10x the
+            # page faults, a third more CPU time per ten-minute log on a worker): the
+            # workers get the allocator `trfc analyze` has
             "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
         }
-        with dask.config.set(config):
+        with dask.config.set(config), warnings.catch_warnings():
+            # another program may take port 8787 after `_dashboard_address` found it free:
+            # Dask then serves the dashboard on another port, as wanted, but warns, and
+            # drops the socket of its failed try unclosed
+            warnings.filterwarnings("ignore", r"Port \d+ is already in use", UserWarning)
+            warnings.filterwarnings("ignore", r"unclosed <socket", ResourceWarning)
             cluster = LocalCluster(
                 n_workers=workers or local_workers(),
                 threads_per_worker=1,

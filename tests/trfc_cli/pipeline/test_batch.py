@@ -13,6 +13,7 @@ from trfc.errors import InputFileError, LogFormatError, OutputExistsError, Usage
 from trfc.friction.calibration import PAPER_DEFAULT
 from trfc.parsers.channels import ChannelSpec
 from trfc.parsers.registry import READERS
+from trfc.pipeline import batch_dask
 from trfc.pipeline.analyze import AnalysisSettings, analyze_log
 from trfc.pipeline.batch import (
     MAX_STARTS,
@@ -317,6 +318,19 @@ def test_local_workers_have_the_memory_allocator_of_trfc_analyze(monkeypatch):
     ((trim, pid),) = seen.values()
     assert trim is None
     assert pid != os.getpid()  # a worker process, not this one
+
+
+def test_a_dashboard_port_taken_meanwhile_gives_another_port(monkeypatch):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        # found free, then taken by another program before the cluster binds it
+        monkeypatch.setattr(batch_dask, "_dashboard_address", lambda: f"127.0.0.1:{port}")
+        with dask_client(None, 1) as client:  # Dask's warning would be an error here
+            link = client.dashboard_link
+    assert link.startswith("http://127.0.0.1:")
+    assert f":{port}/" not in link
 
 
 def test_a_worker_that_dies_is_retried_once_then_its_log_fails(campaign, tmp_path):
