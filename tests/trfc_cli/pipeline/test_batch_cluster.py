@@ -127,7 +127,7 @@ def dask_cluster(tmp_path, workers=2):
                 ]
         for process in reversed(started):  # workers first, then the scheduler
             process.terminate()
-        alive = still_running(family, timeout=30)
+        alive = still_running(family, timeout=60)  # a nanny under heavy load took over 30 s
         for process in alive:
             process.kill()
         for process in started:
