@@ -2,14 +2,18 @@
 
 import dataclasses
 import json
+import math
+import os
 import re
 import shutil
+import socket
 
 import pytest
 from trfc.errors import InputFileError, LogFormatError, OutputExistsError, UsageError
 from trfc.friction.calibration import PAPER_DEFAULT
 from trfc.parsers.channels import ChannelSpec
 from trfc.parsers.registry import READERS
+from trfc.pipeline import batch_dask
 from trfc.pipeline.analyze import AnalysisSettings, analyze_log
 from trfc.pipeline.batch import (
     MAX_STARTS,
@@ -21,8 +25,10 @@ from trfc.pipeline.batch import (
     run_batch,
     run_job,
 )
+from trfc.pipeline.batch_dask import dask_client
 from trfc.pipeline.batch_store import (
     MANIFEST,
+    LogRecord,
     open_out,
     read_record,
     remove_partials,
@@ -238,6 +244,22 @@ def test_each_log_gets_the_folder_analyze_writes(campaign, tmp_path):
     )
 
 
+def test_records_say_which_worker_took_how_long(campaign):
+    records = campaign["result"].records
+    workers = {r.worker for r in records}
+    assert 1 <= len(workers) <= 2  # the cluster's two worker processes, neither this one
+    for worker in workers:
+        host, pid = worker.rsplit(":", 1)
+        assert (host, pid != str(os.getpid())) == (socket.gethostname(), True)
+    for record in records:
+        assert record.seconds > 0
+        assert record.cpu_seconds > 0
+        back = read_record(campaign["out"], record.key)  # as the manifest holds it
+        assert (back.cpu_seconds, back.worker) == (record.cpu_seconds, record.worker)
+    old = {k: v for k, v in records[0].to_json().items() if k not in ("cpu_seconds", "worker")}
+    assert math.isnan(LogRecord.from_json(old).cpu_seconds)  # a record of an earlier version
+
+
 def test_fleet_rows_hold_the_known_friction(campaign):
     by_name = {r.log.rsplit("/", 1)[-1]: r for r in campaign["result"].records}
     truth = {"snow.mcap": 0.2, "cement.mcap": 0.8, "wet-asphalt_veh-7.csv": 0.6}
@@ -285,6 +307,30 @@ def test_a_rerun_skips_what_is_done_and_redoes_failed_and_changed_logs(campaign,
     other = dataclasses.replace(settings, method="arx")
     with pytest.raises(OutputExistsError, match="holds a batch of other settings"):
         run_batch(paths, out, job=analyze_job, settings=other, workers=1)
+
+
+def test_local_workers_have_the_memory_allocator_of_trfc_analyze(monkeypatch):
+    # Dask's nannies set MALLOC_TRIM_THRESHOLD_, which also fixes glibc's mmap threshold:
+    # every large array is then mapped and faulted in afresh, for 40-60 % more CPU per log
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    with dask_client(None, 1) as client:
+        seen = client.run(lambda: (os.environ.get("MALLOC_TRIM_THRESHOLD_"), os.getpid()))
+    ((trim, pid),) = seen.values()
+    assert trim is None
+    assert pid != os.getpid()  # a worker process, not this one
+
+
+def test_a_dashboard_port_taken_meanwhile_gives_another_port(monkeypatch):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        # found free, then taken by another program before the cluster binds it
+        monkeypatch.setattr(batch_dask, "_dashboard_address", lambda: f"127.0.0.1:{port}")
+        with dask_client(None, 1) as client:  # Dask's warning would be an error here
+            link = client.dashboard_link
+    assert link.startswith("http://127.0.0.1:")
+    assert f":{port}/" not in link
 
 
 def test_a_worker_that_dies_is_retried_once_then_its_log_fails(campaign, tmp_path):
