@@ -36,7 +36,7 @@ from trfc.viewer.dashboard import Dashboard, Session
 from benchmarks.common import hour_like_drive
 from tests.browser import browser_page
 
-KEYBOARD = ("slider's number box, ↑ key (keyboard)", "slider thumb, → key (keyboard)")
+KEYBOARD = ("slider's number box, ↑ key (keyboard)", "slider thumb, ← / → key (keyboard)")
 DRAWN = "[...document.querySelectorAll('.uplot')].filter(u => [...u.querySelectorAll('canvas')].some(c => c.width > 100)).length"
 SHOWN = "document.body.innerText.includes('({} of {})')"
 CANVAS = "(() => { const c = [...document.querySelectorAll('canvas')].filter(c => !c.closest('.uplot')).sort((a, b) => b.width - a.width)[0].getBoundingClientRect(); return {x: c.x, y: c.y, width: c.width, height: c.height}; })()"
@@ -167,12 +167,16 @@ def main(argv: list[str] | None = None) -> int:
                     x = canvas["x"] + canvas["width"] * (0.3 + 0.03 * k)
                     page.mouse.click(x, canvas["y"] + canvas["height"] * 0.4)
 
+                def thumb_key(_: int) -> None:  # away from the end the waterfall may have left
+                    at_end = session.index + 1 > rows // 2
+                    thumb.press("ArrowLeft" if at_end else "ArrowRight")
+
                 for label, act in (
                     ("next ▶ button, mouse click", button_click),
                     ("slider, mouse click on the track", track_click),
                     (KEYBOARD[0], lambda _: number_box.press("ArrowUp")),
                     ("3D waterfall, mouse click", waterfall_click),
-                    (KEYBOARD[1], lambda _: thumb.press("ArrowRight")),
+                    (KEYBOARD[1], thumb_key),
                 ):
                     times, selections, sizes = [], [], []
                     camera = np.array(session.client.camera.position)
