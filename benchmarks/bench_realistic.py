@@ -17,8 +17,10 @@ splits them by vehicle):
 - per estimator (lateral, longitudinal, fused): RMSE against μ on straight rows settled
   after each step (one steering window plus 1 s), the valid share of those rows, the
   share of curve rows (a window touching |ay| > 0.3 m/s²) that are valid yet more than 0.15
-  off, and the convergence after each step (the worst over the steps; time until the
-  estimate stays within 0.1) measured two ways:
+  off (rows whose estimator's window and prefilter memory reach back past a step are left
+  out: they mix two roads, the step's transition, which the convergence measures; the
+  fused value takes the steering's reach), and the convergence after each step (the
+  worst over the steps; time until the estimate stays within 0.1) measured two ways:
   - "from the step": seconds from the step;
   - "from straight": seconds from the first moment after the step at which the vehicle is
     straight again (true |ay| ≤ 0.3 m/s², the curve gate's limit); the same as from the
@@ -58,8 +60,9 @@ from pathlib import Path
 import numpy as np
 from trfc.friction.calibration import Calibration, fit
 from trfc.friction.estimate import friction
-from trfc.friction.evaluation import CONVERGED_WITHIN, convergence_time, segments
+from trfc.friction.evaluation import CONVERGED_WITHIN, after_changes, convergence_time, segments
 from trfc.friction.fusion import FusionSettings
+from trfc.identification.ct import SETTLING_TIME_CONSTANTS
 from trfc.identification.identify import identify
 from trfc.identification.settings import STEERING, WHEEL
 from trfc.parsers.series import LogData, TimeSeries
@@ -88,6 +91,11 @@ DROPOUT_WINDOW_S = {
     "fused": WHEEL.window_s,
 }
 """Dropout recovery target: one window of the estimator's subsystem [s]."""
+
+
+def _reach_s(settings) -> float:
+    """A subsystem's window and its prefilter's memory before it [s]."""
+    return settings.window_s + SETTLING_TIME_CONSTANTS / (2 * math.pi * settings.ct_prefilter_hz)
 
 
 def _simulate(vehicle: str, profile, duration: float, effects: tuple[str, ...], seed: int):
@@ -226,14 +234,19 @@ def run_one(vehicle: str, effects: tuple[str, ...], seed: int, settings: Analysi
             c - (_straight_after(drive, seg.start_s) - seg.start_s)
             for c, seg in zip(conv, steps, strict=True)
         ]
-        wrong = curve & valid & (np.abs(est - mu_ref) > WRONG_MU)
+        # a row whose data reach back past a step mixes two roads (the step's transition,
+        # in the convergence columns): not counted as wrong in a curve; the fused value may
+        # hold the lateral one, so it takes the steering's reach
+        reach = _reach_s(settings.wheel if label == "longitudinal" else settings.steering)
+        counted = curve & ~after_changes(t, mu_ref, reach_s=reach)
+        wrong = counted & valid & (np.abs(est - mu_ref) > WRONG_MU)
         own = [back for sub, back in returns if label == "fused" or ESTIMATE_OF[sub] == label]
         out[label] = {
             "rmse": rmse,
             "valid": float(keep.sum() / max(straight.sum(), 1)),
             "conv": _worst_of(conv),
             "seen": _worst_of([max(v, 0.0) if not math.isnan(v) else v for v in seen]),
-            "wrong": float(wrong.sum() / curve.sum()) if curve.any() else math.nan,
+            "wrong": float(wrong.sum() / counted.sum()) if counted.any() else math.nan,
             # NaN: no dropout of this estimator's signals ended on a straight
             "recovery": max(_recovery(t, est, mu_ref, back) for back in own) if own else math.nan,
         }

@@ -86,3 +86,22 @@ def steady_stats(
         "rmse": float(np.sqrt(np.mean((valid - segment.mu) ** 2))),
         "valid_fraction": float(valid.size / max(values.size, 1)),
     }
+
+
+def after_changes(time_s: FloatArray, mu_ref: FloatArray, *, reach_s: float) -> NDArray[np.bool_]:
+    """Rows whose estimate's data reach back past a change of `mu_ref` [bool per row].
+
+    An estimate at t uses the data of (t - `reach_s`, t] (a window and the prefilter's memory
+    before it): where the reference changed inside that span the estimate mixes two roads
+    by construction, the step's transition, which `convergence_time` measures; counting it
+    as a confidently wrong estimate as well would count the step twice.
+    """
+    changed = np.flatnonzero(np.diff(mu_ref) != 0) + 1  # first row of each new value
+    out = np.zeros(time_s.size, dtype=bool)
+    for k in changed.tolist():
+        if not (math.isfinite(mu_ref[k]) and math.isfinite(mu_ref[k - 1])):
+            continue
+        # the change lies somewhere up to the first row of the new value: rows until that
+        # row plus the reach may mix the two
+        out |= (time_s >= time_s[k]) & (time_s < time_s[k] + reach_s)
+    return out

@@ -27,6 +27,7 @@ from trfc.identification.methods import ESTIMATORS, MethodRun
 from trfc.identification.modes import Flag, FlagArray, ModeTrack
 from trfc.identification.sanity import direction_problem, sample_rate_problem
 from trfc.identification.settings import (
+    ACCELERATION_CHANGE_SPAN_S,
     ACCELERATION_SPAN_S,
     CURVE_SMOOTHING_S,
     STEERING,
@@ -379,6 +380,9 @@ def _base_flags(
     if speed is not None:
         unsteady, mean, slope = _unsteady(speed, windows, settings)
         flags[unsteady] |= Flag.SPEED_NOT_STEADY
+        if math.isfinite(settings.max_acceleration_change_mps2):
+            changes = _acceleration_changes(speed, settings)
+            flags[_touches(changes, windows, settings)] |= Flag.SPEED_NOT_STEADY
     cornering = _cornering(data, clock_s, speed, yaw, settings)
     if cornering is not None:
         flags[_touches(cornering, windows, settings)] |= Flag.IN_CURVE
@@ -475,6 +479,42 @@ def _unsteady(
     out[ok] = bad & np.isfinite(mean)
     mean_out[ok], slope_out[ok] = own, slope
     return out, mean_out, slope_out
+
+
+def _acceleration_changes(speed: FloatArray, settings: SubsystemSettings) -> NDArray[np.bool_]:
+    """Samples at which the longitudinal acceleration changes by more than the setting.
+
+    At each sample the speed's least-squares slope over `ACCELERATION_CHANGE_SPAN_S` after it
+    is compared with the slope over as long before it; a sample is a change point where the
+    difference exceeds `max_acceleration_change_mps2` and is the largest within that span
+    on either side (the kink itself, not the samples near it whose spans still straddle it).
+    """
+    n = speed.size
+    h = max(round(ACCELERATION_CHANGE_SPAN_S * settings.rate_hz), 2)
+    out = np.zeros(n, dtype=bool)
+    if n < 2 * h + 1:
+        return out
+    finite = np.isfinite(speed)
+    v = np.where(finite, speed, 0.0)
+    k = np.arange(n, dtype=np.float64)
+    p_count, p_v = prefix_sums(finite.astype(np.float64)), prefix_sums(v)
+    p_kv, p_k, p_kk = prefix_sums(k * v), prefix_sums(k * finite), prefix_sums(k * k * finite)
+
+    def slope(lo: NDArray[np.int64], hi: NDArray[np.int64]) -> FloatArray:
+        count = p_count[hi] - p_count[lo]
+        s_v, s_k = p_v[hi] - p_v[lo], p_k[hi] - p_k[lo]
+        s_kv, s_kk = p_kv[hi] - p_kv[lo], p_kk[hi] - p_kk[lo]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            fitted = (s_kv - s_k * s_v / count) / (s_kk - s_k**2 / count) * settings.rate_hz
+        return np.asarray(np.where(count >= h / 2, fitted, np.nan))
+
+    at = np.arange(h, n - h)
+    change = np.full(n, np.nan)
+    change[at] = np.abs(slope(at, at + h) - slope(at - h, at))
+    largest = pd.Series(change).rolling(2 * h + 1, center=True, min_periods=1).max().to_numpy()
+    with np.errstate(invalid="ignore"):
+        out[:] = (change > settings.max_acceleration_change_mps2) & (change >= largest)
+    return out
 
 
 def _cornering(

@@ -20,6 +20,10 @@ STRAIGHT_REFERENCE_S = 20.0
 """Span of the running median that is the straight-ahead steering angle [s]."""
 CURVE_SMOOTHING_S = 0.2
 """Moving average of the curve signals before they are compared with the limits [s]."""
+ACCELERATION_CHANGE_SPAN_S = 0.5
+"""The speed slopes compared on either side of a sample, each fitted over this long [s]
+(`max_acceleration_change_mps2`): at 0.02 m/s speed noise and 100 Hz their difference
+scatters by 0.03 m/s²."""
 
 
 @dataclass(frozen=True)
@@ -74,6 +78,17 @@ class SubsystemSettings:
     drive torque moves the tire off its linear range. The trend regressor (`ct_trend`)
     handles slower acceleration; 1.25 leaves room for the slope's noise above the paper's
     ≤ 1 m/s²."""
+    max_acceleration_change_mps2: float = math.inf
+    """Largest change of the longitudinal acceleration inside a window (or the prefilter's
+    memory before it) [m/s²], when the log has speed: the difference of the speed slopes
+    fitted over `ACCELERATION_CHANGE_SPAN_S` before and after each sample, at its local
+    largest (the moment the acceleration changes). The vehicle speed drives the wheel
+    speed through the slip, a linear trend regressor (`ct_trend`) takes a constant
+    acceleration but not a kink inside the window: a change of 1 m/s² there read the
+    27 Hz wheel mode 30 % low, 0.5 m/s² 16 %, 0.3 m/s² 4 % (flag SPEED_NOT_STEADY; inf: no
+    gate). The change point is found with the speed up to `ACCELERATION_CHANGE_SPAN_S` after
+    it (offline). 0.2 for the wheel, 7 times the slopes' scatter, refuses the 0.3 s of
+    windows holding a change; off for the steering, which the vehicle speed does not drive."""
     max_lateral_acceleration_mps2: float = 0.3
     """Largest |lateral acceleration| of straight driving [m/s²], from lateral_acceleration,
     else yaw_rate × speed: beyond it (brush model, utilisation 0.15 on snow) the aligning
@@ -175,6 +190,7 @@ WHEEL = SubsystemSettings(
     arx_rate_hz=125.0,
     ct_prefilter_hz=20.0,
     ct_trend=True,
+    max_acceleration_change_mps2=0.2,
     max_latency_s=0.01,
     min_excitation_a=0.1,
     rls_memory_s=0.25,
