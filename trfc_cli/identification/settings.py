@@ -92,7 +92,13 @@ class SubsystemSettings:
     max_lateral_acceleration_mps2: float = 0.3
     """Largest |lateral acceleration| of straight driving [m/s²], from lateral_acceleration,
     else yaw_rate × speed: beyond it (brush model, utilisation 0.15 on snow) the aligning
-    stiffness has lost 30 %, a μ error of 0.06 on snow (flag IN_CURVE)."""
+    stiffness has lost 30 %, a μ error of 0.06 on snow (flag IN_CURVE). The wheel's slip
+    stiffness falls as (1 - u)^(2/3) there, a μ error of about -(2/3) |ay| / g at any μ
+    (-0.02 at the limit). The wheel stays refused beyond it, as the steering: a correction
+    by ay and the current μ would hold for the brush model's shape only (a tire with an
+    elliptic friction limit, (1 - u²)^(1/2), corrected so reads 0.8 as 0.92 at u = 0.26 and
+    0.97 at u = 0.45), and accepting the wheel up to a larger |ay| would not reach the held
+    part of a curve (u ≥ 0.15: ≥ 1.2 m/s² at μ 0.8), where a step inside it waits."""
     max_steering_angle_rad: float = 0.1
     """Largest |steering_angle| (column) from its median over `STRAIGHT_REFERENCE_S` of
     straight driving [rad] (flag IN_CURVE; when the log has steering_angle)."""
