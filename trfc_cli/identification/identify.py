@@ -382,7 +382,9 @@ def _base_flags(
         flags[unsteady] |= Flag.SPEED_NOT_STEADY
         if math.isfinite(settings.max_acceleration_change_mps2):
             changes = _acceleration_changes(speed, settings)
-            flags[_touches(changes, windows, settings)] |= Flag.SPEED_NOT_STEADY
+            # inside the window only: a kink in the prefilter's memory before it reads
+            # within 1 % (the window that starts just after it fits the new slope)
+            flags[_touches(changes, windows, settings, memory=False)] |= Flag.SPEED_NOT_STEADY
     cornering = _cornering(data, clock_s, speed, yaw, settings)
     if cornering is not None:
         flags[_touches(cornering, windows, settings)] |= Flag.IN_CURVE
@@ -553,16 +555,21 @@ def _cornering(
 
 
 def _touches(
-    mask: NDArray[np.bool_], windows: Windows, settings: SubsystemSettings
+    mask: NDArray[np.bool_],
+    windows: Windows,
+    settings: SubsystemSettings,
+    *,
+    memory: bool = True,
 ) -> NDArray[np.bool_]:
-    """Windows with a True of `mask` inside them or in the prefilter's memory before them."""
-    memory = math.ceil(
+    """Windows with a True of `mask` inside them (`memory`: or in the prefilter's memory before)."""
+    reach = math.ceil(
         SETTLING_TIME_CONSTANTS * settings.rate_hz / (2 * math.pi * settings.ct_prefilter_hz)
     )
+    reach = reach if memory else 0
     ok = windows.covered
     out = np.zeros(windows.end_s.size, dtype=bool)
     stop = windows.start_index[ok] + windows.length
-    start = np.maximum(windows.start_index[ok] - memory, 0)
+    start = np.maximum(windows.start_index[ok] - reach, 0)
     out[ok] = span_sums(mask.astype(np.float64), start, stop) > 0
     return out
 

@@ -79,15 +79,15 @@ class SubsystemSettings:
     handles slower acceleration; 1.25 leaves room for the slope's noise above the paper's
     ≤ 1 m/s²."""
     max_acceleration_change_mps2: float = math.inf
-    """Largest change of the longitudinal acceleration inside a window (or the prefilter's
-    memory before it) [m/s²], when the log has speed: the difference of the speed slopes
+    """Largest change of the longitudinal acceleration inside a window [m/s²], when the log
+    has speed: the difference of the speed slopes
     fitted over `ACCELERATION_CHANGE_SPAN_S` before and after each sample, at its local
     largest (the moment the acceleration changes). The vehicle speed drives the wheel
     speed through the slip, a linear trend regressor (`ct_trend`) takes a constant
     acceleration but not a kink inside the window: a change of 1 m/s² there read the
     27 Hz wheel mode 30 % low, 0.5 m/s² 16 %, 0.3 m/s² 4 % (flag SPEED_NOT_STEADY; inf: no
     gate). The change point is found with the speed up to `ACCELERATION_CHANGE_SPAN_S` after
-    it (offline). 0.2 for the wheel, 7 times the slopes' scatter, refuses the 0.3 s of
+    it (offline). 0.2 for the wheel, 7 times the slopes' scatter, refuses the 0.25 s of
     windows holding a change; off for the steering, which the vehicle speed does not drive."""
     max_lateral_acceleration_mps2: float = 0.3
     """Largest |lateral acceleration| of straight driving [m/s²], from lateral_acceleration,

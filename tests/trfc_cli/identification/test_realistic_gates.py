@@ -48,8 +48,8 @@ def test_a_change_of_acceleration_refuses_only_the_windows_holding_it():
 
     Without the gate the window with the braking onset near its middle reads the wheel mode
     off by 10.5 % (the test asks > 6 %: 3 times the tolerance below). With it, that window
-    and the others holding the change (window 0.25 s, prefilter memory 0.064 s, hop 0.05 s:
-    at most 8) are refused as SPEED_NOT_STEADY, and every valid window is within 2 % of the
+    and the others holding the change (window 0.25 s, hop 0.05 s: at most 6) are refused as
+    SPEED_NOT_STEADY, and every valid window is within 2 % of the
     true f0 (measured 0.25 %: the braking itself, a constant acceleration, biases nothing
     with the trend regressor; 2 % leaves room for the noise of other seeds).
     """
@@ -62,8 +62,8 @@ def test_a_change_of_acceleration_refuses_only_the_windows_holding_it():
     t, gated, err = _errors(drive, log, WHEEL)
     assert np.nanmax(np.abs(err[later & gated.valid])) < 0.02
     refused = later & ((gated.flags & Flag.SPEED_NOT_STEADY) != 0)
-    assert 1 <= refused.sum() <= 8
-    assert np.all((t[refused] > BRAKING_S) & (t[refused] < BRAKING_S + 0.4))
+    assert 1 <= refused.sum() <= 6
+    assert np.all((t[refused] > BRAKING_S) & (t[refused] <= BRAKING_S + 0.3))
 
 
 def test_steady_speed_noise_raises_no_change():
