@@ -530,12 +530,16 @@ def _cornering(
 
     Lateral acceleration where logged, else yaw rate × speed; and the steering angle's
     departure from its running median (the straight-ahead position). Each is smoothed over
-    `CURVE_SMOOTHING_S` first, so sensor noise alone does not cross the limits.
+    `CURVE_SMOOTHING_S` first (centred, so without delay: it looks half of it ahead), so
+    sensor noise alone does not cross the limits.
     """
     smooth = max(round(CURVE_SMOOTHING_S * settings.rate_hz), 1)
 
     def smoothed(x: FloatArray) -> FloatArray:
-        return np.asarray(pd.Series(x).rolling(smooth, min_periods=1).mean().to_numpy())
+        # centred: a trailing mean lags by half its span, so at a curve's entry the last
+        # 0.1 s of a window went unchecked (true |ay| 0.43 m/s², lateral μ 0.96 for 0.8)
+        mean = pd.Series(x).rolling(smooth, min_periods=1, center=True).mean()
+        return np.asarray(mean.to_numpy())
 
     found = False
     out = np.zeros(clock_s.size, dtype=bool)

@@ -1,4 +1,4 @@
-"""Gates for realistic drives: a change of acceleration inside a wheel window."""
+"""Gates for realistic drives: a change of acceleration inside a wheel window, a curve's entry."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 from trfc.identification.identify import identify
 from trfc.identification.modes import Flag
-from trfc.identification.settings import WHEEL
+from trfc.identification.settings import STEERING, WHEEL
 from trfc.parsers.series import LogData, TimeSeries
-from trfc.simulation.effects import RealisticEffects, SpeedPhase, SpeedProfile
+from trfc.simulation.effects import Curve, Curves, RealisticEffects, SpeedPhase, SpeedProfile
 from trfc.simulation.scenarios import MuStep
 from trfc.simulation.simulate import SimulationSettings, simulate_drive
 from trfc.simulation.vehicle import PRESETS
@@ -82,3 +82,32 @@ def test_steady_speed_noise_raises_no_change():
     result = identify(log, subsystems=(WHEEL,), methods=("ct",))
     flags = result.subsystems["wheel"].tracks["ct"].flags
     assert not np.any(flags & Flag.SPEED_NOT_STEADY)
+
+
+def test_a_curve_entry_is_flagged_from_the_moment_ay_passes_the_limit():
+    """The curve signals' smoothing must not delay the gate.
+
+    A curve whose |ay| rises at 1.6 m/s² per second (paper preset, μ 0.8, utilisation 0.3
+    over a 1.5 s entry) passes 0.3 m/s² at 4.19 s. Every steering window whose end has a
+    true |ay| above 0.33 m/s² (the limit plus 3 times the smoothed sensor noise, 0.05 m/s²
+    over 20 samples: 0.011) must be IN_CURVE. A trailing 0.2 s mean lagged 0.1 s behind:
+    windows past the limit were valid with it (this test fails there).
+    """
+    curve = Curve(start_s=4.0, ramp_s=1.5, hold_s=2.0, utilisation=0.3, sign=1.0)
+    settings = SimulationSettings(
+        profile=(MuStep(0.0, 0.8),),
+        duration_s=8.0,
+        seed=4,
+        effects=RealisticEffects(curves=Curves((curve,))),
+    )
+    drive = simulate_drive(PRESETS["paper"], settings)
+    signals = {n: TimeSeries(n, s.unit, s.time_s, s.values, n) for n, s in drive.signals.items()}
+    log = LogData(Path("curve.mcap"), "sim", 0, signals, ())
+    result = identify(log, subsystems=(STEERING,), methods=("ct",))
+    flags = result.subsystems["steering"].tracks["ct"].flags
+    track = drive.truth_track
+    assert track is not None
+    ay_end = np.interp(result.time_s, track.time_s, np.abs(track.lateral_acceleration_mps2))
+    past = ay_end > 0.33
+    assert past.sum() > 10
+    assert np.all(flags[past] & Flag.IN_CURVE)
