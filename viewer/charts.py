@@ -40,6 +40,9 @@ COLOURS = {
     "measured": "#222222",
     "raw": "#9a9a9a",
 }
+PHASE_STEPS_DEG = (45.0, 90.0, 180.0)
+"""Tick steps of the phase axis [°]: uPlot's default 1-2-5 steps leave a short chart only
+the 0 tick of ±180°."""
 STEMS = {"steering": "steer", "wheel": "wheel"}
 FREQUENCY_SYNC = "frequency"
 """uPlot cursor-sync key of a subsystem's three frequency charts (suffixed by its name)."""
@@ -372,7 +375,7 @@ def frf_charts(
         tuple(phase_series),
         f"{name}: phase of H1 [°]",
         scales={"x": x_scale, "y": uplot.Scale(range=(-180.0, 180.0))},
-        axes=(x_axis, uplot.Axis(label="phase [°]", size=60)),
+        axes=(x_axis, uplot.Axis(label="phase [°]", size=60, incrs=PHASE_STEPS_DEG)),
         sync=sync,
     )
     coherence = Chart(

@@ -49,7 +49,7 @@ CHARTS_WIDTH = 620
 """Width of the charts panel [px]: with the control panel, 1000 of 1280 px."""
 HEIGHTS = {
     "magnitude": 230,
-    "phase": 150,
+    "phase": 170,
     "coherence": 140,
     "trace": 150,
     "time": 230,
@@ -58,10 +58,15 @@ HEIGHTS = {
 """Chart heights [px]."""
 _PARALLEL = 1e-9
 """A click ray this close to parallel with the waterfalls' floor misses it."""
-VIEWER_FOV_RAD = 1.309
-"""viser's default vertical field of view (75°) [rad]."""
+VIEW_FOV_RAD = 0.55
+"""Vertical field of view of the 3D view (31.5°; viser's default 75° from this close tilts
+the waterfalls' edges and relief by the perspective) [rad]."""
 NARROWEST_VIEW = 0.34
 """Width over height of the 3D view at 1280 x 800 with both panels docked."""
+FRAMED_ASPECT = 0.02
+"""A view's aspect this close to the one framed is left as it is."""
+FRAMED_DISTANCE = 1e-3
+"""A camera this far from where it was framed has been moved by the user [scene units]."""
 MAX_COMPARE_DEPTH = 3
 """Folder levels under the served folder searched for analysis folders to compare."""
 
@@ -127,13 +132,45 @@ class Session:
                 button = gui.add_button(f"download {name}")
                 button.on_click(self._downloader(name))
         self._build_charts(gui)
+        client.flush()  # the panels in a batch of their own, applied at once (see Dashboard)
+        for k, w in enumerate(board.waterfalls.values()):
+            scene.draw(client.scene, w, legend=k == len(board.waterfalls) - 1)
         self.lines = {
             name: client.scene.add_line_segments(
-                f"/selection/{name}", points=self._selection_points(name), colors=(255, 40, 40),
-                thickness=4.0, thickness_units="screen",
+                f"/selection/{name}", points=self._selection_points(name),
+                colors=scene.TRACK_COLOUR, thickness=4.0, thickness_units="screen",
             )
             for name in board.surfaces
         }  # fmt: skip
+        self._aspect = NARROWEST_VIEW
+        self._framed = [board.camera_position(NARROWEST_VIEW)]
+        client.camera.on_update(self._frame)
+
+    def _frame(self, camera: viser.CameraHandle) -> None:
+        """Frame the waterfalls for this client's view while its size settles.
+
+        The browser reports its camera as its panels open (the view's width changes two or
+        three times at start); each new aspect is framed again, until the user has moved
+        the camera (it is at none of the positions set here; a report may still carry the
+        one before the last).
+        """
+        with self._lock:
+            at = np.asarray(camera.position)
+            if self._closed or not any(
+                np.allclose(at, p, atol=FRAMED_DISTANCE) for p in self._framed
+            ):
+                return
+            aspect = camera.aspect
+            if (
+                not math.isfinite(aspect)
+                or aspect <= 0
+                or abs(aspect - self._aspect) <= FRAMED_ASPECT
+            ):
+                return
+            self._aspect = aspect
+            self._framed.append(self.board.camera_position(aspect))
+            camera.position = self._framed[-1]
+            camera.look_at = self.board.view_centre
 
     def _build_charts(self, gui: viser.GuiApi) -> None:
         panel = gui.add_panel()
@@ -355,7 +392,8 @@ class Dashboard:
         )
         self.server.gui.main_panel.dock_left()
         self.server.gui.main_panel.set_width(MAIN_WIDTH)
-        self.surfaces = self._build_scene()
+        self.waterfalls = self._build_scene()
+        self.surfaces = {name: w.surface for name, w in self.waterfalls.items()}
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
 
@@ -382,14 +420,21 @@ class Dashboard:
         if session is not None:
             session.close()
 
-    def _build_scene(self) -> dict[str, scene.Surface]:
+    def _build_scene(self) -> dict[str, scene.Waterfall]:
+        """The scene's settings (sent to every client first) and the waterfalls' geometry.
+
+        The waterfalls themselves are drawn per client after its panels (`Session`): the
+        browser applies a batch touching the 3D scene only with its next frame (with
+        software WebGL the first, compiling its shaders, takes seconds), and panels queued
+        behind it would wait for it.
+        """
         api = self.server.scene
         api.set_up_direction("+z")
         api.configure_fog(1e3, 1e4, enabled=False)  # the waterfalls are read, not a landscape
         api.configure_environment_map(None)  # colours as the colour map gives them, not reflections
         api.configure_default_lights(enabled=True, cast_shadow=False)
         table = self.results.table
-        surfaces = {}
+        waterfalls = {}
         for k, (name, spec) in enumerate(self.results.spectra.items()):
             column = f"f0_{STEMS[name]}_hz"
             track = (
@@ -397,17 +442,19 @@ class Dashboard:
                 if column in table
                 else None
             )
-            surfaces[name] = scene.add_waterfall(api, spec, k, track)
+            waterfalls[name] = scene.waterfall(spec, k, track)
         api.on_click()(self._on_scene_click)
-        depth = len(surfaces) * (scene.SIZE[1] + scene.GAP) - scene.GAP
-        self.view_centre = (scene.SIZE[0] / 2 - 0.6, scene.SIZE[1] - depth / 2 - 0.5, 0.5)
-        self.view_extent = (scene.SIZE[0] + 3.0, depth + 2.5)  # with the tick labels
+        self.view_centre, self.view_extent = scene.framing(len(waterfalls))
+        self.server.initial_camera.fov = VIEW_FOV_RAD
         self.server.initial_camera.look_at = self.view_centre
-        # framed for the narrowest view the layout leaves (272 x 800 px at 1280 x 800)
-        self.server.initial_camera.position = scene.camera_position(
-            self.view_centre, self.view_extent, VIEWER_FOV_RAD, NARROWEST_VIEW
-        )
-        return surfaces
+        # framed for the narrowest view the layout leaves (272 x 800 px at 1280 x 800); each
+        # client is framed again for its own view once it reports its size (`Session`)
+        self.server.initial_camera.position = self.camera_position(NARROWEST_VIEW)
+        return waterfalls
+
+    def camera_position(self, aspect: float) -> tuple[float, float, float]:
+        """Where the camera frames the waterfalls in a view of `aspect` (width / height)."""
+        return scene.camera_position(self.view_centre, self.view_extent, VIEW_FOV_RAD, aspect)
 
     def _on_scene_click(self, event: viser.SceneClickEvent) -> None:
         """A click on a waterfall selects the window at that time (the ray meets z = 0)."""

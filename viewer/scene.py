@@ -3,8 +3,10 @@
 Each subsystem's surface lies in a box of `SIZE` scene units (time along x, frequency along
 y, level in dB along z). viser meshes take one colour each, so the colour map is drawn as
 `LEVELS` meshes, one per colour band (faces by their mean level), like a filled contour
-plot. Axes carry ticks with values and titles with units; the f0 track of the main method
-runs on the surface; the selected window is drawn on it per client (`selection_line`).
+plot, with its colour bar (the level scale in dB) beside it. Axes carry ticks with values
+and titles with units; the f0 track of the main method runs on the surface; the selected
+window is drawn on it per client (`selection_points`). `waterfall` computes a subsystem's
+once; `draw` adds it to a client's scene (after that client's panels: see the dashboard).
 """
 
 from __future__ import annotations
@@ -21,8 +23,8 @@ FloatArray = NDArray[np.float64]
 
 SIZE = (10.0, 4.0, 2.0)
 """Extent of each waterfall: time, frequency, level [scene units]."""
-GAP = 2.0
-"""Space between the subsystems' waterfalls along y [scene units]."""
+GAP = 2.8
+"""Space between the subsystems' waterfalls along y, for the labels [scene units]."""
 ROWS = 120
 """Windows drawn per surface (an overview: the charts show every window). viser draws the
 scene every frame; with software WebGL 300 rows x 48 frequencies took 500 ms a frame, this
@@ -31,8 +33,13 @@ FREQUENCIES = 24
 """Points across the band (the spectra's bins, interpolated in dB)."""
 LEVELS = 10
 """Colour bands of the surface."""
-TRACK_POINTS = 400
-"""Points of the f0 track."""
+TRACK_POINTS = 200
+"""Bins of the f0 track (each drawn at its windows' median f0)."""
+TRACK_COLOUR = (230, 30, 30)
+"""The f0 track's colour (the selected window's is alike: the legend names both)."""
+BAR_X = (SIZE[0] + 0.35, SIZE[0] + 0.65)
+"""The colour bar's x span, right of each surface, on the box's top (z = SIZE[2]: no relief
+hides it) [scene units]."""
 _VIRIDIS = np.array(
     [[68, 1, 84], [72, 40, 120], [62, 74, 137], [49, 104, 142], [38, 130, 142],
      [31, 158, 137], [53, 183, 121], [109, 205, 89], [180, 222, 44], [253, 231, 37]],
@@ -136,10 +143,20 @@ def log_ticks(lo: float, hi: float) -> FloatArray:
     return np.array([v for v in out if lo * (1 - 1e-9) <= v <= hi * (1 + 1e-9)], dtype=np.float64)
 
 
-def add_waterfall(
-    scene: SceneApi, spec: Spectra, k: int, f0: tuple[FloatArray, FloatArray] | None
-) -> Surface:
-    """Draw subsystem `spec`'s waterfall (the `k`-th, along -y) with axes and its f0 track."""
+@dataclass(frozen=True)
+class Waterfall:
+    """One subsystem's waterfall, computed once and drawn in each client's scene (`draw`)."""
+
+    surface: Surface
+    """Where it lies and what its axes mean."""
+    bands: tuple[tuple[NDArray[np.float32], NDArray[np.uint32], tuple[int, int, int]], ...]
+    """Per colour band: vertices, faces and colour (its square of the colour bar included)."""
+    track: NDArray[np.float32] | None
+    """The f0 track as line segments (None without one)."""
+
+
+def waterfall(spec: Spectra, k: int, f0: tuple[FloatArray, FloatArray] | None) -> Waterfall:
+    """Subsystem `spec`'s waterfall (the `k`-th, along -y) with its f0 track (pure)."""
     rows = np.unique(
         np.linspace(0, spec.time_s.size - 1, min(spec.time_s.size, ROWS)).astype(np.int64)
     )
@@ -155,44 +172,84 @@ def add_waterfall(
         (lo, hi),
         grid,
     )
-    name = f"/{spec.subsystem}"
     vertices, faces = surface_mesh(surface, spec.time_s[rows], db)
+    bands = []
     for level, f in enumerate(faces):
-        if f.size:
-            used, local = np.unique(f, return_inverse=True)  # send each band only its vertices
-            r, g, b = (int(v) for v in _VIRIDIS[level])
-            scene.add_mesh_simple(
-                f"{name}/surface/{level}", vertices[used].astype(np.float32),
-                local.reshape(f.shape).astype(np.uint32), color=(r, g, b), side="double", material="toon3",
-                cast_shadow=False, receive_shadow=False,
-            )  # fmt: skip
-    _axes(scene, surface, name)
-    if f0 is not None:
-        _track(scene, surface, spec, f0, name)
-    return surface
+        used, local = np.unique(f, return_inverse=True)  # each band only its vertices
+        v, tri = vertices[used], local.reshape(f.shape)
+        y_lo = surface.y0 + level / LEVELS * SIZE[1]  # the band's square of the colour bar
+        y_hi = surface.y0 + (level + 1) / LEVELS * SIZE[1]
+        square = np.array([[BAR_X[0], y_lo, SIZE[2]], [BAR_X[1], y_lo, SIZE[2]],
+                           [BAR_X[1], y_hi, SIZE[2]], [BAR_X[0], y_hi, SIZE[2]]])  # fmt: skip
+        n = v.shape[0]
+        tri = np.concatenate([tri, np.array([[n, n + 1, n + 2], [n, n + 2, n + 3]])])
+        r, g, b = (int(c) for c in _VIRIDIS[level])
+        bands.append(
+            (np.concatenate([v, square]).astype(np.float32), tri.astype(np.uint32), (r, g, b))
+        )
+    track = None if f0 is None else track_segments(surface, spec, f0)
+    return Waterfall(surface, tuple(bands), track)
+
+
+def draw(scene: SceneApi, w: Waterfall, *, legend: bool) -> None:
+    """Add waterfall `w` to `scene` (a client's): surface, colour bar, axes, f0 track.
+
+    `legend`: name the red lines below it (said once, under the last waterfall: a legend
+    under each would crowd the labels of the next at 1280 x 800).
+    """
+    name = f"/{w.surface.name}"
+    for level, (vertices, faces, colour) in enumerate(w.bands):
+        scene.add_mesh_simple(
+            f"{name}/surface/{level}", vertices, faces, color=colour, side="double",
+            material="toon3", cast_shadow=False, receive_shadow=False,
+        )  # fmt: skip
+    _axes(scene, w.surface, name)
+    if legend:
+        scene.add_label(
+            f"{name}/axes/legend", "red: f0 (main method), selected window",
+            position=(SIZE[0] / 2, w.surface.y0 - 1.5, 0.0), anchor="top-center",
+        )  # fmt: skip
+    if w.track is not None:
+        scene.add_line_segments(
+            f"{name}/f0", points=w.track, colors=TRACK_COLOUR, thickness=3.0,
+            thickness_units="screen",
+        )  # fmt: skip
 
 
 def _axes(scene: SceneApi, s: Surface, name: str) -> None:
-    """Axis lines, ticks with values and titles with units along the box's edges."""
+    """Axis lines, ticks with values, titles with units, the colour bar's scale.
+
+    Seen from above every label lies flat beside its edge: the time axis below the surface,
+    frequency left of it, the level (dB) on the colour bar right of it (a z axis would
+    project to one point from above: its ticks would overlap).
+    """
     x0, y0, y1 = 0.0, s.y0, s.y0 + SIZE[1]
     segments: list[list[list[float]]] = [
         [[x0, y0, 0.0], [SIZE[0], y0, 0.0]],
         [[x0, y0, 0.0], [x0, y1, 0.0]],
-        [[x0, y1, 0.0], [x0, y1, SIZE[2]]],
     ]
     tick = 0.12
     for t in nice_ticks(*s.time_s):
         x = float(s.x(t))
         segments.append([[x, y0, 0.0], [x, y0 - tick, 0.0]])
-        scene.add_label(f"{name}/axes/t{t:g}", f"{t:g}", position=(x, y0 - 0.45, 0.0))
+        scene.add_label(
+            f"{name}/axes/t{t:g}", f"{t:g}", position=(x, y0 - 0.2, 0.0), anchor="top-center"
+        )
     for f in log_ticks(*s.band_hz):
         y = float(s.y(f))
         segments.append([[x0, y, 0.0], [x0 - tick, y, 0.0]])
-        scene.add_label(f"{name}/axes/f{f:g}", f"{f:g}", position=(x0 - 0.45, y, 0.0))
-    for level in nice_ticks(*s.db, count=4):
-        z = float(s.z(np.array(level)))
-        segments.append([[x0, y1, z], [x0 - tick, y1, z]])
-        scene.add_label(f"{name}/axes/db{level:g}", f"{level:g}", position=(x0 - 0.5, y1, z))
+        scene.add_label(
+            f"{name}/axes/f{f:g}", f"{f:g}", position=(x0 - 0.2, y, 0.0), anchor="center-right"
+        )
+    for level in nice_ticks(*s.db, count=3):
+        y = s.y0 + float(s.z(np.array(level))) / SIZE[2] * SIZE[1]
+        segments.append([[BAR_X[1], y, SIZE[2]], [BAR_X[1] + tick, y, SIZE[2]]])
+        scene.add_label(
+            f"{name}/axes/db{level:g}",
+            f"{level:g}",
+            position=(BAR_X[1] + 0.2, y, SIZE[2]),
+            anchor="center-left",
+        )
     scene.add_line_segments(
         f"{name}/axes/lines",
         points=np.array(segments, dtype=np.float32),
@@ -200,54 +257,54 @@ def _axes(scene: SceneApi, s: Surface, name: str) -> None:
         thickness=1.5,
         thickness_units="screen",
     )
-    scene.add_label(
-        f"{name}/axes/time", f"{s.name}: time [s]", position=(SIZE[0] / 2, y0 - 1.0, 0.0)
+    labels = (
+        ("time", f"{s.name}: time [s]", (SIZE[0] / 2, y0 - 0.85), "top-center"),
+        ("frequency", "frequency [Hz]", (x0 - 0.2, y1 + 0.15), "bottom-left"),
+        ("level", "|H1| [dB re 1 rad/s/A]", (BAR_X[1] + 0.6, y1 + 0.15), "bottom-right"),
     )
-    scene.add_label(
-        f"{name}/axes/frequency", "frequency [Hz]", position=(x0 - 1.3, (y0 + y1) / 2, 0.0)
-    )
-    scene.add_label(
-        f"{name}/axes/level", "|H1| [dB re 1 rad/s per A]", position=(x0 - 0.6, y1, SIZE[2] + 0.5)
-    )
+    for key, text, (x, y), anchor in labels:
+        z = SIZE[2] if key == "level" else 0.0  # the colour bar lies on the box's top
+        scene.add_label(f"{name}/axes/{key}", text, position=(x, y, z), anchor=anchor)  # type: ignore[arg-type]  # a Literal from the table
 
 
-def _track(
-    scene: SceneApi, s: Surface, spec: Spectra, f0: tuple[FloatArray, FloatArray], name: str
-) -> None:
-    """The f0 track on the surface (a little above it), an overview of `TRACK_POINTS` points."""
+def track_segments(
+    s: Surface, spec: Spectra, f0: tuple[FloatArray, FloatArray]
+) -> NDArray[np.float32] | None:
+    """The f0 track on the surface (a little above it), as line segments (pure).
+
+    One dash per `TRACK_POINTS`-th of the time span, at the median f0 of its windows: a
+    1-hour log has 72,000 windows, and friction may change every few bins; a line joining
+    them draws every change as a stroke across the band (a scribble), dashes show the
+    levels. A bin without a finite f0 (refused) has none. None if no bin has one.
+    """
     time_s, f0_hz = f0
-    pick = np.unique(
-        np.linspace(0, time_s.size - 1, min(time_s.size, TRACK_POINTS)).astype(np.int64)
-    )
-    t, f = time_s[pick], f0_hz[pick]
-    ok = (
-        np.isfinite(f)
-        & (t >= s.time_s[0])
-        & (t <= s.time_s[1])
-        & (f >= s.band_hz[0])
-        & (f <= s.band_hz[1])
-    )
-    if ok.sum() < 2:  # noqa: PLR2004 - a line needs two points
-        return
-    t, f = t[ok], f[ok]
-    rows = np.clip(np.searchsorted(spec.time_s, t), 0, spec.time_s.size - 1)
+    ok = np.isfinite(f0_hz) & (f0_hz >= s.band_hz[0]) & (f0_hz <= s.band_hz[1])
+    ok &= (time_s >= s.time_s[0]) & (time_s <= s.time_s[1])
+    edges = np.linspace(s.time_s[0], s.time_s[1], TRACK_POINTS + 1)
+    which = np.clip(np.searchsorted(edges, time_s[ok], side="right") - 1, 0, TRACK_POINTS - 1)
+    t = np.full(TRACK_POINTS, np.nan)
+    f = np.full(TRACK_POINTS, np.nan)
+    for b, idx in _groups(which):
+        t[b], f[b] = float(np.median(time_s[ok][idx])), float(np.median(f0_hz[ok][idx]))
+    have = np.isfinite(f)
+    if not have.any():
+        return None
+    rows = np.clip(np.searchsorted(spec.time_s, t[have]), 0, spec.time_s.size - 1)
     db = resampled_db(spec, rows, s.grid_hz)
     level = np.array(
-        [np.interp(np.log(fi), np.log(s.grid_hz), r) for fi, r in zip(f, db, strict=True)]
+        [np.interp(np.log(fi), np.log(s.grid_hz), r) for fi, r in zip(f[have], db, strict=True)]
     )
-    points = np.stack([s.x(t), s.y(f), s.z(level) + 0.06], axis=1)
-    breaks = np.diff(t) > 4 * np.median(np.diff(t))  # refused stretches: no line across them
-    segments = np.stack([points[:-1], points[1:]], axis=1)[~breaks]
-    scene.add_line_segments(
-        f"{name}/f0",
-        points=segments.astype(np.float32),
-        colors=(230, 30, 30),
-        thickness=3.0,
-        thickness_units="screen",
-    )
-    scene.add_label(
-        f"{name}/f0_label", "f0 (main method)", position=tuple(points[-1] + [0.3, 0.0, 0.3])
-    )
+    x_lo, x_hi = s.x(edges[:-1][have]), s.x(edges[1:][have])
+    y, z = s.y(f[have]), s.z(level) + 0.06
+    ends = np.stack([np.stack([x_lo, y, z], 1), np.stack([x_hi, y, z], 1)], axis=1)
+    return np.asarray(ends, dtype=np.float32)
+
+
+def _groups(labels: NDArray[np.int64]) -> list[tuple[int, NDArray[np.int64]]]:
+    """Positions of each distinct value of `labels`, by value."""
+    order = np.argsort(labels, kind="stable")
+    values, starts = np.unique(labels[order], return_index=True)
+    return [(int(v), idx) for v, idx in zip(values, np.split(order, starts[1:]), strict=True)]
 
 
 def selection_points(s: Surface, spec: Spectra, time_s: float) -> FloatArray:
@@ -276,3 +333,11 @@ def camera_position(
     d = np.asarray(VIEW_DIRECTION) / np.linalg.norm(VIEW_DIRECTION)
     x, y, z = (np.asarray(centre) + d * distance).tolist()
     return (x, y, z)
+
+
+def framing(count: int) -> tuple[tuple[float, float, float], tuple[float, float]]:
+    """Centre and (x, y) extent of `count` waterfalls with their labels [scene units]."""
+    top = SIZE[1] + 0.9  # the titles above the first surface
+    bottom = -(count - 1) * (SIZE[1] + GAP) - 2.2  # the legend below the last
+    left, right = -1.7, BAR_X[1] + 1.4  # frequency ticks; the colour bar's values
+    return ((left + right) / 2, (top + bottom) / 2, 0.5), (right - left, top - bottom)
