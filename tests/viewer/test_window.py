@@ -179,3 +179,92 @@ def test_time_chart_bins_keep_every_spike_and_the_selection():
     short = charts.Columns.of(80, columns=50)  # short tables are drawn row by row
     np.testing.assert_array_equal(short.values(values[:80]), values[:80])
     assert short.cursor(7, values[:80])[7] == values[7]
+
+
+class _Recorder:
+    """A scene API that records what the waterfall adds (name, kind, arguments)."""
+
+    def __init__(self):
+        self.labels, self.meshes, self.lines = {}, {}, {}
+
+    def add_label(self, name, text, *, position, anchor):
+        self.labels[name] = (text, np.asarray(position, dtype=float), anchor)
+
+    def add_mesh_simple(self, name, vertices, faces, **_):
+        self.meshes[name] = (vertices, faces)
+
+    def add_line_segments(self, name, points, **_):
+        self.lines[name] = points
+
+
+def test_waterfall_labels_lie_beside_their_edges_and_inside_the_framing(demo):
+    results = load_results(demo.folder / "paper")
+    table = results.table
+    recorder = _Recorder()
+    waterfalls = {}
+    for k, (name, spec) in enumerate(results.spectra.items()):
+        column = f"f0_{charts.STEMS[name]}_hz"
+        w = scene.waterfall(
+            spec, k, (table["time_s"].to_numpy(float), table[column].to_numpy(float))
+        )
+        scene.draw(recorder, w, legend=k == len(results.spectra) - 1)
+        waterfalls[name] = w
+    centre, extent = scene.framing(len(waterfalls))
+    for text, (x, y, _), anchor in recorder.labels.values():
+        # every label's anchor point is inside the framed extent, so none is cut at the
+        # view's edge (the 1280 x 800 defect: "f0 (main method)" ran off the right edge)
+        assert abs(x - centre[0]) < extent[0] / 2 and abs(y - centre[1]) < extent[1] / 2, text
+        assert anchor != "top-left" or text.startswith("frequency")  # none hangs to the right
+    for name, w in waterfalls.items():
+        # the level scale: values on the colour bar, spread along y (a z axis seen from above
+        # stacks its ticks on one point: the overlapping dB labels)
+        db = [v for key, v in recorder.labels.items() if key.startswith(f"/{name}/axes/db")]
+        assert len(db) >= 2
+        ys = sorted(float(position[1]) for _, position, _ in db)
+        assert min(np.diff(ys)) > 0.5 and all(
+            w.surface.y0 <= y <= w.surface.y0 + scene.SIZE[1] for y in ys
+        )
+        # each colour band carries its square of the bar: LEVELS squares stacked over the height
+        squares = [
+            v[-4:]
+            for v, _ in (recorder.meshes[f"/{name}/surface/{k}"] for k in range(scene.LEVELS))
+        ]
+        assert all(np.allclose(sorted(set(sq[:, 0])), scene.BAR_X) for sq in squares)
+        lows = [float(sq[:, 1].min()) for sq in squares]
+        np.testing.assert_allclose(np.diff(lows), scene.SIZE[1] / scene.LEVELS, rtol=1e-5)
+    assert sum(1 for key in recorder.labels if key.endswith("/legend")) == 1  # said once
+
+
+def test_f0_track_is_one_dash_per_bin_at_its_median(demo):
+    spec = load_results(demo.folder / "paper").spectra["steering"]
+    s = scene.waterfall(spec, 0, None).surface
+    rng = np.random.default_rng(7)
+    n = 20 * scene.TRACK_POINTS
+    time_s = np.linspace(s.time_s[0], s.time_s[1], n)
+    bins = np.minimum((np.arange(n) * scene.TRACK_POINTS) // n, scene.TRACK_POINTS - 1)
+    level = np.where(bins % 2 == 0, 1.0, 2.0)  # friction changing every bin: two levels
+    f0 = level * (1 + rng.normal(0, 0.02, n))
+    refused = (bins >= 50) & (bins < 60)
+    f0[refused] = np.nan
+    segments = scene.track_segments(s, spec, (time_s, f0))
+    assert segments.shape == (scene.TRACK_POINTS - 10, 2, 3)  # no dash where all were refused
+    # flat dashes, no stroke from one level to the other (the 1-hour scribble)
+    np.testing.assert_array_equal(segments[:, 0, 1], segments[:, 1, 1])
+    drawn_hz = np.exp(
+        (segments[:, 0, 1] - s.y0) / scene.SIZE[1] * np.log(s.band_hz[1] / s.band_hz[0])
+        + np.log(s.band_hz[0])
+    )
+    kept = np.flatnonzero(~np.isin(np.arange(scene.TRACK_POINTS), np.arange(50, 60)))
+    # the median of 20 windows with 2 % scatter has a std of about 1.25 · 2 % / √20 = 0.56 %:
+    # 2.5 % is 4.5 of them (190 bins); the level of the neighbouring bin is 50-100 % away
+    np.testing.assert_allclose(drawn_hz, np.where(kept % 2 == 0, 1.0, 2.0), rtol=0.025)
+    assert scene.track_segments(s, spec, (time_s, np.full(n, np.nan))) is None
+
+
+def test_phase_axis_has_ticks_between_the_limits(demo):
+    results = load_results(demo.folder / "paper")
+    _, phase, _ = charts.frf_charts(results, "steering", 10, None)
+    steps = phase.axes[1]["incrs"]
+    lo, hi = phase.scales["y"]["range"]
+    # uPlot takes the smallest step whose ticks are far enough apart; each gives ≥ 3 ticks
+    assert all(len(np.arange(math.ceil(lo / d) * d, hi + 1e-9, d)) >= 3 for d in steps)
