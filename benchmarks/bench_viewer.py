@@ -7,9 +7,11 @@ Measures, in the browser at 1600 x 1000: time from opening the page until it is 
 selector each way (next button, a click on the slider's track, ↑ in the slider's number
 box, a click on the 3D waterfall, → on the slider's thumb), the median time until the
 page shows the new window (its text and charts arrive in one update; the time charts'
-cursors and the waterfall's highlight follow 0.15 s after the last move). Targets: usable
+cursors and the waterfall's highlight follow 0.3 s after the last move). Targets: usable
 within 3 s, updates within 100 ms. Also printed per path: the server's CPU time per
-selection and the bytes the browser received for it; and whether the 3D camera stayed
+selection, the browser's CPU time until the new window showed (all of Chromium's processes:
+steadier than wall time on a loaded machine) and the bytes the browser received for it;
+and whether the 3D camera stayed
 still during the keyboard paths (it must: `trfc.viewer.keys`).
 
 Chromium here renders WebGL in software (SwiftShader): every 3D frame blocks the page's
@@ -19,6 +21,7 @@ main thread (viser draws a frame each second, and after each pointer event on th
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -40,6 +43,28 @@ KEYBOARD = ("slider's number box, ↑ key (keyboard)", "slider thumb, ← / → 
 DRAWN = "[...document.querySelectorAll('.uplot')].filter(u => [...u.querySelectorAll('canvas')].some(c => c.width > 100)).length"
 SHOWN = "document.body.innerText.includes('({} of {})')"
 CANVAS = "(() => { const c = [...document.querySelectorAll('canvas')].filter(c => !c.closest('.uplot')).sort((a, b) => b.width - a.width)[0].getBoundingClientRect(); return {x: c.x, y: c.y, width: c.width, height: c.height}; })()"
+
+
+def browser_cpu_s() -> float:
+    """CPU time so far of this process's descendants (the Playwright driver, Chromium's
+    processes: renderer, GPU with its software WebGL) [s]; on a loaded machine a steadier
+    measure of a path's cost than its wall time."""
+    children: dict[int, list[int]] = {}
+    ticks: dict[int, int] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue  # gone meanwhile
+        pid = int(stat.parent.name)
+        children.setdefault(int(fields[1]), []).append(pid)
+        ticks[pid] = int(fields[11]) + int(fields[12])  # utime + stime
+    total, todo = 0, list(children.get(os.getpid(), []))
+    while todo:
+        pid = todo.pop()
+        total += ticks.get(pid, 0)
+        todo += children.get(pid, [])
+    return total / os.sysconf("SC_CLK_TCK")
 
 
 def results_folder(tmp: Path, minutes: int) -> Path:
@@ -148,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
                 session = next(iter(board.sessions.values()))
                 # the page numbers windows from 1; wait until it no longer shows the current one
                 moved = "!document.body.innerText.includes('({} of {})')"
-                latencies, server_ms, kilobytes, camera_moved = {}, {}, {}, {}
+                latencies, server_ms, kilobytes, camera_moved, browser_ms = {}, {}, {}, {}, {}
                 track_root = page.locator(".mantine-Slider-root").first
                 number_box = page.locator(".mantine-NumberInput-input").first
                 thumb = page.locator("[role=slider]").first
@@ -178,13 +203,14 @@ def main(argv: list[str] | None = None) -> int:
                     ("3D waterfall, mouse click", waterfall_click),
                     (KEYBOARD[1], thumb_key),
                 ):
-                    times, selections, sizes = [], [], []
+                    times, selections, sizes, browser = [], [], [], []
                     camera = np.array(session.client.camera.position)
                     for k in range(15):
                         current = session.index + 1
                         dismiss()
                         cpu.clear()
                         before = len(received)
+                        cpu_before = browser_cpu_s()
                         start = time.perf_counter()
                         act(k)
                         try:
@@ -198,11 +224,13 @@ def main(argv: list[str] | None = None) -> int:
                             )
                             raise SystemExit(message) from err
                         times.append(time.perf_counter() - start)
+                        browser.append(browser_cpu_s() - cpu_before)
                         selections.append(max(cpu, default=0.0))  # select nests on the slider
                         sizes.append(sum(received[before:]))
                     latencies[label] = times
                     server_ms[label] = 1000 * statistics.median(selections)
                     kilobytes[label] = statistics.median(sizes) / 1000
+                    browser_ms[label] = 1000 * statistics.median(browser)
                     camera_moved[label] = not np.allclose(
                         np.array(session.client.camera.position), camera, atol=1e-6
                     )
@@ -230,12 +258,13 @@ def main(argv: list[str] | None = None) -> int:
             f"| {label} → new window shown (median of 15) | {1000 * median:.0f} ms (max {1000 * max(times):.0f} ms) | {median / (key if label in KEYBOARD else click):.1f} | ≤ 100 ms {verdict} |"
         )
     print(
-        "\n| path | server CPU per selection | received until shown | 3D camera |\n|---|---|---|---|"
+        "\n| path | server CPU per selection | browser CPU until shown | received until shown "
+        "| 3D camera |\n|---|---|---|---|---|"
     )
     for label in latencies:
         still = "turned" if camera_moved[label] else "still"
         print(
-            f"| {label} | {server_ms[label]:.1f} ms | {kilobytes[label]:.0f} kB | {still if label in KEYBOARD else '-'} |"
+            f"| {label} | {server_ms[label]:.1f} ms | {browser_ms[label]:.0f} ms | {kilobytes[label]:.0f} kB | {still if label in KEYBOARD else '-'} |"
         )
     return 0
 

@@ -14,6 +14,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+import viser
 from trfc.viewer import scene
 from trfc.viewer.dashboard import Dashboard, Session
 from trfc.viewer.window import model_response
@@ -85,7 +86,21 @@ def _screenshot(page, tmp_path, name):
 @pytest.mark.parametrize(("width", "height"), SIZES)
 def test_layout_is_readable(dashboard, tmp_path, width, height):
     with browser_page(width, height) as page:
-        _open(page, dashboard)
+        session = _open(page, dashboard)
+        view = page.evaluate(
+            "(() => { const r = [...document.querySelectorAll('canvas')].filter(c => !c.closest('.uplot'))"
+            ".sort((a, b) => b.width - a.width)[0].getBoundingClientRect(); return r.width / r.height; })()"
+        )
+        camera = session.client.camera
+
+        def framed():
+            return abs(session._aspect - view) <= 0.03 and np.allclose(
+                camera.position, dashboard.camera_position(session._aspect), atol=1e-2
+            )
+
+        # the waterfalls framed for this view, not for the narrowest (at 1600 they filled
+        # only part of it); the browser reports its size two or three times as panels open
+        _wait(framed, timeout=30)
         mag = _box(page, "steering: |H1| [rad/s per A] with ±2σ band, fitted models")
         phase = _box(page, "steering: phase of H1 [°]")
         coherence = _box(page, "steering: coherence γ² [1]")
@@ -104,6 +119,33 @@ def test_layout_is_readable(dashboard, tmp_path, width, height):
     assert canvas >= 250  # the 3D waterfall keeps room between the panels
     for expected in ("current std [A]", "input share [1]", "model f0 [Hz]", "± ", "ζ [1]"):
         assert expected in text
+
+
+def test_panels_reach_the_browser_before_the_waterfalls(dashboard, monkeypatch):
+    events = []
+
+    def recorded(owner, attribute, event):
+        original = getattr(owner, attribute)
+
+        def call(*args, **kwargs):
+            events.append(event)
+            return original(*args, **kwargs)
+
+        monkeypatch.setattr(owner, attribute, call)
+
+    recorded(viser.ClientHandle, "flush", "flush")
+    recorded(viser.GuiApi, "add_uplot", "chart")
+    recorded(scene, "draw", "waterfall")
+    with browser_page(1280, 800) as page:
+        _open(page, dashboard)  # and the panels' charts are drawn
+    first = events.index("waterfall")
+    last_chart = len(events) - 1 - events[::-1].index("chart")
+    # every chart was sent, in a batch of its own, before the first waterfall (a batch
+    # touching the 3D scene waits for the browser's next WebGL frame, and what is queued
+    # behind it too)
+    assert last_chart < first
+    assert "flush" in events[last_chart:first]
+    assert events.count("waterfall") == len(dashboard.results.spectra)
 
 
 def test_every_selection_path_moves_the_window(dashboard):
