@@ -302,6 +302,8 @@ def track_segments(
 
 def _groups(labels: NDArray[np.int64]) -> list[tuple[int, NDArray[np.int64]]]:
     """Positions of each distinct value of `labels`, by value."""
+    if labels.size == 0:
+        return []  # np.split would give one empty group
     order = np.argsort(labels, kind="stable")
     values, starts = np.unique(labels[order], return_index=True)
     return [(int(v), idx) for v, idx in zip(values, np.split(order, starts[1:]), strict=True)]
