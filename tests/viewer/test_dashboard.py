@@ -54,6 +54,23 @@ def _open(page, board):
     return next(iter(board.sessions.values()))
 
 
+def _wait_framed(page, board, session):
+    """Wait until the camera frames the waterfalls for the page's 3D view (the browser
+    reports its size two or three times as the panels open; each is framed again)."""
+    view = page.evaluate(
+        "(() => { const r = [...document.querySelectorAll('canvas')].filter(c => !c.closest('.uplot'))"
+        ".sort((a, b) => b.width - a.width)[0].getBoundingClientRect(); return r.width / r.height; })()"
+    )
+    camera = session.client.camera
+    _wait(
+        lambda: (
+            abs(session._aspect - view) <= 0.03
+            and np.allclose(camera.position, board.camera_position(session._aspect), atol=1e-2)
+        ),
+        timeout=30,
+    )
+
+
 def _wait(predicate, timeout=15.0):
     deadline = time.monotonic() + timeout
     while not predicate():
@@ -87,20 +104,9 @@ def _screenshot(page, tmp_path, name):
 def test_layout_is_readable(dashboard, tmp_path, width, height):
     with browser_page(width, height) as page:
         session = _open(page, dashboard)
-        view = page.evaluate(
-            "(() => { const r = [...document.querySelectorAll('canvas')].filter(c => !c.closest('.uplot'))"
-            ".sort((a, b) => b.width - a.width)[0].getBoundingClientRect(); return r.width / r.height; })()"
-        )
-        camera = session.client.camera
-
-        def framed():
-            return abs(session._aspect - view) <= 0.03 and np.allclose(
-                camera.position, dashboard.camera_position(session._aspect), atol=1e-2
-            )
-
         # the waterfalls framed for this view, not for the narrowest (at 1600 they filled
-        # only part of it); the browser reports its size two or three times as panels open
-        _wait(framed, timeout=30)
+        # only part of it)
+        _wait_framed(page, dashboard, session)
         mag = _box(page, "steering: |H1| [rad/s per A] with ±2σ band, fitted models")
         phase = _box(page, "steering: phase of H1 [°]")
         coherence = _box(page, "steering: coherence γ² [1]")
@@ -199,7 +205,8 @@ def test_arrow_keys_on_the_panel_move_the_window_not_the_camera(dashboard):
     with browser_page(1600, 1000) as page:
         session = _open(page, dashboard)
         camera = session.client.camera
-        time.sleep(1.0)  # let the first camera reports settle
+        _wait_framed(page, dashboard, session)  # the framing at start is over
+        time.sleep(1.0)  # let the last camera reports settle
         before = np.array(camera.position)
         start = session.index
         number_box = page.locator(".mantine-NumberInput-input").first
