@@ -14,6 +14,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+import viser
 from trfc.viewer import scene
 from trfc.viewer.dashboard import Dashboard, Session
 from trfc.viewer.window import model_response
@@ -53,6 +54,23 @@ def _open(page, board):
     return next(iter(board.sessions.values()))
 
 
+def _wait_framed(page, board, session):
+    """Wait until the camera frames the waterfalls for the page's 3D view (the browser
+    reports its size two or three times as the panels open; each is framed again)."""
+    view = page.evaluate(
+        "(() => { const r = [...document.querySelectorAll('canvas')].filter(c => !c.closest('.uplot'))"
+        ".sort((a, b) => b.width - a.width)[0].getBoundingClientRect(); return r.width / r.height; })()"
+    )
+    camera = session.client.camera
+    _wait(
+        lambda: (
+            abs(session._aspect - view) <= 0.03
+            and np.allclose(camera.position, board.camera_position(session._aspect), atol=1e-2)
+        ),
+        timeout=30,
+    )
+
+
 def _wait(predicate, timeout=15.0):
     deadline = time.monotonic() + timeout
     while not predicate():
@@ -85,7 +103,10 @@ def _screenshot(page, tmp_path, name):
 @pytest.mark.parametrize(("width", "height"), SIZES)
 def test_layout_is_readable(dashboard, tmp_path, width, height):
     with browser_page(width, height) as page:
-        _open(page, dashboard)
+        session = _open(page, dashboard)
+        # the waterfalls framed for this view, not for the narrowest (at 1600 they filled
+        # only part of it)
+        _wait_framed(page, dashboard, session)
         mag = _box(page, "steering: |H1| [rad/s per A] with ±2σ band, fitted models")
         phase = _box(page, "steering: phase of H1 [°]")
         coherence = _box(page, "steering: coherence γ² [1]")
@@ -104,6 +125,33 @@ def test_layout_is_readable(dashboard, tmp_path, width, height):
     assert canvas >= 250  # the 3D waterfall keeps room between the panels
     for expected in ("current std [A]", "input share [1]", "model f0 [Hz]", "± ", "ζ [1]"):
         assert expected in text
+
+
+def test_panels_reach_the_browser_before_the_waterfalls(dashboard, monkeypatch):
+    events = []
+
+    def recorded(owner, attribute, event):
+        original = getattr(owner, attribute)
+
+        def call(*args, **kwargs):
+            events.append(event)
+            return original(*args, **kwargs)
+
+        monkeypatch.setattr(owner, attribute, call)
+
+    recorded(viser.ClientHandle, "flush", "flush")
+    recorded(viser.GuiApi, "add_uplot", "chart")
+    recorded(scene, "draw", "waterfall")
+    with browser_page(1280, 800) as page:
+        _open(page, dashboard)  # and the panels' charts are drawn
+    first = events.index("waterfall")
+    last_chart = len(events) - 1 - events[::-1].index("chart")
+    # every chart was sent, in a batch of its own, before the first waterfall (a batch
+    # touching the 3D scene waits for the browser's next WebGL frame, and what is queued
+    # behind it too)
+    assert last_chart < first
+    assert "flush" in events[last_chart:first]
+    assert events.count("waterfall") == len(dashboard.results.spectra)
 
 
 def test_every_selection_path_moves_the_window(dashboard):
@@ -157,7 +205,8 @@ def test_arrow_keys_on_the_panel_move_the_window_not_the_camera(dashboard):
     with browser_page(1600, 1000) as page:
         session = _open(page, dashboard)
         camera = session.client.camera
-        time.sleep(1.0)  # let the first camera reports settle
+        _wait_framed(page, dashboard, session)  # the framing at start is over
+        time.sleep(1.0)  # let the last camera reports settle
         before = np.array(camera.position)
         start = session.index
         number_box = page.locator(".mantine-NumberInput-input").first
