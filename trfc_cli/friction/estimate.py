@@ -221,7 +221,7 @@ class _Restart:
     known_s: float
     """Estimate time from which the restart may be used (causal) [s]."""
     held_until: int
-    """Clock sample by which the window lending the other parameters must end."""
+    """Clock sample by which the windows lending the other parameters must end."""
     refuse: Flag
     """Flag of the windows that straddle it before `restart_s` of clean data are in."""
 
@@ -248,14 +248,15 @@ def restart_lateral(
     reaches back past the restart are replaced: until `restart_s` of clean data are in they
     are refused (AFTER_STEP after a step; a gap's keep GAP), later ones refit the stiffness
     on the data since the restart with the other parameters held at their values before it
-    (`ct.refit_stiffness`; the prefilter's free responses take what came before).
+    (`ct.refit_stiffness`; the prefilter's free responses take what came before): the
+    median over the clean windows of the `LOOKBACK_S` before it (`_held_parameters`).
     Clean means straight and complete: where the step falls in a curve (or a gap), whose
     windows are refused by design, the fit restarts where the vehicle is straight again
     (`Gates.turning`, the samples IN_CURVE and NOT_STRAIGHT look at), so it gives μ
     `restart_s` after the curve's end instead of a whole window and the prefilter's memory.
 
     The onset is where the fast estimate first shows the move, so the step itself may lie up
-    to `onset_margin_s` (its window) earlier: the parameters come from the window ending
+    to `onset_margin_s` (its window) earlier: the parameters come from windows ending
     that much before the onset. A restart less than a window after the previous one reuses
     that one's parameters. With the lateral `calibration`, a refit is given only once its μ
     uncertainty is at most `REFIT_MAX_MU_STD`.
@@ -299,8 +300,9 @@ def restart_lateral(
     previous_onset: int | None = None
     for event in sorted(events, key=lambda e: e.onset):
         if previous_onset is None or event.held_until - window >= previous_onset:
-            clean = _last_clean_end(track.flags, time_s, event.held_until, clock=clock)
-            held = None if clean is None else _parameters_before(columns, clean, window, settings)
+            held = _held_parameters(
+                columns, track.flags, time_s, event.held_until, clock=clock, settings=settings
+            )
         previous_onset = event.onset  # a window reaching back past this one would mix two roads
         restart = np.maximum(event.onset, last + 1)  # after a curve or gap since the onset
         candidate = (time_s >= event.known_s) & (ends > event.onset)
@@ -394,28 +396,44 @@ class _Clock:
 
 
 LOOKBACK_S = 10.0
-"""How far before a step `restart_lateral` looks for a clean window to hold parameters at [s]."""
+"""How far before a step `restart_lateral` looks for clean windows to hold parameters at [s]."""
 
 
-def _last_clean_end(flags: FlagArray, time_s: FloatArray, end: int, *, clock: _Clock) -> int | None:
-    """Sample index ending the latest valid sliding window that ends by sample `end`.
-
-    A window refused for a reason other than its fit (in a curve, a gap, changing speed)
-    must not lend its parameters to the refit after a step; None if there is none within
-    `LOOKBACK_S`.
-    """
-    ends = clock.samples_until(time_s)
-    ok = np.flatnonzero((flags == 0) & (ends <= end) & (ends > end - LOOKBACK_S * clock.rate_hz))
-    return None if ok.size == 0 else int(ends[ok[-1]])
-
-
-def _parameters_before(
-    columns: FloatArray, end: int, window: int, settings: SubsystemSettings
+def _held_parameters(
+    columns: FloatArray,
+    flags: FlagArray,
+    time_s: FloatArray,
+    end: int,
+    *,
+    clock: _Clock,
+    settings: SubsystemSettings,
 ) -> FloatArray | None:
-    """[a1, a0, b1, b0, c(, g1, g0)] of the window of samples ending at `end`, None if none."""
-    if end - window < 0:
+    """[a1, a0, b1, b0, c(, g1, g0)] to hold after a restart: the median over clean windows.
+
+    The clean windows are the valid sliding windows that end by sample `end` and within
+    `LOOKBACK_S` before it (a window refused for a reason other than its fit, in a curve, a
+    gap, changing speed, must not lend its parameters). Each is refitted on `columns` and
+    judged again; the element-wise median of their parameter vectors is held. One window
+    alone can pass every gate with parameters far off: its f0 may be right while the damping
+    and the input gains, which the closed loop of an EPS makes nearly collinear (the current
+    carries -Kd ω), are not (a window ending where a curve begins, before the curve gate sees
+    it: a1 1.3 and b0 633 against 15.5 and 20-50 of its neighbours, bench_realistic paper
+    vehicle). Holding such a window's numerator biased every refit after the step (μ 0.45-0.65
+    for 0.2); the median of the 40-200 windows of the lookback does not move with a few of
+    them. None if there is no clean window.
+    """
+    window = round(settings.window_s * clock.rate_hz)
+    ends = clock.samples_until(time_s)
+    ok = (flags == 0) & (ends <= end) & (ends > end - LOOKBACK_S * clock.rate_hz)
+    ok &= (ends - window >= 0) & (ends <= columns.shape[0])
+    stops = ends[ok]
+    if stops.size == 0:
         return None
-    rows = columns[end - window : end]  # its rows only: prefix sums over the record cost more
-    fit = fit_spans(rows, np.array([0]), np.array([window]), sample=1, zero_dc=settings.ct_zero_dc)
-    clean = judge(fit.f0_hz, fit.input_share, settings, fitted=~fit.spoiled)[0] == 0
-    return fit.theta[0] if clean and not fit.spoiled[0] else None
+    lo = int(stops.min()) - window
+    rows = columns[lo : int(stops.max())]  # the lookback's rows only: cheaper than the record's
+    fit = fit_spans(rows, stops - window - lo, stops - lo, sample=1, zero_dc=settings.ct_zero_dc)
+    clean = (judge(fit.f0_hz, fit.input_share, settings, fitted=~fit.spoiled) == 0) & ~fit.spoiled
+    clean &= np.isfinite(fit.theta).all(axis=1)
+    if not clean.any():
+        return None
+    return np.asarray(np.median(fit.theta[clean], axis=0), dtype=np.float64)
