@@ -420,7 +420,15 @@ def _held_parameters(
     it: a1 1.3 and b0 633 against 15.5 and 20-50 of its neighbours, bench_realistic paper
     vehicle). Holding such a window's numerator biased every refit after the step (μ 0.45-0.65
     for 0.2); the median of the 40-200 windows of the lookback does not move with a few of
-    them. None if there is no clean window.
+    them.
+
+    The windows are fitted without the inputs' F u terms (b0 = g0 = 0, `ct.model_columns`
+    with `zero_dc`): exact for the column, whose speed responds to the inputs' derivatives
+    only. Fitted, they are nuisance parameters that the data barely fix (g0 of the torque
+    from -356 to +6 over the windows of one lookback while the hands are mostly off), and a
+    held value of them carries its error into the refitted stiffness; the physical 0 does
+    not (`bench_realistic` suv vehicle: the refit 0.58-0.60 for μ 0.5 with the median of the
+    fitted ones, 0.50-0.52 with 0). None if there is no clean window.
     """
     window = round(settings.window_s * clock.rate_hz)
     ends = clock.samples_until(time_s)
@@ -431,7 +439,7 @@ def _held_parameters(
         return None
     lo = int(stops.min()) - window
     rows = columns[lo : int(stops.max())]  # the lookback's rows only: cheaper than the record's
-    fit = fit_spans(rows, stops - window - lo, stops - lo, sample=1, zero_dc=settings.ct_zero_dc)
+    fit = fit_spans(rows, stops - window - lo, stops - lo, sample=1, zero_dc=True)
     clean = (judge(fit.f0_hz, fit.input_share, settings, fitted=~fit.spoiled) == 0) & ~fit.spoiled
     clean &= np.isfinite(fit.theta).all(axis=1)
     if not clean.any():
