@@ -15,7 +15,7 @@ from trfc.identification.ct import fit_spans, refit_stiffness, regression_column
 from trfc.identification.identify import identify
 from trfc.identification.settings import CURVE_SMOOTHING_S, WHEEL
 from trfc.pipeline.analyze import results_table
-from trfc.simulation.effects import Curve, Curves, RealisticEffects
+from trfc.simulation.effects import Curve, Curves, DriverTorque, RealisticEffects
 from trfc.simulation.scenarios import MuStep
 from trfc.simulation.simulate import SensorSettings, SimulationSettings, simulate_drive
 from trfc.simulation.vehicle import PRESETS
@@ -227,3 +227,36 @@ def test_lateral_restart_after_a_step_in_a_curve_starts_where_it_is_straight():
         identification, _true_calibration(drive), method="ct", fusion=FusionSettings(restart_s=0)
     )
     assert t[(t > straight_s) & np.isfinite(plain.lateral)][0] - straight_s >= 2.0
+
+
+@pytest.mark.parametrize("seed", [0, 1, 4])
+def test_lateral_refit_after_a_step_holds_gains_of_the_lookback_not_of_one_window(seed):
+    """A step (0.8 → 0.2) on the paper vehicle (over-damped snow mode) with the driver's
+    hands off for the 3 s before it and on again after it. The last clean window before the
+    step saw no torque, so its torque gains (g1, g0 of the steer_torque input) are whatever
+    fits noise; held, they multiply the torque of the hands once they are back, and the
+    stiffness refit came out 0.1-0.4 off until the sliding window took over (2.65-2.70 s for
+    these seeds, as in bench_realistic's driver-torque drives; seeds 2, 3, 5 happened to
+    pass). The median over the lookback's clean windows (some with the hands on), fitted
+    without the F u terms (b0 = g0 = 0, exact for the column), gives μ within 0.1 of 0.2
+    0.6-0.7 s after the step (all six seeds) and it stays there.
+
+    Tolerance: 1.2 s is the restart (0.6 s) plus the detection's delay (3 estimates) and
+    the refit's μ std gate, with margin; the one-window hold fails it by more than 1 s.
+    """
+    step_s = 8.0
+    driver = DriverTorque(rms_nm=0.2, bandwidth_hz=0.5, hands_on=((1.0, 5.0), (8.2, 14.0)))
+    settings = SimulationSettings(
+        profile=(MuStep(0.0, 0.8), MuStep(step_s, 0.2)),
+        duration_s=14.0,
+        seed=seed,
+        sensors=SensorSettings(output_noise=0.05),
+        effects=RealisticEffects(driver=driver),
+    )
+    drive = simulate_drive(PRESETS["paper"], settings)
+    identification = identify(as_log(drive), methods=("ct",))
+    t = identification.time_s
+    mu = friction(identification, _true_calibration(drive), method="ct", fusion=FusionSettings())
+    seg = segments(t, np.where(t < step_s, 0.8, 0.2))[1]
+    converged = convergence_time(t, mu.lateral, seg)
+    assert converged <= 1.2, converged
