@@ -20,12 +20,15 @@ from trfc.friction.fusion import (
 from trfc.friction.recovery import refit_across_gaps
 from trfc.identification.ct import (
     SETTLING_TIME_CONSTANTS,
-    fit_spans,
+    TARGET,
     judge,
+    model_columns,
     refit_stiffness,
     regression_columns,
+    torque_columns,
 )
 from trfc.identification.identify import Identification, SubsystemIdentification
+from trfc.identification.lsq import solve_moments, span_moments
 from trfc.identification.modes import Flag, FlagArray, ModeTrack
 from trfc.identification.settings import SubsystemSettings
 from trfc.identification.windows import runs
@@ -397,6 +400,10 @@ class _Clock:
 
 LOOKBACK_S = 10.0
 """How far before a step `restart_lateral` looks for clean windows to hold parameters at [s]."""
+HELD_STRIDE = 5
+"""Of the clean windows of the lookback, every this-many-th lends parameters to the median
+(0.25 s apart at the 0.05 s hop: neighbours share 97.5 % of their samples and add nothing
+but cost)."""
 
 
 def _held_parameters(
@@ -412,8 +419,8 @@ def _held_parameters(
 
     The clean windows are the valid sliding windows that end by sample `end` and within
     `LOOKBACK_S` before it (a window refused for a reason other than its fit, in a curve, a
-    gap, changing speed, must not lend its parameters). Each is refitted on `columns` and
-    judged again; the element-wise median of their parameter vectors is held. One window
+    gap, changing speed, must not lend its parameters). Each is refitted on `columns`, and
+    the element-wise median of their parameter vectors is held. One window
     alone can pass every gate with parameters far off: its f0 may be right while the damping
     and the input gains, which the closed loop of an EPS makes nearly collinear (the current
     carries -Kd ω), are not (a window ending where a curve begins, before the curve gate sees
@@ -434,14 +441,19 @@ def _held_parameters(
     ends = clock.samples_until(time_s)
     ok = (flags == 0) & (ends <= end) & (ends > end - LOOKBACK_S * clock.rate_hz)
     ok &= (ends - window >= 0) & (ends <= columns.shape[0])
-    stops = ends[ok]
+    stops = ends[ok][::-HELD_STRIDE][::-1]  # the latest and every HELD_STRIDE-th before it
     if stops.size == 0:
         return None
     lo = int(stops.min()) - window
     rows = columns[lo : int(stops.max())]  # the lookback's rows only: cheaper than the record's
-    fit = fit_spans(rows, stops - window - lo, stops - lo, sample=1, zero_dc=True)
-    clean = (judge(fit.f0_hz, fit.input_share, settings, fitted=~fit.spoiled) == 0) & ~fit.spoiled
-    clean &= np.isfinite(fit.theta).all(axis=1)
-    if not clean.any():
+    # the windows were judged clean by the sliding fit: only their parameters are needed here
+    regressors = model_columns(rows, zero_dc=True)
+    fit = solve_moments(span_moments(rows, stops - window - lo, stops - lo), regressors, TARGET)
+    layout = [0, 1, 2, 3, 4, *torque_columns(rows)]  # [a1, a0, b1, b0, c(, g1, g0)]
+    theta = np.zeros((stops.size, len(layout)))
+    for k, column in enumerate(regressors):
+        theta[:, layout.index(column)] = fit.theta[:, k]
+    good = np.isfinite(fit.theta).all(axis=1) & (theta[:, 1] > 0)
+    if not good.any():
         return None
-    return np.asarray(np.median(fit.theta[clean], axis=0), dtype=np.float64)
+    return np.asarray(np.median(theta[good], axis=0), dtype=np.float64)
