@@ -380,11 +380,12 @@ def analyze(
     out_dir = out or Path(f"trfc-{log.stem}")
     kept = f"{out_dir} keeps its previous results" if out_dir.is_dir() else f"{out_dir} not created"
     with user_errors(f"nothing written, {kept}"):
-        from trfc.cli.progress import steps  # noqa: PLC0415
-        from trfc.parsers.channels import load_channel_map  # noqa: PLC0415
-        from trfc.pipeline.analyze import analyze_log  # noqa: PLC0415
-        from trfc.reports.results import write_results  # noqa: PLC0415
-        from trfc.reports.text import analysis_lines  # noqa: PLC0415
+        with entry.importing():  # start-up time: see `entry.importing`
+            from trfc.cli.progress import steps  # noqa: PLC0415
+            from trfc.parsers.channels import load_channel_map  # noqa: PLC0415
+            from trfc.pipeline.analyze import analyze_log  # noqa: PLC0415
+            from trfc.reports.results import write_results  # noqa: PLC0415
+            from trfc.reports.text import analysis_lines  # noqa: PLC0415
 
         channel_map = load_channel_map(channels) if channels else None
         settings = _analysis_settings(

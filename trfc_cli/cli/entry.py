@@ -25,16 +25,23 @@ would break that, and are handled here:
 Before the handler exists (interpreter start-up and ``import trfc``, tens of milliseconds),
 Ctrl-C acts as in any Python program. With ``TRFC_SAY_READY=1`` in the environment, `main`
 prints `READY` on stderr once the handler is in place (tests wait for it).
+
+The command's imports run without Python's cyclic garbage collector (`importing`), and what
+exists when the command is done is frozen before the interpreter shuts down: start-up time
+(issue 16), the results do not depend on it.
 """
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import os
 import signal
 import sys
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from collections.abc import Iterator
     from types import FrameType
 
 READY = "trfc: ready"
@@ -91,13 +98,36 @@ def say_interrupted(what: str) -> None:
     print(f"trfc: interrupted: {what}", file=sys.stderr, flush=True)  # noqa: T201
 
 
+@contextlib.contextmanager
+def importing() -> Iterator[None]:
+    """Run the imports inside without the cyclic garbage collector, then freeze what exists.
+
+    Importing typer, numpy, pandas and pyarrow makes some hundred thousand objects that live
+    until the process ends (functions, classes, docstrings). The collector, started by
+    allocation counts, walks them again and again while they are made, and once more while
+    the interpreter shuts down: measured here 0.13 s of `trfc analyze`'s imports and
+    0.25-0.3 s of its shut-down, nothing collected (they are modules' objects, not garbage).
+    `gc.freeze` moves every object that exists to the permanent generation, which later
+    collections skip; the collector then runs as before for what the command makes.
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.freeze()
+        if enabled:
+            gc.enable()
+
+
 def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _run_command() -> int | str | None:
     """Run the typer app; return its exit status (typer ends with SystemExit)."""
-    from trfc.cli.app import app  # noqa: PLC0415 - after the handler: typer takes a while
+    with importing():
+        from trfc.cli.app import app  # noqa: PLC0415 - after the handler: typer takes a while
 
     try:
         app(prog_name="trfc")
@@ -125,4 +155,7 @@ def main() -> None:
         status = INTERRUPTED_EXIT_CODE
         if not _Run.said:
             say_interrupted(_Run.leaves)
+    # the shut-down's collections need not walk what the command left (see `importing`): an
+    # object trfc must finish (a file, a temporary folder) is finished by its `with` block
+    gc.freeze()
     sys.exit(status)

@@ -1,5 +1,6 @@
 """Start-up: the command module imports none of the heavy libraries a command may need."""
 
+import gc
 import importlib.metadata
 import subprocess
 import sys
@@ -59,3 +60,30 @@ def test_analyze_imports_no_scipy_subpackage(tmp_path, suffix):
     )
     assert (tmp_path / "out" / "summary.json").exists()  # the analysis ran
     assert out.stdout.strip().endswith("loaded:")
+
+
+def test_importing_pauses_the_collector_and_freezes_what_exists():
+    from trfc.cli.entry import importing  # noqa: PLC0415
+
+    assert gc.isenabled()
+    try:
+        with importing():
+            assert not gc.isenabled()  # no collections while the modules are made
+            made = [[i] for i in range(1000)]  # tracked objects, as an import makes
+        assert gc.isenabled()
+        assert gc.get_freeze_count() >= len(made)  # out of later collections' reach
+    finally:
+        gc.unfreeze()  # the rest of the test session collects as usual
+
+
+def test_importing_leaves_a_disabled_collector_disabled():
+    from trfc.cli.entry import importing  # noqa: PLC0415
+
+    gc.disable()
+    try:
+        with importing():
+            pass
+        assert not gc.isenabled()
+    finally:
+        gc.unfreeze()
+        gc.enable()
