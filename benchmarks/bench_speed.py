@@ -345,7 +345,15 @@ def timed_run(command: list[str]) -> tuple[float, float]:
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
-HEAVY_MODULES = ("scipy.signal", "scipy.linalg", "scipy.stats", "plotly", "viser", "dask")
+HEAVY_MODULES = (
+    "scipy.signal",
+    "scipy.linalg",
+    "scipy.stats",
+    "plotly",
+    "viser",
+    "dask",
+    "pydantic",
+)
 """Modules `trfc analyze` no longer imports (issue 16, target 5)."""
 
 

@@ -34,8 +34,17 @@ def test_the_version_literal_is_the_installed_one():
     assert trfc.__version__ == __version__ == importlib.metadata.version("trfc")
 
 
-ANALYZE_HEAVY = ("scipy.signal", "scipy.linalg", "scipy.stats", "plotly", "viser", "dask")
-"""What `trfc analyze` does not import (issue 16: scipy.signal alone cost 0.6-1 s)."""
+ANALYZE_HEAVY = (
+    "scipy.signal",
+    "scipy.linalg",
+    "scipy.stats",
+    "plotly",
+    "viser",
+    "dask",
+    "pydantic",
+)
+"""What `trfc analyze` does not import (issue 16: scipy.signal alone cost 0.6-1 s; pydantic,
+typer 0.29's option coercion, 0.17 s)."""
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".mcap"])
