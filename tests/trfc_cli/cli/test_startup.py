@@ -1,5 +1,6 @@
 """Start-up: the command module imports none of the heavy libraries a command may need."""
 
+import gc
 import importlib.metadata
 import subprocess
 import sys
@@ -33,8 +34,17 @@ def test_the_version_literal_is_the_installed_one():
     assert trfc.__version__ == __version__ == importlib.metadata.version("trfc")
 
 
-ANALYZE_HEAVY = ("scipy.signal", "scipy.linalg", "scipy.stats", "plotly", "viser", "dask")
-"""What `trfc analyze` does not import (issue 16: scipy.signal alone cost 0.6-1 s)."""
+ANALYZE_HEAVY = (
+    "scipy.signal",
+    "scipy.linalg",
+    "scipy.stats",
+    "plotly",
+    "viser",
+    "dask",
+    "pydantic",
+)
+"""What `trfc analyze` does not import (issue 16: scipy.signal alone cost 0.6-1 s; pydantic,
+typer 0.29's option coercion, 0.17 s)."""
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".mcap"])
@@ -59,3 +69,30 @@ def test_analyze_imports_no_scipy_subpackage(tmp_path, suffix):
     )
     assert (tmp_path / "out" / "summary.json").exists()  # the analysis ran
     assert out.stdout.strip().endswith("loaded:")
+
+
+def test_importing_pauses_the_collector_and_freezes_what_exists():
+    from trfc.cli.entry import importing  # noqa: PLC0415
+
+    assert gc.isenabled()
+    try:
+        with importing():
+            assert not gc.isenabled()  # no collections while the modules are made
+            made = [[i] for i in range(1000)]  # tracked objects, as an import makes
+        assert gc.isenabled()
+        assert gc.get_freeze_count() >= len(made)  # out of later collections' reach
+    finally:
+        gc.unfreeze()  # the rest of the test session collects as usual
+
+
+def test_importing_leaves_a_disabled_collector_disabled():
+    from trfc.cli.entry import importing  # noqa: PLC0415
+
+    gc.disable()
+    try:
+        with importing():
+            pass
+        assert not gc.isenabled()
+    finally:
+        gc.unfreeze()
+        gc.enable()
