@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 from trfc.errors import ChannelError, LogFormatError, UsageError, reading
 from trfc.parsers.channels import ChannelMap, close_matches
-from trfc.parsers.series import LogData, SourceStats, TimeSeries, source_stats
+from trfc.parsers.series import LogData, SourceStats, TimeSeries, clock_stats, source_stats
 from trfc.parsers.signals import CANONICAL_SIGNALS
 from trfc.parsers.timecheck import far_stamps
 from trfc.parsers.units import factor_to_si
@@ -113,6 +113,7 @@ def read_csv(
     sources: list[SourceStats] = []
     numeric: dict[str, np.ndarray[Any, np.dtype[np.float64]]] = {}
     full: SourceStats | None = None
+    clock = clock_stats(time_s)  # of the one time array the full columns share
     for col in columns:
         if col == tcol:
             continue
@@ -121,7 +122,7 @@ def read_csv(
         present = ~np.isnan(values)
         if present.all():  # most columns of a CSV: the time column's own statistics
             if full is None:
-                full = source_stats(col, str(frame[col].dtype), time_s)
+                full = source_stats(col, str(frame[col].dtype), time_s, clock=clock)
             sources.append(dataclasses.replace(full, name=col, kind=str(frame[col].dtype)))
         else:
             sources.append(source_stats(col, str(frame[col].dtype), time_s[present]))
@@ -148,6 +149,7 @@ def read_csv(
             time_s=time_s if keep.all() else time_s[keep],
             values=values[keep] * scale,
             source=where,
+            known_clock=clock if keep.all() else None,
         )
     return LogData(
         path=path,

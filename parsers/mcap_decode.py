@@ -355,7 +355,7 @@ def _target(name: str, path: FieldPath, scale: float, definitions: Definitions |
 
 def _all_little_endian(buf: ByteArray, data_offsets: IntArray) -> bool:
     """Every payload starts with the plain little-endian CDR header 00 01."""
-    return bool(np.all(buf[data_offsets] == 0) and np.all(buf[data_offsets + 1] == 1))
+    return bool(np.all(gather(buf, data_offsets, "<u2") == 0x0100))  # bytes 00 01
 
 
 def _number(value: object, *, topic: str, path: FieldPath, log: str) -> float:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import io
 import struct
-import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,14 +29,24 @@ from trfc.parsers.mcap_records import (
     OPCODE_CHANNEL,
     OPCODE_MESSAGE,
     OPCODE_SCHEMA,
+    channel_rows,
+    crc32,
     gather,
+    inflate_whole,
     log_times_ns,
     record_offsets,
 )
 from trfc.parsers.mcap_select import read_selected, select, skipped_sources
-from trfc.parsers.series import LogData, SourceStats, TimeSeries, source_stats
+from trfc.parsers.series import (
+    ClockStats,
+    LogData,
+    SourceStats,
+    TimeSeries,
+    clock_stats,
+    source_stats,
+)
 from trfc.parsers.signals import CANONICAL_SIGNALS
-from trfc.parsers.timecheck import far_stamps
+from trfc.parsers.timecheck import OUTLIER_MIN_S, far_stamps
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -250,8 +259,7 @@ def _chunk(chunk: Chunk, state: _State) -> None:
         return
     channel_ids = gather(buf, messages + 9, "<u2").astype(np.int64)
     log_times = log_times_ns(np.asarray(gather(buf, messages + 15, "<u8"), dtype=np.uint64))
-    for cid in np.flatnonzero(np.bincount(channel_ids)).tolist():  # np.unique, cheaper
-        mine = channel_ids == cid
+    for cid, mine in channel_rows(channel_ids):
         rec = messages[mine]
         first = int(rec[0])
         first_len = int(lengths[np.searchsorted(offsets, first)]) - 22
@@ -310,7 +318,7 @@ def _decompress(chunk: Chunk, state: _State) -> bytes | None:
     if len(data) != claimed:
         _skip_chunk(chunk, state, "its size differs from its header")
         return None
-    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+    if chunk.uncompressed_crc and crc32(data) != chunk.uncompressed_crc:
         _skip_chunk(chunk, state, "it fails its CRC check (corrupt bytes)")
         return None
     return bytes(data)
@@ -320,6 +328,9 @@ def _inflate(data: bytes, compression: str, claimed: int) -> bytes:
     """Decompress `data`, stopping once more than `claimed` bytes have come out."""
     if compression == "":
         return data
+    whole = inflate_whole(data, compression, claimed)  # one call for the usual one-frame chunk
+    if whole is not None:
+        return whole
     out = bytearray()
     if compression == "zstd":
         reader = zstandard.ZstdDecompressor().stream_reader(data, read_across_frames=True)
@@ -374,6 +385,9 @@ def _finish(path: Path, state: _State) -> LogData:
     times_ns = [_drain(p.times) for p in plans]  # pieces freed as they are joined
     keeps = []
     for plan, t_ns in zip(plans, times_ns, strict=True):
+        if _close_stamps(t_ns):
+            keeps.append(None)
+            continue
         screened = far_stamps(t_ns / 1e9, what=f"{log}: {plan.channel.topic}")
         keeps.append(None if screened.warning is None else screened.keep)
         if screened.warning is not None:
@@ -386,8 +400,10 @@ def _finish(path: Path, state: _State) -> LogData:
     for plan, t_all, keep in zip(plans, times_ns, keeps, strict=True):
         t_ns = t_all if keep is None else t_all[keep]
         time_s = _seconds_since(t_ns, t0)
-        sources.append(source_stats(plan.channel.topic, plan.kind, time_s))
-        for series in _plan_series(plan, t_ns, time_s, keep):
+        time_s.flags.writeable = False  # shared by the channel's signals, its clock computed once
+        clock = clock_stats(time_s)
+        sources.append(source_stats(plan.channel.topic, plan.kind, time_s, clock=clock))
+        for series in _plan_series(plan, t_ns, time_s, keep, clock):
             found.setdefault(series.name, []).append(series)
     _check_map(state)
     signals: dict[str, TimeSeries] = {}
@@ -413,6 +429,19 @@ def _finish(path: Path, state: _State) -> LogData:
     )
 
 
+def _close_stamps(t_ns: np.ndarray) -> bool:
+    """No two consecutive stamps are far enough apart for `far_stamps` to drop one.
+
+    Checked on the integers, without the conversion to seconds: steps under
+    `OUTLIER_MIN_S` less a second stay under it in seconds whatever the rounding.
+    """
+    if t_ns.size < 2:  # noqa: PLR2004 - no step
+        return True
+    steps = np.diff(t_ns)
+    bound = round((OUTLIER_MIN_S - 1.0) * 1e9)
+    return bool(steps.max() <= bound and steps.min() >= -bound)
+
+
 def _seconds_since(t_ns: np.ndarray, t0: int) -> np.ndarray:
     """(t_ns - t0) [s], exact in integers unless the span overflows them."""
     if int(t_ns.max()) - t0 < 1 << 62:
@@ -421,10 +450,18 @@ def _seconds_since(t_ns: np.ndarray, t0: int) -> np.ndarray:
 
 
 def _plan_series(
-    plan: ChannelPlan, t_ns: np.ndarray, time_s: np.ndarray, keep: np.ndarray | None
+    plan: ChannelPlan,
+    t_ns: np.ndarray,
+    time_s: np.ndarray,
+    keep: np.ndarray | None,
+    clock: ClockStats,
 ) -> list[TimeSeries]:
-    """The channel's signals (far-off stamps not `keep`-t), sorted by log time."""
-    order = None if bool(np.all(np.diff(t_ns) >= 0)) else np.argsort(t_ns, kind="stable")
+    """The channel's signals (far-off stamps not `keep`-t), sorted by log time.
+
+    `clock` is `clock_stats(time_s)`, given to the signals when `time_s` is already sorted.
+    """
+    ordered = clock.increasing or bool(np.all(np.diff(t_ns) >= 0))
+    order = None if ordered else np.argsort(t_ns, kind="stable")
     out = []
     for target in plan.targets:
         values = _drain(target.values)
@@ -437,6 +474,7 @@ def _plan_series(
                 time_s=time_s if order is None else time_s[order],
                 values=values if order is None else values[order],
                 source=target.describe(plan.channel.topic),
+                known_clock=clock if order is None else None,
             )
         )
     return out

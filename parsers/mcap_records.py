@@ -9,6 +9,8 @@ vectorised check; mixed chunks are walked record by record.
 from __future__ import annotations
 
 import numpy as np
+import zstandard
+from isal.isal_zlib import crc32  # zlib's CRC-32, 4-5x faster (ISA-L); same values
 from numpy.typing import NDArray
 
 IntArray = NDArray[np.int64]
@@ -38,7 +40,7 @@ def record_offsets(buf: ByteArray) -> tuple[IntArray, NDArray[np.uint8], IntArra
             shorter than a message header.
     """
     n = buf.size
-    raw = buf.tobytes()
+    raw = buf.base if isinstance(buf.base, bytes) and len(buf.base) == n else buf.tobytes()
     pieces: list[IntArray] = []
     singles: list[int] = []
     pos, streak, last_length = 0, 0, -1
@@ -134,14 +136,17 @@ _STREAK = 8
 def _equal_run(buf: ByteArray, pos: int, step: int, pieces: list[IntArray]) -> int:
     """Append the starts of the records of length `step` from `pos` on; return the next start."""
     opcode, length, block = buf[pos - step], step - RECORD_HEADER, 256
+    flat = np.ascontiguousarray(buf)
     while True:
         count = min(block, (buf.size - pos) // step)
         if count == 0:
             return pos
-        candidates = pos + step * np.arange(count, dtype=np.int64)
-        same = (buf[candidates] == opcode) & (gather_u64(buf, candidates + 1) == length)
+        # the candidates' opcodes and lengths as strided views: no index arrays, no copies
+        opcodes = np.ndarray((count,), np.uint8, buffer=flat, offset=pos, strides=(step,))
+        lengths = np.ndarray((count,), "<u8", buffer=flat, offset=pos + 1, strides=(step,))
+        same = (opcodes == opcode) & (lengths == length)
         run = count if bool(same.all()) else int(np.argmin(same))
-        pieces.append(candidates[:run])
+        pieces.append(pos + step * np.arange(run, dtype=np.int64))
         pos += run * step
         if run < count:
             return pos
@@ -187,3 +192,40 @@ def log_times_ns(raw: NDArray[np.uint64]) -> IntArray:
     plausible negative one.
     """
     return np.minimum(raw, np.uint64(2**63 - 1)).astype(np.int64)
+
+
+def channel_rows(channel_ids: IntArray) -> list[tuple[int, slice | NDArray[np.bool_]]]:
+    """Each channel id among a chunk's messages with the rows that hold it, ids ascending.
+
+    A writer that logs every channel once per tick writes the ids in one repeating cycle;
+    each channel's rows are then a slice (a view, no mask). Otherwise a mask per channel.
+    """
+    ids = np.flatnonzero(np.bincount(channel_ids))  # np.unique, cheaper
+    cycle, n = ids.size, channel_ids.size
+    if n >= 2 * cycle and bool(np.array_equal(channel_ids[cycle:], channel_ids[:-cycle])):
+        head = channel_ids[:cycle]
+        if np.unique(head).size == cycle:  # each id once per cycle
+            return [(int(head[j]), slice(int(j), None, cycle)) for j in np.argsort(head)]
+    return [(int(cid), channel_ids == cid) for cid in ids.tolist()]
+
+
+def inflate_whole(data: bytes, compression: str, claimed: int) -> bytes | None:
+    """A chunk's `data` decompressed in one call, or None to take the streaming path.
+
+    Only a zstd chunk of exactly one frame that states `claimed` bytes (or no size) and
+    decompresses to `claimed` bytes is done here, so the output is bounded by `claimed`
+    (already checked by the caller) and equals the streaming decompression's; anything else
+    (several frames, a frame claiming another size, a corrupt frame) returns None and the
+    streaming path gives its usual answer or warning.
+    """
+    if compression != "zstd" or claimed <= 0:
+        return None
+    try:
+        if zstandard.frame_content_size(data) not in (claimed, -1):
+            return None
+        out = zstandard.ZstdDecompressor().decompress(
+            data, max_output_size=claimed, allow_extra_data=False
+        )
+    except zstandard.ZstdError:
+        return None
+    return out if len(out) == claimed else None

@@ -112,7 +112,8 @@ def to_uniform_clock(
     for s, (t, v) in zip(series, cleaned, strict=True):
         out = np.full(n, np.nan)
         steps = np.diff(t)
-        period = float(np.median(steps))
+        # the series' clock when _clean kept its stamps as they are (in order, all finite)
+        period = s.clock.median_step_s if t is s.time_s else float(np.median(steps))
         breaks = np.flatnonzero(steps > max_gap_periods * period)
         gaps.extend(Gap(s.name, float(t[k]), float(t[k + 1])) for k in breaks)
         for lo, hi in zip(np.r_[0, breaks + 1], np.r_[breaks + 1, t.size], strict=True):

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import functools
+from dataclasses import InitVar, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -12,8 +13,52 @@ FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
+class ClockStats:
+    """How one signal was sampled, from its timestamps: worked out once, used by each stage.
+
+    The sources' inventory, the far-stamp screen, the resampler and the sample-rate gate all
+    need the median interval of the same timestamps (a partition of every interval: about
+    0.1 s per hour of a 1 kHz signal). A series carries its `ClockStats` (`TimeSeries.clock`),
+    so it is computed once. The numbers are those of the timestamps as they are; a stage
+    that would first sort, deduplicate or drop samples uses them only when `increasing`
+    (then its cleaned timestamps are these) and otherwise works them out itself.
+    """
+
+    increasing: bool
+    """The timestamps are strictly increasing (so finite, sorted, without repeats)."""
+    median_step_s: float
+    """Median interval between consecutive timestamps [s] (NaN unless `increasing` and
+    there are two samples at least)."""
+    longest_step_s: float
+    """Longest interval [s] (NaN unless `increasing` and two samples at least)."""
+    gaps: int
+    """Intervals longer than `GAP_PERIODS` median intervals (0 unless `increasing`)."""
+
+
+def clock_stats(time_s: FloatArray) -> ClockStats:
+    """The `ClockStats` of timestamps `time_s` [s]; only the order is checked if not increasing."""
+    t = np.asarray(time_s, dtype=np.float64)
+    if t.size < 2 or not bool(np.all(t[1:] > t[:-1])):  # noqa: PLR2004 - an interval needs two
+        increasing = t.size == 1 and bool(np.isfinite(t[0]))
+        return ClockStats(increasing, np.nan, np.nan, 0)
+    dt = np.diff(t)
+    period = float(np.median(dt))
+    return ClockStats(
+        increasing=True,
+        median_step_s=period,
+        longest_step_s=float(dt.max()),
+        gaps=int(np.count_nonzero(dt > GAP_PERIODS * period)) if period > 0 else 0,
+    )
+
+
+@dataclass(frozen=True)
 class TimeSeries:
-    """One signal as logged: its own timestamps, values in SI units after scaling."""
+    """One signal as logged: its own timestamps, values in SI units after scaling.
+
+    `clock` (its `ClockStats`) is worked out on first use, or given by the reader that
+    already has it (`known_clock`). A series made with other timestamps (`dataclasses.replace`
+    included) works out its own: `known_clock` is not carried over.
+    """
 
     name: str
     """Canonical name (docs/contracts.md)."""
@@ -25,6 +70,18 @@ class TimeSeries:
     """Values [unit]."""
     source: str
     """Where the signal came from, e.g. ``/eps/column velocity[0] × 0.0174533``."""
+    known_clock: InitVar[ClockStats | None] = None
+    """The `ClockStats` of `time_s` when the reader has them (None: worked out on first use)."""
+
+    def __post_init__(self, known_clock: ClockStats | None) -> None:
+        """Keep `known_clock` as the value of `clock`."""
+        if known_clock is not None:
+            self.__dict__["clock"] = known_clock  # the cache of the cached_property below
+
+    @functools.cached_property
+    def clock(self) -> ClockStats:
+        """How the signal was sampled (`ClockStats` of `time_s`)."""
+        return clock_stats(self.time_s)
 
 
 @dataclass(frozen=True)
@@ -121,8 +178,20 @@ class LogData:
         return max(s.end_s for s in self.sources) - min(s.start_s for s in self.sources)
 
 
-def source_stats(name: str, kind: str, time_s: FloatArray) -> SourceStats:
-    """Counts, rate and gaps of one topic or column from its timestamps [s]."""
+def source_stats(
+    name: str, kind: str, time_s: FloatArray, *, clock: ClockStats | None = None
+) -> SourceStats:
+    """Counts, rate and gaps of one topic or column from its timestamps [s].
+
+    `clock` is `clock_stats(time_s)` when the caller has it; timestamps in order are then
+    not sorted again.
+    """
+    if clock is not None and clock.increasing and len(time_s) > 1:
+        rate = 1.0 / clock.median_step_s if clock.median_step_s > 0 else np.inf
+        first, last = float(time_s[0]), float(time_s[-1])
+        return SourceStats(
+            name, kind, len(time_s), first, last, rate, clock.gaps, clock.longest_step_s
+        )
     t = np.sort(np.asarray(time_s, dtype=float))
     if t.size == 0:
         return SourceStats(name, kind, 0, np.nan, np.nan, np.nan, 0, np.nan)

@@ -50,6 +50,8 @@ def far_stamps(time_s: FloatArray, *, what: str) -> FarStamps:
     if n < 3:  # noqa: PLR2004 - nothing to compare a stamp with
         return FarStamps(keep, None)
     steps = np.abs(np.diff(t))
+    if bool(steps.max() <= OUTLIER_MIN_S):  # no step can pass the limit: no median needed
+        return FarStamps(keep, None)
     limit = max(OUTLIER_PERIODS * float(np.median(steps)), OUTLIER_MIN_S)
     cuts = np.flatnonzero(~(steps <= limit)) + 1  # NaN steps cut too
     if cuts.size == 0:

@@ -48,6 +48,9 @@ EDGE_FRACTION = 1.25
 
 def logged_rate_hz(series: TimeSeries) -> float:
     """Median sample rate of a signal as logged [Hz] (inf for a single instant)."""
+    clock = series.clock  # the reader's, when its stamps are in order (then all steps count)
+    if clock.increasing and series.time_s.size > 1:
+        return float(1.0 / clock.median_step_s)
     steps = np.diff(series.time_s)
     steps = steps[steps > 0]
     if steps.size == 0:
