@@ -40,7 +40,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, ChunkIndex, Metadata, MetadataIndex, Schema, Statistics
 from trfc.parsers.channels import ChannelMap
 from trfc.parsers.mcap_decode import DECODABLE
-from trfc.parsers.mcap_records import gather
+from trfc.parsers.mcap_records import crc32, gather
 from trfc.parsers.ros2_layout import NUMERIC, Definitions
 from trfc.parsers.series import LogData, PartialRead, SourceStats
 from trfc.parsers.signals import CANONICAL_SIGNALS
@@ -435,7 +435,7 @@ def _decompressed(chunk: Chunk) -> bytes | None:
         return None
     if len(data) != chunk.uncompressed_size:
         return None
-    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+    if chunk.uncompressed_crc and crc32(data) != chunk.uncompressed_crc:
         return None
     return data
 

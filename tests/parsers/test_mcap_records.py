@@ -31,3 +31,68 @@ def test_uneven_or_overlapping_offsets_take_the_general_path():
     for offsets in (uneven, overlapping, single):
         np.testing.assert_array_equal(gather(buf, offsets, "<f8"), _generic(buf, offsets, "<f8"))
     assert mcap_records._common_step(uneven) is None
+
+
+def _masks(channel_ids):
+    return [(int(c), channel_ids == c) for c in np.flatnonzero(np.bincount(channel_ids))]
+
+
+def _rows(groups, n):
+    return [(cid, np.arange(n)[rows]) for cid, rows in groups]
+
+
+@pytest.mark.parametrize("n", [14, 15, 7001])
+def test_channels_in_a_repeating_cycle_are_split_by_slices_like_masks(n):
+    cycle = np.array([4, 1, 7, 2, 9, 3, 5])
+    channel_ids = np.resize(cycle, n)  # the cycle repeated, the last one cut short for 15
+    groups = mcap_records.channel_rows(channel_ids)
+    assert all(isinstance(rows, slice) for _, rows in groups)
+    # same ids in the same (ascending) order, the same rows as the masks of the general path
+    got, expected = _rows(groups, n), _rows(_masks(channel_ids), n)
+    assert [c for c, _ in got] == [c for c, _ in expected] == sorted(cycle.tolist())
+    for (_, a), (_, b) in zip(got, expected, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize(
+    "channel_ids",
+    [
+        np.array([1, 2, 1, 2, 2, 1, 1, 2]),  # the cycle breaks
+        np.array([1, 1, 2, 1, 1, 2]),  # a cycle with an id twice: not one slice per id
+        np.array([3, 5, 3]),  # shorter than two cycles
+        np.random.default_rng(6).integers(1, 5, 1000),
+    ],
+)
+def test_channels_out_of_cycle_get_masks(channel_ids):
+    groups = mcap_records.channel_rows(channel_ids)
+    assert not any(isinstance(rows, slice) for _, rows in groups)
+    got, expected = _rows(groups, channel_ids.size), _rows(_masks(channel_ids), channel_ids.size)
+    assert [c for c, _ in got] == [c for c, _ in expected]
+    for (_, a), (_, b) in zip(got, expected, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_one_call_zstd_gives_the_stream_or_leaves_it_to_the_stream():
+    import zstandard
+
+    data = np.random.default_rng(7).integers(0, 4, 300_000, dtype=np.uint8).tobytes()
+    frame = zstandard.ZstdCompressor().compress(data)
+    unsized = zstandard.ZstdCompressor(write_content_size=False).compress(data)
+    assert mcap_records.inflate_whole(frame, "zstd", len(data)) == data
+    assert mcap_records.inflate_whole(unsized, "zstd", len(data)) == data
+    # left to the streaming path, which reads across frames or reports the problem:
+    assert mcap_records.inflate_whole(frame + frame, "zstd", 2 * len(data)) is None  # 2 frames
+    assert mcap_records.inflate_whole(frame, "zstd", len(data) - 1) is None  # frame says more
+    assert mcap_records.inflate_whole(unsized, "zstd", len(data) - 1) is None  # runs past it
+    assert mcap_records.inflate_whole(unsized, "zstd", len(data) + 1) is None  # ends short
+    assert mcap_records.inflate_whole(frame[:-10], "zstd", len(data)) is None  # cut off
+    assert mcap_records.inflate_whole(b"\x00" * 40, "zstd", 40) is None  # not zstd
+    assert mcap_records.inflate_whole(frame, "lz4", len(data)) is None  # zstd only
+    assert mcap_records.inflate_whole(frame, "zstd", 0) is None
+
+
+def test_crc32_is_zlibs():
+    import zlib
+
+    data = np.random.default_rng(8).integers(0, 256, 100_003, dtype=np.uint8).tobytes()
+    assert mcap_records.crc32(data) == zlib.crc32(data)
