@@ -42,11 +42,12 @@ def clock_stats(time_s: FloatArray) -> ClockStats:
         increasing = t.size == 1 and bool(np.isfinite(t[0]))
         return ClockStats(increasing, np.nan, np.nan, 0)
     dt = np.diff(t)
-    period = float(np.median(dt))
+    longest = float(dt.max())
+    period = float(np.median(dt, overwrite_input=True))  # dt reordered: the count below holds
     return ClockStats(
         increasing=True,
         median_step_s=period,
-        longest_step_s=float(dt.max()),
+        longest_step_s=longest,
         gaps=int(np.count_nonzero(dt > GAP_PERIODS * period)) if period > 0 else 0,
     )
 
