@@ -717,7 +717,11 @@ def _spectral_floor(p, spectral) -> None:
 
 
 def cdr_floor(path: Path) -> int:
-    """Decompress and CRC every chunk, take each fixed-length record's fields by one reshape."""
+    """Decompress and CRC every chunk, take each fixed-length record's fields by one reshape.
+
+    The CRC is the reader's (ISA-L's CRC-32, `mcap_records.crc32`; zlib's takes 4-5x longer),
+    so the floor holds the least work of the same checks.
+    """
     total = 0
     with path.open("rb") as f:
         summary = make_reader(f).get_summary()
@@ -727,7 +731,7 @@ def cdr_floor(path: Path) -> int:
             data = zstandard.ZstdDecompressor().decompress(
                 chunk.data, max_output_size=chunk.uncompressed_size
             )
-            assert zlib.crc32(data) == chunk.uncompressed_crc
+            assert mcap_records.crc32(data) == chunk.uncompressed_crc
             buf = np.frombuffer(data, np.uint8)
             step = 9 + int.from_bytes(data[1:9], "little")
             records = buf[: buf.size // step * step].reshape(-1, step)

@@ -353,9 +353,13 @@ def _target(name: str, path: FieldPath, scale: float, definitions: Definitions |
     return Target(name=name, path=path, scale=scale, fixed=fixed)
 
 
+_CDR_LITTLE_ENDIAN = 0x0100
+"""The encapsulation header's first two bytes, 00 01, read as one little-endian uint16."""
+
+
 def _all_little_endian(buf: ByteArray, data_offsets: IntArray) -> bool:
     """Every payload starts with the plain little-endian CDR header 00 01."""
-    return bool(np.all(gather(buf, data_offsets, "<u2") == 0x0100))  # bytes 00 01
+    return bool(np.all(gather(buf, data_offsets, "<u2") == _CDR_LITTLE_ENDIAN))
 
 
 def _number(value: object, *, topic: str, path: FieldPath, log: str) -> float:

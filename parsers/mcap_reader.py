@@ -267,7 +267,8 @@ def _chunk(chunk: Chunk, state: _State) -> None:
         if plan is None:
             state.skipped_messages += rec.size
             continue
-        plan.add(buf, rec, log_times[mine], state.log)
+        # a copy: a slice's view would keep every channel's times of the chunk alive
+        plan.add(buf, rec, np.ascontiguousarray(log_times[mine]), state.log)
 
 
 def _inner_record(opcode: int, content: bytes) -> Schema | Channel | None:
@@ -383,15 +384,7 @@ def _finish(path: Path, state: _State) -> LogData:
             raise LogFormatError(f"{log}: no message could be read; {state.warnings[0]}")
         raise LogFormatError(f"{log}: the file holds no messages")
     times_ns = [_drain(p.times) for p in plans]  # pieces freed as they are joined
-    keeps = []
-    for plan, t_ns in zip(plans, times_ns, strict=True):
-        if _close_stamps(t_ns):
-            keeps.append(None)
-            continue
-        screened = far_stamps(t_ns / 1e9, what=f"{log}: {plan.channel.topic}")
-        keeps.append(None if screened.warning is None else screened.keep)
-        if screened.warning is not None:
-            state.warnings.append(screened.warning)
+    keeps = [_screen(plan, t_ns, state) for plan, t_ns in zip(plans, times_ns, strict=True)]
     t0 = min(
         int(t.min() if k is None else t[k].min()) for t, k in zip(times_ns, keeps, strict=True)
     )
@@ -427,6 +420,17 @@ def _finish(path: Path, state: _State) -> LogData:
         metadata=state.metadata,
         warnings=tuple(state.warnings),
     )
+
+
+def _screen(plan: ChannelPlan, t_ns: np.ndarray, state: _State) -> np.ndarray | None:
+    """The samples of `plan` to keep (`far_stamps`; None: all), its warning noted."""
+    if _close_stamps(t_ns):
+        return None
+    screened = far_stamps(t_ns / 1e9, what=f"{state.log}: {plan.channel.topic}")
+    if screened.warning is None:
+        return None
+    state.warnings.append(screened.warning)
+    return screened.keep
 
 
 def _close_stamps(t_ns: np.ndarray) -> bool:

@@ -10,11 +10,14 @@ from __future__ import annotations
 
 import numpy as np
 import zstandard
-from isal.isal_zlib import crc32  # zlib's CRC-32, 4-5x faster (ISA-L); same values
+from isal import isal_zlib
 from numpy.typing import NDArray
 
 IntArray = NDArray[np.int64]
 ByteArray = NDArray[np.uint8]
+
+crc32 = isal_zlib.crc32
+"""zlib's CRC-32 (the MCAP chunk check), computed 4-5x faster by ISA-L; the same values."""
 
 OPCODE_SCHEMA = 0x03
 OPCODE_CHANNEL = 0x04

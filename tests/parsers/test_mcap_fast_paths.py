@@ -95,8 +95,8 @@ def test_simulated_ros2_drive_reads_alike_both_ways(drive_bag, monkeypatch):
     monkeypatch.setattr(mcap_reader, "channel_rows", noted)
     fast = _outcome(drive_bag)
     assert not isinstance(fast, str)
-    assert fast.signals["steer_speed"].values.size == 6000  # noqa: PLR2004
-    assert kinds.count(slice) > 30  # noqa: PLR2004 - the cycle's slices in most of ~40 chunks
+    assert fast.signals["steer_speed"].values.size == 6000
+    assert kinds.count(slice) > 30
     _generic(monkeypatch)
     slow = _outcome(drive_bag)
     _assert_same(fast, slow)

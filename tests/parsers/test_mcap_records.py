@@ -1,8 +1,11 @@
 """`mcap_records.gather`: its strided path for records of one length (issue 16) takes the same
 bytes as the general fancy-indexed path, at any alignment and up to the buffer's end."""
 
+import zlib
+
 import numpy as np
 import pytest
+import zstandard
 from trfc.parsers import mcap_records
 from trfc.parsers.mcap_records import gather
 
@@ -73,8 +76,6 @@ def test_channels_out_of_cycle_get_masks(channel_ids):
 
 
 def test_one_call_zstd_gives_the_stream_or_leaves_it_to_the_stream():
-    import zstandard
-
     data = np.random.default_rng(7).integers(0, 4, 300_000, dtype=np.uint8).tobytes()
     frame = zstandard.ZstdCompressor().compress(data)
     unsized = zstandard.ZstdCompressor(write_content_size=False).compress(data)
@@ -92,7 +93,5 @@ def test_one_call_zstd_gives_the_stream_or_leaves_it_to_the_stream():
 
 
 def test_crc32_is_zlibs():
-    import zlib
-
     data = np.random.default_rng(8).integers(0, 256, 100_003, dtype=np.uint8).tobytes()
     assert mcap_records.crc32(data) == zlib.crc32(data)

@@ -66,7 +66,7 @@ def test_a_series_computes_its_clock_once_and_a_replaced_one_its_own(monkeypatch
     assert len(calls) == 1  # cached
     shifted = dataclasses.replace(s, time_s=t + 0.0123)
     assert shifted.clock.median_step_s == float(np.median(np.diff(t + 0.0123)))
-    assert len(calls) == 2  # its own stamps, its own clock  # noqa: PLR2004
+    assert len(calls) == 2  # its own stamps, its own clock
     given = TimeSeries("steer_speed", "rad/s", t, np.ones(t.size), "test", known_clock=s.clock)
     assert given.clock is s.clock
-    assert len(calls) == 2  # noqa: PLR2004
+    assert len(calls) == 2
