@@ -449,7 +449,11 @@ def _close_stamps(t_ns: np.ndarray) -> bool:
 def _seconds_since(t_ns: np.ndarray, t0: int) -> np.ndarray:
     """(t_ns - t0) [s], exact in integers unless the span overflows them."""
     if int(t_ns.max()) - t0 < 1 << 62:
-        return np.asarray((t_ns - t0) / 1e9, dtype=np.float64)
+        # one array, not two: subtracted in integers (the loop follows the inputs), cast, divided
+        seconds = np.empty(t_ns.size)
+        np.subtract(t_ns, t0, out=seconds, casting="unsafe")
+        seconds /= 1e9
+        return seconds
     return np.asarray((t_ns.astype(np.float64) - float(t0)) / 1e9, dtype=np.float64)
 
 
