@@ -42,7 +42,7 @@ class CalibrationPoint:
     mu_source: str
     """Where μ came from (suffix, metadata, mu_ref, file name)."""
     f0_hz: float
-    """Median natural frequency over the valid windows [Hz]."""
+    """Natural frequency of the log: the valid windows' `window_centre` [Hz]."""
     f0_spread_hz: float
     """Half the interquartile range of the windows' f0 [Hz]."""
     windows: int
@@ -117,6 +117,40 @@ PAPER_DEFAULT = Calibration(
     source="paper default (eq. 27: c = 2.4, d = 2.08)",
 )
 """The paper's experimental calibration (lateral) and the paper preset's model (longitudinal)."""
+
+
+def window_centre(f0_hz: FloatArray, f0_std_hz: FloatArray) -> float:
+    """One log's f0 from its windows' f0 and their standard uncertainties [Hz].
+
+    A calibration log holds one friction, so every window estimates the same f0 and a
+    robust centre of them is the log's. The windows differ in how much they know, by an
+    order of magnitude where the excitation is the driver's corrections and a dither (the
+    paper's vehicle on snow, an over-damped 1 Hz mode: per-window f0 interquartile range
+    15 %). So the centre is the median of the windows' f0² weighted by the inverse variance
+    of f0² (the fit's a0 = (2π f0)², whose variance its covariance gives; the calibration
+    line is linear in it): the minimiser of Σ wᵢ |f0² - f0ᵢ²|, which a window of little
+    information moves no more than its share of the weight and an outlying window no
+    further than its neighbour, as in a plain median. Interpolated between the windows'
+    weight midpoints, so equal weights give the plain median. bench_realistic, all effects,
+    3 vehicles × 6 seeds, worst point: steering 3.2 → 1.3 %, wheel 1.8 → 1.1 % (plain median); the
+    inverse-variance weighted mean gave 2.0 / 1.3 %, one pooled fit of all windows' moments
+    1.7 / 2.3 % (its shared numerator cannot follow the wheel's speed-dependent terms),
+    random-effects weights 3.8 / 1.3 %.
+
+    Falls back to the plain median of f0 where a window has no usable uncertainty (the rls
+    method gives none, a noise-free fit gives 0).
+    """
+    f0 = np.asarray(f0_hz, dtype=np.float64)
+    var = (2 * f0 * np.asarray(f0_std_hz, dtype=np.float64)) ** 2
+    with np.errstate(divide="ignore"):
+        weight = 1.0 / var
+    if not (np.isfinite(weight).all() and (weight > 0).all()):
+        return float(np.median(f0))
+    order = np.argsort(f0)
+    f2, w = f0[order] ** 2, weight[order]
+    total = float(w.sum())
+    midpoints = (np.cumsum(w) - w / 2) / total
+    return math.sqrt(float(np.interp(0.5, midpoints, f2)))
 
 
 def fit(points: list[CalibrationPoint], *, method: str) -> tuple[SubsystemCalibration, list[str]]:

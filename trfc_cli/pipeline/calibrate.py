@@ -21,6 +21,7 @@ from trfc.friction.calibration import (
     CalibrationPoint,
     SubsystemCalibration,
     fit,
+    window_centre,
 )
 from trfc.identification.identify import Identification, identify
 from trfc.parsers.channels import ChannelMap
@@ -187,10 +188,10 @@ def _points(
         group_start = t[mask][0] - sub.settings.hop_s
         settle = SETTLE_S if group_start > t[0] else 0.0  # after a change, not at the log start
         keep = mask & (t - sub.settings.window_s >= group_start + settle) & track.valid
-        if keep.sum() < 3:  # noqa: PLR2004 - a median of fewer is not worth a point
+        if keep.sum() < 3:  # noqa: PLR2004 - a centre of fewer is not worth a point
             continue
         f0 = track.f0_hz[keep]
-        q1, med, q3 = np.percentile(f0, [25, 50, 75])
+        q1, q3 = np.percentile(f0, [25, 75])
         out.append(
             (
                 name,
@@ -198,7 +199,7 @@ def _points(
                     log=log_name,
                     mu=mu,
                     mu_source=source,
-                    f0_hz=float(med),
+                    f0_hz=window_centre(f0, track.f0_std_hz[keep]),
                     f0_spread_hz=float((q3 - q1) / 2) if math.isfinite(q3 - q1) else 0.0,
                     windows=int(keep.sum()),
                 ),
