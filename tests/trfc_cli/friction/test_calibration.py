@@ -17,6 +17,7 @@ from trfc.friction.calibration import (
     fit,
     load_calibration,
     to_json,
+    window_centre,
 )
 from trfc.pipeline.calibrate import calibrate_logs, surface_mu
 from typer.testing import CliRunner
@@ -39,6 +40,40 @@ def test_paper_experiment_gives_eq_27():
     assert warnings == []
     mu, _ = cal.mu(np.array([1.6, 2.0]), np.zeros(2))
     np.testing.assert_allclose(mu, [0.2, 0.8], atol=1e-12)
+
+
+def test_window_centre_of_equal_weights_is_the_plain_median():
+    rng = np.random.default_rng(5)
+    for n in (7, 8):  # odd and even counts
+        f0 = 1.0 + 0.1 * rng.standard_normal(n)
+        # equal f0² variances: σ(f0) = k / f0
+        centre = window_centre(f0, 0.01 / f0)
+        assert centre == pytest.approx(np.median(f0), rel=0.005 if n % 2 == 0 else 1e-12)
+
+
+def test_window_centre_follows_the_windows_that_know_more():
+    """A constant-μ log of 1.0 Hz: 40 windows of little information whose f0 scatter 20 %
+    with a low tail (an over-damped mode fitted on the driver's corrections), 30 windows
+    with 1 % scatter. The plain median is dragged low; the weighted median stays within
+    the precise windows' own scatter (3 standard errors of a median of 30 at 1 %: 0.7 %)."""
+    rng = np.random.default_rng(11)
+    vague = 1.0 - np.abs(0.2 * rng.standard_normal(40))
+    precise = 1.0 + 0.01 * rng.standard_normal(30)
+    f0 = np.r_[vague, precise]
+    std = np.r_[np.full(40, 0.2), np.full(30, 0.01)]
+    assert abs(np.median(f0) - 1.0) > 0.02  # what it corrects
+    assert window_centre(f0, std) == pytest.approx(1.0, abs=0.007)
+    # one wild window of ordinary weight moves it no further than a plain median would
+    wild = window_centre(np.r_[f0, 30.0], np.r_[std, 0.01])
+    assert wild == pytest.approx(window_centre(f0, std), abs=0.005)
+
+
+@pytest.mark.parametrize("bad", [math.nan, 0.0])
+def test_window_centre_without_usable_uncertainties_is_the_plain_median(bad):
+    """rls gives no uncertainty (NaN); a noise-free fit gives 0 (infinite weight)."""
+    f0 = np.array([1.0, 1.1, 0.7, 1.3, 1.05])
+    std = np.array([0.1, 0.1, bad, 0.1, 0.1])
+    assert window_centre(f0, std) == pytest.approx(1.05, abs=1e-12)
 
 
 def test_regression_with_standard_errors():
