@@ -23,7 +23,7 @@ from trfc.friction.calibration import (
     fit,
     window_centre,
 )
-from trfc.identification.identify import Identification, identify
+from trfc.identification.identify import Identification, SubsystemIdentification, identify
 from trfc.parsers.channels import ChannelMap
 from trfc.parsers.registry import read_log
 from trfc.parsers.series import LogData
@@ -170,6 +170,21 @@ def _fit(
         raise UsageError(f"{ESTIMATES[name]}: {err}") from err
 
 
+def point_windows(
+    time_s: np.ndarray, sub: SubsystemIdentification, mask: np.ndarray, *, method: str
+) -> np.ndarray:
+    """The windows one friction's point is measured from, as a mask of the estimate times.
+
+    The valid windows of `method` among `mask` (the friction's estimate times) that start
+    after the friction does, and `SETTLE_S` after it where it follows a change.
+    """
+    t = time_s
+    group_start = t[mask][0] - sub.settings.hop_s
+    settle = SETTLE_S if group_start > t[0] else 0.0  # after a change, not at the log start
+    valid = sub.tracks[method].valid
+    return np.asarray(mask & (t - sub.settings.window_s >= group_start + settle) & valid)
+
+
 def _points(
     ident: Identification,
     log_name: str,
@@ -180,14 +195,11 @@ def _points(
     method: str,
 ) -> list[tuple[str, CalibrationPoint]]:
     out = []
-    t = ident.time_s
     for name, sub in ident.subsystems.items():
         track = sub.tracks[method]
         if not mask.any():
             continue
-        group_start = t[mask][0] - sub.settings.hop_s
-        settle = SETTLE_S if group_start > t[0] else 0.0  # after a change, not at the log start
-        keep = mask & (t - sub.settings.window_s >= group_start + settle) & track.valid
+        keep = point_windows(ident.time_s, sub, mask, method=method)
         if keep.sum() < 3:  # noqa: PLR2004 - a centre of fewer is not worth a point
             continue
         f0 = track.f0_hz[keep]
