@@ -131,11 +131,12 @@ def window_centre(f0_hz: FloatArray, f0_std_hz: FloatArray) -> float:
     line is linear in it): the minimiser of Σ wᵢ |f0² - f0ᵢ²|, which a window of little
     information moves no more than its share of the weight and an outlying window no
     further than its neighbour, as in a plain median. Interpolated between the windows'
-    weight midpoints, so equal weights give the plain median. bench_realistic, all effects,
-    3 vehicles × 6 seeds, worst point: steering 3.2 → 1.3 %, wheel 1.8 → 1.1 % (plain median); the
+    weight midpoints, so equal weights give the plain median. benchmarks/bench_calibration
+    (bench_realistic's calibration logs, all effects, 3 vehicles × 6 seeds × 2 frictions),
+    worst point against the plain median: steering 3.2 → 1.3 %, wheel 1.8 → 1.1 %; the
     inverse-variance weighted mean gave 2.0 / 1.3 %, one pooled fit of all windows' moments
-    1.7 / 2.3 % (its shared numerator cannot follow the wheel's speed-dependent terms),
-    random-effects weights 3.8 / 1.3 %.
+    1.7 / 2.3 % (its shared numerator cannot follow the wheel's speed-dependent terms), and
+    random-effects weights (an extra between-window variance) 3.8 / 1.3 %.
 
     Falls back to the plain median of f0 where a window has no usable uncertainty (the rls
     method gives none, a noise-free fit gives 0).
