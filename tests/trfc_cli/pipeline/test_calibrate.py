@@ -50,7 +50,7 @@ def test_over_damped_snow_mode_calibrates_within_two_percent():
     3.2 % low. The weighted median (`window_centre`) gives each window its information's
     share. Tolerance 2 %: the issue's target for calibration points, which the weighted
     median meets with room (worst 1.3 % over 3 vehicles × 6 seeds × 2 frictions in
-    bench_realistic; 0.4 % on this log). The cement log (μ 0.8, ζ ≈ 0.7) is the second
+    bench_realistic; 0.5 % on this log). The cement log (μ 0.8, ζ ≈ 0.7) is the second
     friction the fit needs, held to the same tolerance, as are both wheel points.
     """
     snow, cement = _drive(0.2, 101), _drive(0.8, 102)
