@@ -16,7 +16,14 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from trfc.identification.lsq import BatchFit, batched_lstsq
+from trfc.identification.lsq import (
+    INFLATION_SAMPLE,
+    BatchFit,
+    batched_lstsq,
+    gram_lstsq,
+    gram_scale,
+    inflation_of,
+)
 from trfc.identification.modes import (
     MIN_INPUT_SHARE,
     Flag,
@@ -83,12 +90,11 @@ def arx_track(
     f0, std, zeta, quality = (np.full(n, np.nan) for _ in range(4))
     flags = base_flags.copy()
     flags[~dec.covered] |= Flag.NOT_COVERED
-    frames_u, frames_y = dec.frame(ud), dec.frame(yd)
     covered = np.flatnonzero(dec.covered)
-    clean = np.asarray(np.isfinite(frames_u).all(axis=1) & np.isfinite(frames_y).all(axis=1))
+    clean = ~dec.spoiled(ud, yd)
     flags[covered[~clean]] |= Flag.GAP
     order = settings.arx_order or _choose_order(
-        frames_u[clean], frames_y[clean], settings.arx_orders
+        ud, yd, dec.start_index[covered[clean]], dec.length, settings.arx_orders
     )
     lo, hi = settings.band_hz
     grid = np.geomspace(lo, hi, PEAK_GRID)
@@ -99,7 +105,7 @@ def arx_track(
         idx = covered[part][ok]
         if idx.size == 0:
             continue
-        fit, share = _fit(frames_u[part][ok], frames_y[part][ok], order, input_share=True)
+        fit, share = _fit_windows(ud, yd, dec.start_index[idx], dec.length, order)
         freq, damping, sd = _modes(fit, order, rate, settings.band_hz, grid)
         f0[idx], std[idx], zeta[idx], quality[idx] = freq, sd, damping, share
         coefficients[idx] = fit.theta[:, : 2 * order + 1]
@@ -143,17 +149,119 @@ def _fit(
     return fit, share
 
 
-def _choose_order(fu: FloatArray, fy: FloatArray, orders: tuple[int, ...]) -> int:
-    """The order with the lowest BIC summed over up to `ORDER_SAMPLE` evenly spread windows."""
-    if fu.shape[0] == 0:
+def _fit_windows(
+    ud: FloatArray, yd: FloatArray, start: NDArray[np.int64], length: int, order: int
+) -> tuple[BatchFit, FloatArray]:
+    """`_fit(..., input_share=True)` of the gap-free windows [start, start + length).
+
+    From each window's normal equations (`_window_moments`) rather than its regressor
+    rows: the same fits to round-off, in a fraction of the time. The residuals'
+    colour is measured, as `batched_lstsq` measures it, on the residuals of up to
+    `INFLATION_SAMPLE` evenly spread windows, computed row by row.
+    """
+    frames = start[:, None] + np.arange(length)
+    fu, fy = ud[frames], yd[frames]
+    fu -= fu.mean(axis=1, keepdims=True)
+    fy -= fy.mean(axis=1, keepdims=True)
+    gram = _window_moments(fu, fy, order)
+    rows = length - order
+    p = 2 * order + 2
+    scale = gram_scale(gram[:, :p, :p], rows)
+    n = start.size
+    plain = gram_lstsq(gram[:, :p, :p], gram[:, :p, p], gram[:, p, p], rows=rows, scale=scale)
+    pick = (
+        np.unique(np.linspace(0, n - 1, INFLATION_SAMPLE).astype(int))
+        if n > INFLATION_SAMPLE
+        else np.arange(n)
+    )
+    phi, y = _regression(fu[pick], fy[pick], order)
+    residual = y - np.einsum("wri,wi->wr", phi, plain.theta[pick])
+    inflation = inflation_of(residual, per_window=n <= INFLATION_SAMPLE)
+    fit = BatchFit(
+        theta=plain.theta,
+        covariance=plain.covariance * np.reshape(inflation, (-1, 1, 1)),
+        r_squared=plain.r_squared,
+        residual_variance=plain.residual_variance,
+    )
+    own = [*range(order), p - 1]  # output lags and the constant
+    reduced = gram_lstsq(
+        gram[:, own][:, :, own], gram[:, own, p], gram[:, p, p], rows=rows, scale=scale[own]
+    )
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = 1.0 - fit.residual_variance / reduced.residual_variance
+    return fit, share
+
+
+def _window_moments(fu: FloatArray, fy: FloatArray, order: int) -> FloatArray:
+    """ΦᵀΦ, Φᵀy and yᵀy of `_regression` of the (mean-free) windows `fu`, `fy`.
+
+    Columns in `_regression`'s order, [-y(t-1) .. -y(t-na), u(t) .. u(t-na), 1], then the
+    target y(t): shape (windows, 2 na + 3, 2 na + 3). An entry is a sum over the rows of
+    a product of two lagged signals, z_a(τ) z_b(τ + d) with d the lags' difference: there
+    are 4 na + 3 such products, and each entry is the difference of two of its cumulative
+    sums along the window, taken where the rows begin and end for the lags.
+    """
+    length = fu.shape[1]
+    rows = length - order
+    signals = (fy, fu)
+    # (signal, lag, sign) per column; the target y(t) last
+    columns = [(0, k, -1.0) for k in range(1, order + 1)]
+    columns += [(1, k, 1.0) for k in range(order + 1)]
+    columns.append((0, 0, 1.0))
+    total = len(columns) + 1  # the constant sits before the target, as in `_regression`
+    const = total - 2
+    place = [*range(const), total - 1]
+
+    def cumulative(x: FloatArray) -> FloatArray:
+        out = np.zeros((x.shape[0], x.shape[1] + 1))
+        np.cumsum(x, axis=1, out=out[:, 1:])
+        return out
+
+    def over_rows(c: FloatArray, lag: int) -> FloatArray:
+        # Σ over t in [order, length) of the series at t - lag
+        return np.asarray(c[:, length - lag] - c[:, order - lag], dtype=np.float64)
+
+    firsts = [cumulative(x) for x in signals]
+    products: dict[tuple[int, int, int], FloatArray] = {}
+    gram = np.empty((fu.shape[0], total, total))
+    for i, (a, la, sa) in enumerate(columns):
+        for j in range(i, len(columns)):
+            b, lb, sb = columns[j]
+            (p, lp), (q, lq) = ((a, la), (b, lb)) if la >= lb else ((b, lb), (a, la))
+            key = (p, q, lp - lq)
+            if key not in products:
+                d = key[2]
+                products[key] = cumulative(signals[p][:, : length - d] * signals[q][:, d:])
+            sums = sa * sb * over_rows(products[key], lp)
+            gram[:, place[i], place[j]] = gram[:, place[j], place[i]] = sums
+        sums = sa * over_rows(firsts[a], la)
+        gram[:, place[i], const] = gram[:, const, place[i]] = sums
+    gram[:, const, const] = rows
+    return gram
+
+
+def _choose_order(
+    ud: FloatArray,
+    yd: FloatArray,
+    start: NDArray[np.int64],
+    length: int,
+    orders: tuple[int, ...],
+) -> int:
+    """The order with the lowest BIC summed over up to `ORDER_SAMPLE` evenly spread windows.
+
+    `start`: the first samples of the gap-free windows of `length` samples.
+    """
+    if start.size == 0:
         return orders[len(orders) // 2]
-    pick = np.unique(np.linspace(0, fu.shape[0] - 1, min(ORDER_SAMPLE, fu.shape[0])).astype(int))
+    pick = np.unique(np.linspace(0, start.size - 1, min(ORDER_SAMPLE, start.size)).astype(int))
+    frames = start[pick, None] + np.arange(length)
+    fu, fy = ud[frames], yd[frames]
     best, best_bic = orders[0], math.inf
     for order in orders:
-        if fu.shape[1] - order < 4 * (2 * order + 2):  # too few rows for this many parameters
+        if length - order < 4 * (2 * order + 2):  # too few rows for this many parameters
             continue
-        fit, _ = _fit(fu[pick], fy[pick], order)
-        rows = fu.shape[1] - order
+        fit, _ = _fit(fu, fy, order)
+        rows = length - order
         n_par = 2 * order + 2
         bic = float(np.nansum(rows * np.log(fit.residual_variance) + n_par * np.log(rows)))
         if bic < best_bic:

@@ -9,6 +9,7 @@ share a conditioning.
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,16 +58,12 @@ def batched_lstsq(phi: FloatArray, target: FloatArray, *, coloured: bool = True)
     with np.errstate(invalid="ignore", divide="ignore"):
         r2 = 1.0 - ssr / np.sum(centred**2, axis=1)
     if not coloured:
-        inflation = np.ones(n_windows)
+        inflation: float | FloatArray = np.ones(n_windows)
     elif n_windows > INFLATION_SAMPLE:
         # the residuals' colour is a property of the signals, not of one window: measure it on
         # an even sample and use the median for all (the full computation costs as much as the fit)
         pick = np.unique(np.linspace(0, n_windows - 1, INFLATION_SAMPLE).astype(int))
-        sampled = _inflation(residual[pick])
-        inflation = np.full(
-            n_windows,
-            float(np.median(sampled[np.isfinite(sampled)])) if np.isfinite(sampled).any() else 1.0,
-        )
+        inflation = np.full(n_windows, inflation_of(residual[pick], per_window=False))
     else:
         inflation = _inflation(residual)
     cov_s = inverse * (sigma2 * inflation)[:, None, None]
@@ -79,6 +76,62 @@ def batched_theta(phi: FloatArray, target: FloatArray) -> FloatArray:
     """The parameters of `batched_lstsq` alone (bit-identical), without residuals or covariance."""
     scale, _, _, theta_s = _scaled_solve(phi, target)
     return np.asarray(theta_s / scale, dtype=np.float64)
+
+
+def gram_lstsq(
+    gram: FloatArray,
+    rhs: FloatArray,
+    yy: FloatArray,
+    *,
+    rows: int,
+    scale: FloatArray,
+    inflation: float | FloatArray = 1.0,
+    ssr_of: Callable[[FloatArray], FloatArray] | None = None,
+) -> BatchFit:
+    """`batched_lstsq` from each window's normal equations instead of its rows.
+
+    The same column scaling (`scale`, from `gram_scale`), conditioning test, solution and
+    covariance, to round-off: the arithmetic of forming ΦᵀΦ is the caller's (prefix sums
+    of lagged products, sums over bins), which is where the batched matrix products of
+    `batched_lstsq` spent their time. The residual sum of squares is yᵀy - θ·Φᵀy.
+
+    Args:
+        gram: ΦᵀΦ per window, shape (windows, parameters, parameters).
+        rhs: Φᵀy per window, shape (windows, parameters).
+        yy: yᵀy per window [target unit²].
+        rows: rows of every window's problem.
+        scale: column scales, shape (parameters,).
+        inflation: variance inflation for coloured residuals (see `batched_lstsq`).
+        ssr_of: the residual sum of squares per window for parameters θ (windows,
+            parameters), from the rows, where yᵀy - θ·Φᵀy would lose digits to cancellation.
+    """
+    n_par = rhs.shape[1]
+    outer = np.outer(scale, scale)
+    rhs_s = rhs / scale
+    _, inverse = invert_gram(gram / outer)
+    theta_s = (inverse @ rhs_s[:, :, None])[:, :, 0]
+    theta = theta_s / scale
+    if ssr_of is None:
+        ssr = np.maximum(yy - np.einsum("wi,wi->w", theta_s, rhs_s), 0.0)
+    else:
+        ssr = ssr_of(theta)
+    sigma2 = ssr / max(rows - n_par, 1)
+    covariance = inverse * (sigma2 * inflation)[:, None, None] / outer
+    return BatchFit(
+        theta=theta,
+        covariance=covariance,
+        r_squared=np.full(rhs.shape[0], np.nan),
+        residual_variance=sigma2,
+    )
+
+
+def gram_scale(gram: FloatArray, rows: int) -> FloatArray:
+    """The column scales of `batched_lstsq` (RMS over all windows and rows) from ΦᵀΦ."""
+    n_windows = gram.shape[0]
+    diagonal = np.einsum("wii->i", gram) if n_windows else np.zeros(gram.shape[1])
+    scale = np.sqrt(diagonal / max(n_windows * rows, 1))
+    scale[scale == 0] = 1.0
+    return np.asarray(scale, dtype=np.float64)
 
 
 def _scaled_solve(
@@ -94,6 +147,19 @@ def _scaled_solve(
     _, inverse = _invert(gram)
     theta_s = (inverse @ rhs[:, :, None])[:, :, 0]
     return scale, phi_s, inverse, theta_s
+
+
+def inflation_of(residual: FloatArray, *, per_window: bool) -> float | FloatArray:
+    """`batched_lstsq`'s variance inflation from the residuals of its sample of windows.
+
+    Per window (`per_window`, when there were at most `INFLATION_SAMPLE` windows), else the
+    median over the sample's finite values, for all windows (1 without any).
+    """
+    sampled = _inflation(residual)
+    if per_window:
+        return sampled
+    finite = np.isfinite(sampled)
+    return float(np.median(sampled[finite])) if finite.any() else 1.0
 
 
 def _inflation(residual: FloatArray) -> FloatArray:
@@ -224,6 +290,38 @@ def _invert(gram: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
     norm = np.abs(safe).sum(axis=1).max(axis=1)
     norm_inv = np.abs(inverse).sum(axis=1).max(axis=1)
     with np.errstate(invalid="ignore", over="ignore"):
+        ok = finite & np.isfinite(norm_inv) & (norm * norm_inv < MAX_CONDITION)
+    inverse[~ok] = np.nan
+    return np.asarray(ok, dtype=bool), inverse
+
+
+def invert_gram(gram: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
+    """`_invert` for symmetric positive semi-definite matrices (Gram matrices), vectorised.
+
+    Gauss-Jordan elimination without pivoting (stable for positive definite matrices),
+    each step one operation over all windows at once: for thousands of small matrices
+    many times faster than LAPACK's one call per matrix. Equal to `_invert`'s inverses to
+    round-off (relative differences about the condition number times 1e-16); the same
+    conditioning test, so matrices that are singular, or nearly, give NaN here too.
+    """
+    p = gram.shape[1]
+    finite = np.asarray(np.isfinite(gram).all(axis=(1, 2)), dtype=bool)
+    safe = np.where(finite[:, None, None], gram, np.eye(p))
+    work = np.ascontiguousarray(safe.transpose(1, 2, 0))  # (p, p, windows): steps over windows
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        for k in range(p):
+            pivot = work[k, k].copy()
+            work[k, k] = 1.0
+            work[k] /= pivot
+            factor = work[:, k].copy()
+            factor[k] = 0.0
+            row = work[k].copy()
+            work[:, k] = 0.0
+            work[k] = row
+            work -= factor[:, None, :] * row[None, :, :]
+        inverse = np.ascontiguousarray(work.transpose(2, 0, 1))
+        norm = np.abs(safe).sum(axis=1).max(axis=1)
+        norm_inv = np.abs(inverse).sum(axis=1).max(axis=1)
         ok = finite & np.isfinite(norm_inv) & (norm * norm_inv < MAX_CONDITION)
     inverse[~ok] = np.nan
     return np.asarray(ok, dtype=bool), inverse

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
-from trfc.identification.lsq import batched_lstsq, batched_theta
+from trfc.identification.lsq import gram_lstsq, gram_scale
 from trfc.identification.modes import (
     Flag,
     FlagArray,
@@ -81,13 +81,12 @@ def spectral_track(
     theta, cov_a = np.full((n, 4), np.nan), np.full((n, 2, 2), np.nan)  # [a1, a0, b1, b0]
     flags = base_flags.copy()
     covered = np.flatnonzero(windows.covered)
-    frames_u, frames_y = windows.frame(u), windows.frame(y)
+    spoiled_windows = windows.spoiled(u, y)
     zeroed_u, zeroed_y = np.nan_to_num(u), np.nan_to_num(y)
     h_rows, c_rows, peaks, proms = [], [], [], []
     for start in range(0, covered.size, CHUNK):
         idx = covered[start : start + CHUNK]
-        fu, fy = frames_u[start : start + CHUNK], frames_y[start : start + CHUNK]
-        spoiled = ~(np.isfinite(fu).all(axis=1) & np.isfinite(fy).all(axis=1))
+        spoiled = spoiled_windows[start : start + CHUNK]
         flags[idx[spoiled]] |= Flag.GAP
         sxx, syy, sxy = _cross_spectra(
             zeroed_u,
@@ -260,27 +259,64 @@ def _fit(
 
     Returns [a1, a0, b1, b0], shape (rows, 4), and the covariance of [a1, a0] (rows, 2, 2).
     """
-    s = 2j * np.pi * f[None, :]
+    omega = 2 * np.pi * f
     gamma2 = np.clip(np.nan_to_num(coh), 1e-3, 0.999)
     h = np.nan_to_num(h)
-    var_h = (1 - gamma2) * np.abs(h) ** 2 / (2 * n_segments * gamma2) + 1e-30
+    hr, hi = np.ascontiguousarray(h.real), np.ascontiguousarray(h.imag)
+    power = hr**2 + hi**2
+    var_h = (1 - gamma2) * power / (2 * n_segments * gamma2) + 1e-30
     w_peak = 2 * np.pi * np.where(np.isfinite(peak_hz), peak_hz, np.sqrt(f[0] * f[-1]))
-    a_prev = s**2 + w_peak[:, None] * s + w_peak[:, None] ** 2  # ζ = 0.5 start
-    columns = np.stack([-s * h, -h, s * np.ones_like(h), np.ones_like(h)], axis=2)
+    a1, a0 = w_peak, w_peak**2  # ζ = 0.5 start
+    # Each bin gives two rows, the real and imaginary parts of weight · (columns, target)
+    # with columns [-s H, -H, s, 1] and target s² H, s = jω. Their products summed over a
+    # bin's two rows, Re(conj(c_i) c_j), are powers of ω times |H|², Re H, Im H or 1
+    # (some vanish): the normal equations of every pass are these few series summed over
+    # the bins with that pass's squared weights.
+    powers = omega[:, None] ** np.arange(5)[None, :]  # (bins, ω⁰ .. ω⁴)
+    rows = 2 * f.size
     for iteration in range(SK_ITERATIONS + 1):
-        weight = 1.0 / np.sqrt(var_h * np.abs(a_prev) ** 2)
-        complex_phi = columns * weight[:, :, None]
-        complex_target = (s**2 * h) * weight
-        phi = np.concatenate([complex_phi.real, complex_phi.imag], axis=1)
-        target = np.concatenate([complex_target.real, complex_target.imag], axis=1)
-        if iteration < SK_ITERATIONS:  # only the denominator is carried to the next pass
-            theta = batched_theta(phi, target)
-        else:
-            fit = batched_lstsq(phi, target, coloured=False)
-            theta = fit.theta
-        a1, a0 = theta[:, 0], theta[:, 1]
-        a_prev = s**2 + a1[:, None] * s + a0[:, None]
-        a_prev = np.where(np.isfinite(a_prev), a_prev, 1.0)
+        # 1 / (var(H) |A(jω)|²), A(s) = s² + a1 s + a0 of the previous pass
+        with np.errstate(invalid="ignore", over="ignore"):
+            magnitude2 = (a0[:, None] - omega**2) ** 2 + (a1[:, None] * omega) ** 2
+        weight2 = 1.0 / (var_h * np.where(np.isfinite(magnitude2), magnitude2, 1.0))
+        by_power = weight2 * power
+        w_h, w_1 = by_power @ powers, weight2 @ powers
+        w_r, w_i = (weight2 * hr) @ powers, (weight2 * hi) @ powers
+        gram = np.zeros((h.shape[0], 5, 5))
+        entries = {
+            (0, 0): w_h[:, 2],
+            (0, 2): -w_r[:, 2],
+            (0, 3): w_i[:, 1],
+            (1, 1): w_h[:, 0],
+            (1, 2): -w_i[:, 1],
+            (1, 3): -w_r[:, 0],
+            (1, 4): w_h[:, 2],
+            (2, 2): w_1[:, 2],
+            (2, 4): -w_i[:, 3],
+            (3, 3): w_1[:, 0],
+            (3, 4): -w_r[:, 2],
+            (4, 4): w_h[:, 4],
+        }
+        for (i, j), value in entries.items():
+            gram[:, i, j] = gram[:, j, i] = value
+        last = iteration == SK_ITERATIONS
+
+        def ssr_of(theta: FloatArray, weight2: FloatArray = weight2) -> FloatArray:
+            # the target s² H less the fitted columns, real and imaginary parts
+            t0, t1, t2, t3 = (theta[:, k, None] for k in range(4))
+            real = -(omega**2) * hr - (t0 * omega * hi - t1 * hr + t3)
+            imag = -(omega**2) * hi - (-t0 * omega * hr - t1 * hi + t2 * omega)
+            return np.asarray(np.sum(weight2 * (real**2 + imag**2), axis=1), dtype=np.float64)
+
+        fit = gram_lstsq(
+            gram[:, :4, :4],
+            gram[:, :4, 4],
+            gram[:, 4, 4],
+            rows=rows,
+            scale=gram_scale(gram[:, :4, :4], rows),
+            ssr_of=ssr_of if last else None,
+        )
+        a1, a0 = fit.theta[:, 0], fit.theta[:, 1]  # only the denominator is carried on
     # Zero-padded and Hann-tapered bins are correlated: widen by the bins per independent one.
     cov_a = fit.covariance[:, :2, :2] * oversampling * HANN_BIN_CORRELATION
     return fit.theta, cov_a

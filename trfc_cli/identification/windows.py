@@ -40,6 +40,18 @@ class Windows:
         view = sliding_window_view(x, self.length)
         return view[self.start_index[self.covered]].astype(np.float64, copy=False)
 
+    def spoiled(self, *signals: FloatArray) -> NDArray[np.bool_]:
+        """For each covered window, whether any of `signals` misses a sample (NaN) in it.
+
+        What ``~np.isfinite(self.frame(x)).all(axis=1)`` gives for each signal, or-ed, from
+        one prefix sum of the missing samples instead of the frames (counts are exact).
+        """
+        start = self.start_index[self.covered]
+        missing = np.zeros(signals[0].size)
+        for x in signals:
+            missing += ~np.isfinite(x)
+        return np.asarray(span_sums(missing, start, start + self.length) > 0, dtype=bool)
+
 
 def estimate_times(start_s: float, end_s: float, hop_s: float) -> FloatArray:
     """The shared estimate clock: multiples of `hop_s` in (start_s, end_s] [s]."""
