@@ -198,8 +198,8 @@ def _window_moments(fu: FloatArray, fy: FloatArray, order: int) -> FloatArray:
     Columns in `_regression`'s order, [-y(t-1) .. -y(t-na), u(t) .. u(t-na), 1], then the
     target y(t): shape (windows, 2 na + 3, 2 na + 3). An entry is a sum over the rows of
     a product of two lagged signals, z_a(τ) z_b(τ + d) with d the lags' difference: there
-    are 4 na + 3 such products, and each entry is the difference of two of its cumulative
-    sums along the window, taken where the rows begin and end for the lags.
+    are 4 na + 3 such products, and one matrix product of each with the masks of the rows
+    of every lag gives all the entries it makes.
     """
     length = fu.shape[1]
     rows = length - order
@@ -211,17 +211,16 @@ def _window_moments(fu: FloatArray, fy: FloatArray, order: int) -> FloatArray:
     total = len(columns) + 1  # the constant sits before the target, as in `_regression`
     const = total - 2
     place = [*range(const), total - 1]
+    # rows[τ, lag]: whether sample τ of a series is the row t = τ + lag of the regression
+    tau = np.arange(length)[:, None]
+    lags = np.arange(order + 1)[None, :]
+    in_rows = ((tau >= order - lags) & (tau < length - lags)).astype(np.float64)
 
-    def cumulative(x: FloatArray) -> FloatArray:
-        out = np.zeros((x.shape[0], x.shape[1] + 1))
-        np.cumsum(x, axis=1, out=out[:, 1:])
-        return out
+    def over_rows(series: FloatArray) -> FloatArray:
+        # Σ over the rows of the series shifted by each lag: column `lag` of the result
+        return np.asarray(series @ in_rows[: series.shape[1]], dtype=np.float64)
 
-    def over_rows(c: FloatArray, lag: int) -> FloatArray:
-        # Σ over t in [order, length) of the series at t - lag
-        return np.asarray(c[:, length - lag] - c[:, order - lag], dtype=np.float64)
-
-    firsts = [cumulative(x) for x in signals]
+    firsts = [over_rows(x) for x in signals]
     products: dict[tuple[int, int, int], FloatArray] = {}
     gram = np.empty((fu.shape[0], total, total))
     for i, (a, la, sa) in enumerate(columns):
@@ -231,10 +230,10 @@ def _window_moments(fu: FloatArray, fy: FloatArray, order: int) -> FloatArray:
             key = (p, q, lp - lq)
             if key not in products:
                 d = key[2]
-                products[key] = cumulative(signals[p][:, : length - d] * signals[q][:, d:])
-            sums = sa * sb * over_rows(products[key], lp)
+                products[key] = over_rows(signals[p][:, : length - d] * signals[q][:, d:])
+            sums = sa * sb * products[key][:, lp]
             gram[:, place[i], place[j]] = gram[:, place[j], place[i]] = sums
-        sums = sa * over_rows(firsts[a], la)
+        sums = sa * firsts[a][:, la]
         gram[:, place[i], const] = gram[:, const, place[i]] = sums
     gram[:, const, const] = rows
     return gram
