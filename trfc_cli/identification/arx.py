@@ -155,9 +155,9 @@ def _fit_windows(
     """`_fit(..., input_share=True)` of the gap-free windows [start, start + length).
 
     From each window's normal equations (`_window_moments`) rather than its regressor
-    rows: the same fits to round-off, in a fraction of the time. The residuals'
-    colour is measured, as `batched_lstsq` measures it, on the residuals of up to
-    `INFLATION_SAMPLE` evenly spread windows, computed row by row.
+    rows: the same fits to round-off, in a fraction of the time. The residuals (for their
+    variance, and their colour as `batched_lstsq` measures it on up to
+    `INFLATION_SAMPLE` evenly spread windows) are computed row by row, lag by lag.
     """
     frames = start[:, None] + np.arange(length)
     fu, fy = ud[frames], yd[frames]
@@ -168,14 +168,25 @@ def _fit_windows(
     p = 2 * order + 2
     scale = gram_scale(gram[:, :p, :p], rows)
     n = start.size
-    plain = gram_lstsq(gram[:, :p, :p], gram[:, :p, p], gram[:, p, p], rows=rows, scale=scale)
+    own = [*range(order), p - 1]  # output lags and the constant
+
+    def ssr(theta: FloatArray, columns: list[int]) -> FloatArray:
+        return np.asarray(np.sum(_residuals(fu, fy, order, theta, columns) ** 2, axis=1))
+
+    plain = gram_lstsq(
+        gram[:, :p, :p],
+        gram[:, :p, p],
+        gram[:, p, p],
+        rows=rows,
+        scale=scale,
+        ssr_of=lambda theta: ssr(theta, list(range(p))),
+    )
     pick = (
         np.unique(np.linspace(0, n - 1, INFLATION_SAMPLE).astype(int))
         if n > INFLATION_SAMPLE
         else np.arange(n)
     )
-    phi, y = _regression(fu[pick], fy[pick], order)
-    residual = y - np.einsum("wri,wi->wr", phi, plain.theta[pick])
+    residual = _residuals(fu[pick], fy[pick], order, plain.theta[pick], list(range(p)))
     inflation = inflation_of(residual, per_window=n <= INFLATION_SAMPLE)
     fit = BatchFit(
         theta=plain.theta,
@@ -183,13 +194,39 @@ def _fit_windows(
         r_squared=plain.r_squared,
         residual_variance=plain.residual_variance,
     )
-    own = [*range(order), p - 1]  # output lags and the constant
     reduced = gram_lstsq(
-        gram[:, own][:, :, own], gram[:, own, p], gram[:, p, p], rows=rows, scale=scale[own]
+        gram[:, own][:, :, own],
+        gram[:, own, p],
+        gram[:, p, p],
+        rows=rows,
+        scale=scale[own],
+        ssr_of=lambda theta: ssr(theta, own),
     )
     with np.errstate(invalid="ignore", divide="ignore"):
         share = 1.0 - fit.residual_variance / reduced.residual_variance
     return fit, share
+
+
+def _residuals(
+    fu: FloatArray, fy: FloatArray, order: int, theta: FloatArray, columns: list[int]
+) -> FloatArray:
+    """Residuals y - Φθ of `_regression`'s rows per window, θ for the regressors `columns`.
+
+    Built lag by lag from the frames, without forming Φ.
+    """
+    length = fu.shape[1]
+    out = fy[:, order:].copy()
+    for k, column in enumerate(columns):
+        weight = theta[:, k, None]
+        if column < order:  # -y(t - lag)
+            lag = column + 1
+            out += weight * fy[:, order - lag : length - lag]
+        elif column < 2 * order + 1:  # u(t - lag)
+            lag = column - order
+            out -= weight * fu[:, order - lag : length - lag]
+        else:  # the constant
+            out -= weight
+    return out
 
 
 def _window_moments(fu: FloatArray, fy: FloatArray, order: int) -> FloatArray:
