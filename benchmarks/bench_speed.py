@@ -592,6 +592,7 @@ def _stages(paths: dict[str, Path], repeats: int) -> None:
                 )
             )
             prepared = identify_module._prepare(log, settings, _times(log))  # noqa: SLF001
+            order = identify_module._run(prepared, "arx").arx_order or 4  # noqa: SLF001
             for method, floor_fn, what in (
                 (
                     "ct",
@@ -600,8 +601,8 @@ def _stages(paths: dict[str, Path], repeats: int) -> None:
                 ),
                 (
                     "arx",
-                    lambda p=prepared: _arx_floor(p),
-                    "decimation + prefix-sum lagged moments + inverses + poles",
+                    lambda p=prepared, order=order: _arx_floor(p, order),
+                    f"decimation + prefix-sum lagged moments + inverses + poles (order {order})",
                 ),
                 (
                     "spectral",
@@ -670,15 +671,17 @@ def _ct_floor(p, ct) -> None:
     solve_moments(moments, [0, 1, 2, 3, 4], 5)
 
 
-def _arx_floor(p) -> None:
-    """Normal equations of every window from prefix sums of lagged products, inverted."""
+def _arx_floor(p, order: int) -> None:
+    """Normal equations of every window from prefix sums of lagged products, inverted.
+
+    At the order the log's ARX fit chose (the wheel's is 2 or 3, the steering's 4).
+    """
     from trfc.identification.arx import decimate
 
     s = p.settings
     factor = max(round(s.rate_hz / s.arx_rate_hz), 1)
     ud = np.nan_to_num(decimate(p.u, factor, rate_hz=s.rate_hz))
     yd = np.nan_to_num(decimate(p.y, factor, rate_hz=s.rate_hz))
-    order = 4
     length = round(s.window_s * s.rate_hz / factor)
     start = np.clip(p.windows.start_index[p.windows.covered] // factor, 0, ud.size - length)
     signals = [yd, ud]
