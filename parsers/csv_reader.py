@@ -12,6 +12,7 @@ import csv
 import dataclasses
 import json
 import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -166,7 +167,15 @@ def _head(path: Path) -> bytes:
         return f.read(65536)
 
 
-def _load(path: Path) -> pd.DataFrame:
+def dialect(path: Path) -> tuple[dict[str, Any], bool]:
+    """`pandas.read_csv` options for `path` from its first 64 KiB, and whether it looks plain.
+
+    Plain: neither comment lines nor spaces after the delimiter show in the start, so it is
+    read without handling them first (three times faster).
+
+    Raises:
+        LogFormatError: the file is empty.
+    """
     head = _head(path)
     if not head.strip():
         raise LogFormatError(f"{path.name}: the file is empty; export the measurement again")
@@ -182,17 +191,26 @@ def _load(path: Path) -> pd.DataFrame:
         delimiter = ","
     decimal = "," if delimiter == ";" and re.search(r"\d,\d", text) else "."
     options: dict[str, Any] = {"sep": delimiter, "decimal": decimal, "encoding": encoding}
+    plain = "#" not in text and not re.search(re.escape(delimiter) + r"[ \t]", text)
+    return options, plain
+
+
+HANDLED = {"skipinitialspace": True, "comment": "#"}
+"""Options that handle comment lines and spaces after the delimiter."""
+
+
+def _load(path: Path) -> pd.DataFrame:
+    options, plain = dialect(path)
     # Comment lines and spaces after the delimiter cost the parser three times its plain
     # speed: a file whose start shows neither is read plainly first, and read again with
     # both handled if anything in it did not parse as numbers.
-    plain = "#" not in text and not re.search(re.escape(delimiter) + r"[ \t]", text)
     frame = None
     if plain:
         frame = _parse(path, options)
         if not all(pd.api.types.is_numeric_dtype(d) for d in frame.dtypes):
             frame = None
     if frame is None:
-        frame = _parse(path, {**options, "skipinitialspace": True, "comment": "#"})
+        frame = _parse(path, {**options, **HANDLED})
     if frame.shape[0] == 0:
         raise LogFormatError(f"{path.name}: the table has a header but no rows")
     return frame
@@ -223,10 +241,38 @@ def _time_column(columns: list[str], given: str | None, *, log: str) -> str:
     )
 
 
+@dataclass(frozen=True)
+class TimeBasis:
+    """How a time column's values become seconds on the log's axis."""
+
+    factor: float
+    """Seconds per unit of the column."""
+    first: Any
+    """The first row's value, as read (an integer or a float)."""
+    epoch: bool
+    """The times are an absolute epoch: the axis starts at the first row."""
+    start_ns: int
+    """The epoch of the first row [ns] (0 when the times are not an epoch)."""
+
+
 def _time_seconds(
     series: pd.Series[Any], col: str, unit: str | None, *, log: str
 ) -> tuple[np.ndarray[Any, np.dtype[np.float64]], int]:
     """Times [s] on the log's own axis, or from row 1 when they are an absolute epoch."""
+    values = time_values(series, col, log=log)
+    factor = _time_factor(values, col, unit, log=log)
+    raw = values.to_numpy()
+    check_finite(raw, col, log=log)
+    basis = time_basis(raw, factor, col, log=log)
+    return seconds_of(raw, basis), basis.start_ns
+
+
+def time_values(series: pd.Series[Any], col: str, *, log: str, row0: int = 0) -> pd.Series[Any]:
+    """The time column's numbers (rows from `row0` on).
+
+    Raises:
+        LogFormatError: a value is true/false, empty or not a number.
+    """
     values = _numeric(series)
     if values.dtype.kind == "b":
         raise LogFormatError(
@@ -238,32 +284,50 @@ def _time_seconds(
         cell = series.iloc[bad]
         what = "an empty cell" if pd.isna(cell) else repr(cell)
         raise LogFormatError(
-            f"{log}: time column {col!r} has {what} in data row {bad + 1}, "
+            f"{log}: time column {col!r} has {what} in data row {row0 + bad + 1}, "
             "not a number; every row needs a time"
         )
-    factor = _time_factor(values, col, unit, log=log)
-    raw = values.to_numpy()
+    return values
+
+
+def check_finite(raw: np.ndarray[Any, Any], col: str, *, log: str, row0: int = 0) -> None:
+    """Raise LogFormatError naming the first time that is not finite (rows from `row0`)."""
     infinite = ~np.isfinite(raw.astype(float))
     if infinite.any():
         k = int(np.argmax(infinite))
         raise LogFormatError(
-            f"{log}: time column {col!r} has {float(raw[k])} in data row {k + 1}, not a "
+            f"{log}: time column {col!r} has {float(raw[k])} in data row {row0 + k + 1}, not a "
             "finite time; every row needs one"
         )
+
+
+def time_basis(raw: np.ndarray[Any, Any], factor: float, col: str, *, log: str) -> TimeBasis:
+    """The origin of a time column in `factor` seconds per unit, from its first value.
+
+    Raises:
+        LogFormatError: the first time is beyond the year 2262.
+    """
     first = float(raw[0]) * factor
     if not abs(first) < _LAST_EPOCH_S:
         raise LogFormatError(
             f"{log}: time column {col!r} starts at {first:.6g} s, beyond the year 2262 where "
             "nanosecond clocks end; if the times are not seconds, give --time-unit (s, ms, us, ns)"
         )
-    relative = (raw - raw[0]).astype(float) * factor  # integer differences stay exact
     if first > _EPOCH_S:
         exact = raw.dtype.kind in "iu"
         start_ns = int(raw[0]) * round(factor * 1e9) if exact else round(first * 1e9)
-        seconds = relative
-    else:
-        seconds, start_ns = relative + first, 0
-    return seconds, start_ns
+        return TimeBasis(factor, raw[0], epoch=True, start_ns=start_ns)
+    return TimeBasis(factor, raw[0], epoch=False, start_ns=0)
+
+
+def seconds_of(
+    raw: np.ndarray[Any, Any], basis: TimeBasis
+) -> np.ndarray[Any, np.dtype[np.float64]]:
+    """Time column values [its unit] → seconds on the log's axis."""
+    relative = (raw - basis.first).astype(float) * basis.factor  # integer differences stay exact
+    if basis.epoch:
+        return np.asarray(relative)
+    return np.asarray(relative + float(basis.first) * basis.factor)
 
 
 def _screen_times(

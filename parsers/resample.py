@@ -116,7 +116,7 @@ def to_uniform_clock(
         breaks = np.flatnonzero(steps > max_gap_periods * period)
         gaps.extend(Gap(s.name, float(t[k]), float(t[k + 1])) for k in breaks)
         for lo, hi in zip(np.r_[0, breaks + 1], np.r_[breaks + 1, t.size], strict=True):
-            _fill(out, clock, t[lo:hi], v[lo:hi], source_period=period, rate_hz=rate_hz)
+            fill_run(out, clock, t[lo:hi], v[lo:hi], source_period=period, rate_hz=rate_hz)
         values[s.name] = out
     return UniformSignals(rate_hz=rate_hz, start_s=start, values=values, gaps=tuple(gaps))
 
@@ -142,7 +142,7 @@ def _clean(s: TimeSeries) -> tuple[FloatArray, FloatArray]:
     return t, v
 
 
-def _fill(
+def fill_run(
     out: FloatArray,
     clock: FloatArray,
     t: FloatArray,
@@ -151,7 +151,10 @@ def _fill(
     source_period: float,
     rate_hz: float,
 ) -> None:
-    """Write the run (t, v) into `out` at the clock instants it covers."""
+    """Write the run (t, v) into `out` at the clock instants it covers.
+
+    `source_period` [s] is the signal's median sample period; `rate_hz` the clock's.
+    """
     # a clock instant within a millionth of a period of the run's ends is inside it (round-off)
     tol = 1e-6 / rate_hz
     lo = int(np.searchsorted(clock, t[0] - tol, side="left"))

@@ -34,6 +34,7 @@ def filtered_on_clock(
     sos: FloatArray,
     padlen: int,
     block: int = BLOCK,
+    anchor_s: float | None = None,
 ) -> FloatArray:
     """The run (t [s], v) anti-aliased by `sos` forward and backward, at `clock` [s].
 
@@ -41,13 +42,19 @@ def filtered_on_clock(
     `scipy.signal.sosfiltfilt` does (odd extension of `padlen` samples) and linearly
     interpolated at `clock`.
 
+    `anchor_s` [s], when given, is where the grid starts instead of t[0]: the first sample
+    of a run of which (t, v) is a part (`clock_blocks`, which resamples a long log a block at
+    a time). The grid points then fall where the whole run's do, from the first one at or
+    after t[0] to the last at or before t[-1].
+
     `padlen` must be smaller than the grid's length, as sosfiltfilt requires.
     """
-    m = math.floor((t[-1] - t[0]) * source_rate_hz) + 1
-    start = t[0]
+    start = t[0] if anchor_s is None else anchor_s
+    offset = 0 if anchor_s is None else max(math.ceil((t[0] - start) * source_rate_hz), 0)
+    m = math.floor((t[-1] - start) * source_rate_hz) + 1 - offset
 
     def grid(a: int, b: int) -> FloatArray:
-        return np.asarray(start + np.arange(a, b) / source_rate_hz)
+        return np.asarray(start + np.arange(offset + a, offset + b) / source_rate_hz)
 
     def smooth(a: int, b: int) -> FloatArray:
         return np.asarray(np.interp(grid(a, b), t, v))
@@ -57,8 +64,8 @@ def filtered_on_clock(
     for lo in range(0, clock.size, block):
         part = clock[lo : lo + block]
         # the grid points around this part of the clock, with a margin for round-off
-        first = max(math.floor((part[0] - start) * source_rate_hz) - 2, 0)
-        last = min(math.ceil((part[-1] - start) * source_rate_hz) + 3, m)
+        first = max(math.floor((part[0] - start) * source_rate_hz) - 2 - offset, 0)
+        last = min(math.ceil((part[-1] - start) * source_rate_hz) + 3 - offset, m)
         out[lo : lo + part.size] = np.interp(part, grid(first, last), filtered[first:last])
     return out
 

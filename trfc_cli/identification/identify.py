@@ -12,7 +12,7 @@ import contextlib
 import dataclasses
 import math
 import os
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, TypeVar
@@ -42,6 +42,7 @@ from trfc.identification.windows import (
     prefix_sums,
     span_sums,
 )
+from trfc.parsers.clock_blocks import Clocked
 from trfc.parsers.resample import Gap, UniformSignals, to_uniform_clock
 from trfc.parsers.series import LogData, TimeSeries
 
@@ -131,11 +132,16 @@ def identify(
     methods: Sequence[str] = ALL_METHODS,
     on_step: Callable[[str], None] | None = None,
     workers: int | None = None,
+    clocked: Mapping[str, Clocked] | None = None,
 ) -> Identification:
     """Identify the natural frequency of every subsystem the log has signals for.
 
     Subsystems, then their methods, run side by side on `workers` threads (default: one
     per core; see `parallel`); the results do not depend on it.
+
+    `clocked` holds, per subsystem, its signals already on its analysis clock (a long log
+    read block by block, `pipeline.blocks`): they are used instead of resampling `data`'s
+    signals, which then hold only the first samples of each (for the sample-rate gate).
 
     Raises:
         UsageError: unknown method, or subsystems with different hops.
@@ -162,16 +168,18 @@ def identify(
     }
     if not present:
         return Identification(time_s=np.empty(0), subsystems={}, missing=missing)
-    spans = [
-        (data.signals[n].time_s[0], data.signals[n].time_s[-1])
-        for s in present
-        for n in (s.input_signal, s.output_signal)
-    ]
+    clocked = clocked or {}
+
+    def extent(s: SubsystemSettings, n: str) -> tuple[float, float, int]:
+        if s.name in clocked:
+            return clocked[s.name].extents[n]
+        t = data.signals[n].time_s
+        return float(t[0]), float(t[-1]), t.size
+
+    spans = [extent(s, n) for s in present for n in (s.input_signal, s.output_signal)]
     hop = hops.pop()
-    first, last = min(a for a, _ in spans), max(b for _, b in spans)
-    logged = max(
-        data.signals[n].time_s.size for s in present for n in (s.input_signal, s.output_signal)
-    )
+    first, last = min(a for a, _, _ in spans), max(b for _, b, _ in spans)
+    logged = max(size for _, _, size in spans)
     if (last - first) / hop > ESTIMATES_PER_LOGGED * logged + ESTIMATES_SLACK:
         raise LogFormatError(
             f"{data.name}: the signals span {first:.6g}-{last:.6g} s with {logged} samples "
@@ -183,7 +191,9 @@ def identify(
     warnings: list[str] = []
     out = {}
     with parallel(workers) as pool:
-        preparing = [(s, pool.submit(_prepare, data, s, times)) for s in present]
+        preparing = [
+            (s, pool.submit(_prepare, data, s, times, clocked.get(s.name))) for s in present
+        ]
         prepared = []
         for s, future in preparing:
             try:
@@ -268,14 +278,26 @@ class _Prepared:
         return self.clock.values.get(self.settings.torque_signal or "")
 
 
-def _prepare(data: LogData, settings: SubsystemSettings, times: FloatArray) -> _Prepared:
+def _prepare(
+    data: LogData, settings: SubsystemSettings, times: FloatArray, clocked: Clocked | None
+) -> _Prepared:
     u_series, y_series = data.signals[settings.input_signal], data.signals[settings.output_signal]
     torque_series = data.signals.get(settings.torque_signal or "")
-    delay = estimate_delay(u_series, y_series, settings, torque=torque_series)
-    inputs = [shifted(u_series, delay), y_series]
-    if torque_series is not None:  # reported with the current by the same controller
-        inputs.append(shifted(torque_series, delay))
-    clock = to_uniform_clock(inputs, settings.rate_hz)
+    if clocked is None:
+        delay = estimate_delay(u_series, y_series, settings, torque=torque_series)
+        inputs = [shifted(u_series, delay), y_series]
+        if torque_series is not None:  # reported with the current by the same controller
+            inputs.append(shifted(torque_series, delay))
+        clock = to_uniform_clock(inputs, settings.rate_hz)
+        clock_s = clock.time_s
+
+        def on_clock(name: str) -> FloatArray | None:
+            return _on_clock(data.signals.get(name), clock_s)
+    else:
+        delay, clock = clocked.delay_s, clocked.clock
+
+        def on_clock(name: str) -> FloatArray | None:
+            return clocked.gating.get(name)
     u, y = clock.values[settings.input_signal], clock.values[settings.output_signal]
     windows = make_windows(
         times,
@@ -284,10 +306,11 @@ def _prepare(data: LogData, settings: SubsystemSettings, times: FloatArray) -> _
         n_samples=clock.n_samples,
         window_s=settings.window_s,
     )
-    flags, gates = _base_flags(u, y, windows, settings=settings, data=data, clock_s=clock.time_s)
+    flags, gates = _base_flags(u, y, windows, settings=settings, on_clock=on_clock)
     if torque_series is not None and math.isfinite(settings.max_hands_on_torque_nm):
         flags[_hands_on(clock.values[torque_series.name], windows, settings)] |= Flag.HANDS_ON
-    too_slow = sample_rate_problem(u_series, y_series, settings)
+    rates = clocked.rates if clocked is not None else None
+    too_slow = sample_rate_problem(u_series, y_series, settings, rates=rates)
     if too_slow is not None:
         flags |= Flag.LOW_RATE
     warnings = () if too_slow is None else (too_slow,)
@@ -347,10 +370,12 @@ def _base_flags(
     windows: Windows,
     *,
     settings: SubsystemSettings,
-    data: LogData,
-    clock_s: FloatArray,
+    on_clock: Callable[[str], FloatArray | None],
 ) -> tuple[FlagArray, Gates]:
-    """Flags every method shares, and the values they compared."""
+    """Flags every method shares, and the values they compared.
+
+    ``on_clock(name)`` is the gating signal `name` on the clock (None if the log has none).
+    """
     n = windows.end_s.size
     flags = np.zeros(n, dtype=np.int64)
     flags[~windows.covered] |= Flag.NOT_COVERED
@@ -367,7 +392,7 @@ def _base_flags(
             settings.min_relative_excitation * float(np.median(input_std[good])),
         )
         flags[good & ~(input_std >= threshold)] |= Flag.LOW_EXCITATION
-    yaw = _on_clock(data.signals.get("yaw_rate"), clock_s)
+    yaw = on_clock("yaw_rate")
     worst = mean = slope = None
     if yaw is not None:
         worst = np.full(n, np.nan)
@@ -375,11 +400,11 @@ def _base_flags(
             [np.nanmax(np.abs(part.frame(yaw)), axis=1) for part in _parts(windows)] or [[]]
         )
         flags[cov & (worst > settings.max_yaw_rate)] |= Flag.NOT_STRAIGHT
-    speed = _on_clock(data.signals.get("speed"), clock_s)
+    speed = on_clock("speed")
     if speed is not None:
         unsteady, mean, slope = _unsteady(speed, windows, settings)
         flags[unsteady] |= Flag.SPEED_NOT_STEADY
-    cornering = _cornering(data, clock_s, speed, yaw, settings)
+    cornering = _cornering(on_clock, u.size, speed, yaw, settings)
     if cornering is not None:
         flags[_touches(cornering, windows, settings)] |= Flag.IN_CURVE
     turning = cornering
@@ -478,8 +503,8 @@ def _unsteady(
 
 
 def _cornering(
-    data: LogData,
-    clock_s: FloatArray,
+    on_clock: Callable[[str], FloatArray | None],
+    n_samples: int,
     speed: FloatArray | None,
     yaw: FloatArray | None,
     settings: SubsystemSettings,
@@ -496,14 +521,14 @@ def _cornering(
         return np.asarray(pd.Series(x).rolling(smooth, min_periods=1).mean().to_numpy())
 
     found = False
-    out = np.zeros(clock_s.size, dtype=bool)
-    ay = _on_clock(data.signals.get("lateral_acceleration"), clock_s)
+    out = np.zeros(n_samples, dtype=bool)
+    ay = on_clock("lateral_acceleration")
     if ay is None and yaw is not None and speed is not None:
         ay = yaw * speed
     if ay is not None:
         found = True
         out |= np.abs(smoothed(ay)) > settings.max_lateral_acceleration_mps2
-    angle = _on_clock(data.signals.get("steering_angle"), clock_s)
+    angle = on_clock("steering_angle")
     if angle is not None:
         found = True
         span = max(round(STRAIGHT_REFERENCE_S * settings.rate_hz), 1)

@@ -16,6 +16,8 @@ every window of the subsystem with `Flag.LOW_RATE` or `Flag.IMPLAUSIBLE_DIRECTIO
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 from numpy.typing import NDArray
 from trfc.identification.modes import ModeTrack
@@ -56,13 +58,21 @@ def logged_rate_hz(series: TimeSeries) -> float:
 
 
 def sample_rate_problem(
-    current: TimeSeries, speed: TimeSeries, settings: SubsystemSettings
+    current: TimeSeries,
+    speed: TimeSeries,
+    settings: SubsystemSettings,
+    *,
+    rates: Mapping[str, float] | None = None,
 ) -> str | None:
-    """Why the signals are logged too slowly for the search band, or None if they are not."""
+    """Why the signals are logged too slowly for the search band, or None if they are not.
+
+    `rates` [Hz] by signal name replace `logged_rate_hz` of the series (a log read block by
+    block, whose series hold only their first samples).
+    """
     top = settings.band_hz[1]
     need = MIN_SAMPLES_PER_PERIOD * top
     for series in (current, speed):
-        rate = logged_rate_hz(series)
+        rate = rates[series.name] if rates and series.name in rates else logged_rate_hz(series)
         if rate < need:
             lo, hi = settings.band_hz
             nyquist = "above" if rate > 2 * top else "at or below"

@@ -29,8 +29,10 @@ from trfc.identification.identify import ALL_METHODS, Identification, identify
 from trfc.identification.modes import Flag, flag_names
 from trfc.identification.settings import STEERING, WHEEL, SubsystemSettings
 from trfc.parsers.channels import ChannelMap
+from trfc.parsers.clock_blocks import Clocked, NotStreamable
 from trfc.parsers.registry import read_log
 from trfc.parsers.series import LogData
+from trfc.pipeline.blocks import Streaming, read_clocked
 
 
 @dataclass(frozen=True)
@@ -128,6 +130,7 @@ def analyze_log(
     settings: AnalysisSettings | None = None,
     on_step: Callable[[str], None] | None = None,
     threads: int | None = None,
+    streaming: Streaming | None = None,
 ) -> Analysis:
     """Identify both subsystems of `log` (a file, or a log already read), estimate μ, tabulate.
 
@@ -135,7 +138,8 @@ def analyze_log(
     is what `identify` runs side by side on (default: one per core), with the file's SHA-256
     computed meanwhile on a thread of its own; 1 does everything in the calling thread, for
     a caller that runs many analyses side by side (`trfc batch`'s workers). The results do
-    not depend on it.
+    not depend on it. `streaming` says which logs are read block by block (`pipeline.blocks`:
+    a long CSV log, whose raw signals are then never whole in memory).
 
     Raises:
         UsageError: the main method is not among the methods run.
@@ -149,11 +153,12 @@ def analyze_log(
     check_calibration(settings.calibration)  # one built in code is checked as a loaded one is
     if on_step:
         on_step("reading")
+    clocked: dict[str, Clocked] | None = None
     if isinstance(log, LogData):
         data, path = log, None
     else:
         path = Path(log)
-        data = read_log(path, channel_map=channel_map, **settings.options)
+        data, clocked = _read(path, channel_map, settings, streaming or Streaming())
     whole = path is not None and data.partial_read is None
     hashed = path if whole else None
     with ThreadPoolExecutor(max_workers=1) as pool:  # hashlib and reads release the GIL
@@ -164,6 +169,7 @@ def analyze_log(
             methods=methods,
             on_step=on_step,
             workers=threads,
+            clocked=clocked,
         )
         input_sha256 = digest.result() if digest is not None else None
     if hashed is not None and digest is None:
@@ -192,6 +198,25 @@ def analyze_log(
         segments=segment_summary(identification, mu, mu_ref),
         settings=settings,
     )
+
+
+def _read(
+    path: Path, channel_map: ChannelMap | None, settings: AnalysisSettings, streaming: Streaming
+) -> tuple[LogData, dict[str, Clocked] | None]:
+    """The log, and its analysis clocks when read block by block (a long CSV log)."""
+    if streaming.applies(path, channel_map):
+        try:
+            return read_clocked(
+                path,
+                subsystems=(settings.steering, settings.wheel),
+                channel_map=channel_map,
+                time_column=settings.options.get("time_column"),
+                time_unit=settings.options.get("time_unit"),
+                streaming=streaming,
+            )
+        except NotStreamable:
+            pass  # read in one pass, which says what is wrong with the log (if anything)
+    return read_log(path, channel_map=channel_map, **settings.options), None
 
 
 def reference_at(log: LogData, time_s: np.ndarray) -> np.ndarray | None:

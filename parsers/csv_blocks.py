@@ -1,0 +1,292 @@
+"""A CSV log read a block of rows at a time, for logs too long to hold whole.
+
+`CsvBlocks` reads the time column alone first (`time_pass`: its exact median interval, which
+the resampling needs before the first block, and the statistics of every full column), then
+yields the canonical signals of `ROWS` rows at a time, with the conventions of
+`csv_reader.read_csv` for the whole file (time column, unit and origin from the first rows;
+empty cells left out; scales applied), and gathers each column's statistics for `trfc
+inspect` and summary.json on the way. Whatever the one-pass reader would warn about or refuse (a
+far-off stamp, times going back, a cell that is not a number, an empty column...) raises
+`clock_blocks.NotStreamable` instead, so that the caller reads the file in one pass and
+reports it in the one-pass reader's words.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterator
+from pathlib import Path
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+from trfc.errors import TrfcError
+from trfc.parsers.channels import ChannelMap
+from trfc.parsers.clock_blocks import NotStreamable
+from trfc.parsers.csv_reader import (
+    HANDLED,
+    TimeBasis,
+    _first_non_numeric,
+    _numeric,
+    _sidecar,
+    _specs,
+    _time_column,
+    _time_factor,
+    check_finite,
+    dialect,
+    seconds_of,
+    time_basis,
+    time_values,
+)
+from trfc.parsers.series import GAP_PERIODS, LogData, SourceStats, TimeSeries
+from trfc.parsers.signals import CANONICAL_SIGNALS
+from trfc.parsers.timecheck import OUTLIER_RUN, far_stamps
+
+FloatArray = NDArray[np.float64]
+ROWS = 1 << 17
+"""Rows parsed at once."""
+_CONTEXT = 4 * OUTLIER_RUN
+"""Rows of the block before that the far-off stamp check sees again."""
+
+
+class _Stats:
+    """A column's `SourceStats`, gathered block by block.
+
+    A column with a value in every row has the time column's statistics (`time_pass`); one
+    with empty cells from its first block on keeps its own intervals (such columns are
+    usually slow signals, few samples); one whose empty cells begin later would need the
+    intervals of the blocks before, so the log is left to the one-pass reader.
+    """
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.kinds: set[str] = set()
+        self.full = True
+        self.blocks = 0
+        self.count = 0
+        self.first = self.last = math.nan
+        self.steps: list[FloatArray] = []
+
+    def add(self, t: FloatArray, *, full: bool, kind: str) -> None:
+        self.kinds.add(kind)
+        self.blocks += 1
+        if self.full and not full:
+            if self.blocks > 1:
+                raise NotStreamable(f"column {self.name!r} has empty cells from a later block")
+            self.full = False
+        if self.full or t.size == 0:
+            return
+        self.steps.append(np.diff(t) if self.count == 0 else np.diff(np.r_[self.last, t]))
+        if self.count == 0:
+            self.first = float(t[0])
+        self.count += t.size
+        self.last = float(t[-1])
+
+    def stats(self, whole: SourceStats) -> SourceStats:
+        kind = "float64" if "float64" in self.kinds else next(iter(self.kinds))
+        if self.full:
+            return dataclasses.replace(whole, name=self.name, kind=kind)
+        if self.count == 0:
+            return SourceStats(self.name, kind, 0, np.nan, np.nan, np.nan, 0, np.nan)
+        if self.count == 1:
+            return SourceStats(self.name, kind, 1, self.first, self.first, np.nan, 0, 0.0)
+        dt = np.concatenate(self.steps)
+        period = float(np.median(dt))
+        gaps = int(np.count_nonzero(dt > GAP_PERIODS * period)) if period > 0 else 0
+        rate = 1.0 / period if period > 0 else np.inf
+        return SourceStats(
+            self.name, kind, self.count, self.first, self.last, rate, gaps, float(dt.max())
+        )
+
+
+class CsvBlocks:
+    """The canonical signals of a CSV file, `ROWS` rows at a time (see the module docstring)."""
+
+    def __init__(
+        self,
+        path: Path,
+        *,
+        channel_map: ChannelMap | None = None,
+        time_column: str | None = None,
+        time_unit: str | None = None,
+        rows: int = ROWS,
+    ) -> None:
+        """Prepare to read `path` as `csv_reader.read_csv` would (nothing is read yet)."""
+        self.path = path
+        self.channel_map = channel_map
+        self.time_column = time_column
+        self.time_unit = time_unit
+        self.rows = rows
+        self.basis: TimeBasis | None = None
+        self.specs: dict[str, tuple[str, float]] = {}
+        self.stats: dict[str, _Stats] = {}
+        self.tcol = ""
+        self.period_s = math.nan
+        """Median interval of the time column [s] (`time_pass`)."""
+        self.time_stats: SourceStats | None = None
+        self.full: set[str] = set()
+        """The signals whose every row has a value: their period is `period_s`."""
+
+    def time_pass(self) -> None:
+        """Read the time column alone (a cheap first pass): its exact median interval.
+
+        Sets `period_s` and `time_stats` (the statistics of every column without empty
+        cells), as the one-pass reader computes them from the whole column.
+
+        Raises:
+            NotStreamable: the file needs the one-pass reader.
+            (and the one-pass reader's errors about the header)
+        """
+        log = self.path.name
+        options, plain = dialect(self.path)
+        if not plain:
+            options |= HANDLED
+        header = pd.read_csv(self.path, nrows=0, **options)
+        tcol = _time_column([str(c) for c in header.columns], self.time_column, log=log)
+        steps: list[FloatArray] = []
+        first = last = math.nan
+        count = 0
+        basis: TimeBasis | None = None
+        try:
+            for frame in pd.read_csv(self.path, chunksize=self.rows, usecols=[tcol], **options):
+                column = frame[tcol]
+                if basis is None:
+                    if frame.shape[0] == 0:
+                        raise NotStreamable("no rows")  # noqa: TRY301
+                    values = time_values(column, tcol, log=log)
+                    factor = _time_factor(values, tcol, self.time_unit, log=log)
+                    raw = values.to_numpy()
+                    check_finite(raw, tcol, log=log)
+                    basis = time_basis(raw, factor, tcol, log=log)
+                raw = time_values(column, tcol, log=log).to_numpy()
+                check_finite(raw, tcol, log=log)
+                t = seconds_of(raw, basis)
+                if t.size == 0:
+                    continue
+                steps.append(np.diff(t) if count == 0 else np.diff(np.r_[last, t]))
+                first = float(t[0]) if count == 0 else first
+                count += t.size
+                last = float(t[-1])
+        except (TrfcError, pd.errors.ParserError, UnicodeDecodeError, ValueError) as err:
+            raise NotStreamable(str(err)) from err
+        if count < 2:  # noqa: PLR2004
+            raise NotStreamable("too few rows")
+        dt = np.concatenate(steps)
+        steps.clear()
+        longest = float(dt.max())
+        period = float(np.median(dt))
+        gaps = int(np.count_nonzero(dt > GAP_PERIODS * period)) if period > 0 else 0
+        del dt
+        rate = 1.0 / period if period > 0 else np.inf
+        self.period_s = period
+        self.time_stats = SourceStats(tcol, "", count, first, last, rate, gaps, longest)
+
+    def blocks(self) -> Iterator[tuple[dict[str, tuple[FloatArray, FloatArray]], float]]:
+        """Per block: each signal's (times [s], values [SI]), and the block's last time [s].
+
+        Raises:
+            NotStreamable: the file needs the one-pass reader.
+            (and the one-pass reader's errors about the header: no time column, a mapped
+            column missing, a unit unknown)
+        """
+        log = self.path.name
+        options, plain = dialect(self.path)
+        if not plain:
+            options |= HANDLED
+        row0 = 0
+        tail = np.empty(0)
+        last = -math.inf
+        try:
+            reader = pd.read_csv(self.path, chunksize=self.rows, **options)
+            for frame in reader:
+                if not all(pd.api.types.is_numeric_dtype(d) for d in frame.dtypes):
+                    raise NotStreamable("a column is not numbers")  # noqa: TRY301
+                if self.basis is None:
+                    self._start(frame, log=log)
+                t = self._times(frame, row0, log=log)
+                screened = far_stamps(np.r_[tail, t], what=log)
+                if screened.warning is not None:
+                    raise NotStreamable("a far-off stamp")  # noqa: TRY301
+                if t.size and (t[0] < last or bool(np.any(np.diff(t) < 0))):
+                    raise NotStreamable("times go back")  # noqa: TRY301
+                tail, last = np.r_[tail, t][-_CONTEXT:], float(t[-1]) if t.size else last
+                yield self._signals(frame, t), last
+                row0 += frame.shape[0]
+        except (TrfcError, pd.errors.ParserError, UnicodeDecodeError, ValueError) as err:
+            if self.basis is None and isinstance(err, TrfcError):
+                raise  # the header's errors are the one-pass reader's own
+            raise NotStreamable(str(err)) from err
+        if self.basis is None or row0 == 0:
+            raise NotStreamable("no rows")
+        for name, (col, _) in self.specs.items():
+            if not self.stats[col].full and self.stats[col].count == 0:
+                raise NotStreamable(f"{name} has no values")
+        self.full = {name for name, (col, _) in self.specs.items() if self.stats[col].full}
+
+    def _start(self, frame: pd.DataFrame, *, log: str) -> None:
+        columns = [str(c) for c in frame.columns]
+        self.tcol = _time_column(columns, self.time_column, log=log)
+        self.specs = _specs(columns, self.tcol, self.channel_map, log=log)
+        if frame.shape[0] == 0:
+            raise NotStreamable("no rows")
+        values = time_values(frame[self.tcol], self.tcol, log=log)
+        factor = _time_factor(values, self.tcol, self.time_unit, log=log)
+        raw = values.to_numpy()
+        check_finite(raw, self.tcol, log=log)
+        self.basis = time_basis(raw, factor, self.tcol, log=log)
+        self.kind = raw.dtype.kind
+        self.stats = {c: _Stats(c) for c in columns if c != self.tcol}
+
+    def _times(self, frame: pd.DataFrame, row0: int, *, log: str) -> FloatArray:
+        assert self.basis is not None  # noqa: S101 - set by _start
+        values = time_values(frame[self.tcol], self.tcol, log=log, row0=row0)
+        raw = values.to_numpy()
+        if raw.dtype.kind != self.kind:  # the one-pass column would be of one type
+            raise NotStreamable("the time column changes type")
+        check_finite(raw, self.tcol, log=log, row0=row0)
+        return seconds_of(raw, self.basis)
+
+    def _signals(
+        self, frame: pd.DataFrame, t: FloatArray
+    ) -> dict[str, tuple[FloatArray, FloatArray]]:
+        numeric: dict[str, FloatArray] = {}
+        for col, stats in self.stats.items():
+            values = _numeric(frame[col]).to_numpy(dtype=float)
+            numeric[col] = values
+            present = ~np.isnan(values)
+            full = bool(present.all())
+            stats.add(t if full else t[present], full=full, kind=str(frame[col].dtype))
+        out = {}
+        for name, (col, scale) in self.specs.items():
+            values = numeric[col]
+            if _first_non_numeric(frame[col], values) is not None:
+                raise NotStreamable(f"column {col!r} has a cell that is not a number")
+            keep = ~np.isnan(values)
+            out[name] = (t if keep.all() else t[keep], values[keep] * scale)
+        return out
+
+    def log(self, signals: dict[str, TimeSeries]) -> LogData:
+        """The log's inventory after `blocks` ran out, holding `signals` (what the caller kept).
+
+        `signals` are whatever the caller kept of each signal (see `pipeline.blocks`).
+        """
+        assert self.basis is not None  # noqa: S101 - blocks() ran
+        assert self.time_stats is not None  # noqa: S101 - time_pass() ran
+        whole = self.time_stats
+        return LogData(
+            path=self.path,
+            format="csv",
+            start_time_ns=self.basis.start_ns,
+            signals=signals,
+            sources=tuple(s.stats(whole) for s in self.stats.values()),
+            metadata=_sidecar(self.path),
+        )
+
+    def source(self, name: str) -> str:
+        """Where signal `name` came from, as the one-pass reader says it."""
+        col, scale = self.specs[name]
+        return f"{col}" + (f" × {scale:g}" if scale != 1.0 else "")
+
+    def unit(self, name: str) -> str:
+        """The SI unit of signal `name`."""
+        return CANONICAL_SIGNALS[name].unit
