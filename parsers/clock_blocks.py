@@ -210,38 +210,47 @@ class ClockStream:
             for s in self.signals.values():
                 s.ended = True
         main = [s for s in self.signals.values() if not s.gating]
-        if any(s.count == 0 for s in main):
-            if final:
-                raise NotStreamable("a signal has no samples")
+        if not self._ready(main, final=final):
             return
-        if math.isnan(self.start_s):
-            self.start_s = max(s.first_s for s in main)
-        if any(math.isnan(s.period) for s in main):
-            waiting = any(s.head_size < s.head_intervals for s in main)
-            if waiting and not final and max(s.count for s in main) < HEAD_LIMIT:
-                return
-            for s in main:
-                s.fix_period()
-        if final:
-            end = min(s.last_s for s in main)
-            if end <= self.start_s or any(s.count < 2 for s in main):  # noqa: PLR2004
-                raise NotStreamable("the signals do not overlap")
-            stop = math.floor((end - self.start_s) * self.rate_hz + 1e-9) + 1
-        else:
-            # the clock ends at the earliest last sample: none beyond what each has shown
-            safe = min(
-                min(until_s + s.shift_s for s in self.signals.values()),
-                min(s.last_s for s in main),
-            ) - OVERLAP_S
-            if not math.isfinite(safe):
-                return
-            stop = math.floor((safe - self.start_s) * self.rate_hz)
-            stop = self.done + (stop - self.done) // self.block * self.block
+        stop = self._final_stop(main) if final else self._safe_stop(main, until_s)
         logged = max(s.count for s in main)
         if stop > CLOCK_SAMPLES_PER_LOGGED * logged + CLOCK_SLACK:
             raise NotStreamable("a clock implausible for the sample count")
         while self.done < stop:
             self._resample(self.done, min(self.done + self.block, stop))
+
+    def _ready(self, main: list[_Signal], *, final: bool) -> bool:
+        """Whether the clock's start and the periods are known (they are at the end)."""
+        if any(s.count == 0 for s in main):
+            if final:
+                raise NotStreamable("a signal has no samples")
+            return False
+        if math.isnan(self.start_s):
+            self.start_s = max(s.first_s for s in main)
+        if any(math.isnan(s.period) for s in main):
+            waiting = any(s.head_size < s.head_intervals for s in main)
+            if waiting and not final and max(s.count for s in main) < HEAD_LIMIT:
+                return False
+            for s in main:
+                s.fix_period()
+        return True
+
+    def _final_stop(self, main: list[_Signal]) -> int:
+        """The clock's length: up to the earliest last sample, as `to_uniform_clock`."""
+        end = min(s.last_s for s in main)
+        if end <= self.start_s or any(s.count < 2 for s in main):  # noqa: PLR2004
+            raise NotStreamable("the signals do not overlap")
+        return math.floor((end - self.start_s) * self.rate_hz + 1e-9) + 1
+
+    def _safe_stop(self, main: list[_Signal], until_s: float) -> int:
+        """The end of the whole blocks every signal has `OVERLAP_S` of samples beyond."""
+        # the clock ends at the earliest last sample: none beyond what each has shown
+        shown = [until_s + s.shift_s for s in self.signals.values()]
+        safe = min(*shown, *(s.last_s for s in main)) - OVERLAP_S
+        if not math.isfinite(safe):
+            return self.done
+        stop = math.floor((safe - self.start_s) * self.rate_hz)
+        return self.done + max(stop - self.done, 0) // self.block * self.block
 
     def _resample(self, lo: int, hi: int) -> None:
         clock = self.start_s + np.arange(lo, hi) / self.rate_hz
@@ -257,7 +266,9 @@ class ClockStream:
             s.drop_before(float(clock[-1]) + 1 / self.rate_hz - OVERLAP_S)
         self.done = hi
 
-    def _runs(self, s: _Signal, t: FloatArray, v: FloatArray, clock: FloatArray, out: FloatArray) -> None:
+    def _runs(
+        self, s: _Signal, t: FloatArray, v: FloatArray, clock: FloatArray, out: FloatArray
+    ) -> None:
         steps = np.diff(t)
         breaks = np.flatnonzero(steps > GAP_PERIODS * s.period)
         seen = s.gaps[-1].start_s if s.gaps else -math.inf
@@ -272,7 +283,14 @@ class ClockStream:
                 self._part(s, t[a:b], v[a:b], clock, out, anchor=t[a] if a > 0 else s.run_start_s)
 
     def _part(
-        self, s: _Signal, t: FloatArray, v: FloatArray, clock: FloatArray, out: FloatArray, *, anchor: float
+        self,
+        s: _Signal,
+        t: FloatArray,
+        v: FloatArray,
+        clock: FloatArray,
+        out: FloatArray,
+        *,
+        anchor: float,
     ) -> None:
         """Part of a run longer than what is held, onto the clock instants it covers."""
         tol = 1e-6 / self.rate_hz
@@ -288,7 +306,13 @@ class ClockStream:
             padlen = min(round(10 * source_rate / cutoff), m - 2)
             if padlen > 0:
                 out[lo:hi] = filtered_on_clock(
-                    clock[lo:hi], t, v, source_rate_hz=source_rate, sos=sos, padlen=padlen, anchor_s=anchor
+                    clock[lo:hi],
+                    t,
+                    v,
+                    source_rate_hz=source_rate,
+                    sos=sos,
+                    padlen=padlen,
+                    anchor_s=anchor,
                 )
                 return
         out[lo:hi] = np.interp(clock[lo:hi], t, v)

@@ -17,6 +17,7 @@ import dataclasses
 import math
 from collections.abc import Iterator
 from pathlib import Path
+
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
@@ -134,31 +135,33 @@ class CsvBlocks:
         cells), as the one-pass reader computes them from the whole column.
 
         Raises:
-            NotStreamable: the file needs the one-pass reader.
-            (and the one-pass reader's errors about the header)
+            NotStreamable: the file needs the one-pass reader (which says why, if it is
+                wrong).
         """
         log = self.path.name
-        options, plain = dialect(self.path)
-        if not plain:
-            options |= HANDLED
-        header = pd.read_csv(self.path, nrows=0, **options)
-        tcol = _time_column([str(c) for c in header.columns], self.time_column, log=log)
         steps: list[FloatArray] = []
         first = last = math.nan
         count = 0
         basis: TimeBasis | None = None
         try:
+            options, plain = dialect(self.path)
+            if not plain:
+                options |= HANDLED
+            header = pd.read_csv(self.path, nrows=0, **options)
+            tcol = _time_column([str(c) for c in header.columns], self.time_column, log=log)
             for frame in pd.read_csv(self.path, chunksize=self.rows, usecols=[tcol], **options):
                 column = frame[tcol]
                 if basis is None:
                     if frame.shape[0] == 0:
-                        raise NotStreamable("no rows")  # noqa: TRY301
+                        raise NotStreamable("no rows")
                     values = time_values(column, tcol, log=log)
                     factor = _time_factor(values, tcol, self.time_unit, log=log)
                     raw = values.to_numpy()
                     check_finite(raw, tcol, log=log)
                     basis = time_basis(raw, factor, tcol, log=log)
                 raw = time_values(column, tcol, log=log).to_numpy()
+                if raw.dtype.kind != np.asarray(basis.first).dtype.kind:
+                    raise NotStreamable("the time column changes type")
                 check_finite(raw, tcol, log=log)
                 t = seconds_of(raw, basis)
                 if t.size == 0:
@@ -185,36 +188,25 @@ class CsvBlocks:
         """Per block: each signal's (times [s], values [SI]), and the block's last time [s].
 
         Raises:
-            NotStreamable: the file needs the one-pass reader.
-            (and the one-pass reader's errors about the header: no time column, a mapped
-            column missing, a unit unknown)
+            NotStreamable: the file needs the one-pass reader (which says why, if it is
+                wrong: no time column, a mapped column missing, a cell not a number...).
         """
         log = self.path.name
-        options, plain = dialect(self.path)
-        if not plain:
-            options |= HANDLED
         row0 = 0
         tail = np.empty(0)
-        last = -math.inf
         try:
-            reader = pd.read_csv(self.path, chunksize=self.rows, **options)
-            for frame in reader:
-                if not all(pd.api.types.is_numeric_dtype(d) for d in frame.dtypes):
-                    raise NotStreamable("a column is not numbers")  # noqa: TRY301
+            options, plain = dialect(self.path)
+            if not plain:
+                options |= HANDLED
+            for frame in pd.read_csv(self.path, chunksize=self.rows, **options):
                 if self.basis is None:
                     self._start(frame, log=log)
                 t = self._times(frame, row0, log=log)
-                screened = far_stamps(np.r_[tail, t], what=log)
-                if screened.warning is not None:
-                    raise NotStreamable("a far-off stamp")  # noqa: TRY301
-                if t.size and (t[0] < last or bool(np.any(np.diff(t) < 0))):
-                    raise NotStreamable("times go back")  # noqa: TRY301
-                tail, last = np.r_[tail, t][-_CONTEXT:], float(t[-1]) if t.size else last
-                yield self._signals(frame, t), last
+                self._screen(np.r_[tail, t], log=log)
+                tail = np.r_[tail, t][-_CONTEXT:]
+                yield self._signals(frame, t), float(tail[-1]) if tail.size else -math.inf
                 row0 += frame.shape[0]
         except (TrfcError, pd.errors.ParserError, UnicodeDecodeError, ValueError) as err:
-            if self.basis is None and isinstance(err, TrfcError):
-                raise  # the header's errors are the one-pass reader's own
             raise NotStreamable(str(err)) from err
         if self.basis is None or row0 == 0:
             raise NotStreamable("no rows")
@@ -223,7 +215,17 @@ class CsvBlocks:
                 raise NotStreamable(f"{name} has no values")
         self.full = {name for name, (col, _) in self.specs.items() if self.stats[col].full}
 
+    @staticmethod
+    def _screen(t: FloatArray, *, log: str) -> None:
+        """What the one-pass reader would warn about or refuse in the block's times `t`."""
+        if far_stamps(t, what=log).warning is not None:
+            raise NotStreamable("a far-off stamp")
+        if bool(np.any(np.diff(t) < 0)):
+            raise NotStreamable("times go back")
+
     def _start(self, frame: pd.DataFrame, *, log: str) -> None:
+        if not all(pd.api.types.is_numeric_dtype(d) for d in frame.dtypes):
+            raise NotStreamable("a column is not numbers")
         columns = [str(c) for c in frame.columns]
         self.tcol = _time_column(columns, self.time_column, log=log)
         self.specs = _specs(columns, self.tcol, self.channel_map, log=log)
@@ -239,6 +241,8 @@ class CsvBlocks:
 
     def _times(self, frame: pd.DataFrame, row0: int, *, log: str) -> FloatArray:
         assert self.basis is not None  # noqa: S101 - set by _start
+        if not all(pd.api.types.is_numeric_dtype(d) for d in frame.dtypes):
+            raise NotStreamable("a column is not numbers")
         values = time_values(frame[self.tcol], self.tcol, log=log, row0=row0)
         raw = values.to_numpy()
         if raw.dtype.kind != self.kind:  # the one-pass column would be of one type

@@ -169,23 +169,8 @@ def identify(
     if not present:
         return Identification(time_s=np.empty(0), subsystems={}, missing=missing)
     clocked = clocked or {}
-
-    def extent(s: SubsystemSettings, n: str) -> tuple[float, float, int]:
-        if s.name in clocked:
-            return clocked[s.name].extents[n]
-        t = data.signals[n].time_s
-        return float(t[0]), float(t[-1]), t.size
-
-    spans = [extent(s, n) for s in present for n in (s.input_signal, s.output_signal)]
     hop = hops.pop()
-    first, last = min(a for a, _, _ in spans), max(b for _, b, _ in spans)
-    logged = max(size for _, _, size in spans)
-    if (last - first) / hop > ESTIMATES_PER_LOGGED * logged + ESTIMATES_SLACK:
-        raise LogFormatError(
-            f"{data.name}: the signals span {first:.6g}-{last:.6g} s with {logged} samples "
-            f"at most: the timestamps are implausible for the sample count (signals stamped by "
-            "different clocks, or a far-off stamp?)"
-        )
+    first, last = _check_spans(data, present, hop, clocked)
     times = estimate_times(first, last, hop)
     runs_in_order = [name for name in ESTIMATORS if name in methods]  # the columns' order
     warnings: list[str] = []
@@ -214,6 +199,36 @@ def identify(
             out[p.settings.name] = _assemble(p, results, warnings)
     missing = {s.name: missing[s.name] for s in subsystems if s.name in missing}
     return Identification(time_s=times, subsystems=out, missing=missing, warnings=tuple(warnings))
+
+
+def _check_spans(
+    data: LogData,
+    present: Sequence[SubsystemSettings],
+    hop: float,
+    clocked: Mapping[str, Clocked],
+) -> tuple[float, float]:
+    """The span of the signals used [s], checked against their sample count.
+
+    Raises:
+        LogFormatError: the signals span far more time than their samples cover.
+    """
+
+    def extent(s: SubsystemSettings, n: str) -> tuple[float, float, int]:
+        if s.name in clocked:
+            return clocked[s.name].extents[n]
+        t = data.signals[n].time_s
+        return float(t[0]), float(t[-1]), t.size
+
+    spans = [extent(s, n) for s in present for n in (s.input_signal, s.output_signal)]
+    first, last = min(a for a, _, _ in spans), max(b for _, b, _ in spans)
+    logged = max(size for _, _, size in spans)
+    if (last - first) / hop > ESTIMATES_PER_LOGGED * logged + ESTIMATES_SLACK:
+        raise LogFormatError(
+            f"{data.name}: the signals span {first:.6g}-{last:.6g} s with {logged} samples "
+            f"at most: the timestamps are implausible for the sample count (signals stamped by "
+            "different clocks, or a far-off stamp?)"
+        )
+    return first, last
 
 
 @contextlib.contextmanager
@@ -298,6 +313,7 @@ def _prepare(
 
         def on_clock(name: str) -> FloatArray | None:
             return clocked.gating.get(name)
+
     u, y = clock.values[settings.input_signal], clock.values[settings.output_signal]
     windows = make_windows(
         times,

@@ -55,8 +55,10 @@ Piece = tuple[FloatArray, FloatArray]
 
 @dataclass(frozen=True)
 class Streaming:
-    """When and how `trfc analyze` reads a log block by block (the results do not depend on
-    it beyond the differences docs/memory.md states)."""
+    """When and how `trfc analyze` reads a log block by block.
+
+    The results do not depend on it beyond the round-off docs/memory.md states.
+    """
 
     min_bytes: int = STREAM_MIN_BYTES
     """CSV files from this size on are read block by block [bytes]."""
@@ -95,7 +97,7 @@ class _Kept:
             self.head.setdefault(name, []).append((t[:take], v[:take]))
             self.head_size[name] = size + min(take, t.size)
         if name == "mu_ref":  # the last value logged before a time is all that is used
-            changed = np.r_[not v[0] == self.ref_last, v[1:] != v[:-1]]
+            changed = np.r_[v[0] != self.ref_last, v[1:] != v[:-1]]
             self.ref.append((t[changed], v[changed]))
             self.ref_last = v[-1]
 
@@ -176,10 +178,10 @@ def read_clocked(
             gating=gating,
             delay_s=stream.signals[s.input_signal].shift_s,
             extents={n: kept.extents[n] for n in names if n in kept.extents},
-            rates={n: 1.0 / reader.period_s for n in _resampled(s, reader)},
+            rates=dict.fromkeys(_resampled(s, reader), 1.0 / reader.period_s),
         )
-    names = set(kept.head) | ({"mu_ref"} if kept.ref else set())
-    signals = {n: kept.series(n, reader) for n in sorted(names, key=list(reader.specs).index)}
+    logged = set(kept.head) | ({"mu_ref"} if kept.ref else set())
+    signals = {n: kept.series(n, reader) for n in sorted(logged, key=list(reader.specs).index)}
     return reader.log(signals), clocked
 
 
@@ -194,9 +196,11 @@ def _head_covers(kept: _Kept, present: list[SubsystemSettings]) -> bool:
     for s in present:
         start = max(kept.extents[s.input_signal][0], kept.extents[s.output_signal][0])
         for n in (s.input_signal, s.output_signal, s.torque_signal):
-            if n is not None and n in kept.extents:
-                if kept.extents[n][1] <= start + SEARCH_SPAN_S + _HEAD_MARGIN_S:
-                    return False
+            short = (
+                n in kept.extents and kept.extents[n][1] <= start + SEARCH_SPAN_S + _HEAD_MARGIN_S
+            )
+            if n is not None and short:
+                return False
     return True
 
 

@@ -1,0 +1,87 @@
+"""A long CSV log analysed block by block against the same log analysed in one pass."""
+
+import numpy as np
+import pandas as pd
+import pytest
+from trfc.cli.app import app
+from trfc.errors import ChannelError
+from trfc.pipeline.analyze import analyze_log
+from trfc.pipeline.blocks import Streaming
+from typer.testing import CliRunner
+
+runner = CliRunner()
+BLOCKS = Streaming(min_bytes=0, block_s=10.0, rows=7000)
+"""Every CSV block by block, in blocks much shorter than the log (7 s of rows, 10 s of clock)."""
+
+
+@pytest.fixture(scope="module")
+def drive(tmp_path_factory):
+    path = tmp_path_factory.mktemp("blocks") / "drive.csv"
+    args = ["simulate", str(path), "--duration", "75", "--mu", "0.8", "--mu", "0.3@40"]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.stderr
+    return path
+
+
+@pytest.fixture(scope="module")
+def both(drive):
+    return analyze_log(drive, threads=1), analyze_log(drive, threads=1, streaming=BLOCKS)
+
+
+def test_the_blocks_give_the_one_pass_results(both):
+    whole, blocks = both
+    assert blocks.log.sources == whole.log.sources
+    assert blocks.input_sha256 == whole.input_sha256
+    assert blocks.table.columns.tolist() == whole.table.columns.tolist()
+    for column in whole.table.columns:
+        a, b = whole.table[column].to_numpy(), blocks.table[column].to_numpy()
+        if a.dtype.kind != "f":
+            np.testing.assert_array_equal(b, a, err_msg=column)  # flags, fusion modes
+            continue
+        np.testing.assert_array_equal(np.isnan(b), np.isnan(a), err_msg=column)
+        # The anti-alias filter's runs are cut at the blocks (4 s overlap): the clocks agree
+        # to float round-off (about 1e-15 relative, see below), which the fits' window sums
+        # carry into f0 and μ at about 1e-13 relative (measured); 1e-9 leaves room.
+        np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-12, err_msg=column)
+    for name, sub in whole.identification.subsystems.items():
+        other = blocks.identification.subsystems[name]
+        assert other.clock_start_s == sub.clock_start_s
+        assert other.gaps == sub.gaps
+        assert other.arx_order == sub.arx_order
+        assert other.input_delay_s == sub.input_delay_s
+        for a, b in ((sub.current, other.current), (sub.speed, other.speed)):
+            scale = np.nanmax(np.abs(a))
+            np.testing.assert_allclose(b, a, rtol=0, atol=1e-13 * scale)
+
+
+def test_the_blocks_keep_only_the_start_of_each_signal(both, drive):
+    whole, blocks = both
+    rows = pd.read_csv(drive, usecols=[0]).shape[0]
+    current = blocks.log.signals["steer_current"]
+    assert current.time_s.size < rows  # the first HEAD_INTERVALS + 1 samples, not all
+    np.testing.assert_array_equal(current.values, whole.log.signals["steer_current"].values[: current.values.size])
+    ref = blocks.log.signals["mu_ref"]
+    assert ref.values.tolist() == [0.8, 0.3]  # mu_ref where it changes: all reference_at needs
+
+
+def test_a_far_off_stamp_sends_the_log_to_the_one_pass_reader(drive, tmp_path):
+    lines = drive.read_text(encoding="utf-8").splitlines()
+    first, rest = lines[1].split(",", 1)
+    lines[20000] = f"{float(first) + 1e6},{rest}"  # a stamp 11 days away
+    bad = tmp_path / "far.csv"
+    bad.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    whole, blocks = analyze_log(bad, threads=1), analyze_log(bad, threads=1, streaming=BLOCKS)
+    assert any("far" in w for w in whole.log.warnings)
+    assert blocks.log.warnings == whole.log.warnings
+    pd.testing.assert_frame_equal(blocks.table, whole.table)
+
+
+def test_a_cell_that_is_not_a_number_is_reported_as_in_one_pass(drive, tmp_path):
+    lines = drive.read_text(encoding="utf-8").splitlines()
+    cells = lines[30001].split(",")
+    cells[1] = "n/a"
+    lines[30001] = ",".join(cells)
+    bad = tmp_path / "cell.csv"
+    bad.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    with pytest.raises(ChannelError, match=r"'n/a' in data row 30001, not a number"):
+        analyze_log(bad, threads=1, streaming=BLOCKS)
