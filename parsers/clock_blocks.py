@@ -174,13 +174,16 @@ class ClockStream:
         block_s: float = BLOCK_S,
         periods: dict[str, float] | None = None,
         head_intervals: int = HEAD_INTERVALS,
+        capacity: int = 0,
     ) -> None:
         """A stream onto a clock at `rate_hz` [Hz], resampling `block_s` [s] at a time.
 
         `shifts` [s] are added to the timestamps of the signals they name. `periods` [s]
         are the signals' median sample periods (the whole log's, from a first pass over its
         timestamps); a signal without one takes the median of its first `head_intervals`
-        intervals (the same for a log shorter than that).
+        intervals (the same for a log shorter than that). `capacity`, the most clock
+        samples there can be (from a first pass), has the clock's arrays made at once:
+        blocks appended would leave the heap fragmented, freed memory not returned.
         """
         self.rate_hz = rate_hz
         self.block = max(round(block_s * rate_hz), 1)
@@ -193,6 +196,7 @@ class ClockStream:
             self.signals[name].period = period
         self.signals |= {n: _Signal(n, gating=True) for n in gating if n not in self.signals}
         self.parts: dict[str, list[FloatArray]] = {n: [] for n in self.signals}
+        self.arrays = {n: np.full(capacity, np.nan) for n in self.signals} if capacity else {}
         self.done = 0
         """Clock samples resampled so far."""
         self.start_s = math.nan
@@ -256,13 +260,17 @@ class ClockStream:
         clock = self.start_s + np.arange(lo, hi) / self.rate_hz
         for s in self.signals.values():
             t, v = s.held()
-            out = np.full(clock.size, np.nan)
+            whole = self.arrays.get(s.name)
+            if whole is not None and hi > whole.size:
+                raise NotStreamable("a clock longer than the first pass allows")
+            out = np.full(clock.size, np.nan) if whole is None else whole[lo:hi]
             if s.gating:
                 if t.size:
-                    out = np.interp(clock, t, v, left=np.nan, right=np.nan)
+                    out[:] = np.interp(clock, t, v, left=np.nan, right=np.nan)
             else:
                 self._runs(s, t, v, clock, out)
-            self.parts[s.name].append(out)
+            if whole is None:
+                self.parts[s.name].append(out)
             s.drop_before(float(clock[-1]) + 1 / self.rate_hz - OVERLAP_S)
         self.done = hi
 
@@ -323,12 +331,17 @@ class ClockStream:
         A gating signal with fewer than two samples is None (identify's gates skip it).
         """
         main = [s for s in self.signals.values() if not s.gating]
-        values = {s.name: np.concatenate(self.parts[s.name]) for s in main}
+        values = {s.name: self._values(s.name) for s in main}
         gaps = tuple(g for s in main for g in s.gaps)
         clock = UniformSignals(rate_hz=self.rate_hz, start_s=self.start_s, values=values, gaps=gaps)
         gating = {
-            s.name: np.concatenate(self.parts[s.name]) if s.count >= 2 else None  # noqa: PLR2004
+            s.name: self._values(s.name) if s.count >= 2 else None  # noqa: PLR2004
             for s in self.signals.values()
             if s.gating
         }
         return clock, gating
+
+    def _values(self, name: str) -> FloatArray:
+        if name in self.arrays:
+            return self.arrays[name][: self.done]
+        return np.concatenate(self.parts[name]) if self.parts[name] else np.empty(0)

@@ -149,27 +149,29 @@ class CsvBlocks:
                 options |= HANDLED
             header = pd.read_csv(self.path, nrows=0, **options)
             tcol = _time_column([str(c) for c in header.columns], self.time_column, log=log)
-            for frame in pd.read_csv(self.path, chunksize=self.rows, usecols=[tcol], **options):
-                column = frame[tcol]
-                if basis is None:
-                    if frame.shape[0] == 0:
-                        raise NotStreamable("no rows")
-                    values = time_values(column, tcol, log=log)
-                    factor = _time_factor(values, tcol, self.time_unit, log=log)
-                    raw = values.to_numpy()
+            chunks = pd.read_csv(self.path, chunksize=self.rows, usecols=[tcol], **options)
+            with chunks:  # closed however the loop ends
+                for frame in chunks:
+                    column = frame[tcol]
+                    if basis is None:
+                        if frame.shape[0] == 0:
+                            raise NotStreamable("no rows")
+                        values = time_values(column, tcol, log=log)
+                        factor = _time_factor(values, tcol, self.time_unit, log=log)
+                        raw = values.to_numpy()
+                        check_finite(raw, tcol, log=log)
+                        basis = time_basis(raw, factor, tcol, log=log)
+                    raw = time_values(column, tcol, log=log).to_numpy()
+                    if raw.dtype.kind != np.asarray(basis.first).dtype.kind:
+                        raise NotStreamable("the time column changes type")
                     check_finite(raw, tcol, log=log)
-                    basis = time_basis(raw, factor, tcol, log=log)
-                raw = time_values(column, tcol, log=log).to_numpy()
-                if raw.dtype.kind != np.asarray(basis.first).dtype.kind:
-                    raise NotStreamable("the time column changes type")
-                check_finite(raw, tcol, log=log)
-                t = seconds_of(raw, basis)
-                if t.size == 0:
-                    continue
-                steps.append(np.diff(t) if count == 0 else np.diff(np.r_[last, t]))
-                first = float(t[0]) if count == 0 else first
-                count += t.size
-                last = float(t[-1])
+                    t = seconds_of(raw, basis)
+                    if t.size == 0:
+                        continue
+                    steps.append(np.diff(t) if count == 0 else np.diff(np.r_[last, t]))
+                    first = float(t[0]) if count == 0 else first
+                    count += t.size
+                    last = float(t[-1])
         except (TrfcError, pd.errors.ParserError, UnicodeDecodeError, ValueError) as err:
             raise NotStreamable(str(err)) from err
         if count < 2:  # noqa: PLR2004
@@ -177,7 +179,7 @@ class CsvBlocks:
         dt = np.concatenate(steps)
         steps.clear()
         longest = float(dt.max())
-        period = float(np.median(dt))
+        period = float(np.median(dt, overwrite_input=True))  # reordered, the same values
         gaps = int(np.count_nonzero(dt > GAP_PERIODS * period)) if period > 0 else 0
         del dt
         rate = 1.0 / period if period > 0 else np.inf
@@ -198,14 +200,16 @@ class CsvBlocks:
             options, plain = dialect(self.path)
             if not plain:
                 options |= HANDLED
-            for frame in pd.read_csv(self.path, chunksize=self.rows, **options):
-                if self.basis is None:
-                    self._start(frame, log=log)
-                t = self._times(frame, row0, log=log)
-                self._screen(np.r_[tail, t], log=log)
-                tail = np.r_[tail, t][-_CONTEXT:]
-                yield self._signals(frame, t), float(tail[-1]) if tail.size else -math.inf
-                row0 += frame.shape[0]
+            chunks = pd.read_csv(self.path, chunksize=self.rows, **options)
+            with chunks:  # closed however the loop ends
+                for frame in chunks:
+                    if self.basis is None:
+                        self._start(frame, log=log)
+                    t = self._times(frame, row0, log=log)
+                    self._screen(np.r_[tail, t], log=log)
+                    tail = np.r_[tail, t][-_CONTEXT:]
+                    yield self._signals(frame, t), float(tail[-1]) if tail.size else -math.inf
+                    row0 += frame.shape[0]
         except (TrfcError, pd.errors.ParserError, UnicodeDecodeError, ValueError) as err:
             raise NotStreamable(str(err)) from err
         if self.basis is None or row0 == 0:

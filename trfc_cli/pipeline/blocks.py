@@ -20,6 +20,7 @@ MDF4, CAN and MCAP logs are read in one pass (their readers decode whole files).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -224,8 +225,16 @@ def _streams(
         if set(names) & set(gating):  # one name, two uses: left to the one-pass read
             raise NotStreamable(f"{s.name}: a signal both resampled and gating")
         shifts = {s.input_signal: delay} | ({torque_name: delay} if torque_name else {})
+        assert reader.time_stats is not None  # noqa: S101 - time_pass() ran
+        span = reader.time_stats.end_s - reader.time_stats.start_s
         out[s.name] = ClockStream(
-            names, s.rate_hz, gating=gating, shifts=shifts, block_s=block_s, periods=periods
+            names,
+            s.rate_hz,
+            gating=gating,
+            shifts=shifts,
+            block_s=block_s,
+            periods=periods,
+            capacity=math.floor(span * s.rate_hz + 1e-9) + 2,
         )
     return out
 

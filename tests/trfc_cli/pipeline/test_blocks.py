@@ -5,6 +5,7 @@ import pandas as pd
 import pytest
 from trfc.cli.app import app
 from trfc.errors import ChannelError
+from trfc.parsers.clock_blocks import HEAD_INTERVALS
 from trfc.pipeline.analyze import analyze_log
 from trfc.pipeline.blocks import Streaming
 from typer.testing import CliRunner
@@ -58,8 +59,9 @@ def test_the_blocks_keep_only_the_start_of_each_signal(both, drive):
     whole, blocks = both
     rows = pd.read_csv(drive, usecols=[0]).shape[0]
     current = blocks.log.signals["steer_current"]
-    assert current.time_s.size < rows  # the first HEAD_INTERVALS + 1 samples, not all
-    np.testing.assert_array_equal(current.values, whole.log.signals["steer_current"].values[: current.values.size])
+    assert current.time_s.size == min(rows, HEAD_INTERVALS + 1)  # the first samples only
+    head = whole.log.signals["steer_current"].values[: current.values.size]
+    np.testing.assert_array_equal(current.values, head)
     ref = blocks.log.signals["mu_ref"]
     assert ref.values.tolist() == [0.8, 0.3]  # mu_ref where it changes: all reference_at needs
 
