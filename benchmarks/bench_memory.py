@@ -12,8 +12,9 @@ writes them (without the summary section, which ``trfc analyze`` does not need).
 
 Each ``trfc analyze LOG -o DIR`` runs as its own subprocess and its peak resident set size
 comes from ``os.wait4``. A duration whose peak, extrapolated along the line through the two
-durations before it, would exceed half the memory available now is skipped with a note
-(the analysis holds the whole log today; the lead can run the full range on an idle machine).
+durations before it, would exceed half the memory available now is skipped with a note (the lead can run the
+full range on an idle machine). CSV logs from 256 MiB on (about 45 minutes) are read block
+by block (`trfc.pipeline.blocks`); shorter ones, and MCAP logs, in one pass.
 
 What it prints per format, the lines that show target 4:
     ``<format>: peak ratio largest/smallest ...``  (target: about 1, flat)

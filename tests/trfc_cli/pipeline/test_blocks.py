@@ -78,12 +78,14 @@ def test_a_far_off_stamp_sends_the_log_to_the_one_pass_reader(drive, tmp_path):
     pd.testing.assert_frame_equal(blocks.table, whole.table)
 
 
+# the one-pass reader's pandas warns of the column's mixed types in a file this long
+@pytest.mark.filterwarnings("ignore::pandas.errors.DtypeWarning")
 def test_a_cell_that_is_not_a_number_is_reported_as_in_one_pass(drive, tmp_path):
     lines = drive.read_text(encoding="utf-8").splitlines()
     cells = lines[30001].split(",")
-    cells[1] = "n/a"
+    cells[1] = "x1"
     lines[30001] = ",".join(cells)
     bad = tmp_path / "cell.csv"
     bad.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    with pytest.raises(ChannelError, match=r"'n/a' in data row 30001, not a number"):
+    with pytest.raises(ChannelError, match=r"'x1' in data row 30001, not a number"):
         analyze_log(bad, threads=1, streaming=BLOCKS)
