@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 from trfc.defaults import DEFAULT_METHOD, DEFAULT_METHODS, SUBSYSTEMS
-from trfc.errors import LogFormatError, UsageError
+from trfc.errors import LogFormatError, TrfcError, UsageError
 from trfc.friction.calibration import PAPER_DEFAULT, Calibration, check_calibration
 from trfc.friction.estimate import FrictionEstimates, friction
 from trfc.friction.evaluation import Segment, convergence_time, segments, steady_stats
@@ -214,7 +214,7 @@ def _read(
                 time_unit=settings.options.get("time_unit"),
                 streaming=streaming,
             )
-        except NotStreamable:
+        except (NotStreamable, TrfcError):  # e.g. the latency search refusing the first rows
             pass  # read in one pass, which says what is wrong with the log (if anything)
     return read_log(path, channel_map=channel_map, **settings.options), None
 
