@@ -277,6 +277,8 @@ def run_all(
 def _stat(values, how: str, *, low_is_bad: bool = False, key: str = "") -> float:
     """The worst (NaN if any is NaN: never converged) or the median of `values`.
 
+    In a median of convergence times a NaN (never) ranks above every time.
+
     Dropout recoveries are NaN where a run had no dropout on a straight: left out (NaN if
     none is left); inf is a recovery that never came.
     """
@@ -286,7 +288,12 @@ def _stat(values, how: str, *, low_is_bad: bool = False, key: str = "") -> float
         if a.size == 0:
             return math.nan
     if how == "median":
-        return float(np.median(a))  # a NaN among them makes it NaN too: never converged
+        if key in ("conv", "seen"):
+            # never converged counts as later than any time, so one such drive moves the
+            # median by one place instead of making it "never"
+            middle = float(np.median(np.where(np.isnan(a), np.inf, a)))
+            return math.nan if math.isinf(middle) else middle
+        return float(np.median(a))
     if np.isnan(a).any():
         return math.nan
     return float(a.min() if low_is_bad else a.max())
