@@ -354,7 +354,8 @@ HEAVY_MODULES = (
     "dask",
     "pydantic",
 )
-"""Modules `trfc analyze` no longer imports (issue 16, target 5)."""
+"""Modules `trfc analyze` no longer imports (issue 16, target 5; tests/trfc_cli/cli/test_startup.py
+checks it): scipy.signal alone cost 0.6-1 s; pydantic, typer 0.29's option coercion, 0.17 s."""
 
 
 def bench_startup(tmp: Path, minutes: int, repeats: int) -> None:

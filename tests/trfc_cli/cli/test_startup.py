@@ -10,6 +10,8 @@ import pytest
 import trfc
 from trfc.version import __version__
 
+from benchmarks.bench_speed import HEAVY_MODULES as ANALYZE_HEAVY
+
 HEAVY = ("scipy", "pandas", "pyarrow", "plotly", "viser", "mcap_ros2", "google.protobuf", "rich")
 
 
@@ -32,19 +34,6 @@ def test_help_imports_no_heavy_library():
 
 def test_the_version_literal_is_the_installed_one():
     assert trfc.__version__ == __version__ == importlib.metadata.version("trfc")
-
-
-ANALYZE_HEAVY = (
-    "scipy.signal",
-    "scipy.linalg",
-    "scipy.stats",
-    "plotly",
-    "viser",
-    "dask",
-    "pydantic",
-)
-"""What `trfc analyze` does not import (issue 16: scipy.signal alone cost 0.6-1 s; pydantic,
-typer 0.29's option coercion, 0.17 s)."""
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".mcap"])
