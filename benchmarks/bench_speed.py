@@ -600,7 +600,7 @@ def _stages(paths: dict[str, Path], repeats: int) -> None:
                     "sosfiltfilt at the source rate + np.interp",
                 )
             )
-            prepared = identify_module._prepare(log, settings, _times(log))  # noqa: SLF001
+            prepared = identify_module._prepare(log, settings, _times(log), None)  # noqa: SLF001
             order = identify_module._run(prepared, "arx").arx_order or 4  # noqa: SLF001
             for method, floor_fn, what in (
                 (
