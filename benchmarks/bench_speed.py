@@ -36,9 +36,9 @@ import subprocess
 import sys
 import tempfile
 import time
-import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import BinaryIO
 
 import msgspec
 import numpy as np
@@ -46,7 +46,7 @@ import pandas as pd
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
-from mcap.records import Chunk
+from mcap.records import Chunk, ChunkIndex
 from mcap.writer import CompressionType, Writer
 from trfc.identification import identify as identify_module
 from trfc.parsers import mcap_decode, mcap_records
@@ -86,20 +86,29 @@ def generic_read(path: Path):
         mcap_decode.json_columns_in, mcap_decode.json_columns, mcap_records._GUESS_AFTER = saved  # noqa: SLF001
 
 
+def _checked_chunks(f: BinaryIO) -> Iterator[tuple[ChunkIndex, bytes]]:
+    """Each chunk of the open MCAP `f` decompressed and checked by the reader's CRC-32.
+
+    The CRC is the reader's (ISA-L's, `mcap_records.crc32`; zlib's takes 4-5x longer), so a
+    floor built on this holds the least work of the same checks.
+    """
+    for index in make_reader(f).get_summary().chunk_indexes:
+        f.seek(index.chunk_start_offset + 9)
+        chunk = Chunk.read(ReadDataStream(io.BytesIO(f.read(index.chunk_length - 9))))
+        data = zstandard.ZstdDecompressor().decompress(
+            chunk.data, max_output_size=chunk.uncompressed_size
+        )
+        assert mcap_records.crc32(data) == chunk.uncompressed_crc
+        yield index, data
+
+
 def json_floor(path: Path) -> dict[int, np.ndarray]:
     """The least work a JSON reader can do: decompress, CRC, index offsets, one decode per batch."""
     field = msgspec.defstruct("Float64", [("data", float)])
     decode = msgspec.json.Decoder(list[field]).decode
     out: dict[int, list[np.ndarray]] = {}
     with path.open("rb") as f:
-        summary = make_reader(f).get_summary()
-        for index in summary.chunk_indexes:
-            f.seek(index.chunk_start_offset + 9)
-            chunk = Chunk.read(ReadDataStream(io.BytesIO(f.read(index.chunk_length - 9))))
-            data = zstandard.ZstdDecompressor().decompress(
-                chunk.data, max_output_size=chunk.uncompressed_size
-            )
-            assert zlib.crc32(data) == chunk.uncompressed_crc
+        for index, data in _checked_chunks(f):
             first = min(index.message_index_offsets.values())
             f.seek(first)
             raw = f.read(index.message_index_length)
@@ -731,19 +740,11 @@ def _spectral_floor(p, spectral) -> None:
 def cdr_floor(path: Path) -> int:
     """Decompress and CRC every chunk, take each fixed-length record's fields by one reshape.
 
-    The CRC is the reader's (ISA-L's CRC-32, `mcap_records.crc32`; zlib's takes 4-5x longer),
-    so the floor holds the least work of the same checks.
+    The CRC is the reader's (`_checked_chunks`).
     """
     total = 0
     with path.open("rb") as f:
-        summary = make_reader(f).get_summary()
-        for index in summary.chunk_indexes:
-            f.seek(index.chunk_start_offset + 9)
-            chunk = Chunk.read(ReadDataStream(io.BytesIO(f.read(index.chunk_length - 9))))
-            data = zstandard.ZstdDecompressor().decompress(
-                chunk.data, max_output_size=chunk.uncompressed_size
-            )
-            assert mcap_records.crc32(data) == chunk.uncompressed_crc
+        for _, data in _checked_chunks(f):
             buf = np.frombuffer(data, np.uint8)
             step = 9 + int.from_bytes(data[1:9], "little")
             records = buf[: buf.size // step * step].reshape(-1, step)

@@ -10,6 +10,9 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.writer import CompressionType, IndexType, Writer
 from mcap_protobuf.writer import Writer as ProtobufWriter
 from mcap_ros2.writer import Writer as Ros2Writer
+from numpy.testing import assert_array_equal
+from trfc.parsers import mcap_reader
+from trfc.parsers.mcap_reader import read_mcap
 
 T0_NS = 1_700_000_000 * 10**9
 
@@ -168,3 +171,29 @@ def write_protobuf_mcap(
             writer.write_message("/wheel_fl/state", msg, log_time=t, publish_time=t)
         writer.finish()
     return {"wheel_speed": speed, "wheel_current": current}
+
+
+def linear_read(monkeypatch, path, **kwargs):
+    """`read_mcap` of `path` by the linear pass (the selective read switched off)."""
+    with monkeypatch.context() as m:
+        m.setattr(mcap_reader, "_read_selected", lambda *_: None)
+        return read_mcap(path, **kwargs)
+
+
+def flip_byte(path, offset):
+    """Corrupt the byte of `path` at `offset` in place (a test's own copy)."""
+    blob = bytearray(path.read_bytes())
+    blob[offset] ^= 0x55
+    path.write_bytes(bytes(blob))
+
+
+def assert_chunk_lost_as_linearly(monkeypatch, path, warning):
+    """The selective read loses one corrupt chunk's messages exactly as the linear pass does."""
+    selective = read_mcap(path)
+    linear = linear_read(monkeypatch, path)
+    assert selective.partial_read is not None
+    assert len(selective.warnings) == 1 and warning in selective.warnings[0]
+    assert selective.warnings == linear.warnings
+    for name in ("steer_current", "steer_speed"):
+        assert_array_equal(selective.signals[name].values, linear.signals[name].values)
+        assert selective.signals[name].values.size < 400  # that chunk's messages are lost

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from mcap.writer import CompressionType, Writer
 from numpy.testing import assert_array_equal
-from trfc.parsers import mcap_reader, mcap_select
+from trfc.parsers import mcap_select
 from trfc.parsers.channels import ChannelSpec
 from trfc.parsers.mcap_reader import read_mcap
 
-from tests.parsers.logs import T0_NS
+from tests.parsers.logs import T0_NS, assert_chunk_lost_as_linearly, flip_byte, linear_read
 
 IMAGE = "uint32 height\nuint32 width\nstring encoding\nuint8[] data\n"
 
@@ -51,12 +51,6 @@ def write_bag(path, *, frames=True, n=400, frame_bytes=50_000, seed=0, own_chunk
     return values
 
 
-def _linear(monkeypatch, path, **kwargs):
-    with monkeypatch.context() as m:
-        m.setattr(mcap_reader, "_read_selected", lambda *_: None)
-        return read_mcap(path, **kwargs)
-
-
 @pytest.mark.parametrize("mapped", [False, True])
 def test_camera_chunks_are_skipped_and_the_signals_are_the_same(tmp_path, monkeypatch, mapped):
     path = tmp_path / "bag.mcap"
@@ -70,7 +64,7 @@ def test_camera_chunks_are_skipped_and_the_signals_are_the_same(tmp_path, monkey
         else None
     )
     selective = read_mcap(path, channel_map=channel_map)
-    linear = _linear(monkeypatch, path, channel_map=channel_map)
+    linear = linear_read(monkeypatch, path, channel_map=channel_map)
     for name in ("steer_current", "steer_speed"):
         assert_array_equal(selective.signals[name].values, values[f"/eps/{name}"])
         assert_array_equal(selective.signals[name].time_s, linear.signals[name].time_s)
@@ -158,17 +152,8 @@ def test_a_corrupt_selected_chunk_is_skipped_as_the_linear_pass_skips_it(tmp_pat
         summary = mcap_select.read_summary(f, path.stat().st_size)
     camera = next(c for c, ch in summary.channels.items() if ch.topic == "/camera/image")
     signal_chunk = [c for c in summary.chunks if camera not in c.message_index_offsets][5]
-    blob = bytearray(path.read_bytes())
-    blob[signal_chunk.chunk_start_offset + signal_chunk.chunk_length - 10] ^= 0x55
-    path.write_bytes(bytes(blob))
-    selective = read_mcap(path)
-    linear = _linear(monkeypatch, path)
-    assert selective.partial_read is not None
-    assert len(selective.warnings) == 1 and "skipped a chunk" in selective.warnings[0]
-    assert selective.warnings == linear.warnings
-    for name in ("steer_current", "steer_speed"):
-        assert_array_equal(selective.signals[name].values, linear.signals[name].values)
-        assert selective.signals[name].values.size < 400  # that chunk's messages are lost
+    flip_byte(path, signal_chunk.chunk_start_offset + signal_chunk.chunk_length - 10)
+    assert_chunk_lost_as_linearly(monkeypatch, path, "skipped a chunk")
 
 
 def test_chunks_are_handed_over_in_batches(tmp_path, monkeypatch):
@@ -185,7 +170,7 @@ def test_chunks_closed_by_a_frame_are_read_up_to_the_frame(tmp_path, monkeypatch
     monkeypatch.setattr(Writer, "__init__", _with_compression(compression))
     values = write_bag(path, own_chunks=False, n=100, frame_bytes=300_000)  # zstd blocks: 128 kB
     selective = read_mcap(path)
-    linear = _linear(monkeypatch, path)
+    linear = linear_read(monkeypatch, path)
     for name in ("steer_current", "steer_speed"):
         assert_array_equal(selective.signals[name].values, values[f"/eps/{name}"])
         assert_array_equal(selective.signals[name].time_s, linear.signals[name].time_s)

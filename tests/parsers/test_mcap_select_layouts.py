@@ -17,10 +17,10 @@ from mcap.records import Channel, Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 from numpy.testing import assert_array_equal
-from trfc.parsers import mcap_reader, mcap_select
+from trfc.parsers import mcap_select
 from trfc.parsers.mcap_reader import read_mcap
 
-from tests.parsers.logs import T0_NS
+from tests.parsers.logs import T0_NS, assert_chunk_lost_as_linearly, flip_byte, linear_read
 
 IMAGE = "uint32 height\nuint32 width\nstring encoding\nuint8[] data\n"
 SIGNALS = ("/eps/steer_current", "/eps/steer_speed")
@@ -56,12 +56,6 @@ def write_bag(path, layout, *, n=400, frame_bytes=20_000, compression=Compressio
                     writer._Writer__finalize_chunk()
         writer.finish()
     return values
-
-
-def _linear(monkeypatch, path):
-    with monkeypatch.context() as m:
-        m.setattr(mcap_reader, "_read_selected", lambda *_: None)
-        return read_mcap(path)
 
 
 def _picked_records(path):
@@ -105,7 +99,7 @@ def test_every_layout_reads_what_the_full_read_reads(tmp_path, monkeypatch, layo
     n, frame_bytes = (100, 300_000) if layout == "closing" else (400, 20_000)
     values = write_bag(path, layout, n=n, frame_bytes=frame_bytes, compression=compression)
     selective = read_mcap(path)
-    linear = _linear(monkeypatch, path)
+    linear = linear_read(monkeypatch, path)
     for topic in SIGNALS:  # bit for bit: the same records reach the same decoder
         name = topic.rsplit("/", 1)[1]
         assert_array_equal(selective.signals[name].values, values[topic])
@@ -139,17 +133,8 @@ def test_a_corrupt_picked_chunk_is_skipped_as_the_linear_pass_skips_it(tmp_path,
     with path.open("rb") as f:
         summary = mcap_select.read_summary(f, path.stat().st_size)
     chunk = summary.chunks[2]
-    blob = bytearray(path.read_bytes())
-    blob[chunk.chunk_start_offset + chunk.chunk_length // 2] ^= 0x55  # inside a frame
-    path.write_bytes(bytes(blob))
-    selective = read_mcap(path)
-    linear = _linear(monkeypatch, path)
-    assert selective.partial_read is not None
-    assert len(selective.warnings) == 1 and "fails its CRC check" in selective.warnings[0]
-    assert selective.warnings == linear.warnings
-    for name in ("steer_current", "steer_speed"):
-        assert_array_equal(selective.signals[name].values, linear.signals[name].values)
-        assert selective.signals[name].values.size < 400  # that chunk's messages are lost
+    flip_byte(path, chunk.chunk_start_offset + chunk.chunk_length // 2)  # inside a frame
+    assert_chunk_lost_as_linearly(monkeypatch, path, "fails its CRC check")
 
 
 def test_a_message_index_pointing_elsewhere_falls_back_to_the_linear_pass(tmp_path):
