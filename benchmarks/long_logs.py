@@ -81,7 +81,7 @@ class _Index:
         self.channel = channel
         self.pairs = pairs
 
-    def write(self, stream) -> None:  # noqa: ANN001 - mcap's RecordBuilder
+    def write(self, stream) -> None:
         stream.start_record(Opcode.MESSAGE_INDEX)
         stream.write2(self.channel)
         stream.write4(self.pairs.nbytes)
@@ -147,7 +147,7 @@ def write_ros2_mcap(drive: SimulatedDrive, copies: int, path: Path, *, period_s:
     partial.replace(path)
 
 
-def _fill(builder, stats, part: np.ndarray) -> None:  # noqa: ANN001 - the mcap writer's own
+def _fill(builder, stats, part: np.ndarray) -> None:
     """Add the Message records `part` to the writer's chunk builder, as add_message would."""
     start = builder.count
     times = part["log_time"].astype(np.int64)
