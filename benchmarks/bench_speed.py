@@ -1,6 +1,7 @@
 """Speed at fleet scale (issue 16): each target against its floor or baseline, in the same run.
 
     python -m benchmarks.bench_speed [--minutes M] [--repeats K] [--only json,selective,...]
+    python -m benchmarks.bench_speed --only pipeline --minutes 60 --keep /tmp/trfc-bench-speed
 
 1. JSON MCAP reading: trfc's bulk path against the generic per-message path it replaced
    (json.loads and a field lookup per message, records walked one by one: the code before
@@ -18,6 +19,11 @@
    the table of section 3 (wall against 0.2 s and 0.8 s; CPU for a loaded machine).
 4. BLAS threads and the thread pool: identify() with BLAS threads limited and the
    subsystems and methods in parallel, against one thread and default BLAS threads.
+5. Whole analyze of CSV and ROS 2 MCAP logs of --minutes (the 60 s drive repeated, written
+   in seconds by `benchmarks.long_logs` and kept in --keep's folder), against 1000x real
+   time; a CSV from 256 MiB on (--minutes 60) is read block by block, and then also with
+   the block reader's parse serial (the code before) and each stage alone. Target lines:
+   the first table of section 5 (``x real time`` >= 1000, ``wall / target time`` <= 1).
 
 The machine is shared: each section prints the load average it ran under; the times are
 medians, and only the ratios measured in the same run mean much.
@@ -48,15 +54,19 @@ from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import Chunk, ChunkIndex
 from mcap.writer import CompressionType, Writer
+from trfc.defaults import DEFAULT_METHODS
 from trfc.identification import identify as identify_module
-from trfc.parsers import mcap_decode, mcap_records
+from trfc.parsers import csv_blocks, mcap_decode, mcap_records
+from trfc.parsers.csv_blocks import CsvBlocks
 from trfc.parsers.mcap_reader import read_mcap
 from trfc.parsers.mcap_select import read_summary
 from trfc.parsers.series import LogData, TimeSeries
 from trfc.pipeline.analyze import analyze_log
+from trfc.pipeline.blocks import Streaming, read_clocked
 from trfc.simulation.writers import write_drive
 
 from benchmarks.common import hour_like_drive, tiled
+from benchmarks.long_logs import long_logs
 
 
 def load() -> str:
@@ -511,35 +521,133 @@ def bench_threads(tmp: Path, minutes: int, repeats: int) -> None:
     print()
 
 
+def serial_parse():
+    """The block reader's parse as before issue 16's CSV work: pandas' chunks, one thread."""
+    original = csv_blocks.frames
+
+    def frames(path, options, **kwargs):
+        return original(path, options, **{**kwargs, "workers": 1})
+
+    return _patched(csv_blocks, "frames", frames)
+
+
+@contextlib.contextmanager
+def _patched(module, name: str, value):
+    saved = getattr(module, name)
+    setattr(module, name, value)
+    try:
+        yield
+    finally:
+        setattr(module, name, saved)
+
+
 def bench_pipeline(tmp: Path, minutes: int, repeats: int) -> None:
     print(
         f"## 5. Whole analyze, default methods, a {minutes}-minute 1 kHz log (target >= 1000x real time)\n"
     )
-    drive = hour_like_drive(minutes)
-    paths = {
-        "CSV": tmp / f"drive-{minutes}min.csv",
-        "ROS 2 MCAP": tmp / f"drive-{minutes}min-ros2.mcap",
+    paths = long_logs(tmp, minutes)  # the drive repeated, written as write_drive writes it
+    streamed = Streaming().applies(paths["CSV"], None)
+    print(
+        f"CSV {paths['CSV'].stat().st_size / 2**20:.0f} MiB "
+        f"({'read block by block' if streamed else 'read in one pass'}), ROS 2 MCAP "
+        f"{paths['ROS 2 MCAP'].stat().st_size / 2**20:.0f} MiB; {load()}\n"
+    )
+
+    def before() -> object:
+        with serial_parse():
+            return analyze_log(paths["CSV"])
+
+    runs: dict[str, Callable[[], object]] = {
+        "CSV, serial parse (before)": before,
+        "CSV": lambda: analyze_log(paths["CSV"]),
+        "ROS 2 MCAP": lambda: analyze_log(paths["ROS 2 MCAP"]),
     }
-    for path in paths.values():
-        if not path.exists():
-            write_drive(drive, path, encoding="ros2", scenario=None)
-    print(load() + "\n")
-    t = medians({k: lambda p=p: analyze_log(p) for k, p in paths.items()}, repeats)
-    cpu = {k: _cpu(lambda p=p: analyze_log(p)) for k, p in paths.items()}
+    if not streamed:
+        del runs["CSV, serial parse (before)"]  # one pass: pandas' own threads, as before
+    t, cpu = medians_cpu(runs, repeats)
     duration = 60 * minutes
     target = duration / 1000
     print(
         "| log | analyze wall [s] | CPU [s] | x real time | / 1000x target | wall / target time |"
     )
     print("|---|---|---|---|---|---|")
-    for kind in paths:
+    for kind in runs:
         factor = duration / t[kind]
         print(
             f"| {kind} | {t[kind]:.2f} | {cpu[kind]:.2f} | {factor:.0f} | {factor / 1000:.2f} "
             f"| {t[kind] / target:.2f} |"
         )
+    if streamed:
+        table = analyze_log(paths["CSV"]).table
+        same = table.equals(before().table)
+        print(f"\nCSV results (table) bit-identical with the serial parse: {same}")
     print()
+    if streamed:
+        _streamed_stages(paths["CSV"], repeats)
     _stages(paths, repeats)
+
+
+def medians_cpu(
+    fns: dict[str, Callable[[], object]], repeats: int
+) -> tuple[dict[str, float], dict[str, float]]:
+    """Median wall and CPU time of each function, interleaved (see `medians`)."""
+    wall: dict[str, list[float]] = {k: [] for k in fns}
+    cpu: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            start, start_cpu = time.perf_counter(), time.process_time()
+            fn()
+            wall[name].append(time.perf_counter() - start)
+            cpu[name].append(time.process_time() - start_cpu)
+    return (
+        {k: statistics.median(v) for k, v in wall.items()},
+        {k: statistics.median(v) for k, v in cpu.items()},
+    )
+
+
+def _streamed_stages(path: Path, repeats: int) -> None:
+    """Where a long CSV log's analyze goes: each stage alone, wall and CPU, medians."""
+    from trfc.identification.settings import STEERING, WHEEL
+    from trfc.pipeline.analyze import file_sha256
+
+    def time_pass(workers: int | None) -> None:
+        CsvBlocks(path, workers=workers).time_pass()
+
+    def parse(workers: int | None) -> None:
+        reader = CsvBlocks(path, workers=workers)
+        for _ in reader.blocks():
+            pass
+
+    def clocked(workers: int | None):
+        return read_clocked(path, subsystems=(STEERING, WHEEL), workers=workers)
+
+    data, clocks = clocked(None)
+    subsystems = (STEERING, WHEEL)
+    stages: dict[str, Callable[[], object]] = {
+        "time pass, serial (before)": lambda: time_pass(1),
+        "time pass, threaded": lambda: time_pass(None),
+        "block parse, serial (before)": lambda: parse(1),
+        "block parse, threaded": lambda: parse(None),
+        "read_clocked (both + resampling), serial (before)": lambda: clocked(1),
+        "read_clocked, threaded": lambda: clocked(None),
+        "floor: pandas.read_csv of the file (its own threads)": lambda: pd.read_csv(path),
+        "identify (clocks given), pool of 2": lambda: identify_module.identify(
+            data, subsystems=subsystems, methods=DEFAULT_METHODS, clocked=clocks
+        ),
+        "SHA-256 of the file (beside identify)": lambda: file_sha256(path),
+    }
+    t, cpu = medians_cpu(stages, repeats)
+    print(f"Stages of the block-by-block CSV analyze (each alone; {load()}):\n")
+    print("| stage | wall [s] | CPU [s] |")
+    print("|---|---|---|")
+    for name in stages:
+        print(f"| {name} | {t[name]:.2f} | {cpu[name]:.2f} |")
+    base = "read_clocked (both + resampling), serial (before)"
+    print(
+        f"\nread_clocked threaded / serial: wall {t['read_clocked, threaded'] / t[base]:.2f}, "
+        f"CPU {cpu['read_clocked, threaded'] / cpu[base]:.2f}; the rest of analyze (friction, "
+        "table, segments) is analyze - read_clocked - identify\n"
+    )
 
 
 def _cpu(fn: Callable[[], object]) -> float:

@@ -9,14 +9,29 @@ inspect` and summary.json on the way. Whatever the one-pass reader would warn ab
 far-off stamp, times going back, a cell that is not a number, an empty column...) raises
 `clock_blocks.NotStreamable` instead, so that the caller reads the file in one pass and
 reports it in the one-pass reader's words.
+
+A plain file (`csv_reader.dialect`) is parsed on a pool of threads (`frames`): the calling
+thread cuts it into pieces of `ROWS` lines and each piece is parsed, with the header line
+before it, by pandas' C parser (which releases the GIL), a few pieces ahead of the caller,
+so that the parse runs beside the caller's resampling and on both cores. The frames are
+pandas' own chunks, in order (a blank line, which pandas skips, makes a piece a row
+shorter); what cannot be cut at line ends (a quoted field holding a line break: the piece
+before the cut then ends inside the quotes and fails to parse) raises as a parse error,
+which sends the log to the one-pass reader.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import io
 import math
-from collections.abc import Iterator
+import os
+from collections import deque
+from collections.abc import Generator, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -48,6 +63,92 @@ ROWS = 1 << 17
 """Rows parsed at once."""
 _CONTEXT = 4 * OUTLIER_RUN
 """Rows of the block before that the far-off stamp check sees again."""
+_AHEAD = 2
+"""Ranges parsed ahead of the caller per thread (memory: a few blocks of the file)."""
+
+
+def frames(
+    path: Path,
+    options: dict[str, Any],
+    *,
+    rows: int,
+    workers: int,
+    usecols: list[str] | None = None,
+) -> Generator[pd.DataFrame, None, None]:
+    """`pandas.read_csv(path, chunksize=rows, usecols=usecols, **options)`'s chunks, in order.
+
+    With `workers` above 1 and options without comment handling, parsed on that many
+    threads, `rows` lines at a time (see the module docstring); otherwise by pandas' own
+    chunked reader.
+
+    Raises:
+        pandas.errors.ParserError, UnicodeDecodeError, ValueError: as pandas raises them.
+    """
+    with path.open("rb") as f:
+        header = f.readline(1 << 20)
+        sample = f.read(1 << 16)
+    one_line = header.endswith(b"\n") and b"\r" not in header.rstrip(b"\r\n")
+    if workers <= 1 or "comment" in options or not header.strip() or not one_line:
+        with pd.read_csv(path, chunksize=rows, usecols=usecols, **options) as chunks:
+            yield from chunks
+        return
+    per_row = len(sample) / max(sample.count(b"\n"), 1)
+    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="trfc-csv")
+    pending: deque[Future[pd.DataFrame]] = deque()
+    try:
+        for body in _bodies(path, len(header), rows, guess=max(round(per_row * rows), 1)):
+            pending.append(pool.submit(_parse_body, header, body, usecols, options))
+            if len(pending) >= workers * _AHEAD:
+                yield from _nonempty(pending.popleft().result())
+        while pending:
+            yield from _nonempty(pending.popleft().result())
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _nonempty(frame: pd.DataFrame) -> Iterator[pd.DataFrame]:
+    """`frame` unless it has no rows (a piece of blank lines: pandas' chunks have rows)."""
+    if frame.shape[0]:
+        yield frame
+
+
+def _bodies(path: Path, start: int, rows: int, *, guess: int) -> Iterator[bytes]:
+    """The lines of `path` from byte `start` on, `rows` at a time (`guess`: their bytes)."""
+    with path.open("rb") as f:
+        f.seek(start)
+        rest = b""
+        ended = False
+        while rest or not ended:
+            while not ended and rest.count(b"\n") < rows:  # usually one read
+                more = f.read(max(guess - len(rest), guess // 8, 1))
+                ended = not more
+                rest += more
+            end = _after_lines(rest, rows, guess)
+            body, rest = rest[:end], rest[end:]
+            if body:
+                yield body
+
+
+def _after_lines(buffer: bytes, rows: int, guess: int) -> int:
+    """Where the first `rows` lines of `buffer` end (all of it if it has fewer)."""
+    end = min(guess, len(buffer))
+    count = buffer.count(b"\n", 0, end)
+    while count < rows:
+        k = buffer.find(b"\n", end)
+        if k < 0:
+            return len(buffer)
+        end, count = k + 1, count + 1
+    while count > rows:
+        end, count = buffer.rfind(b"\n", 0, end), count - 1
+    return buffer.rfind(b"\n", 0, end) + 1
+
+
+def _parse_body(
+    header: bytes, body: bytes, usecols: list[str] | None, options: dict[str, Any]
+) -> pd.DataFrame:
+    """The rows of `body` under the `header` line, as pandas parses them."""
+    frame: pd.DataFrame = pd.read_csv(io.BytesIO(header + body), usecols=usecols, **options)
+    return frame
 
 
 class _Stats:
@@ -111,9 +212,14 @@ class CsvBlocks:
         time_column: str | None = None,
         time_unit: str | None = None,
         rows: int = ROWS,
+        workers: int | None = None,
     ) -> None:
-        """Prepare to read `path` as `csv_reader.read_csv` would (nothing is read yet)."""
+        """Prepare to read `path` as `csv_reader.read_csv` would (nothing is read yet).
+
+        `workers` threads parse the file (`frames`; default: one per core, 1: the caller's).
+        """
         self.path = path
+        self.workers = workers if workers is not None else (os.cpu_count() or 1)
         self.channel_map = channel_map
         self.time_column = time_column
         self.time_unit = time_unit
@@ -149,8 +255,10 @@ class CsvBlocks:
                 options |= HANDLED
             header = pd.read_csv(self.path, nrows=0, **options)
             tcol = _time_column([str(c) for c in header.columns], self.time_column, log=log)
-            chunks = pd.read_csv(self.path, chunksize=self.rows, usecols=[tcol], **options)
-            with chunks:  # closed however the loop ends
+            chunks = frames(
+                self.path, options, rows=self.rows, workers=self.workers, usecols=[tcol]
+            )
+            with contextlib.closing(chunks):  # its threads end however the loop ends
                 for frame in chunks:
                     column = frame[tcol]
                     if basis is None:
@@ -200,8 +308,8 @@ class CsvBlocks:
             options, plain = dialect(self.path)
             if not plain:
                 options |= HANDLED
-            chunks = pd.read_csv(self.path, chunksize=self.rows, **options)
-            with chunks:  # closed however the loop ends
+            chunks = frames(self.path, options, rows=self.rows, workers=self.workers)
+            with contextlib.closing(chunks):  # its threads end however the loop ends
                 for frame in chunks:
                     if self.basis is None:
                         self._start(frame, log=log)

@@ -136,7 +136,8 @@ def analyze_log(
 
     `channel_map` and the reader options of `settings` apply when `log` is a file. `threads`
     is what `identify` runs side by side on (default: one per core), with the file's SHA-256
-    computed meanwhile on a thread of its own; 1 does everything in the calling thread, for
+    computed meanwhile on a thread of its own (and a long CSV log parsed on as many, see
+    `streaming`); 1 does everything in the calling thread, for
     a caller that runs many analyses side by side (`trfc batch`'s workers). The results do
     not depend on it. `streaming` says which logs are read block by block (`pipeline.blocks`:
     a long CSV log, whose raw signals are then never whole in memory).
@@ -158,7 +159,7 @@ def analyze_log(
         data, path = log, None
     else:
         path = Path(log)
-        data, clocked = _read(path, channel_map, settings, streaming or Streaming())
+        data, clocked = _read(path, channel_map, settings, streaming or Streaming(), threads)
     whole = path is not None and data.partial_read is None
     hashed = path if whole else None
     with ThreadPoolExecutor(max_workers=1) as pool:  # hashlib and reads release the GIL
@@ -201,7 +202,11 @@ def analyze_log(
 
 
 def _read(
-    path: Path, channel_map: ChannelMap | None, settings: AnalysisSettings, streaming: Streaming
+    path: Path,
+    channel_map: ChannelMap | None,
+    settings: AnalysisSettings,
+    streaming: Streaming,
+    threads: int | None = None,
 ) -> tuple[LogData, dict[str, Clocked] | None]:
     """The log, and its analysis clocks when read block by block (a long CSV log)."""
     if streaming.applies(path, channel_map):
@@ -213,6 +218,7 @@ def _read(
                 time_column=settings.options.get("time_column"),
                 time_unit=settings.options.get("time_unit"),
                 streaming=streaming,
+                workers=threads,
             )
         except (NotStreamable, TrfcError):  # e.g. the latency search refusing the first rows
             pass  # read in one pass, which says what is wrong with the log (if anything)

@@ -121,8 +121,12 @@ def read_clocked(
     time_column: str | None = None,
     time_unit: str | None = None,
     streaming: Streaming | None = None,
+    workers: int | None = None,
 ) -> tuple[LogData, dict[str, Clocked]]:
     """Read the CSV log `path` block by block onto each subsystem's analysis clock.
+
+    `workers` threads parse the file ahead of the resampling (`csv_blocks.frames`; default:
+    one per core; 1 parses in the calling thread).
 
     Returns the log (its signals only in part: see the module docstring) and, per subsystem
     whose input and output it has, the signals on its clock, for `identify.identify`.
@@ -139,6 +143,7 @@ def read_clocked(
         time_column=time_column,
         time_unit=time_unit,
         rows=streaming.rows,
+        workers=workers,
     )
     reader.time_pass()
     kept = _Kept()

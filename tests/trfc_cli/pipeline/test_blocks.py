@@ -89,3 +89,12 @@ def test_a_cell_that_is_not_a_number_is_reported_as_in_one_pass(drive, tmp_path)
     bad.write_text("\n".join(lines) + "\n", encoding="utf-8")
     with pytest.raises(ChannelError, match=r"'x1' in data row 30001, not a number"):
         analyze_log(bad, threads=1, streaming=BLOCKS)
+
+
+def test_the_threaded_parse_gives_the_serial_results(both, drive):
+    _, serial = both
+    # the parse threads hand over pandas' own chunks (tests/parsers/test_csv_blocks.py), so
+    # the resampling sees the same blocks: the results are bit for bit the serial ones
+    threaded = analyze_log(drive, threads=2, streaming=BLOCKS)
+    pd.testing.assert_frame_equal(threaded.table, serial.table, check_exact=True)
+    assert threaded.log.sources == serial.log.sources
