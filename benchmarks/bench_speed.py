@@ -522,11 +522,11 @@ def bench_threads(tmp: Path, minutes: int, repeats: int) -> None:
 
 
 def serial_parse():
-    """The block reader's parse as before issue 16's CSV work: pandas' chunks, one thread."""
+    """The block reader's parse as before issue 16's CSV work: pandas' chunks, in the caller."""
     original = csv_blocks.frames
 
     def frames(path, options, **kwargs):
-        return original(path, options, **{**kwargs, "workers": 1})
+        return original(path, options, **{**kwargs, "threads": 0})
 
     return _patched(csv_blocks, "frames", frames)
 

@@ -72,14 +72,14 @@ def frames(
     options: dict[str, Any],
     *,
     rows: int,
-    workers: int,
+    threads: int,
     usecols: list[str] | None = None,
 ) -> Generator[pd.DataFrame, None, None]:
     """`pandas.read_csv(path, chunksize=rows, usecols=usecols, **options)`'s chunks, in order.
 
-    With `workers` above 1 and options without comment handling, parsed on that many
-    threads, `rows` lines at a time (see the module docstring); otherwise by pandas' own
-    chunked reader.
+    With `threads` (1 or more) and options without comment handling, parsed on that many
+    threads beside the caller, `rows` lines at a time (see the module docstring);
+    otherwise (0 threads) by pandas' own chunked reader, in the calling thread.
 
     Raises:
         pandas.errors.ParserError, UnicodeDecodeError, ValueError: as pandas raises them.
@@ -88,17 +88,17 @@ def frames(
         header = f.readline(1 << 20)
         sample = f.read(1 << 16)
     one_line = header.endswith(b"\n") and b"\r" not in header.rstrip(b"\r\n")
-    if workers <= 1 or "comment" in options or not header.strip() or not one_line:
+    if threads < 1 or "comment" in options or not header.strip() or not one_line:
         with pd.read_csv(path, chunksize=rows, usecols=usecols, **options) as chunks:
             yield from chunks
         return
     per_row = len(sample) / max(sample.count(b"\n"), 1)
-    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="trfc-csv")
+    pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="trfc-csv")
     pending: deque[Future[pd.DataFrame]] = deque()
     try:
         for body in _bodies(path, len(header), rows, guess=max(round(per_row * rows), 1)):
             pending.append(pool.submit(_parse_body, header, body, usecols, options))
-            if len(pending) >= workers * _AHEAD:
+            if len(pending) >= threads * _AHEAD:
                 yield from _nonempty(pending.popleft().result())
         while pending:
             yield from _nonempty(pending.popleft().result())
@@ -216,7 +216,9 @@ class CsvBlocks:
     ) -> None:
         """Prepare to read `path` as `csv_reader.read_csv` would (nothing is read yet).
 
-        `workers` threads parse the file (`frames`; default: one per core, 1: the caller's).
+        `workers` is the cores to use (default: all; 1: the calling thread only): the time
+        pass parses on that many threads, the blocks on one fewer beside the caller, which
+        resamples meanwhile (`pipeline.blocks`).
         """
         self.path = path
         self.workers = workers if workers is not None else (os.cpu_count() or 1)
@@ -255,9 +257,8 @@ class CsvBlocks:
                 options |= HANDLED
             header = pd.read_csv(self.path, nrows=0, **options)
             tcol = _time_column([str(c) for c in header.columns], self.time_column, log=log)
-            chunks = frames(
-                self.path, options, rows=self.rows, workers=self.workers, usecols=[tcol]
-            )
+            threads = self.workers if self.workers > 1 else 0
+            chunks = frames(self.path, options, rows=self.rows, threads=threads, usecols=[tcol])
             with contextlib.closing(chunks):  # its threads end however the loop ends
                 for frame in chunks:
                     column = frame[tcol]
@@ -308,7 +309,7 @@ class CsvBlocks:
             options, plain = dialect(self.path)
             if not plain:
                 options |= HANDLED
-            chunks = frames(self.path, options, rows=self.rows, workers=self.workers)
+            chunks = frames(self.path, options, rows=self.rows, threads=self.workers - 1)
             with contextlib.closing(chunks):  # its threads end however the loop ends
                 for frame in chunks:
                     if self.basis is None:

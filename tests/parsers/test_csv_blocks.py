@@ -39,12 +39,12 @@ def test_the_threaded_frames_are_pandas_chunks(tmp_path, kind, rows):
     assert plain
     with pd.read_csv(path, chunksize=rows, **read_options) as chunks:
         expected = list(chunks)
-    ours = list(frames(path, read_options, rows=rows, workers=2))
+    ours = list(frames(path, read_options, rows=rows, threads=2))
     # the same rows in the same pieces, every value bit for bit (the same parser)
     assert [f.shape for f in ours] == [f.shape for f in expected]
     for a, b in zip(ours, expected, strict=True):
         pd.testing.assert_frame_equal(a.reset_index(drop=True), b.reset_index(drop=True))
-    time_only = list(frames(path, read_options, rows=rows, workers=2, usecols=["time [s]"]))
+    time_only = list(frames(path, read_options, rows=rows, threads=2, usecols=["time [s]"]))
     pd.testing.assert_frame_equal(
         pd.concat(time_only, ignore_index=True),
         pd.concat(expected, ignore_index=True)[["time [s]"]],
@@ -57,7 +57,7 @@ def test_blank_lines_are_skipped_as_pandas_skips_them(tmp_path):
     lines[10:10] = ["", ""]  # two blank lines: the piece holding them has two rows fewer
     path.write_text("\n".join(lines) + "\n")
     read_options, _ = dialect(path)
-    ours = pd.concat(frames(path, read_options, rows=7, workers=2), ignore_index=True)
+    ours = pd.concat(frames(path, read_options, rows=7, threads=2), ignore_index=True)
     pd.testing.assert_frame_equal(ours, pd.read_csv(path, **read_options))
 
 
@@ -69,7 +69,7 @@ def test_a_line_break_in_quotes_across_a_cut_fails_to_parse(tmp_path):
     path.write_text("\n".join(lines) + "\n")
     read_options, _ = dialect(path)
     with pytest.raises(pd.errors.ParserError, match="EOF inside string"):
-        list(frames(path, read_options, rows=7, workers=2))
+        list(frames(path, read_options, rows=7, threads=2))
 
 
 def test_the_block_reader_reads_the_same_on_one_thread_and_on_two(tmp_path):
