@@ -112,39 +112,39 @@ def _nonempty(frame: pd.DataFrame) -> Iterator[pd.DataFrame]:
         yield frame
 
 
-def _bodies(path: Path, start: int, rows: int, *, guess: int) -> Iterator[bytes]:
-    """The lines of `path` from byte `start` on, `rows` at a time (`guess`: their bytes)."""
+def _bodies(path: Path, start: int, rows: int, *, guess: int) -> Iterator[memoryview]:
+    """The lines of `path` from byte `start` on, `rows` at a time (`guess`: their bytes).
+
+    Each byte is read once and its line ends counted once; a piece's bytes are not copied.
+    """
     with path.open("rb") as f:
-        f.seek(start)
-        rest = b""
-        ended = False
-        while rest or not ended:
-            while not ended and rest.count(b"\n") < rows:  # usually one read
-                more = f.read(max(guess - len(rest), guess // 8, 1))
+        position = start
+        while True:
+            f.seek(position)
+            data = f.read(guess)
+            ended = len(data) < guess
+            have = data.count(b"\n")
+            while have < rows and not ended:  # lines longer than guessed: read on
+                more = f.read(max(guess // 8, 1 << 12))
                 ended = not more
-                rest += more
-            end = _after_lines(rest, rows, guess)
-            body, rest = rest[:end], rest[end:]
-            if body:
-                yield body
-
-
-def _after_lines(buffer: bytes, rows: int, guess: int) -> int:
-    """Where the first `rows` lines of `buffer` end (all of it if it has fewer)."""
-    end = min(guess, len(buffer))
-    count = buffer.count(b"\n", 0, end)
-    while count < rows:
-        k = buffer.find(b"\n", end)
-        if k < 0:
-            return len(buffer)
-        end, count = k + 1, count + 1
-    while count > rows:
-        end, count = buffer.rfind(b"\n", 0, end), count - 1
-    return buffer.rfind(b"\n", 0, end) + 1
+                data += more
+                have += more.count(b"\n")
+            lines = have + (not data.endswith(b"\n"))  # the last line may lack its end
+            if ended and lines <= rows:
+                if data:
+                    yield memoryview(data)
+                return
+            end = len(data)
+            for _ in range(have - rows):  # back to the end of line `rows` (a few lines)
+                end = data.rfind(b"\n", 0, end)
+            cut = data.rfind(b"\n", 0, end) + 1
+            yield memoryview(data)[:cut]
+            position += cut
+            guess = cut + cut // 64 + 256  # the next piece's lines are about as long
 
 
 def _parse_body(
-    header: bytes, body: bytes, usecols: list[str] | None, options: dict[str, Any]
+    header: bytes, body: memoryview, usecols: list[str] | None, options: dict[str, Any]
 ) -> pd.DataFrame:
     """The rows of `body` under the `header` line, as pandas parses them."""
     frame: pd.DataFrame = pd.read_csv(io.BytesIO(header + body), usecols=usecols, **options)

@@ -23,7 +23,7 @@ def _log(path, *, sep=",", decimal=".", bom=False, newline="\n", rows=1000, seed
     "kind",
     ["plain", "semicolon and decimal comma", "byte order mark", "CRLF", "no final newline"],
 )
-@pytest.mark.parametrize("rows", [7, 300, 5000])
+@pytest.mark.parametrize("rows", [7, 8, 300, 999, 5000])
 def test_the_threaded_frames_are_pandas_chunks(tmp_path, kind, rows):
     options = {
         "plain": {},
