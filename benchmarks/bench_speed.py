@@ -16,6 +16,7 @@
 3. Start-up: `trfc --help` and `trfc analyze` of 60 s CSV and JSON MCAP logs made by
    `trfc simulate`, as subprocesses, against `python -c "import numpy"`. Target lines:
    the table of section 3 (wall against 0.2 s and 0.8 s; CPU for a loaded machine).
+   trfc's stale bytecode is compiled first, as installing a wheel does (`compile_trfc`).
 4. BLAS threads and the thread pool: identify() with BLAS threads limited and the
    subsystems and methods in parallel, against one thread and default BLAS threads.
 
@@ -27,8 +28,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.util
 import io
 import os
+import py_compile
 import resource
 import shutil
 import statistics
@@ -43,6 +46,7 @@ from typing import BinaryIO
 import msgspec
 import numpy as np
 import pandas as pd
+import trfc
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
@@ -367,10 +371,48 @@ HEAVY_MODULES = (
 checks it): scipy.signal alone cost 0.6-1 s; pydantic, typer 0.29's option coercion, 0.17 s."""
 
 
+def stale_bytecode(package: Path) -> list[Path]:
+    """The modules under `package` whose cached bytecode is missing or older than the source."""
+    stale = []
+    for source in sorted(package.rglob("*.py")):
+        cached = Path(importlib.util.cache_from_source(str(source)))
+        try:
+            header = cached.read_bytes()[:16]
+        except OSError:
+            stale.append(source)
+            continue
+        stat = source.stat()
+        fresh = (
+            header[:4] == importlib.util.MAGIC_NUMBER
+            and int.from_bytes(header[8:12], "little") == int(stat.st_mtime) & 0xFFFFFFFF
+            and int.from_bytes(header[12:16], "little") == stat.st_size & 0xFFFFFFFF
+        )
+        if not fresh:
+            stale.append(source)
+    return stale
+
+
+def compile_trfc() -> str:
+    """Byte-compile trfc's stale modules, as installing a wheel does; say how many there were.
+
+    With PYTHONDONTWRITEBYTECODE set (as on this machine), an editable install compiles a
+    module it imports anew on every start once its source has changed since the install
+    (make test compiles only when it installs): 0.1-0.15 s CPU of `trfc analyze` when every
+    module is stale, which no user of an installed trfc pays.
+    """
+    package = Path(trfc.__file__).parent
+    stale = stale_bytecode(package)
+    for source in stale:
+        py_compile.compile(str(source), doraise=True)
+    total = len(list(package.rglob("*.py")))
+    return f"bytecode: {len(stale)} of {total} trfc modules were stale or missing, compiled first"
+
+
 def bench_startup(tmp: Path, minutes: int, repeats: int) -> None:
     """`trfc --help` and `trfc analyze` of 60 s logs made by `trfc simulate`, as subprocesses."""
     del minutes
     print("## 3. Start-up: trfc --help, and trfc analyze of a 60 s log from trfc simulate\n")
+    print(compile_trfc() + "\n")
     trfc = str(Path(sys.executable).with_name("trfc"))
     logs = {"CSV": tmp / "short-60s.csv", "JSON MCAP": tmp / "short-60s.mcap"}
     for log in logs.values():
