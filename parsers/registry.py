@@ -6,16 +6,14 @@ Adding a format (MDF4, Parquet, ...) is one module with a class that has `format
 
 from __future__ import annotations
 
+import functools
+import importlib
 from pathlib import Path
-from typing import Protocol
+from typing import Protocol, cast
 
 from trfc.errors import InputFileError, LogFormatError
-from trfc.parsers.can_reader import CanReader
 from trfc.parsers.channels import ChannelMap
-from trfc.parsers.csv_reader import CsvReader
 from trfc.parsers.derive import read_with_derived
-from trfc.parsers.mcap_reader import McapReader
-from trfc.parsers.mdf_reader import MdfReader
 from trfc.parsers.series import LogData
 
 
@@ -44,10 +42,54 @@ def register(reader: LogReader) -> None:
         READERS[suffix] = reader
 
 
-register(McapReader())
-register(CsvReader())
-register(MdfReader())
-register(CanReader())
+class Deferred:
+    """A reader whose module is imported when it first reads a log (its class's attributes).
+
+    Start-up (issue 16): each reader module brings its libraries (the MCAP reader mcap,
+    lz4, zstandard and trfc's decoders; the CAN reader the DBC layer), and a command reads
+    one kind of log. tests/parsers/test_registry.py checks `format`, `suffixes` and
+    `derives` against the classes.
+    """
+
+    def __init__(self, module: str, name: str, *, kind: str, suffixes: tuple[str, ...]) -> None:
+        """The reader class `name` of `module`, reading `kind` logs ending in `suffixes`."""
+        self.module = module
+        """The reader class's module."""
+        self.name = name
+        """The reader class's name."""
+        self.format = kind
+        self.suffixes = suffixes
+
+    @functools.cached_property
+    def reader(self) -> LogReader:
+        """The reader itself (its module imported)."""
+        return cast("LogReader", getattr(importlib.import_module(self.module), self.name)())
+
+    @property
+    def derives(self) -> bool:
+        """Whether the reader resolves derived channels itself (`parsers.derive`)."""
+        return bool(getattr(self.reader, "derives", False))
+
+    def read(
+        self, path: Path, *, channel_map: ChannelMap | None = None, **options: str | None
+    ) -> LogData:
+        """Read the canonical signals of `path` with the reader."""
+        return self.reader.read(path, channel_map=channel_map, **options)
+
+
+register(Deferred("trfc.parsers.mcap_reader", "McapReader", kind="mcap", suffixes=(".mcap",)))
+register(
+    Deferred("trfc.parsers.csv_reader", "CsvReader", kind="csv", suffixes=(".csv", ".txt", ".tsv"))
+)
+register(Deferred("trfc.parsers.mdf_reader", "MdfReader", kind="mdf", suffixes=(".mf4", ".mdf")))
+register(
+    Deferred(
+        "trfc.parsers.can_reader",
+        "CanReader",
+        kind="can",
+        suffixes=(".log", ".asc", ".blf", ".trc"),  # can_frames.CAN_SUFFIXES
+    )
+)
 
 
 def read_log(

@@ -416,6 +416,8 @@ def analyze(
 
 def _dbc(paths: list[Path] | None) -> str | None:
     """The reader option for --dbc files."""
+    if not paths:  # the CAN reader's module only for CAN logs (start-up, issue 16)
+        return None
     from trfc.parsers.can_reader import join_paths  # noqa: PLC0415
 
     return join_paths(paths)

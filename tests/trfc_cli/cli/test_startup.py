@@ -85,3 +85,28 @@ def test_importing_leaves_a_disabled_collector_disabled():
     finally:
         gc.unfreeze()
         gc.enable()
+
+
+def test_analyze_of_a_csv_log_imports_no_other_reader(tmp_path):
+    """The readers' modules load when a log of their kind is read (`registry.Deferred`)."""
+    log = tmp_path / "drive.csv"
+    trfc_command = str(Path(sys.executable).with_name("trfc"))
+    subprocess.run(
+        [trfc_command, "simulate", str(log), "--scenario", "paper", "--duration", "6"],
+        check=True,
+        capture_output=True,
+    )
+    others = ("mcap", "trfc.parsers.mcap_reader", "trfc.parsers.can_reader", "trfc.parsers.dbc")
+    code = (
+        "import sys\nfrom trfc.cli.app import app\n"
+        "try:\n    app(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
+        f"print('loaded:' + ','.join(m for m in {others!r} if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, "analyze", str(log), "-o", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert (tmp_path / "out" / "summary.json").exists()  # the analysis ran
+    assert out.stdout.strip().endswith("loaded:")
