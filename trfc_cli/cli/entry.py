@@ -27,8 +27,9 @@ Ctrl-C acts as in any Python program. With ``TRFC_SAY_READY=1`` in the environme
 prints `READY` on stderr once the handler is in place (tests wait for it).
 
 The command's imports run without Python's cyclic garbage collector (`importing`), and what
-exists when the command is done is frozen before the interpreter shuts down: start-up time
-(issue 16), the results do not depend on it.
+exists when the command is done is frozen before the interpreter shuts down; OpenBLAS is held
+to one thread before numpy loads it (`one_blas_thread`). Both for start-up time (issue 16);
+the results do not depend on them.
 """
 
 from __future__ import annotations
@@ -120,6 +121,22 @@ def importing() -> Iterator[None]:
             gc.enable()
 
 
+BLAS_THREADS = "OPENBLAS_NUM_THREADS"
+"""The variable OpenBLAS (numpy's and scipy's wheels) reads once, when it is loaded."""
+
+
+def one_blas_thread() -> None:
+    """Have OpenBLAS start one thread, unless the environment says how many.
+
+    trfc's linear algebra is many small matrices, for which OpenBLAS uses one thread anyway
+    (`identify.parallel` holds it to one while it runs); its pool of workers, started when
+    numpy is imported, only costs: measured 0.03 s CPU of ``python -c "import numpy"`` and
+    0.05-0.07 s of `trfc analyze` on a 60 s log, and on two cores its idle workers compete
+    with trfc's own threads. The outputs are byte for byte the same.
+    """
+    os.environ.setdefault(BLAS_THREADS, "1")
+
+
 def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
@@ -139,6 +156,7 @@ def _run_command() -> int | str | None:
 def main() -> None:
     """Entry point of the `trfc` console script and of ``python -m trfc``."""
     signal.signal(signal.SIGINT, _on_sigint)
+    one_blas_thread()
     status: int | str | None
     try:
         if os.environ.get("TRFC_SAY_READY"):

@@ -2,6 +2,8 @@
 
 import gc
 import importlib.metadata
+import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -110,3 +112,37 @@ def test_analyze_of_a_csv_log_imports_no_other_reader(tmp_path):
     )
     assert (tmp_path / "out" / "summary.json").exists()  # the analysis ran
     assert out.stdout.strip().endswith("loaded:")
+
+
+def test_the_command_starts_openblas_with_one_thread(tmp_path):
+    """numpy loaded by a command after `entry.main` set the variable: its OpenBLAS has one."""
+    code = (
+        "import atexit, json, os, sys\n"
+        "def report():\n"
+        "    from threadpoolctl import threadpool_info\n"
+        "    pools = [p['num_threads'] for p in threadpool_info() if p['internal_api'] == 'openblas']\n"
+        "    print(json.dumps([os.environ.get('OPENBLAS_NUM_THREADS'), pools]))\n"
+        "atexit.register(report)\n"
+        "from trfc.cli.entry import main\n"
+        "sys.argv = ['trfc', *sys.argv[1:]]\n"
+        "main()\n"
+    )
+    log = tmp_path / "drive.csv"
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    command = [sys.executable, "-c", code, "simulate", str(log), "--mu", "0.8", "--duration", "2"]
+    out = subprocess.run(command, capture_output=True, text=True, check=True, env=env)
+    variable, pools = json.loads(out.stdout.splitlines()[-1])
+    assert variable == "1"
+    assert pools  # numpy's OpenBLAS was loaded (simulate uses numpy)...
+    assert set(pools) == {1}  # ...with one thread
+
+
+def test_a_blas_thread_count_in_the_environment_is_kept(monkeypatch):
+    from trfc.cli.entry import one_blas_thread  # noqa: PLC0415
+
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")
+    one_blas_thread()
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "3"
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS")
+    one_blas_thread()
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
