@@ -459,8 +459,8 @@ def bench_startup(tmp: Path, minutes: int, repeats: int) -> None:
             f"| {shown} | {met} |"
         )
     probe = (
-        "import sys; from trfc.cli.app import main; sys.argv = ['trfc', *sys.argv[1:]]\n"
-        "try:\n    main()\nexcept SystemExit:\n    pass\n"
+        "import sys; from trfc.cli.app import app\n"  # not main: it ends the process
+        "try:\n    app(sys.argv[1:], prog_name='trfc')\nexcept SystemExit:\n    pass\n"
         f"print(' '.join(m for m in {HEAVY_MODULES!r} if m in sys.modules) or 'none')"
     )
     heavy = subprocess.run(  # noqa: S603 - our own interpreter

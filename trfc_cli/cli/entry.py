@@ -34,11 +34,13 @@ the results do not depend on them.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import gc
 import os
 import signal
 import sys
+import threading
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -176,4 +178,33 @@ def main() -> None:
     # the shut-down's collections need not walk what the command left (see `importing`): an
     # object trfc must finish (a file, a temporary folder) is finished by its `with` block
     gc.freeze()
+    if sys._getframe(1).f_globals.get("__name__") == "__main__":  # noqa: SLF001 - the caller
+        end_process(status)
     sys.exit(status)
+
+
+def end_process(status: int | str | None) -> None:
+    """End the process with exit status `status`, skipping the teardown of the modules.
+
+    Once the command is done, the interpreter's shut-down joins threads, runs the atexit
+    functions, then deletes every module and object: numpy's, pandas' and pyarrow's
+    hundred thousand, 35-60 ms of `trfc analyze` measured here (issue 16). Nothing of
+    trfc's waits for that (its files and folders are finished by their `with` blocks), so
+    when only the main thread runs this flushes the standard streams, runs the atexit
+    functions and ends the process with `os._exit`. Otherwise (threads still running, a
+    message for a status, a stream that cannot be flushed, e.g. a closed pipe) it returns,
+    and the caller exits as usual. `main` does this only when called from the program's
+    ``__main__`` (the console script, ``python -m trfc``): a caller that catches SystemExit
+    to go on, in the same process, gets it as before.
+    """
+    if not (status is None or isinstance(status, int)) or threading.active_count() > 1:
+        return
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        atexit._run_exitfuncs()  # noqa: SLF001 - what the shut-down would run, in its order
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (OSError, ValueError):  # a closed or broken stream: the interpreter reports it
+        return
+    os._exit(status or 0)

@@ -4,8 +4,10 @@ import gc
 import importlib.metadata
 import json
 import os
+import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -146,3 +148,57 @@ def test_a_blas_thread_count_in_the_environment_is_kept(monkeypatch):
     monkeypatch.delenv("OPENBLAS_NUM_THREADS")
     one_blas_thread()
     assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
+
+
+END_PROBE = """
+import atexit, sys
+
+atexit.register(lambda: print("atexit ran", flush=True))
+from trfc.cli.entry import main
+
+sys.argv = ["trfc", *sys.argv[1:]]
+main()
+"""
+
+
+@pytest.mark.parametrize(("args", "status"), [(["--version"], 0), (["--no-such-option"], 2)])
+def test_the_command_ends_after_the_atexit_functions_with_its_status(args, status):
+    """From the program's __main__, `main` ends the process itself (`entry.end_process`): the
+    atexit functions run, the output is flushed, the status is the command's."""
+    out = subprocess.run(
+        [sys.executable, "-c", END_PROBE, *args], capture_output=True, text=True, check=False
+    )
+    assert out.returncode == status
+    assert out.stdout.endswith("atexit ran\n")
+    if status == 0:
+        assert out.stdout.startswith(f"trfc {__version__}")
+
+
+def test_main_called_from_other_code_raises_systemexit(monkeypatch):
+    """A caller that catches SystemExit (not the program's __main__) goes on as before."""
+    from trfc.cli.entry import main  # noqa: PLC0415
+
+    monkeypatch.setattr(sys, "argv", ["trfc", "--version"])
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", os.environ.get("OPENBLAS_NUM_THREADS", "1"))
+    handler = signal.getsignal(signal.SIGINT)
+    try:
+        with pytest.raises(SystemExit) as end:
+            main()
+    finally:
+        signal.signal(signal.SIGINT, handler)
+        gc.unfreeze()
+    assert end.value.code == 0
+
+
+def test_end_process_returns_while_other_threads_run_or_for_a_message():
+    from trfc.cli.entry import end_process  # noqa: PLC0415
+
+    end_process("a message")  # sys.exit prints it: left to the interpreter
+    release = threading.Event()
+    worker = threading.Thread(target=release.wait)
+    worker.start()
+    try:
+        end_process(0)  # a thread still running: the interpreter joins it first
+    finally:
+        release.set()
+        worker.join()
