@@ -14,6 +14,7 @@ byte-identical files: no wall-clock times are written.
 from __future__ import annotations
 
 import json
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -88,15 +89,20 @@ def write_results(
 
 
 def _write_set(analysis: Analysis, folder: Path, *, report: bool) -> list[str]:
-    table = analysis.table
-    write_csv(table, folder / "results.csv")
-    table.to_parquet(folder / "results.parquet", index=False, compression="zstd")
-    summary = Summary.from_analysis(analysis)
-    (folder / "summary.json").write_text(
-        json.dumps(summary.to_json(), indent=2, sort_keys=True) + "\n", encoding="utf-8"
-    )
-    names = ["results.csv", "results.parquet", "summary.json"]
-    names += [p.name for p in write_spectra(analysis, folder)]
+    # the spectra files on a thread of their own meanwhile: Arrow encodes and compresses
+    # without the GIL (start-up, issue 16: a 60 s log's files take about as long as its
+    # identification)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        spectra = pool.submit(write_spectra, analysis, folder)
+        table = analysis.table
+        write_csv(table, folder / "results.csv")
+        table.to_parquet(folder / "results.parquet", index=False, compression="zstd")
+        summary = Summary.from_analysis(analysis)
+        (folder / "summary.json").write_text(
+            json.dumps(summary.to_json(), indent=2, sort_keys=True) + "\n", encoding="utf-8"
+        )
+        names = ["results.csv", "results.parquet", "summary.json"]
+        names += [p.name for p in spectra.result()]
     if report:
         from trfc.reports.html import write_report  # noqa: PLC0415 - plotly: the reports extra
 
