@@ -27,17 +27,20 @@ Ctrl-C acts as in any Python program. With ``TRFC_SAY_READY=1`` in the environme
 prints `READY` on stderr once the handler is in place (tests wait for it).
 
 The command's imports run without Python's cyclic garbage collector (`importing`), and what
-exists when the command is done is frozen before the interpreter shuts down: start-up time
-(issue 16), the results do not depend on it.
+exists when the command is done is frozen before the interpreter shuts down; OpenBLAS is held
+to one thread before numpy loads it (`one_blas_thread`). Both for start-up time (issue 16);
+the results do not depend on them.
 """
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import gc
 import os
 import signal
 import sys
+import threading
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -120,6 +123,22 @@ def importing() -> Iterator[None]:
             gc.enable()
 
 
+BLAS_THREADS = "OPENBLAS_NUM_THREADS"
+"""The variable OpenBLAS (numpy's and scipy's wheels) reads once, when it is loaded."""
+
+
+def one_blas_thread() -> None:
+    """Have OpenBLAS start one thread, unless the environment says how many.
+
+    trfc's linear algebra is many small matrices, for which OpenBLAS uses one thread anyway
+    (`identify.parallel` holds it to one while it runs); its pool of workers, started when
+    numpy is imported, only costs: measured 0.03 s CPU of ``python -c "import numpy"`` and
+    0.05-0.07 s of `trfc analyze` on a 60 s log, and on two cores its idle workers compete
+    with trfc's own threads. The outputs are byte for byte the same.
+    """
+    os.environ.setdefault(BLAS_THREADS, "1")
+
+
 def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
@@ -139,6 +158,7 @@ def _run_command() -> int | str | None:
 def main() -> None:
     """Entry point of the `trfc` console script and of ``python -m trfc``."""
     signal.signal(signal.SIGINT, _on_sigint)
+    one_blas_thread()
     status: int | str | None
     try:
         if os.environ.get("TRFC_SAY_READY"):
@@ -158,4 +178,33 @@ def main() -> None:
     # the shut-down's collections need not walk what the command left (see `importing`): an
     # object trfc must finish (a file, a temporary folder) is finished by its `with` block
     gc.freeze()
+    if sys._getframe(1).f_globals.get("__name__") == "__main__":  # noqa: SLF001 - the caller
+        end_process(status)
     sys.exit(status)
+
+
+def end_process(status: int | str | None) -> None:
+    """End the process with exit status `status`, skipping the teardown of the modules.
+
+    Once the command is done, the interpreter's shut-down joins threads, runs the atexit
+    functions, then deletes every module and object: numpy's, pandas' and pyarrow's
+    hundred thousand, 35-60 ms of `trfc analyze` measured here (issue 16). Nothing of
+    trfc's waits for that (its files and folders are finished by their `with` blocks), so
+    when only the main thread runs this flushes the standard streams, runs the atexit
+    functions and ends the process with `os._exit`. Otherwise (threads still running, a
+    message for a status, a stream that cannot be flushed, e.g. a closed pipe) it returns,
+    and the caller exits as usual. `main` does this only when called from the program's
+    ``__main__`` (the console script, ``python -m trfc``): a caller that catches SystemExit
+    to go on, in the same process, gets it as before.
+    """
+    if not (status is None or isinstance(status, int)) or threading.active_count() > 1:
+        return
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        atexit._run_exitfuncs()  # noqa: SLF001 - what the shut-down would run, in its order
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (OSError, ValueError):  # a closed or broken stream: the interpreter reports it
+        return
+    os._exit(status or 0)

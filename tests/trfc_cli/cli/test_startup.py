@@ -2,8 +2,12 @@
 
 import gc
 import importlib.metadata
+import json
+import os
+import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -85,3 +89,116 @@ def test_importing_leaves_a_disabled_collector_disabled():
     finally:
         gc.unfreeze()
         gc.enable()
+
+
+def test_analyze_of_a_csv_log_imports_no_other_reader(tmp_path):
+    """The readers' modules load when a log of their kind is read (`registry.Deferred`)."""
+    log = tmp_path / "drive.csv"
+    trfc_command = str(Path(sys.executable).with_name("trfc"))
+    subprocess.run(
+        [trfc_command, "simulate", str(log), "--scenario", "paper", "--duration", "6"],
+        check=True,
+        capture_output=True,
+    )
+    others = ("mcap", "trfc.parsers.mcap_reader", "trfc.parsers.can_reader", "trfc.parsers.dbc")
+    code = (
+        "import sys\nfrom trfc.cli.app import app\n"
+        "try:\n    app(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
+        f"print('loaded:' + ','.join(m for m in {others!r} if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, "analyze", str(log), "-o", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert (tmp_path / "out" / "summary.json").exists()  # the analysis ran
+    assert out.stdout.strip().endswith("loaded:")
+
+
+def test_the_command_starts_openblas_with_one_thread(tmp_path):
+    """numpy loaded by a command after `entry.main` set the variable: its OpenBLAS has one."""
+    code = (
+        "import atexit, json, os, sys\n"
+        "def report():\n"
+        "    from threadpoolctl import threadpool_info\n"
+        "    pools = [p['num_threads'] for p in threadpool_info() if p['internal_api'] == 'openblas']\n"
+        "    print(json.dumps([os.environ.get('OPENBLAS_NUM_THREADS'), pools]))\n"
+        "atexit.register(report)\n"
+        "from trfc.cli.entry import main\n"
+        "sys.argv = ['trfc', *sys.argv[1:]]\n"
+        "main()\n"
+    )
+    log = tmp_path / "drive.csv"
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    command = [sys.executable, "-c", code, "simulate", str(log), "--mu", "0.8", "--duration", "2"]
+    out = subprocess.run(command, capture_output=True, text=True, check=True, env=env)
+    variable, pools = json.loads(out.stdout.splitlines()[-1])
+    assert variable == "1"
+    assert pools  # numpy's OpenBLAS was loaded (simulate uses numpy)...
+    assert set(pools) == {1}  # ...with one thread
+
+
+def test_a_blas_thread_count_in_the_environment_is_kept(monkeypatch):
+    from trfc.cli.entry import one_blas_thread  # noqa: PLC0415
+
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")
+    one_blas_thread()
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "3"
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS")
+    one_blas_thread()
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
+
+
+END_PROBE = """
+import atexit, sys
+
+atexit.register(lambda: print("atexit ran", flush=True))
+from trfc.cli.entry import main
+
+sys.argv = ["trfc", *sys.argv[1:]]
+main()
+"""
+
+
+@pytest.mark.parametrize(("args", "status"), [(["--version"], 0), (["--no-such-option"], 2)])
+def test_the_command_ends_after_the_atexit_functions_with_its_status(args, status):
+    """From the program's __main__, `main` ends the process itself (`entry.end_process`): the
+    atexit functions run, the output is flushed, the status is the command's."""
+    out = subprocess.run(
+        [sys.executable, "-c", END_PROBE, *args], capture_output=True, text=True, check=False
+    )
+    assert out.returncode == status
+    assert out.stdout.endswith("atexit ran\n")
+    if status == 0:
+        assert out.stdout.startswith(f"trfc {__version__}")
+
+
+def test_main_called_from_other_code_raises_systemexit(monkeypatch):
+    """A caller that catches SystemExit (not the program's __main__) goes on as before."""
+    from trfc.cli.entry import main  # noqa: PLC0415
+
+    monkeypatch.setattr(sys, "argv", ["trfc", "--version"])
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", os.environ.get("OPENBLAS_NUM_THREADS", "1"))
+    handler = signal.getsignal(signal.SIGINT)
+    try:
+        with pytest.raises(SystemExit) as end:
+            main()
+    finally:
+        signal.signal(signal.SIGINT, handler)
+        gc.unfreeze()
+    assert end.value.code == 0
+
+
+def test_end_process_returns_while_other_threads_run_or_for_a_message():
+    from trfc.cli.entry import end_process  # noqa: PLC0415
+
+    end_process("a message")  # sys.exit prints it: left to the interpreter
+    release = threading.Event()
+    worker = threading.Thread(target=release.wait)
+    worker.start()
+    try:
+        end_process(0)  # a thread still running: the interpreter joins it first
+    finally:
+        release.set()
+        worker.join()
