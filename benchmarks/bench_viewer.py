@@ -177,7 +177,6 @@ def main(argv: list[str] | None = None) -> int:
                 track_root = page.locator(".mantine-Slider-root").first
                 number_box = page.locator(".mantine-NumberInput-input").first
                 thumb = page.locator("[role=slider]").first
-                canvas = page.evaluate(CANVAS)
 
                 def track_click(k: int) -> None:  # a new spot on the track each time
                     track = track_root.bounding_box()  # where it is now: the panel may scroll
@@ -189,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
                     page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
 
                 def waterfall_click(k: int) -> None:  # across the view: a new time each click
+                    canvas = page.evaluate(CANVAS)  # where it is now: the panels may resize it
                     x = canvas["x"] + canvas["width"] * (0.3 + 0.03 * k)
                     page.mouse.click(x, canvas["y"] + canvas["height"] * 0.4)
 

@@ -40,6 +40,9 @@ COLOURS = {
     "measured": "#222222",
     "raw": "#9a9a9a",
 }
+PHASE_RANGE_DEG = (-200.0, 200.0)
+"""The phase axis' span [°]: a little beyond ±180° so that the ±180 tick labels are not cut
+by the plot's edge."""
 PHASE_STEPS_DEG = (45.0, 90.0, 180.0)
 """Tick steps of the phase axis [°]: uPlot's default 1-2-5 steps leave a short chart only
 the 0 tick of ±180°."""
@@ -374,7 +377,7 @@ def frf_charts(
         tuple(np.asarray(d, dtype=np.float64) for d in phase_data),
         tuple(phase_series),
         f"{name}: phase of H1 [°]",
-        scales={"x": x_scale, "y": uplot.Scale(range=(-180.0, 180.0))},
+        scales={"x": x_scale, "y": uplot.Scale(range=PHASE_RANGE_DEG)},
         axes=(x_axis, uplot.Axis(label="phase [°]", size=60, incrs=PHASE_STEPS_DEG)),
         sync=sync,
     )
@@ -406,7 +409,7 @@ def trace_data(
     time_s = float(results.table["time_s"].iloc[index])
     row = int(np.argmin(np.abs(spec.time_s - time_s)))
     samples = spec.traces["current_a"].shape[1]
-    x = (np.arange(samples) - samples) / spec.rate_hz
+    x = (np.arange(samples) - (samples - 1)) / spec.rate_hz  # the last sample at the end: 0 s
     out = []
     for raw_key, filtered_key, _, _ in TRACES:
         raw = spec.traces[raw_key][row].astype(np.float64)

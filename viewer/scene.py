@@ -25,12 +25,17 @@ SIZE = (10.0, 4.0, 2.0)
 """Extent of each waterfall: time, frequency, level [scene units]."""
 GAP = 2.8
 """Space between the subsystems' waterfalls along y, for the labels [scene units]."""
-ROWS = 120
-"""Windows drawn per surface (an overview: the charts show every window). viser draws the
-scene every frame; with software WebGL 300 rows x 48 frequencies took 500 ms a frame, this
-(and the toon material) 25 ms."""
+ROWS = 60
+"""Windows drawn per surface (an overview: the charts show every window, one a minute of a
+1-hour log). With software WebGL (SwiftShader) a frame costs by the triangles' edges more
+than by their pixels, and each blocks the page: 300 rows x 48 frequencies took 500 ms a
+frame; at 1600 x 1000 on a loaded machine, 120 x 24 cost the GPU process 63 ms of CPU a frame
+for the surfaces, 60 x 24 28 ms (40 rows: 23; the rest of the scene 47 ms). A click on the
+view draws a frame while its window is on its way (`benchmarks/bench_viewer.py`)."""
 FREQUENCIES = 24
 """Points across the band (the spectra's bins, interpolated in dB)."""
+TIME_FROM_ZERO = 0.1
+"""A time axis whose first window ends within this share of the span starts at 0 s."""
 LEVELS = 10
 """Colour bands of the surface."""
 TRACK_POINTS = 200
@@ -164,6 +169,8 @@ def waterfall(spec: Spectra, k: int, f0: tuple[FloatArray, FloatArray] | None) -
     db = resampled_db(spec, rows, grid)
     lo, hi = (float(v) for v in np.nanpercentile(db, [2, 99.5]))
     t_lo, t_hi = float(spec.time_s[0]), float(max(spec.time_s[-1], spec.time_s[0] + 1e-6))
+    if 0 <= t_lo <= TIME_FROM_ZERO * (t_hi - t_lo):
+        t_lo = 0.0  # the axis starts at the log's start (its first window ends just after)
     surface = Surface(
         spec.subsystem,
         -k * (SIZE[1] + GAP),
