@@ -40,7 +40,7 @@ COLOURS = {
     "measured": "#222222",
     "raw": "#9a9a9a",
 }
-PHASE_RANGE_DEG = (-200.0, 200.0)
+PHASE_RANGE_DEG = (-225.0, 225.0)
 """The phase axis' span [°]: a little beyond ±180° so that the ±180 tick labels are not cut
 by the plot's edge."""
 PHASE_STEPS_DEG = (45.0, 90.0, 180.0)
@@ -385,7 +385,7 @@ def frf_charts(
         coh_data,
         coh_series,
         f"{name}: coherence γ² [1]",
-        scales={"x": x_scale, "y": uplot.Scale(range=(0.0, 1.05))},
+        scales={"x": x_scale, "y": uplot.Scale(range=(0.0, 1.12))},
         axes=(x_axis, uplot.Axis(label="γ² [1]", size=60)),
         sync=sync,
     )

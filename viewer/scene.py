@@ -23,8 +23,9 @@ FloatArray = NDArray[np.float64]
 
 SIZE = (10.0, 4.0, 2.0)
 """Extent of each waterfall: time, frequency, level [scene units]."""
-GAP = 2.8
-"""Space between the subsystems' waterfalls along y, for the labels [scene units]."""
+GAP = 3.4
+"""Space between the subsystems' waterfalls along y, for the labels (at 1280 x 800 a
+smaller gap let one's time title run into the next one's colour-bar title) [scene units]."""
 ROWS = 60
 """Windows drawn per surface (an overview: the charts show every window, one a minute of a
 1-hour log). With software WebGL (SwiftShader) a frame costs by the triangles' edges more
@@ -34,7 +35,7 @@ for the surfaces, 60 x 24 28 ms (40 rows: 23; the rest of the scene 47 ms). A cl
 view draws a frame while its window is on its way (`benchmarks/bench_viewer.py`)."""
 FREQUENCIES = 24
 """Points across the band (the spectra's bins, interpolated in dB)."""
-TIME_FROM_ZERO = 0.1
+TIME_FROM_ZERO = 0.25
 """A time axis whose first window ends within this share of the span starts at 0 s."""
 LEVELS = 10
 """Colour bands of the surface."""
