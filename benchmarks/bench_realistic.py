@@ -30,7 +30,8 @@ splits them by vehicle):
   rows), seconds from the signals' return until the estimate is valid and within 0.1 of μ
   again; the worst over the dropouts ("-": none ended on a straight). Target: one window
   of that subsystem (steering 2 s, wheel 0.25 s; the fused value the wheel's). A dropout
-  ending in a curve is left out: there the curve gate refuses the estimates by design.
+  ending in a curve, or less than that window and 0.5 s before one (true |ay| > 0.3
+  m/s²), is left out: there the curve gate refuses the estimates by design.
 
 Drives run in a process pool (--jobs, default the machine's cores): each is independent.
 The lines "Targets" at the end say met / NOT met per target on the worst values.
@@ -116,6 +117,15 @@ def _straight_after(drive: SimulatedDrive, time_s: float) -> float:
         return time_s
     later = (track.time_s >= time_s) & (np.abs(track.lateral_acceleration_mps2) <= CURVE_AY_MPS2)
     return float(track.time_s[later][0]) if later.any() else math.inf
+
+
+def _straight_for(drive: SimulatedDrive, time_s: float, span_s: float) -> bool:
+    """Whether the true |ay| stays within the curve gate from `time_s` for `span_s`."""
+    track = drive.truth_track
+    if track is None:
+        return True
+    inside = (track.time_s >= time_s) & (track.time_s <= time_s + span_s)
+    return not bool(np.any(np.abs(track.lateral_acceleration_mps2[inside]) > CURVE_AY_MPS2))
 
 
 def _recovery(t, est, mu_ref, start_s: float) -> float:
@@ -214,8 +224,10 @@ def run_one(vehicle: str, effects: tuple[str, ...], seed: int, settings: Analysi
             float(np.median(np.abs(est[keep] / truth[keep] - 1))) if keep.any() else math.nan
         )
     faults = drive.settings.effects.sensors
-    # dropouts that end on a straight (not in the curve rows): after a curve the curve gate
-    # holds the estimates refused by design, which the curve columns measure
+    # dropouts that end on a straight (not in the curve rows; below, one that lasts the
+    # recovery's target, a window of the estimator's subsystem and the curve rows' 0.5 s):
+    # after a curve or into one the curve gate holds the estimates refused by design, which
+    # the curve columns measure
     returns = [
         (sub, start + length)
         for sub, start, length in (faults.dropouts if faults is not None else ())
@@ -240,7 +252,12 @@ def run_one(vehicle: str, effects: tuple[str, ...], seed: int, settings: Analysi
         reach = _reach_s(settings.wheel if label == "longitudinal" else settings.steering)
         counted = curve & ~after_changes(t, mu_ref, reach_s=reach)
         wrong = counted & valid & (np.abs(est - mu_ref) > WRONG_MU)
-        own = [back for sub, back in returns if label == "fused" or ESTIMATE_OF[sub] == label]
+        own = [
+            back
+            for sub, back in returns
+            if (label == "fused" or ESTIMATE_OF[sub] == label)
+            and _straight_for(drive, back, DROPOUT_WINDOW_S[label] + 0.5)
+        ]
         out[label] = {
             "rmse": rmse,
             "valid": float(keep.sum() / max(straight.sum(), 1)),

@@ -570,7 +570,8 @@ def _cornering(
     """True where the vehicle corners (flag IN_CURVE), from whatever curve signals exist.
 
     Lateral acceleration where logged, else yaw rate × speed; and the steering angle's
-    departure from its running median (the straight-ahead position). Each is smoothed over
+    departure from its running median (the straight-ahead position) and its rate (the
+    column steered into or out of a curve, `max_steering_rate_rad_s`). Each is smoothed over
     `CURVE_SMOOTHING_S` first (centred, so without delay: it looks half of it ahead), so
     sensor noise alone does not cross the limits.
     """
@@ -596,7 +597,24 @@ def _cornering(
         span = max(round(STRAIGHT_REFERENCE_S * settings.rate_hz), 1)
         ahead = pd.Series(angle).rolling(span, min_periods=1).median().to_numpy()
         out |= np.abs(smoothed(angle) - ahead) > settings.max_steering_angle_rad
+        if math.isfinite(settings.max_steering_rate_rad_s):
+            out |= np.abs(_rate(smoothed(angle), smooth, settings.rate_hz)) > (
+                settings.max_steering_rate_rad_s
+            )
     return out if found else None
+
+
+def _rate(x: FloatArray, span: int, rate_hz: float) -> FloatArray:
+    """The slope of `x` across `span` samples centred on each sample [unit/s] (0 at the ends).
+
+    Centred like the smoothing before it, so at a curve's entry the gate sees the steering
+    begin up to a span ahead.
+    """
+    half = max(span // 2, 1)
+    out = np.zeros(x.size)
+    if x.size > 2 * half:
+        out[half:-half] = (x[2 * half :] - x[: -2 * half]) * rate_hz / (2 * half)
+    return out
 
 
 def _touches(

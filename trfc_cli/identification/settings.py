@@ -102,6 +102,18 @@ class SubsystemSettings:
     max_steering_angle_rad: float = 0.1
     """Largest |steering_angle| (column) from its median over `STRAIGHT_REFERENCE_S` of
     straight driving [rad] (flag IN_CURVE; when the log has steering_angle)."""
+    max_steering_rate_rad_s: float = math.inf
+    """Largest |rate| of the steering_angle (column) of straight driving [rad/s]: the
+    angle's slope over `CURVE_SMOOTHING_S` after its moving average over as long (centred),
+    when the log has steering_angle (flag IN_CURVE; inf: no gate). Steering into or out of a
+    curve moves the column by the driver's hands, a displacement the current does not
+    drive: its speed steps by the steering rate, which the column model does not explain,
+    long before |ay| reaches its limit (bench_realistic paper seed 117: a rate of 0.15
+    rad/s from the curve's first 0.1 s read the steering mode 7-12 % high at |ay| ≤ 0.23
+    m/s², lateral μ 0.57-0.63 for 0.5). 0.03 for the steering: 10 times the rate's scatter
+    on the straight (0.003 rad/s at 0.002 rad angle noise and 100 Hz) and where that
+    drive's bias falls to 2-3 % (the curve's steering rate scaled to 0.015-0.04 rad/s);
+    off for the wheel, which the column does not drive."""
     max_latency_s: float = 0.0
     """Largest relative latency of speed against current searched for per log [s]
     (`latency.estimate_delay`); 0 turns the search off. On for the wheel (10 ms), where 5 ms
@@ -182,6 +194,7 @@ STEERING = SubsystemSettings(
     ct_prefilter_hz=2.0,
     torque_signal="steer_torque",
     max_latency_s=0.01,
+    max_steering_rate_rad_s=0.03,
 )
 """Steering: 1-3 Hz mode, robust but slow."""
 

@@ -1,4 +1,5 @@
-"""Gates for realistic drives: a change of acceleration inside a wheel window, a curve's entry."""
+"""Gates for realistic drives: a change of acceleration inside a wheel window, a curve's entry
+(its |ay| and the column steered into it)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,14 @@ from trfc.identification.identify import identify
 from trfc.identification.modes import Flag
 from trfc.identification.settings import STEERING, WHEEL
 from trfc.parsers.series import LogData, TimeSeries
-from trfc.simulation.effects import Curve, Curves, RealisticEffects, SpeedPhase, SpeedProfile
+from trfc.simulation.effects import (
+    Curve,
+    Curves,
+    Eps,
+    RealisticEffects,
+    SpeedPhase,
+    SpeedProfile,
+)
 from trfc.simulation.scenarios import MuStep
 from trfc.simulation.simulate import SimulationSettings, simulate_drive
 from trfc.simulation.vehicle import PRESETS
@@ -111,3 +119,62 @@ def test_a_curve_entry_is_flagged_from_the_moment_ay_passes_the_limit():
     past = ay_end > 0.33
     assert past.sum() > 10
     assert np.all(flags[past] & Flag.IN_CURVE)
+
+
+def _curve_log(curves: Curves, *, mu: float, duration_s: float, seed: int):
+    """The paper preset under an EPS (damping 0.1 A/(rad/s), 0.1 A dither) and `curves`."""
+    eps = Eps(0.1, 2.0 / 16.0, 0.1, (0.5, 8.0), 0.01)
+    settings = SimulationSettings(
+        profile=(MuStep(0.0, mu),),
+        duration_s=duration_s,
+        seed=seed,
+        effects=RealisticEffects(curves=curves, eps=eps),
+    )
+    drive = simulate_drive(PRESETS["paper"], settings)
+    signals = {n: TimeSeries(n, s.unit, s.time_s, s.values, n) for n, s in drive.signals.items()}
+    return drive, LogData(Path("curve.mcap"), "sim", 0, signals, ())
+
+
+def test_steering_into_a_gentle_curve_is_refused_before_ay_reaches_its_limit():
+    """The column steered into a curve moves by the driver's hands, which the current does
+    not explain: the steering rate gate refuses those windows, not only the |ay| limit.
+
+    A gentle curve on snow (μ 0.2, utilisation 0.3 after a 2 s entry: |ay| 0.59 m/s² held,
+    0.3 m/s² only 1 s into the entry) under an EPS. Without the rate gate the windows
+    ending in the first second of the entry read the steering mode up to 22 % high (the
+    test asks > 10 %); with it every valid window is within 4 % of the true f0 (measured
+    2.3 %: the EPS drive's scatter at μ 0.2, over-damped). The gate looks ahead by its
+    smoothing and slope spans (0.2 s): windows ending 0.25 s or more before the entry stay
+    valid.
+    """
+    entry_s = 6.0
+    curve = Curve(start_s=entry_s, ramp_s=2.0, hold_s=2.0, utilisation=0.3, sign=1.0)
+    drive, log = _curve_log(Curves((curve,)), mu=0.2, duration_s=10.0, seed=4)
+    truth_track = drive.truth_track
+    assert truth_track is not None
+    errors = {}
+    for rate in (math.inf, STEERING.max_steering_rate_rad_s):
+        result = identify(
+            log, subsystems=(STEERING.with_changes(max_steering_rate_rad_s=rate),), methods=("ct",)
+        )
+        track = result.subsystems["steering"].tracks["ct"]
+        t = result.time_s
+        truth = np.interp(t - STEERING.window_s / 2, truth_track.time_s, truth_track.f0_steer_hz)
+        later = t > STEERING.window_s + 1.0
+        errors[rate] = np.abs(track.f0_hz / truth - 1)[later & track.valid]
+        if math.isfinite(rate):
+            before = later & (t <= entry_s - 0.25)
+            assert before.sum() > 40
+            assert not np.any(track.flags[before] & Flag.IN_CURVE)
+    assert errors[math.inf].max() > 0.10
+    assert errors[STEERING.max_steering_rate_rad_s].max() < 0.04
+
+
+def test_steering_angle_noise_alone_raises_no_curve():
+    """On a straight the steering angle (0.002 rad noise at 100 Hz) has a rate scatter of
+    about 0.003 rad/s after the gate's smoothing: 0.03 rad/s refuses no steering window."""
+    _, log = _curve_log(Curves(()), mu=0.8, duration_s=20.0, seed=6)
+    assert "steering_angle" in log.signals
+    result = identify(log, subsystems=(STEERING,), methods=("ct",))
+    flags = result.subsystems["steering"].tracks["ct"].flags
+    assert not np.any(flags & Flag.IN_CURVE)
