@@ -33,6 +33,13 @@ splits them by vehicle):
   ending in a curve, or less than that window and 0.5 s before one (true |ay| > 0.3
   m/s²), is left out: there the curve gate refuses the estimates by design.
 
+With all effects on, a table per drive and step follows: the true |ay| at the step, the
+time left of the curve it lies in (entry to exit's end; "straight" if none), each
+estimator's convergence from the step and after the curve's end, and how many steps lie in
+a curve: the curve gates refuse the estimates there by design (the lateral within about
+0.06 of μ at the 0.3 m/s² limit already, brush model; the wheel -0.09 at the 1.28 m/s² of
+a held curve at μ 0.5), so a step inside a long curve cannot be read before its exit.
+
 Drives run in a process pool (--jobs, default the machine's cores): each is independent.
 The lines "Targets" at the end say met / NOT met per target on the worst values.
 
@@ -126,6 +133,16 @@ def _straight_for(drive: SimulatedDrive, time_s: float, span_s: float) -> bool:
         return True
     inside = (track.time_s >= time_s) & (track.time_s <= time_s + span_s)
     return not bool(np.any(np.abs(track.lateral_acceleration_mps2[inside]) > CURVE_AY_MPS2))
+
+
+def _curve_left(drive: SimulatedDrive, time_s: float) -> float:
+    """Seconds from `time_s` to the end of the curve (its exit's end) it lies in, 0 if none."""
+    curves = drive.settings.effects.curves
+    for c in curves.curves if curves is not None else ():
+        end = c.start_s + 2 * c.ramp_s + c.hold_s
+        if c.start_s <= time_s < end:
+            return end - time_s
+    return 0.0
 
 
 def _recovery(t, est, mu_ref, start_s: float) -> float:
@@ -235,6 +252,21 @@ def run_one(vehicle: str, effects: tuple[str, ...], seed: int, settings: Analysi
         and not curve[min(np.searchsorted(t, start + length), t.size - 1)]
     ]
     steps = segments(t, mu_ref)[1:]
+    track = drive.truth_track
+    out["steps"] = [
+        {
+            "step_s": seg.start_s,
+            "ay": float(np.interp(seg.start_s, track.time_s, np.abs(track.lateral_acceleration_mps2)))
+            if track is not None
+            else 0.0,
+            "curve_left": _curve_left(drive, seg.start_s),
+            "conv": {
+                label: convergence_time(t, getattr(mu, attr), seg)
+                for label, attr in ESTIMATORS.items()
+            },
+        }
+        for seg in steps
+    ]
     for label, attr in ESTIMATORS.items():
         est = getattr(mu, attr)
         valid = np.isfinite(est)
@@ -275,6 +307,11 @@ def _worst_of(values: list[float]) -> float:
     if not values or any(math.isnan(v) for v in values):
         return math.nan
     return max(values)
+
+
+def _seed(k: int) -> int:
+    """The drive seed of the k-th seed of a run."""
+    return 100 + 17 * k
 
 
 def _run(job: tuple[str, tuple[str, ...], int, AnalysisSettings]) -> dict:
@@ -363,6 +400,44 @@ def table(results: dict, cases, vehicles_list, how: str = "worst") -> None:
             ]
             cells.append(" / ".join(_fmt(v, **style) for v in values))
         print(f"| {label} | " + " | ".join(cells) + " |")
+
+
+def step_table(results: dict, case, vehicles_list) -> None:
+    """Per drive and step of `case`: where it lies (|ay|, the curve's time left) and each
+    estimator's convergence from it, so that a target "≤ 2 s after each step" can be judged
+    against how long the curve gate must refuse the estimates by design."""
+    print(
+        "| vehicle | seed | step [s] | true |ay| at the step [m/s²] | curve left [s] "
+        "| conv. from the step [s]: lat / lon / fused | after the curve [s]: lat / lon / fused |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    inside = straight = 0
+    on_straights: list[float] = []
+    for (c, vehicle, k), run in results.items():
+        if c != case or vehicle not in vehicles_list:
+            continue
+        for step in run["steps"]:
+            left = step["curve_left"]
+            conv = [step["conv"][e] for e in ESTIMATORS]
+            after = [v - left if not math.isnan(v) else v for v in conv]
+            in_curve = left > 0.0
+            inside += in_curve
+            straight += not in_curve
+            if not in_curve:
+                on_straights += conv
+            print(
+                f"| {vehicle} | {_seed(k)} | {step['step_s']:.2f} | {step['ay']:.2f} "
+                f"| {_fmt(left, digits=2) if in_curve else 'straight'} "
+                f"| {' / '.join(_fmt(v, digits=2, never='never') for v in conv)} "
+                f"| {' / '.join(_fmt(max(v, 0.0), digits=2, never='never') for v in after)} |"
+            )
+    shown = _fmt(_worst_of(on_straights), digits=2, never="never")
+    print(
+        f"\n{inside} of {inside + straight} steps lie in a curve (from its entry's start to "
+        "its exit's end: the curve gates refuse the lateral estimate there and the wheel's "
+        f"above |ay| {CURVE_AY_MPS2:g} m/s² by design, `identification.settings`); the worst "
+        f"convergence of any estimator after the steps on a straight: {shown} s"
+    )
 
 
 def targets(results: dict, cases, vehicles_list) -> list[tuple[str, float, str, bool]]:
@@ -476,7 +551,7 @@ def main(argv: list[str] | None = None) -> int:
         cases = tuple(c for c in CASES if ("all" if len(c) > 1 else c[0]) in wanted)
     settings = AnalysisSettings()
     jobs = {
-        (case, vehicle, k): (vehicle, case, 100 + 17 * k, settings)
+        (case, vehicle, k): (vehicle, case, _seed(k), settings)
         for case in cases
         for vehicle in vehicles
         for k in range(seeds)
@@ -493,6 +568,9 @@ def main(argv: list[str] | None = None) -> int:
         for v in vehicles:
             print(f"\n### {v} (worst over {seeds} seeds)\n")
             table(results, cases, (v,))
+    if EFFECTS in cases:
+        print(f"\n## Steps with all effects on, per drive ({size})\n")
+        step_table(results, EFFECTS, vehicles)
     print_targets(results, cases, vehicles)
     print(f"\n{len(jobs)} drives in {elapsed:.0f} s with {args.jobs} worker(s)")
     return 0
