@@ -135,6 +135,14 @@ def _straight_for(drive: SimulatedDrive, time_s: float, span_s: float) -> bool:
     return not bool(np.any(np.abs(track.lateral_acceleration_mps2[inside]) > CURVE_AY_MPS2))
 
 
+def _ay_at(drive: SimulatedDrive, time_s: float) -> float:
+    """The true |ay| at `time_s` [m/s²] (0 without curves)."""
+    track = drive.truth_track
+    if track is None:
+        return 0.0
+    return float(np.interp(time_s, track.time_s, np.abs(track.lateral_acceleration_mps2)))
+
+
 def _curve_left(drive: SimulatedDrive, time_s: float) -> float:
     """Seconds from `time_s` to the end of the curve (its exit's end) it lies in, 0 if none."""
     curves = drive.settings.effects.curves
@@ -252,13 +260,10 @@ def run_one(vehicle: str, effects: tuple[str, ...], seed: int, settings: Analysi
         and not curve[min(np.searchsorted(t, start + length), t.size - 1)]
     ]
     steps = segments(t, mu_ref)[1:]
-    track = drive.truth_track
     out["steps"] = [
         {
             "step_s": seg.start_s,
-            "ay": float(np.interp(seg.start_s, track.time_s, np.abs(track.lateral_acceleration_mps2)))
-            if track is not None
-            else 0.0,
+            "ay": _ay_at(drive, seg.start_s),
             "curve_left": _curve_left(drive, seg.start_s),
             "conv": {
                 label: convergence_time(t, getattr(mu, attr), seg)
@@ -431,12 +436,13 @@ def step_table(results: dict, case, vehicles_list) -> None:
                 f"| {' / '.join(_fmt(v, digits=2, never='never') for v in conv)} "
                 f"| {' / '.join(_fmt(max(v, 0.0), digits=2, never='never') for v in after)} |"
             )
-    shown = _fmt(_worst_of(on_straights), digits=2, never="never")
+    worst = _worst_of(on_straights)
+    shown = f"{worst:.2f} s" if math.isfinite(worst) else "never"
     print(
         f"\n{inside} of {inside + straight} steps lie in a curve (from its entry's start to "
         "its exit's end: the curve gates refuse the lateral estimate there and the wheel's "
         f"above |ay| {CURVE_AY_MPS2:g} m/s² by design, `identification.settings`); the worst "
-        f"convergence of any estimator after the steps on a straight: {shown} s"
+        f"convergence of any estimator after the steps on a straight: {shown}"
     )
 
 
