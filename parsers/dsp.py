@@ -75,6 +75,19 @@ def lfilter(b: Any, a: Any, x: FloatArray) -> FloatArray:  # noqa: ANN401 - coef
     return out
 
 
+def lfilter_carried(
+    b: FloatArray, a: FloatArray, x: FloatArray, state: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """`lfilter(b, a, x)` continued from `state` (zeros: from rest); returns the final state.
+
+    `scipy.signal.lfilter(b, a, x, zi=state)`: the same operations in the same order as
+    one call over the concatenated pieces, so a record filtered piece by piece is
+    bit-identical to filtering it whole.
+    """
+    out, final = _compiled("_sigtools")._linear_filter(b, a, np.asarray(x), -1, state)  # noqa: SLF001
+    return np.asarray(out, dtype=np.float64), np.asarray(final, dtype=np.float64)
+
+
 def butter_lowpass_sos(order: int, cutoff_hz: float, rate_hz: float) -> FloatArray:
     """`scipy.signal.butter(order, cutoff_hz, fs=rate_hz, output="sos")`, shape (sections, 6)."""
     wn = np.asarray(cutoff_hz, dtype=np.float64) / (rate_hz / 2)

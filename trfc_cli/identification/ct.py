@@ -25,13 +25,21 @@ f0 by (π f0 / fs)² / 3, 0.5 % for 2 Hz at 50 Hz).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from trfc.identification.lsq import residual_inflation, solve_moments, span_moments
+from trfc.identification.ct_blocks import ColumnStream, MomentStream, column_scale, frames
+from trfc.identification.lsq import (
+    WindowMoments,
+    residual_inflation,
+    solve_moments,
+    span_moments,
+)
 from trfc.identification.modes import (
     MIN_INPUT_SHARE,
     Flag,
@@ -165,15 +173,20 @@ def model_columns(columns: FloatArray, *, zero_dc: bool = False) -> list[int]:
     column until the aligning torque balances it, then it stands still; the transfer
     function has a zero at s = 0 for any τ, Jd, Bd, kα).
     """
-    second = torque_columns(columns)
+    return _model_columns(columns.shape[1], zero_dc=zero_dc)
+
+
+def _model_columns(n_columns: int, *, zero_dc: bool) -> list[int]:
+    """`model_columns` of regression columns numbering `n_columns`."""
+    second = list(range(TARGET + 1, n_columns))
     if zero_dc:
         return [0, 1, 2, 4, *second[:1]]
     return [0, 1, 2, 3, 4, *second]
 
 
-def _full_layout(theta: FloatArray, regressors: list[int], columns: FloatArray) -> FloatArray:
+def _full_layout(theta: FloatArray, regressors: list[int], n_columns: int) -> FloatArray:
     """Parameters in the layout [a1, a0, b1, b0, c(, g1, g0)], zero where not fitted."""
-    layout = [0, 1, 2, 3, 4, *torque_columns(columns)]
+    layout = [0, 1, 2, 3, 4, *range(TARGET + 1, n_columns)]
     out = np.zeros((theta.shape[0], len(layout)))
     for k, column in enumerate(regressors):
         out[:, layout.index(column)] = theta[:, k]
@@ -199,45 +212,163 @@ def fit_spans(
     residual variance and the inflation, exceeds `TREND_CHI2` (a χ² test with one degree of
     freedom at 0.1 %). `theta` keeps the five model parameters.
     """
-    moments = span_moments(columns, start, stop, trend=trend)
     regressors = model_columns(columns, zero_dc=zero_dc)
-    second = [c for c in regressors if c > TARGET]
-    p = len(regressors)
-    # "own" keeps the torque: the share is what the current explains beyond the driver
-    full = solve_moments(moments, regressors, TARGET)
-    own = solve_moments(moments, [0, 1, 4, *second], TARGET)
-    inflation: float | FloatArray = _inflation_sample(
-        columns, start, stop, full.theta[:, :p], moments.spoiled, sample=sample, used=regressors
+    solved = _solve(span_moments(columns, start, stop, trend=trend), regressors, trend=trend)
+
+    def inflation(theta: FloatArray, *, with_trend: bool) -> float:
+        pick = _inflation_pick(solved.spoiled, theta, sample)
+        if pick is None:
+            return 1.0
+        length = int(np.min(stop[pick] - start[pick]))
+        framed = columns[start[pick][:, None] + np.arange(length)[None, :]]
+        return _inflation_of(framed, theta[pick], used=regressors, trend=with_trend)
+
+    return _combine(solved, regressors, columns.shape[1], inflation)
+
+
+BLOCK_WINDOWS = 4096
+"""Windows whose ct fits are made at once (`ct_track`): the results do not depend on it
+(bit-identical), the working memory does (about 3 MiB per 1000 windows)."""
+
+
+def _fit_record(
+    signals: list[FloatArray],
+    settings: SubsystemSettings,
+    start: NDArray[np.int64],
+    stop: NDArray[np.int64],
+    *,
+    block: int = BLOCK_WINDOWS,
+) -> SpanFit:
+    """`fit_spans(regression_columns(*signals), start, stop, ...)` of `ct_track`, by blocks.
+
+    The columns are made `block` windows at a time (`ct_blocks`), three times over: for
+    their scales, for the window moments and fits, and for the residuals of the inflation
+    sample chosen from all the fits. Bit-identical to the whole-record computation for any
+    `block` (start ascending, as windows are).
+    """
+    bank = prefilter_bank(settings.rate_hz, settings.ct_prefilter_hz)
+    settle = math.ceil(
+        SETTLING_TIME_CONSTANTS * settings.rate_hz / (2 * math.pi * settings.ct_prefilter_hz)
     )
-    theta, covariance = full.theta, full.covariance
-    residual, residual_own = full.residual_variance, own.residual_variance
-    if trend:
-        line = columns.shape[1]  # span_moments puts the trend column after the given ones
-        with_trend = solve_moments(moments, [*regressors, line], TARGET)
-        own_trend = solve_moments(moments, [0, 1, 4, *second, line], TARGET)
-        rows = moments.rows.astype(np.float64)
-        ssr_plain = full.residual_variance * (rows - p)
-        ssr_trend = with_trend.residual_variance * (rows - p - 1)
-        inflation_trend = _inflation_sample(
-            columns,
-            start,
-            stop,
-            with_trend.theta[:, :p],
-            moments.spoiled,
-            sample=sample,
-            trend=True,
-            used=regressors,
+
+    def stream() -> ColumnStream:
+        return ColumnStream(signals, bank, settle)
+
+    columns = stream()
+    n_columns = columns.n_columns
+    regressors = _model_columns(n_columns, zero_dc=settings.ct_zero_dc)
+    trend = settings.ct_trend
+    moments = MomentStream(column_scale(stream()), trend=trend)
+    kept = np.empty((0, n_columns))  # the columns of [position - kept rows, position)
+    parts = [_solve(moments.moments(kept, start[:0], start[:0], 0), regressors, trend=trend)]
+    for lo in range(0, start.size, block):
+        part_start, part_stop = start[lo : lo + block], stop[lo : lo + block]
+        following = start[lo + block] if lo + block < start.size else int(part_stop.max())
+        end = max(int(part_stop.max()), int(following))
+        kept = kept[moments.first - (columns.position - kept.shape[0]) :]
+        kept = np.concatenate([kept, columns.advance(end)])
+        fits = moments.moments(kept, part_start, part_stop, int(following))
+        parts.append(_solve(fits, regressors, trend=trend))
+    solved = _Solved.joined(parts)
+
+    def inflation(theta: FloatArray, *, with_trend: bool) -> float:
+        pick = _inflation_pick(solved.spoiled, theta, INFLATION_SAMPLE)
+        if pick is None:
+            return 1.0
+        length = int(np.min(stop[pick] - start[pick]))
+        framed = frames(stream(), start[pick], length)
+        return _inflation_of(framed, theta[pick], used=regressors, trend=with_trend)
+
+    return _combine(solved, regressors, n_columns, inflation)
+
+
+@dataclass(frozen=True)
+class _Solved:
+    """What `fit_spans` keeps of each span's solves until the inflation is known."""
+
+    theta: FloatArray
+    """Parameters of the regressors, shape (spans, regressors)."""
+    cov_a: FloatArray
+    """Covariance of [a1, a0] before the inflation, shape (spans, 2, 2)."""
+    residual: FloatArray
+    """Residual variance [(rad/s³)²]."""
+    residual_own: FloatArray
+    """Residual variance of the output's own dynamics alone [(rad/s³)²]."""
+    spoiled: NDArray[np.bool_]
+    """True where the span holds missing or settling samples."""
+    rows: NDArray[np.int64]
+    """Samples per span."""
+    trend: _Solved | None = None
+    """The same with the span's own linear trend (`fit_spans(trend=True)`)."""
+
+    @staticmethod
+    def joined(parts: list[_Solved]) -> _Solved:
+        """The parts' spans, in order."""
+        trend = [p.trend for p in parts if p.trend is not None]
+        return _Solved(
+            np.concatenate([p.theta for p in parts]),
+            np.concatenate([p.cov_a for p in parts]),
+            np.concatenate([p.residual for p in parts]),
+            np.concatenate([p.residual_own for p in parts]),
+            np.concatenate([p.spoiled for p in parts]),
+            np.concatenate([p.rows for p in parts]),
+            _Solved.joined(trend) if trend else None,
         )
+
+
+def _solve(moments: WindowMoments, regressors: list[int], *, trend: bool) -> _Solved:
+    """The solves of `fit_spans` for each span of `moments`."""
+    p = len(regressors)
+    second = [c for c in regressors if c > TARGET]
+    # "own" keeps the torque: the share is what the current explains beyond the driver
+    own = [0, 1, 4, *second]
+
+    def solved(extra: list[int]) -> _Solved:
+        full = solve_moments(moments, [*regressors, *extra], TARGET)
+        alone = solve_moments(moments, [*own, *extra], TARGET)
+        return _Solved(
+            theta=full.theta[:, :p],
+            cov_a=full.covariance[:, :2, :2],
+            residual=full.residual_variance,
+            residual_own=alone.residual_variance,
+            spoiled=moments.spoiled,
+            rows=moments.rows,
+        )
+
+    plain = solved([])
+    if not trend:
+        return plain
+    line = moments.sums.shape[1] - 1  # span_moments puts the trend column after the given ones
+    return dataclasses.replace(plain, trend=solved([line]))
+
+
+def _combine(
+    solved: _Solved,
+    regressors: list[int],
+    n_columns: int,
+    inflation_of: Callable[..., float],
+) -> SpanFit:
+    """`fit_spans`'s result from the solves and the inflation measured on a sample."""
+    p = len(regressors)
+    inflation: float | FloatArray = inflation_of(solved.theta, with_trend=False)
+    theta, cov_a = solved.theta, solved.cov_a
+    residual, residual_own = solved.residual, solved.residual_own
+    line = solved.trend
+    if line is not None:
+        rows = solved.rows.astype(np.float64)
+        ssr_plain = solved.residual * (rows - p)
+        ssr_trend = line.residual * (rows - p - 1)
+        inflation_trend = inflation_of(line.theta, with_trend=True)
         with np.errstate(invalid="ignore", divide="ignore"):
-            statistic = (ssr_plain - ssr_trend) / with_trend.residual_variance / inflation_trend
+            statistic = (ssr_plain - ssr_trend) / line.residual / inflation_trend
         # the trend only where the window needs it: a sixth parameter costs precision
         use = statistic > TREND_CHI2
         inflation = np.where(use, inflation_trend, inflation)
-        theta = np.where(use[:, None], with_trend.theta[:, :p], full.theta)
-        covariance = np.where(use[:, None, None], with_trend.covariance[:, :p, :p], covariance)
-        residual = np.where(use, with_trend.residual_variance, residual)
-        residual_own = np.where(use, own_trend.residual_variance, residual_own)
-    theta = _full_layout(theta, regressors, columns)
+        theta = np.where(use[:, None], line.theta, theta)
+        cov_a = np.where(use[:, None, None], line.cov_a, cov_a)
+        residual = np.where(use, line.residual, residual)
+        residual_own = np.where(use, line.residual_own, residual_own)
+    theta = _full_layout(theta, regressors, n_columns)
     with np.errstate(invalid="ignore", divide="ignore"):
         # Share of what the output's own dynamics leave unexplained that the current
         # explains: near 0 when speed and current are unrelated, whatever R² says.
@@ -245,9 +376,9 @@ def fit_spans(
         a1, a0 = theta[:, 0], theta[:, 1]
         freq, damping = continuous_mode(a1, a0)
         # δf0 = f0 · δa0 / (2 a0): first-order propagation of the a0 variance.
-        sd = freq * np.sqrt(covariance[:, 1, 1] * inflation) / (2 * a0)
-    cov_a = covariance[:, :2, :2] * np.reshape(inflation, (-1, 1, 1))
-    return SpanFit(freq, sd, damping, share, moments.spoiled, theta, cov_a)
+        sd = freq * np.sqrt(cov_a[:, 1, 1] * inflation) / (2 * a0)
+    cov_a = cov_a * np.reshape(inflation, (-1, 1, 1))
+    return SpanFit(freq, sd, damping, share, solved.spoiled, theta, cov_a)
 
 
 def ct_track(
@@ -259,18 +390,15 @@ def ct_track(
     *,
     torque: FloatArray | None = None,
 ) -> ModeTrack:
-    """Natural frequency per window by the continuous-time fit (`torque`: a second input)."""
-    columns = regression_columns(u, y, settings, torque=torque)
+    """Natural frequency per window by the continuous-time fit (`torque`: a second input).
+
+    The fits are made `BLOCK_WINDOWS` windows at a time (`_fit_record`): working memory
+    bounded for any log length, the numbers those of one fit of the whole record.
+    """
     covered = windows.covered
     start = windows.start_index[covered]
-    spans = fit_spans(
-        columns,
-        start,
-        start + windows.length,
-        sample=INFLATION_SAMPLE,
-        trend=settings.ct_trend,
-        zero_dc=settings.ct_zero_dc,
-    )
+    signals = [u, y] if torque is None else [u, y, torque]
+    spans = _fit_record(signals, settings, start, start + windows.length)
     n = windows.end_s.size
     f0, std, zeta, quality = (np.full(n, np.nan) for _ in range(4))
     f0[covered], std[covered], zeta[covered] = spans.f0_hz, spans.f0_std_hz, spans.zeta
@@ -305,33 +433,29 @@ def judge(
     return flags
 
 
-def _inflation_sample(
-    columns: FloatArray,
-    start: NDArray[np.int64],
-    stop: NDArray[np.int64],
-    theta: FloatArray,
-    spoiled: NDArray[np.bool_],
-    *,
-    sample: int,
-    trend: bool = False,
-    used: list[int],
+def _inflation_pick(
+    spoiled: NDArray[np.bool_], theta: FloatArray, sample: int
+) -> NDArray[np.int64] | None:
+    """Up to `sample` evenly spread spans with a fit, for the residual inflation (None: none)."""
+    usable = np.flatnonzero(~spoiled & np.isfinite(theta).all(axis=1))
+    if usable.size == 0:
+        return None
+    return np.asarray(usable[np.unique(np.linspace(0, usable.size - 1, sample).astype(int))])
+
+
+def _inflation_of(
+    framed: FloatArray, theta: FloatArray, *, used: list[int], trend: bool = False
 ) -> float:
-    """Residual variance inflation, estimated on up to `sample` evenly spread spans.
+    """Residual variance inflation of the spans' columns `framed` (spans, rows, columns).
 
     `theta` holds the parameters of the regressor columns `used`, in that order.
 
     With `trend`, each span's residual has its own straight line removed, as the fit did.
     """
-    usable = np.flatnonzero(~spoiled & np.isfinite(theta).all(axis=1))
-    if usable.size == 0:
-        return 1.0
-    pick = usable[np.unique(np.linspace(0, usable.size - 1, sample).astype(int))]
-    length = int(np.min(stop[pick] - start[pick]))
-    rows = start[pick][:, None] + np.arange(length)[None, :]
-    framed = columns[rows]
+    length = framed.shape[1]
     phi = framed[:, :, used]
     target = framed[:, :, TARGET]
-    residual = target - np.einsum("wri,wi->wr", phi, theta[pick])
+    residual = target - np.einsum("wri,wi->wr", phi, theta)
     if trend and length > 2:  # noqa: PLR2004 - a line needs two points and a residual
         tau = np.arange(length) - (length - 1) / 2
         residual = residual - residual.mean(axis=1, keepdims=True)
