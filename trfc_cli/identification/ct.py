@@ -326,9 +326,9 @@ def _solve(moments: WindowMoments, regressors: list[int], *, trend: bool) -> _So
     def solved(extra: list[int]) -> _Solved:
         full = solve_moments(moments, [*regressors, *extra], TARGET)
         alone = solve_moments(moments, [*own, *extra], TARGET)
-        return _Solved(
-            theta=full.theta[:, :p],
-            cov_a=full.covariance[:, :2, :2],
+        return _Solved(  # copies: views would keep every window's full covariance alive
+            theta=full.theta[:, :p].copy(),
+            cov_a=full.covariance[:, :2, :2].copy(),
             residual=full.residual_variance,
             residual_own=alone.residual_variance,
             spoiled=moments.spoiled,
