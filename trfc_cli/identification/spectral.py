@@ -82,16 +82,21 @@ def spectral_track(
     flags = base_flags.copy()
     covered = np.flatnonzero(windows.covered)
     spoiled_windows = windows.spoiled(u, y)
-    zeroed_u, zeroed_y = np.nan_to_num(u), np.nan_to_num(y)
-    h_rows, c_rows, peaks, proms = [], [], [], []
+    # filled chunk by chunk (a list of chunks joined at the end held them twice)
+    h_all = np.empty((covered.size, f_band.size), dtype=np.complex128, order="F")
+    c_all = np.empty((covered.size, f_band.size), order="F")
+    peaks, proms = np.empty(covered.size), np.empty(covered.size)
     for start in range(0, covered.size, CHUNK):
         idx = covered[start : start + CHUNK]
         spoiled = spoiled_windows[start : start + CHUNK]
         flags[idx[spoiled]] |= Flag.GAP
+        # the samples these windows span, gaps set to 0 (not a copy of the whole record)
+        first = int(windows.start_index[idx[0]])
+        last = int(windows.start_index[idx[-1]]) + windows.length
         sxx, syy, sxy = _cross_spectra(
-            zeroed_u,
-            zeroed_y,
-            windows.start_index[idx],
+            np.nan_to_num(u[first:last]),
+            np.nan_to_num(y[first:last]),
+            windows.start_index[idx] - first,
             n_segments=(windows.length - nperseg) // step + 1,
             nperseg=nperseg,
             step=step,
@@ -118,10 +123,8 @@ def spectral_track(
         with np.errstate(invalid="ignore", divide="ignore"):
             sd = freq0 * np.sqrt(cov_a0) / (2 * a0)
         f0[idx], std[idx], zeta[idx], quality[idx] = freq0, sd, damping, _band_mean(coh)
-        h_rows.append(h)
-        c_rows.append(coh)
-        peaks.append(peak)
-        proms.append(prominence)
+        rows = slice(start, start + idx.size)
+        h_all[rows], c_all[rows], peaks[rows], proms[rows] = h, coh, peak, prominence
     fitted = windows.covered & ((flags & Flag.GAP) == 0)
     flags[fitted & ~(quality >= settings.min_coherence)] |= Flag.LOW_COHERENCE
     flags[fitted & ~((f0 >= lo) & (f0 <= hi))] |= Flag.NO_MODE
@@ -130,10 +133,10 @@ def spectral_track(
     spectra = WindowSpectra(
         frequency_hz=f_band,
         window_index=covered,
-        h1=np.concatenate(h_rows) if h_rows else np.empty((0, f_band.size), complex),
-        coherence=np.concatenate(c_rows) if c_rows else np.empty((0, f_band.size)),
-        peak_hz=np.concatenate(peaks) if peaks else np.empty(0),
-        prominence=np.concatenate(proms) if proms else np.empty(0),
+        h1=h_all,
+        coherence=c_all,
+        peak_hz=peaks,
+        prominence=proms,
     )
     model = TransferModel(
         "s",
