@@ -70,6 +70,19 @@ def filtered_on_clock(
     return out
 
 
+def filtfilt(sos: FloatArray, x: FloatArray, *, block: int = BLOCK) -> FloatArray:
+    """`dsp.sosfiltfilt(sos, x)` (default padding), bit for bit, holding one buffer.
+
+    Raises:
+        ValueError: `x` is not longer than the padding (sosfiltfilt's message).
+    """
+    ntaps = 2 * sos.shape[0] + 1 - min((sos[:, 2] == 0).sum(), (sos[:, 5] == 0).sum())
+    padlen = 3 * int(ntaps)
+    if x.size <= padlen:
+        return dsp.sosfiltfilt(sos, x)  # which raises its error
+    return _filtfilt(sos, lambda a, b: x[a:b], x.size, padlen=padlen, block=block)
+
+
 def _filtfilt(
     sos: FloatArray,
     values: Callable[[int, int], FloatArray],

@@ -34,7 +34,7 @@ from trfc.identification.modes import (
 )
 from trfc.identification.settings import SubsystemSettings
 from trfc.identification.windows import Windows, make_windows, runs
-from trfc.parsers import dsp
+from trfc.parsers import dsp, zero_phase
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -56,11 +56,14 @@ def decimate(x: FloatArray, factor: int, *, rate_hz: float) -> FloatArray:
     if factor == 1:
         return x.copy()
     sos = dsp.butter_lowpass_sos(6, 0.8 * rate_hz / factor / 2, rate_hz)
-    out = np.full(x.size, np.nan)
+    out = np.full(-(-x.size // factor), np.nan)  # the samples 0, factor, 2 factor, ...
     for lo, hi in runs(np.isfinite(x)):
         if hi - lo > _MIN_RUN * factor:
-            out[lo:hi] = dsp.sosfiltfilt(sos, x[lo:hi])
-    return out[::factor]
+            first = -(-lo // factor) * factor  # the first kept sample of the run
+            # sosfiltfilt's numbers with one buffer of the run (it held five)
+            kept = zero_phase.filtfilt(sos, x[lo:hi])[first - lo :: factor]
+            out[first // factor : first // factor + kept.size] = kept
+    return out
 
 
 def arx_track(
