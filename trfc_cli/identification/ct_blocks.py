@@ -38,6 +38,7 @@ class ColumnStream:
     """
 
     def __init__(self, signals: Sequence[FloatArray], bank: Bank, settle: int) -> None:
+        """Columns of `signals` through the prefilter `bank`, `settle` samples NaN per run."""
         self._signals = signals
         self._means = [float(np.nanmean(x)) for x in signals]
         self._runs = [runs(np.isfinite(x)) for x in signals]
@@ -119,6 +120,7 @@ class MomentStream:
     """
 
     def __init__(self, scale: FloatArray, *, trend: bool) -> None:
+        """Moments of columns divided by `scale`, with the local trend column (`trend`)."""
         self._scale = scale
         self._trend = trend
         k = scale.size
@@ -129,7 +131,11 @@ class MomentStream:
         """The first sample of the next stretch."""
 
     def moments(
-        self, columns: FloatArray, start: NDArray[np.int64], stop: NDArray[np.int64], next_first: int
+        self,
+        columns: FloatArray,
+        start: NDArray[np.int64],
+        stop: NDArray[np.int64],
+        next_first: int,
     ) -> WindowMoments:
         """Moments of the spans [start, stop) inside the stretch of `columns` (from `first`).
 
@@ -173,8 +179,10 @@ class MomentStream:
 
 
 def frames(stream: ColumnStream, start: NDArray[np.int64], length: int) -> FloatArray:
-    """The columns of the spans [start, start + length) (`start` ascending), shape
-    (spans, length, columns); consumes `stream` up to the last span's end."""
+    """The columns of the spans [start, start + length) (`start` ascending).
+
+    Shape (spans, length, columns); consumes `stream` up to the last span's end.
+    """
     out = np.empty((start.size, length, stream.n_columns))
     kept, kept_lo = np.empty((0, stream.n_columns)), stream.position
     for row, first in enumerate(start.tolist()):
@@ -188,4 +196,3 @@ def frames(stream: ColumnStream, start: NDArray[np.int64], length: int) -> Float
             kept = np.concatenate([kept, stream.advance(first + length)])
         out[row] = kept[:length]
     return out
-

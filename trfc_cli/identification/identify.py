@@ -37,11 +37,10 @@ from trfc.identification.settings import (
 )
 from trfc.identification.spectral import WindowSpectra
 from trfc.identification.windows import (
+    PrefixStream,
     Windows,
     estimate_times,
     make_windows,
-    prefix_sums,
-    span_sums,
 )
 from trfc.parsers.clock_blocks import Clocked
 from trfc.parsers.resample import Gap, UniformSignals, to_uniform_clock
@@ -493,6 +492,8 @@ def _unsteady(
     """Windows too slow, or with a speed slope too steep over max(window, ACCELERATION_SPAN_S).
 
     Returns the mask, and per window the mean speed [m/s] and the slope [m/s²] it compared.
+    The prefix sums run `FRAME_ROWS` windows at a time (`PrefixStream`: the whole record's
+    numbers, without five arrays of its length).
     """
     span = max(windows.length, round(ACCELERATION_SPAN_S * settings.rate_hz))
     stop = windows.start_index + windows.length
@@ -502,61 +503,106 @@ def _unsteady(
     mean_out, slope_out = np.full(out.size, np.nan), np.full(out.size, np.nan)
     if not ok.any():
         return out, mean_out, slope_out
-    lo, hi = start[ok], stop[ok]
-    rows = hi - lo
-    finite = np.isfinite(speed)
-    v = np.where(finite, speed, 0.0)
-    k = np.arange(v.size, dtype=np.float64)
-    p_count, p_v = prefix_sums(finite.astype(np.float64)), prefix_sums(v)
-    count, s_v = p_count[hi] - p_count[lo], p_v[hi] - p_v[lo]
-    s_kv = span_sums(k * v, lo, hi)
-    s_k, s_kk = span_sums(k * finite, lo, hi), span_sums(k * k * finite, lo, hi)
-    own_lo = stop[ok] - windows.length  # the window itself, inside the longer slope span
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean = s_v / count
-        slope = (s_kv - s_k * s_v / count) / (s_kk - s_k**2 / count) * settings.rate_hz
-        # the window's own mean speed decides "too slow"
-        own = (p_v[hi] - p_v[own_lo]) / np.maximum(p_count[hi] - p_count[own_lo], 1)
-    bad = (own < settings.min_speed_mps) | (np.abs(slope) > settings.max_acceleration_mps2)
-    bad |= count < rows / 2
-    out[ok] = bad & np.isfinite(mean)
-    mean_out[ok], slope_out[ok] = own, slope
+
+    def series(first: int, end: int) -> list[FloatArray]:
+        finite = np.isfinite(speed[first:end])
+        v = np.where(finite, speed[first:end], 0.0)
+        k = np.arange(first, end, dtype=np.float64)
+        return [finite.astype(np.float64), v, k * v, k * finite, k * k * finite]
+
+    for rows, lo, hi, prefixes in _stretches(np.flatnonzero(ok), start, stop, series):
+        p_count, p_v, p_kv, p_k, p_kk = prefixes
+        count, s_v = p_count[hi] - p_count[lo], p_v[hi] - p_v[lo]
+        s_kv, s_k, s_kk = p_kv[hi] - p_kv[lo], p_k[hi] - p_k[lo], p_kk[hi] - p_kk[lo]
+        own_lo = hi - windows.length  # the window itself, inside the longer slope span
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = s_v / count
+            slope = (s_kv - s_k * s_v / count) / (s_kk - s_k**2 / count) * settings.rate_hz
+            # the window's own mean speed decides "too slow"
+            own = (p_v[hi] - p_v[own_lo]) / np.maximum(p_count[hi] - p_count[own_lo], 1)
+        bad = (own < settings.min_speed_mps) | (np.abs(slope) > settings.max_acceleration_mps2)
+        bad |= count < (hi - lo) / 2
+        out[rows] = bad & np.isfinite(mean)
+        mean_out[rows], slope_out[rows] = own, slope
     return out, mean_out, slope_out
 
 
-def _acceleration_changes(speed: FloatArray, settings: SubsystemSettings) -> NDArray[np.bool_]:
+def _stretches(
+    rows: NDArray[np.int64],
+    start: NDArray[np.int64],
+    stop: NDArray[np.int64],
+    series: Callable[[int, int], list[FloatArray]],
+) -> Iterator[tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], list[FloatArray]]]:
+    """The windows `rows` (spans [start, stop) ascending), `FRAME_ROWS` at a time.
+
+    Yields the rows, their spans within the stretch of samples they cover, and the prefix
+    sums of ``series(first, end)`` (the series on the stretch's samples [first, end)): the
+    numbers `span_sums` gives over the whole record (`PrefixStream`).
+    """
+    stream = PrefixStream(len(series(0, 0)))
+    for part in range(0, rows.size, FRAME_ROWS):
+        mine = rows[part : part + FRAME_ROWS]
+        first, end = stream.first, int(stop[mine[-1]])
+        following = part + FRAME_ROWS < rows.size
+        next_first = int(start[rows[part + FRAME_ROWS]]) if following else end
+        prefixes = stream.stretch(series(first, max(end, next_first)), next_first)
+        yield mine, start[mine] - first, stop[mine] - first, prefixes
+
+
+SAMPLE_BLOCK = 1 << 16
+"""Samples of the speed whose acceleration changes are found at once (the results do not
+depend on it: prefix sums carried, `PrefixStream`; running maxima over an overlap)."""
+
+
+def _acceleration_changes(
+    speed: FloatArray, settings: SubsystemSettings, *, block: int = SAMPLE_BLOCK
+) -> NDArray[np.bool_]:
     """Samples at which the longitudinal acceleration changes by more than the setting.
 
     At each sample the speed's least-squares slope over `ACCELERATION_CHANGE_SPAN_S` after it
     is compared with the slope over as long before it; a sample is a change point where the
     difference exceeds `max_acceleration_change_mps2` and is the largest within that span
     on either side (the kink itself, not the samples near it whose spans still straddle it).
+    Made `block` samples at a time, with the span's overlap on either side.
     """
     n = speed.size
     h = max(round(ACCELERATION_CHANGE_SPAN_S * settings.rate_hz), 2)
     out = np.zeros(n, dtype=bool)
     if n < 2 * h + 1:
         return out
-    finite = np.isfinite(speed)
-    v = np.where(finite, speed, 0.0)
-    k = np.arange(n, dtype=np.float64)
-    p_count, p_v = prefix_sums(finite.astype(np.float64)), prefix_sums(v)
-    p_kv, p_k, p_kk = prefix_sums(k * v), prefix_sums(k * finite), prefix_sums(k * k * finite)
+    stream = PrefixStream(5)
+    for b0 in range(0, n, block):
+        b1 = min(b0 + block, n)
+        c0, c1 = max(h, b0 - h), min(n - h, b1 + h)  # the changes these samples compare
+        r0, r1 = max(0, b0 - h), min(n, b1 + h)  # the samples of their running maxima
+        first = stream.first  # = c0 - h
+        next_first = max(0, b1 - 2 * h)
+        end = min(max(c1 + h, next_first), n)
+        finite = np.isfinite(speed[first:end])
+        v = np.where(finite, speed[first:end], 0.0)
+        k = np.arange(first, end, dtype=np.float64)
+        p_count, p_v, p_kv, p_k, p_kk = stream.stretch(
+            [finite.astype(np.float64), v, k * v, k * finite, k * k * finite], next_first
+        )
 
-    def slope(lo: NDArray[np.int64], hi: NDArray[np.int64]) -> FloatArray:
-        count = p_count[hi] - p_count[lo]
-        s_v, s_k = p_v[hi] - p_v[lo], p_k[hi] - p_k[lo]
-        s_kv, s_kk = p_kv[hi] - p_kv[lo], p_kk[hi] - p_kk[lo]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            fitted = (s_kv - s_k * s_v / count) / (s_kk - s_k**2 / count) * settings.rate_hz
-        return np.asarray(np.where(count >= h / 2, fitted, np.nan))
+        def slope(lo: NDArray[np.int64], hi: NDArray[np.int64]) -> FloatArray:
+            lo, hi = lo - first, hi - first  # noqa: B023 - used within the iteration
+            count = p_count[hi] - p_count[lo]  # noqa: B023
+            s_v, s_k = p_v[hi] - p_v[lo], p_k[hi] - p_k[lo]  # noqa: B023
+            s_kv, s_kk = p_kv[hi] - p_kv[lo], p_kk[hi] - p_kk[lo]  # noqa: B023
+            with np.errstate(invalid="ignore", divide="ignore"):
+                fitted = (s_kv - s_k * s_v / count) / (s_kk - s_k**2 / count) * settings.rate_hz
+            return np.asarray(np.where(count >= h / 2, fitted, np.nan))
 
-    at = np.arange(h, n - h)
-    change = np.full(n, np.nan)
-    change[at] = np.abs(slope(at, at + h) - slope(at - h, at))
-    largest = pd.Series(change).rolling(2 * h + 1, center=True, min_periods=1).max().to_numpy()
-    with np.errstate(invalid="ignore"):
-        out[:] = (change > settings.max_acceleration_change_mps2) & (change >= largest)
+        at = np.arange(c0, max(c1, c0))
+        change = np.full(r1 - r0, np.nan)
+        change[at - r0] = np.abs(slope(at, at + h) - slope(at - h, at))
+        largest = pd.Series(change).rolling(2 * h + 1, center=True, min_periods=1).max()
+        mine = slice(b0 - r0, b1 - r0)
+        with np.errstate(invalid="ignore"):
+            out[b0:b1] = (change[mine] > settings.max_acceleration_change_mps2) & (
+                change[mine] >= largest.to_numpy()[mine]
+            )
     return out
 
 
@@ -613,9 +659,14 @@ def _touches(
     reach = reach if memory else 0
     ok = windows.covered
     out = np.zeros(windows.end_s.size, dtype=bool)
-    stop = windows.start_index[ok] + windows.length
-    start = np.maximum(windows.start_index[ok] - reach, 0)
-    out[ok] = span_sums(mask.astype(np.float64), start, stop) > 0
+    stop = windows.start_index + windows.length
+    start = np.maximum(windows.start_index - reach, 0)
+
+    def series(first: int, end: int) -> list[FloatArray]:
+        return [mask[first:end].astype(np.float64)]
+
+    for rows, lo, hi, (prefix,) in _stretches(np.flatnonzero(ok), start, stop, series):
+        out[rows] = prefix[hi] - prefix[lo] > 0
     return out
 
 

@@ -89,3 +89,33 @@ def span_sums(x: FloatArray, start: IntArray, stop: IntArray) -> FloatArray:
     """Σ x over each sample span [start, stop), by one prefix sum (NaN counts as 0)."""
     prefix = prefix_sums(x)
     return np.asarray(prefix[stop] - prefix[start], dtype=np.float64)
+
+
+class PrefixStream:
+    """`prefix_sums` of several series of one record, a stretch of samples at a time.
+
+    Each stretch starts where the previous call said the next would (`first`, 0 at the
+    start); its prefix sums continue from the totals carried there, so every value is the
+    whole record's, bit for bit (`np.cumsum` adds the same terms in the same order).
+    """
+
+    def __init__(self, count: int) -> None:
+        """Prefix sums of `count` series."""
+        self._carry = np.zeros(count)
+        self.first = 0
+        """The first sample of the next stretch."""
+
+    def stretch(self, series: list[FloatArray], next_first: int) -> list[FloatArray]:
+        """The prefix sums of `series` (samples [first, first + m) of the record), m + 1 each.
+
+        ``out[g - first]`` is the whole record's ``prefix_sums(x)[g]``. `next_first` is
+        where the next stretch starts (at most first + m).
+        """
+        keep = next_first - self.first
+        out = []
+        for k, x in enumerate(series):
+            prefix = np.cumsum(np.r_[self._carry[k], np.where(np.isnan(x), 0.0, x)])
+            self._carry[k] = prefix[keep]
+            out.append(np.asarray(prefix, dtype=np.float64))
+        self.first = next_first
+        return out
