@@ -35,7 +35,7 @@ import pyarrow.parquet as pq
 from numpy.typing import NDArray
 from trfc.atomic import atomic_path
 from trfc.errors import InputFileError
-from trfc.identification.ct import regression_columns
+from trfc.identification.ct import regression_frames
 from trfc.identification.identify import SubsystemIdentification
 from trfc.identification.modes import MIN_INPUT_SHARE, TransferModel
 from trfc.identification.windows import make_windows
@@ -185,12 +185,19 @@ def _traces(
         n_samples=sub.current.size,
         window_s=s.window_s,
     )
-    columns = regression_columns(sub.current, sub.speed, s)  # [-sFy, -Fy, sFu, Fu, 1, s²Fy]
-    signals = (sub.current, sub.speed, columns[:, 3], -columns[:, 1])
+    # [-sFy, -Fy, sFu, Fu, 1, s²Fy] of these windows only (not of the whole record)
+    start = windows.start_index[windows.covered]
+    columns = regression_frames(sub.current, sub.speed, s, start, windows.length)
+    signals = (
+        windows.frame(np.asarray(sub.current, dtype=np.float64)),
+        windows.frame(np.asarray(sub.speed, dtype=np.float64)),
+        columns[:, :, 3],
+        -columns[:, :, 1],
+    )
     out = {}
-    for key, x in zip(TRACES, signals, strict=True):
+    for key, framed_covered in zip(TRACES, signals, strict=True):
         framed = np.full((rows.size, windows.length), np.nan)
-        framed[windows.covered] = windows.frame(np.asarray(x, dtype=np.float64))
+        framed[windows.covered] = framed_covered
         out[key] = framed
     return out
 

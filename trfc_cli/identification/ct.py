@@ -160,6 +160,28 @@ def regression_columns(
     return np.column_stack(columns)
 
 
+def regression_frames(
+    u: FloatArray,
+    y: FloatArray,
+    settings: SubsystemSettings,
+    start: NDArray[np.int64],
+    length: int,
+    *,
+    torque: FloatArray | None = None,
+) -> FloatArray:
+    """`regression_columns` of the spans [start, start + length) (`start` ascending) only.
+
+    Shape (spans, length, columns); the same numbers, bit for bit, without the whole
+    record's columns (made a stretch at a time, `ct_blocks.ColumnStream`).
+    """
+    bank = prefilter_bank(settings.rate_hz, settings.ct_prefilter_hz)
+    settle = math.ceil(
+        SETTLING_TIME_CONSTANTS * settings.rate_hz / (2 * math.pi * settings.ct_prefilter_hz)
+    )
+    signals = [u, y] if torque is None else [u, y, torque]
+    return frames(ColumnStream(signals, bank, settle), start, length)
+
+
 def torque_columns(columns: FloatArray) -> list[int]:
     """Indices of a second input's columns in `regression_columns` output (none: [])."""
     return list(range(TARGET + 1, columns.shape[1]))
