@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -259,15 +260,16 @@ def _fit_record(
     start: NDArray[np.int64],
     stop: NDArray[np.int64],
     *,
-    block: int = BLOCK_WINDOWS,
+    block: int | None = None,
 ) -> SpanFit:
     """`fit_spans(regression_columns(*signals), start, stop, ...)` of `ct_track`, by blocks.
 
     The columns are made `block` windows at a time (`ct_blocks`), three times over: for
     their scales, for the window moments and fits, and for the residuals of the inflation
     sample chosen from all the fits. Bit-identical to the whole-record computation for any
-    `block` (start ascending, as windows are).
+    `block` (default `BLOCK_WINDOWS`; start ascending, as windows are).
     """
+    block = block or BLOCK_WINDOWS
     bank = prefilter_bank(settings.rate_hz, settings.ct_prefilter_hz)
     settle = math.ceil(
         SETTLING_TIME_CONSTANTS * settings.rate_hz / (2 * math.pi * settings.ct_prefilter_hz)
@@ -283,9 +285,14 @@ def _fit_record(
     moments = MomentStream(column_scale(stream()), trend=trend)
     kept = np.empty((0, n_columns))  # the columns of [position - kept rows, position)
     parts = [_solve(moments.moments(kept, start[:0], start[:0], 0), regressors, trend=trend)]
-    for lo in range(0, start.size, block):
-        part_start, part_stop = start[lo : lo + block], stop[lo : lo + block]
-        following = start[lo + block] if lo + block < start.size else int(part_stop.max())
+    # no block of one window after others: numpy's batched products of a single matrix
+    # round differently from those of many (seen in the last digit of a variance)
+    edges = [*range(0, start.size, block), start.size]
+    if len(edges) > 2 and edges[-1] - edges[-2] == 1:  # noqa: PLR2004 - two edges: one block
+        del edges[-2]
+    for lo, hi in itertools.pairwise(edges):
+        part_start, part_stop = start[lo:hi], stop[lo:hi]
+        following = start[hi] if hi < start.size else int(part_stop.max())
         end = max(int(part_stop.max()), int(following))
         kept = kept[moments.first - (columns.position - kept.shape[0]) :]
         kept = np.concatenate([kept, columns.advance(end)])

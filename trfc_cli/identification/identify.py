@@ -555,7 +555,7 @@ depend on it: prefix sums carried, `PrefixStream`; running maxima over an overla
 
 
 def _acceleration_changes(
-    speed: FloatArray, settings: SubsystemSettings, *, block: int = SAMPLE_BLOCK
+    speed: FloatArray, settings: SubsystemSettings, *, block: int | None = None
 ) -> NDArray[np.bool_]:
     """Samples at which the longitudinal acceleration changes by more than the setting.
 
@@ -563,8 +563,9 @@ def _acceleration_changes(
     is compared with the slope over as long before it; a sample is a change point where the
     difference exceeds `max_acceleration_change_mps2` and is the largest within that span
     on either side (the kink itself, not the samples near it whose spans still straddle it).
-    Made `block` samples at a time, with the span's overlap on either side.
+    Made `block` samples (default `SAMPLE_BLOCK`) at a time, with the spans' overlap.
     """
+    block = block or SAMPLE_BLOCK
     n = speed.size
     h = max(round(ACCELERATION_CHANGE_SPAN_S * settings.rate_hz), 2)
     out = np.zeros(n, dtype=bool)
