@@ -38,11 +38,12 @@ from trfc.errors import InputFileError
 from trfc.identification.ct import regression_frames
 from trfc.identification.identify import SubsystemIdentification
 from trfc.identification.modes import MIN_INPUT_SHARE, TransferModel
+from trfc.identification.spectral import KEPT_WINDOWS
 from trfc.identification.windows import make_windows
 from trfc.pipeline.analyze import Analysis
 
-MAX_ROWS = 1500
-"""Windows kept per subsystem in the spectra file."""
+MAX_ROWS = KEPT_WINDOWS
+"""Windows kept per subsystem in the spectra file (what identification keeps)."""
 TRACES = ("current_a", "speed", "current_prefiltered_a", "speed_prefiltered")
 """Signal columns of the spectra file."""
 GATES = ("input_std_a", "yaw_rate_max", "speed_mean_mps", "acceleration_mps2")

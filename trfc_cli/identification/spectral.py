@@ -39,11 +39,14 @@ SK_ITERATIONS = 2
 HANN_BIN_CORRELATION = 1.5
 """Equivalent noise bandwidth of a Hann window [bins]: neighbouring bins are not independent."""
 CHUNK = 2048
+KEPT_WINDOWS = 1500
+"""Per-window spectra kept: at most this many covered windows, evenly spread (what the
+spectra file holds, `reports.spectra`); every window's spectra of a 4-hour log took 120 MiB."""
 
 
 @dataclass(frozen=True)
 class WindowSpectra:
-    """H1 and coherence of each covered window on the band's bins."""
+    """H1 and coherence on the band's bins of covered windows (`KEPT_WINDOWS` at most)."""
 
     frequency_hz: FloatArray
     """Bin frequencies [Hz]."""
@@ -82,10 +85,11 @@ def spectral_track(
     flags = base_flags.copy()
     covered = np.flatnonzero(windows.covered)
     spoiled_windows = windows.spoiled(u, y)
-    # filled chunk by chunk (a list of chunks joined at the end held them twice)
-    h_all = np.empty((covered.size, f_band.size), dtype=np.complex128, order="F")
-    c_all = np.empty((covered.size, f_band.size), order="F")
-    peaks, proms = np.empty(covered.size), np.empty(covered.size)
+    # the kept rows, filled chunk by chunk
+    keep = np.unique(np.linspace(0, covered.size - 1, min(KEPT_WINDOWS, covered.size)).astype(int))
+    h_all = np.empty((keep.size, f_band.size), dtype=np.complex128, order="F")
+    c_all = np.empty((keep.size, f_band.size), order="F")
+    peaks, proms = np.empty(keep.size), np.empty(keep.size)
     for start in range(0, covered.size, CHUNK):
         idx = covered[start : start + CHUNK]
         spoiled = spoiled_windows[start : start + CHUNK]
@@ -123,8 +127,10 @@ def spectral_track(
         with np.errstate(invalid="ignore", divide="ignore"):
             sd = freq0 * np.sqrt(cov_a0) / (2 * a0)
         f0[idx], std[idx], zeta[idx], quality[idx] = freq0, sd, damping, _band_mean(coh)
-        rows = slice(start, start + idx.size)
-        h_all[rows], c_all[rows], peaks[rows], proms[rows] = h, coh, peak, prominence
+        lo, hi = np.searchsorted(keep, [start, start + idx.size])
+        mine = keep[lo:hi] - start
+        h_all[lo:hi], c_all[lo:hi] = h[mine], coh[mine]
+        peaks[lo:hi], proms[lo:hi] = peak[mine], prominence[mine]
     fitted = windows.covered & ((flags & Flag.GAP) == 0)
     flags[fitted & ~(quality >= settings.min_coherence)] |= Flag.LOW_COHERENCE
     flags[fitted & ~((f0 >= lo) & (f0 <= hi))] |= Flag.NO_MODE
@@ -132,7 +138,7 @@ def spectral_track(
     refuse(f0, flags, std, zeta)
     spectra = WindowSpectra(
         frequency_hz=f_band,
-        window_index=covered,
+        window_index=covered[keep],
         h1=h_all,
         coherence=c_all,
         peak_hz=peaks,
