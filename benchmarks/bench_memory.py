@@ -14,7 +14,9 @@ Each ``trfc analyze LOG -o DIR`` runs as its own subprocess and its peak residen
 comes from ``os.wait4``. A duration whose peak, extrapolated along the line through the two
 durations before it, would exceed half the memory available now is skipped with a note (the lead can run the
 full range on an idle machine). CSV logs from 256 MiB on (about 45 minutes) are read block
-by block (`trfc.pipeline.blocks`); shorter ones, and MCAP logs, in one pass.
+by block (`trfc.pipeline.blocks`); shorter ones, and MCAP logs, in one pass. Identification
+works a stretch of windows at a time with its state carried (docs/memory.md, step (c)): what
+still grows with the log is the analysis clocks, the per-window results and the results table.
 
 What it prints per format, the lines that show target 4:
     ``<format>: peak ratio largest/smallest ...``  (target: about 1, flat)
