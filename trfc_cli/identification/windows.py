@@ -15,6 +15,8 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+SPOILED_ROWS = 4096
+"""Windows whose missing samples `Windows.spoiled` counts at once."""
 
 
 @dataclass(frozen=True)
@@ -47,10 +49,18 @@ class Windows:
         one prefix sum of the missing samples instead of the frames (counts are exact).
         """
         start = self.start_index[self.covered]
-        missing = np.zeros(signals[0].size)
-        for x in signals:
-            missing += ~np.isfinite(x)
-        return np.asarray(span_sums(missing, start, start + self.length) > 0, dtype=bool)
+        out = np.empty(start.size, dtype=bool)
+        stream = PrefixStream(1)  # a stretch of windows at a time, not the whole record
+        for lo in range(0, start.size, SPOILED_ROWS):
+            mine = start[lo : lo + SPOILED_ROWS]
+            first, end = stream.first, int(mine[-1]) + self.length
+            following = int(start[lo + SPOILED_ROWS]) if lo + SPOILED_ROWS < start.size else end
+            missing = np.zeros(max(end, following) - first)
+            for x in signals:
+                missing += ~np.isfinite(x[first : first + missing.size])
+            (prefix,) = stream.stretch([missing], following)
+            out[lo : lo + mine.size] = prefix[mine - first + self.length] - prefix[mine - first] > 0
+        return out
 
 
 def estimate_times(start_s: float, end_s: float, hop_s: float) -> FloatArray:

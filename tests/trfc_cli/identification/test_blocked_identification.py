@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 import trfc.identification.identify as identify_module
+import trfc.identification.windows as windows_module
 from trfc.identification import arx, ct
 from trfc.identification.ct_blocks import ColumnStream, column_scale
 from trfc.identification.identify import (
@@ -174,3 +175,12 @@ def test_identify_in_small_blocks_gives_the_one_block_results(monkeypatch):
                     err_msg=f"{name} {method} {field}",
                 )
         assert np.isfinite(sub.tracks["ct"].f0_hz).sum() > 100  # windows were fitted
+
+
+@pytest.mark.parametrize("rows", [1, 3, 1000])
+def test_spoiled_windows_in_stretches_are_the_framed_ones(monkeypatch, rows):
+    u, y, _, windows = _record(STEERING, 200.0, seed=7)
+    framed = ~np.isfinite(windows.frame(u)).all(axis=1) | ~np.isfinite(windows.frame(y)).all(axis=1)
+    assert framed.sum() > 10  # the gap and the missing sample spoil windows
+    monkeypatch.setattr(windows_module, "SPOILED_ROWS", rows)
+    np.testing.assert_array_equal(windows.spoiled(u, y), framed)
