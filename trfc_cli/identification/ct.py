@@ -284,7 +284,9 @@ def _fit_record(
     trend = settings.ct_trend
     moments = MomentStream(column_scale(stream()), trend=trend)
     kept = np.empty((0, n_columns))  # the columns of [position - kept rows, position)
-    parts = [_solve(moments.moments(kept, start[:0], start[:0], 0), regressors, trend=trend)]
+    # filled block by block (parts joined at the end were held twice)
+    none = _solve(moments.moments(kept, start[:0], start[:0], 0), regressors, trend=trend)
+    solved = none.sized(start.size)
     # no block of one window after others: numpy's batched products of a single matrix
     # round differently from those of many (seen in the last digit of a variance)
     edges = [*range(0, start.size, block), start.size]
@@ -297,8 +299,7 @@ def _fit_record(
         kept = kept[moments.first - (columns.position - kept.shape[0]) :]
         kept = np.concatenate([kept, columns.advance(end)])
         fits = moments.moments(kept, part_start, part_stop, int(following))
-        parts.append(_solve(fits, regressors, trend=trend))
-    solved = _Solved.joined(parts)
+        solved.put(lo, _solve(fits, regressors, trend=trend))
 
     def inflation(theta: FloatArray, *, with_trend: bool) -> float:
         pick = _inflation_pick(solved.spoiled, theta, INFLATION_SAMPLE)
@@ -330,19 +331,21 @@ class _Solved:
     trend: _Solved | None = None
     """The same with the span's own linear trend (`fit_spans(trend=True)`)."""
 
-    @staticmethod
-    def joined(parts: list[_Solved]) -> _Solved:
-        """The parts' spans, in order."""
-        trend = [p.trend for p in parts if p.trend is not None]
+    def sized(self, n: int) -> _Solved:
+        """Room for `n` spans of this one's shapes (filled by `put`)."""
+        arrays = [getattr(self, f.name) for f in dataclasses.fields(self)][:-1]
         return _Solved(
-            np.concatenate([p.theta for p in parts]),
-            np.concatenate([p.cov_a for p in parts]),
-            np.concatenate([p.residual for p in parts]),
-            np.concatenate([p.residual_own for p in parts]),
-            np.concatenate([p.spoiled for p in parts]),
-            np.concatenate([p.rows for p in parts]),
-            _Solved.joined(trend) if trend else None,
+            *(np.empty((n, *x.shape[1:]), dtype=x.dtype) for x in arrays),
+            trend=None if self.trend is None else self.trend.sized(n),
         )
+
+    def put(self, lo: int, part: _Solved) -> None:
+        """`part`'s spans into the spans from `lo` on."""
+        for f in dataclasses.fields(self)[:-1]:
+            mine = getattr(part, f.name)
+            getattr(self, f.name)[lo : lo + mine.shape[0]] = mine
+        if self.trend is not None and part.trend is not None:
+            self.trend.put(lo, part.trend)
 
 
 def _solve(moments: WindowMoments, regressors: list[int], *, trend: bool) -> _Solved:
