@@ -31,6 +31,7 @@ import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -333,9 +334,17 @@ class _Solved:
 
     def sized(self, n: int) -> _Solved:
         """Room for `n` spans of this one's shapes (filled by `put`)."""
-        arrays = [getattr(self, f.name) for f in dataclasses.fields(self)][:-1]
+
+        def room(x: NDArray[Any]) -> NDArray[Any]:
+            return np.empty((n, *x.shape[1:]), dtype=x.dtype)
+
         return _Solved(
-            *(np.empty((n, *x.shape[1:]), dtype=x.dtype) for x in arrays),
+            theta=room(self.theta),
+            cov_a=room(self.cov_a),
+            residual=room(self.residual),
+            residual_own=room(self.residual_own),
+            spoiled=room(self.spoiled),
+            rows=room(self.rows),
             trend=None if self.trend is None else self.trend.sized(n),
         )
 
