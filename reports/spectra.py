@@ -35,14 +35,15 @@ import pyarrow.parquet as pq
 from numpy.typing import NDArray
 from trfc.atomic import atomic_path
 from trfc.errors import InputFileError
-from trfc.identification.ct import regression_columns
+from trfc.identification.ct import regression_frames
 from trfc.identification.identify import SubsystemIdentification
 from trfc.identification.modes import MIN_INPUT_SHARE, TransferModel
+from trfc.identification.spectral import KEPT_WINDOWS
 from trfc.identification.windows import make_windows
 from trfc.pipeline.analyze import Analysis
 
-MAX_ROWS = 1500
-"""Windows kept per subsystem in the spectra file."""
+MAX_ROWS = KEPT_WINDOWS
+"""Windows kept per subsystem in the spectra file (what identification keeps)."""
 TRACES = ("current_a", "speed", "current_prefiltered_a", "speed_prefiltered")
 """Signal columns of the spectra file."""
 GATES = ("input_std_a", "yaw_rate_max", "speed_mean_mps", "acceleration_mps2")
@@ -185,12 +186,19 @@ def _traces(
         n_samples=sub.current.size,
         window_s=s.window_s,
     )
-    columns = regression_columns(sub.current, sub.speed, s)  # [-sFy, -Fy, sFu, Fu, 1, s²Fy]
-    signals = (sub.current, sub.speed, columns[:, 3], -columns[:, 1])
+    # [-sFy, -Fy, sFu, Fu, 1, s²Fy] of these windows only (not of the whole record)
+    start = windows.start_index[windows.covered]
+    columns = regression_frames(sub.current, sub.speed, s, start, windows.length)
+    signals = (
+        windows.frame(np.asarray(sub.current, dtype=np.float64)),
+        windows.frame(np.asarray(sub.speed, dtype=np.float64)),
+        columns[:, :, 3],
+        -columns[:, :, 1],
+    )
     out = {}
-    for key, x in zip(TRACES, signals, strict=True):
+    for key, framed_covered in zip(TRACES, signals, strict=True):
         framed = np.full((rows.size, windows.length), np.nan)
-        framed[windows.covered] = windows.frame(np.asarray(x, dtype=np.float64))
+        framed[windows.covered] = framed_covered
         out[key] = framed
     return out
 

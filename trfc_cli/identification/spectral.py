@@ -39,11 +39,14 @@ SK_ITERATIONS = 2
 HANN_BIN_CORRELATION = 1.5
 """Equivalent noise bandwidth of a Hann window [bins]: neighbouring bins are not independent."""
 CHUNK = 2048
+KEPT_WINDOWS = 1500
+"""Per-window spectra kept: at most this many covered windows, evenly spread (what the
+spectra file holds, `reports.spectra`); every window's spectra of a 4-hour log took 120 MiB."""
 
 
 @dataclass(frozen=True)
 class WindowSpectra:
-    """H1 and coherence of each covered window on the band's bins."""
+    """H1 and coherence on the band's bins of covered windows (`KEPT_WINDOWS` at most)."""
 
     frequency_hz: FloatArray
     """Bin frequencies [Hz]."""
@@ -82,16 +85,22 @@ def spectral_track(
     flags = base_flags.copy()
     covered = np.flatnonzero(windows.covered)
     spoiled_windows = windows.spoiled(u, y)
-    zeroed_u, zeroed_y = np.nan_to_num(u), np.nan_to_num(y)
-    h_rows, c_rows, peaks, proms = [], [], [], []
+    # the kept rows, filled chunk by chunk
+    keep = np.unique(np.linspace(0, covered.size - 1, min(KEPT_WINDOWS, covered.size)).astype(int))
+    h_all = np.empty((keep.size, f_band.size), dtype=np.complex128, order="F")
+    c_all = np.empty((keep.size, f_band.size), order="F")
+    peaks, proms = np.empty(keep.size), np.empty(keep.size)
     for start in range(0, covered.size, CHUNK):
         idx = covered[start : start + CHUNK]
         spoiled = spoiled_windows[start : start + CHUNK]
         flags[idx[spoiled]] |= Flag.GAP
+        # the samples these windows span, gaps set to 0 (not a copy of the whole record)
+        first = int(windows.start_index[idx[0]])
+        last = int(windows.start_index[idx[-1]]) + windows.length
         sxx, syy, sxy = _cross_spectra(
-            zeroed_u,
-            zeroed_y,
-            windows.start_index[idx],
+            np.nan_to_num(u[first:last]),
+            np.nan_to_num(y[first:last]),
+            windows.start_index[idx] - first,
             n_segments=(windows.length - nperseg) // step + 1,
             nperseg=nperseg,
             step=step,
@@ -118,10 +127,10 @@ def spectral_track(
         with np.errstate(invalid="ignore", divide="ignore"):
             sd = freq0 * np.sqrt(cov_a0) / (2 * a0)
         f0[idx], std[idx], zeta[idx], quality[idx] = freq0, sd, damping, _band_mean(coh)
-        h_rows.append(h)
-        c_rows.append(coh)
-        peaks.append(peak)
-        proms.append(prominence)
+        lo, hi = np.searchsorted(keep, [start, start + idx.size])
+        mine = keep[lo:hi] - start
+        h_all[lo:hi], c_all[lo:hi] = h[mine], coh[mine]
+        peaks[lo:hi], proms[lo:hi] = peak[mine], prominence[mine]
     fitted = windows.covered & ((flags & Flag.GAP) == 0)
     flags[fitted & ~(quality >= settings.min_coherence)] |= Flag.LOW_COHERENCE
     flags[fitted & ~((f0 >= lo) & (f0 <= hi))] |= Flag.NO_MODE
@@ -129,11 +138,11 @@ def spectral_track(
     refuse(f0, flags, std, zeta)
     spectra = WindowSpectra(
         frequency_hz=f_band,
-        window_index=covered,
-        h1=np.concatenate(h_rows) if h_rows else np.empty((0, f_band.size), complex),
-        coherence=np.concatenate(c_rows) if c_rows else np.empty((0, f_band.size)),
-        peak_hz=np.concatenate(peaks) if peaks else np.empty(0),
-        prominence=np.concatenate(proms) if proms else np.empty(0),
+        window_index=covered[keep],
+        h1=h_all,
+        coherence=c_all,
+        peak_hz=peaks,
+        prominence=proms,
     )
     model = TransferModel(
         "s",

@@ -15,6 +15,8 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+SPOILED_ROWS = 4096
+"""Windows whose missing samples `Windows.spoiled` counts at once."""
 
 
 @dataclass(frozen=True)
@@ -47,10 +49,18 @@ class Windows:
         one prefix sum of the missing samples instead of the frames (counts are exact).
         """
         start = self.start_index[self.covered]
-        missing = np.zeros(signals[0].size)
-        for x in signals:
-            missing += ~np.isfinite(x)
-        return np.asarray(span_sums(missing, start, start + self.length) > 0, dtype=bool)
+        out = np.empty(start.size, dtype=bool)
+        stream = PrefixStream(1)  # a stretch of windows at a time, not the whole record
+        for lo in range(0, start.size, SPOILED_ROWS):
+            mine = start[lo : lo + SPOILED_ROWS]
+            first, end = stream.first, int(mine[-1]) + self.length
+            following = int(start[lo + SPOILED_ROWS]) if lo + SPOILED_ROWS < start.size else end
+            missing = np.zeros(max(end, following) - first)
+            for x in signals:
+                missing += ~np.isfinite(x[first : first + missing.size])
+            (prefix,) = stream.stretch([missing], following)
+            out[lo : lo + mine.size] = prefix[mine - first + self.length] - prefix[mine - first] > 0
+        return out
 
 
 def estimate_times(start_s: float, end_s: float, hop_s: float) -> FloatArray:
@@ -89,3 +99,33 @@ def span_sums(x: FloatArray, start: IntArray, stop: IntArray) -> FloatArray:
     """Σ x over each sample span [start, stop), by one prefix sum (NaN counts as 0)."""
     prefix = prefix_sums(x)
     return np.asarray(prefix[stop] - prefix[start], dtype=np.float64)
+
+
+class PrefixStream:
+    """`prefix_sums` of several series of one record, a stretch of samples at a time.
+
+    Each stretch starts where the previous call said the next would (`first`, 0 at the
+    start); its prefix sums continue from the totals carried there, so every value is the
+    whole record's, bit for bit (`np.cumsum` adds the same terms in the same order).
+    """
+
+    def __init__(self, count: int) -> None:
+        """Prefix sums of `count` series."""
+        self._carry = np.zeros(count)
+        self.first = 0
+        """The first sample of the next stretch."""
+
+    def stretch(self, series: list[FloatArray], next_first: int) -> list[FloatArray]:
+        """The prefix sums of `series` (samples [first, first + m) of the record), m + 1 each.
+
+        ``out[g - first]`` is the whole record's ``prefix_sums(x)[g]``. `next_first` is
+        where the next stretch starts (at most first + m).
+        """
+        keep = next_first - self.first
+        out = []
+        for k, x in enumerate(series):
+            prefix = np.cumsum(np.r_[self._carry[k], np.where(np.isnan(x), 0.0, x)])
+            self._carry[k] = prefix[keep]
+            out.append(np.asarray(prefix, dtype=np.float64))
+        self.first = next_first
+        return out
