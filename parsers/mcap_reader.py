@@ -2,15 +2,16 @@
 
 One sequential pass over the records (decoded with the mcap library's record classes), so
 indexed and unindexed files read alike and a truncated file keeps everything before the cut.
-Chunks are decompressed, CRC-checked and parsed here in bulk (`mcap_records`); a corrupt
-chunk is skipped with a warning that says what was lost.
+Chunks are read, decompressed and CRC-checked a few MiB ahead on a second thread
+(`mcap_ahead`: zstd and the CRC release the GIL) while this one parses the ones before in
+bulk (`mcap_records`); a corrupt chunk is skipped with a warning that says what was lost.
 """
 
 from __future__ import annotations
 
 import io
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -24,11 +25,14 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, DataEnd, Message, Metadata, Schema
 from trfc.errors import ChannelError, LogFormatError, reading
 from trfc.parsers.channels import ChannelMap, close_matches
+from trfc.parsers.mcap_ahead import Ahead, items_ahead
 from trfc.parsers.mcap_decode import ChannelPlan, DecoderCache, make_plan
 from trfc.parsers.mcap_records import (
     OPCODE_CHANNEL,
     OPCODE_MESSAGE,
     OPCODE_SCHEMA,
+    ByteArray,
+    IntArray,
     channel_rows,
     crc32,
     gather,
@@ -40,6 +44,7 @@ from trfc.parsers.mcap_select import read_selected, select, skipped_sources
 from trfc.parsers.series import (
     ClockStats,
     LogData,
+    PartialRead,
     SourceStats,
     TimeSeries,
     clock_stats,
@@ -102,18 +107,65 @@ def read_mcap(path: Path, *, channel_map: ChannelMap | None = None) -> LogData:
     with path.open("rb") as stream:
         stream.seek(len(MAGIC))
         good = len(MAGIC)
-        records = _records(stream, size)
-        while True:
-            try:  # only reading the record stream is salvaged; decoding errors are not
-                record = next(records)
-            except StopIteration:
-                break
-            except _STREAM_ERRORS as err:
-                state.warnings.append(_truncation_warning(state, good, size, err))
-                break
-            _dispatch(record, state)
-            good = stream.tell()
+        # records read, chunks decompressed and checked on a second thread (`mcap_ahead`)
+        with Ahead(items_ahead(_placed(stream, size), _held_bytes)) as ahead:
+            records = iter(ahead)
+            while True:
+                try:  # only reading the record stream is salvaged; decoding errors are not
+                    record, end = next(records)
+                except StopIteration:
+                    break
+                except _STREAM_ERRORS as err:
+                    state.warnings.append(_truncation_warning(state, good, size, err))
+                    break
+                _dispatch(record, state)
+                good = end
     return _finish(path, state)
+
+
+@dataclass(frozen=True)
+class Inflated:
+    """A chunk record decompressed, checked and its records found (`inflated`), ahead."""
+
+    uncompressed_size: int
+    """Its header's uncompressed size [bytes]."""
+    message_start_time: int
+    """Its header's first log time [ns]."""
+    message_end_time: int
+    """Its header's last log time [ns]."""
+    records: ChunkRecords | None
+    """Its records, or None when they could not be had (`reason`)."""
+    reason: str = ""
+    """Why the chunk is skipped (the warning's end), when `records` is None."""
+
+
+def inflated(chunk: Chunk) -> Inflated:
+    """`chunk` decompressed, CRC-checked and its records found, or the reason they are not."""
+    data, reason = _decompress(chunk)
+    records = None
+    if data is not None:
+        records, reason = chunk_records(data)
+    return Inflated(
+        chunk.uncompressed_size, chunk.message_start_time, chunk.message_end_time, records, reason
+    )
+
+
+def _placed(stream: IO[bytes], size: int) -> Iterator[tuple[object, int]]:
+    """`_records` with chunks `inflated`, each with the file offset after it."""
+    for record in _records(stream, size):
+        yield (inflated(record) if isinstance(record, Chunk) else record), stream.tell()
+
+
+def _held_bytes(placed: tuple[object, int]) -> int:
+    return _record_bytes(placed[0])
+
+
+def _record_bytes(record: object) -> int:
+    """The bytes `record` holds (for `Ahead`'s budget)."""
+    if isinstance(record, Inflated):
+        return record.records.buf.size if record.records else 0
+    data = getattr(record, "data", None)
+    return len(data) if isinstance(data, bytes | bytearray | memoryview) else 0
 
 
 def _read_selected(
@@ -125,12 +177,20 @@ def _read_selected(
         selection = select(stream, size, channel_map)
         if selection is None:
             return None
-        try:
-            partial = read_selected(stream, size, selection, lambda r: _dispatch(r, state))
+
+        def produce(put: Callable[[object, int], None]) -> PartialRead:
+            return read_selected(stream, size, selection, lambda r: put(r, _record_bytes(r)))
+
+        try:  # the chunks read, decompressed and checked on a second thread (`mcap_ahead`)
+            with Ahead(produce) as ahead:
+                for record in ahead:
+                    _dispatch(record, state)
+                partial = ahead.result
         except (ChannelError, LogFormatError):
             raise
         except _STREAM_ERRORS:
             return None  # the summary promised more than the file holds: read it linearly
+    assert partial is not None  # noqa: S101 - produce returned
     data = _finish(path, state)
     return skipped_sources(data, selection, partial)
 
@@ -196,7 +256,7 @@ def _dispatch(record: object, state: _State) -> None:
         state.schemas[record.id] = record
     elif isinstance(record, Channel):
         state.channels[record.id] = record
-    elif isinstance(record, Chunk):
+    elif isinstance(record, Chunk | Inflated):
         _chunk(record, state)
     elif isinstance(record, Message):
         _message(record, state)
@@ -234,41 +294,64 @@ def _message(message: Message, state: _State) -> None:
     plan.add_payloads([message.data], log_time, state.log)
 
 
-def _chunk(chunk: Chunk, state: _State) -> None:
-    data = _decompress(chunk, state)
-    if data is None:
+def _chunk(chunk: Chunk | Inflated, state: _State) -> None:
+    if isinstance(chunk, Chunk):
+        chunk = inflated(chunk)
+    records = chunk.records
+    if records is None:
+        _skip_chunk(chunk, state, chunk.reason)
         return
+    for record in records.inner:
+        _dispatch(record, state)
+    buf = records.buf
+    for cid, rec, log_times, first_payload in records.channels:
+        plan = _plan(cid, first_payload, state)
+        if plan is None:
+            state.skipped_messages += rec.size
+            continue
+        plan.add(buf, rec, log_times, state.log)
+
+
+@dataclass(frozen=True)
+class ChunkRecords:
+    """The records of a decompressed chunk, found (`chunk_records`) before they are decoded."""
+
+    buf: ByteArray
+    """The chunk's records as bytes."""
+    inner: list[Schema | Channel | None]
+    """Its schema and channel records (None for other records that are not messages)."""
+    channels: list[tuple[int, IntArray, IntArray, bytes]]
+    """Per channel id, ascending: its message records' offsets in `buf`, their log times
+    [ns] and the first message's payload (for the channel's plan)."""
+
+
+def chunk_records(data: bytes) -> tuple[ChunkRecords | None, str]:
+    """The records of a chunk's `data`, or None and why they cannot be read."""
     buf = np.frombuffer(data, dtype=np.uint8)
     try:
         offsets, opcodes, lengths = record_offsets(buf)
     except ValueError as err:
-        _skip_chunk(chunk, state, f"its records are garbled ({err})")
-        return
+        return None, f"its records are garbled ({err})"
     try:
         inner = [
             _inner_record(int(opcodes[k]), data[offsets[k] + 9 : offsets[k] + 9 + lengths[k]])
             for k in np.flatnonzero(opcodes != OPCODE_MESSAGE).tolist()
         ]
     except _STREAM_ERRORS as err:
-        _skip_chunk(chunk, state, f"a schema or channel record in it is garbled ({err})")
-        return
-    for record in inner:
-        _dispatch(record, state)
+        return None, f"a schema or channel record in it is garbled ({err})"
     messages = offsets[opcodes == OPCODE_MESSAGE]
-    if messages.size == 0:
-        return
-    channel_ids = gather(buf, messages + 9, "<u2").astype(np.int64)
-    log_times = log_times_ns(np.asarray(gather(buf, messages + 15, "<u8"), dtype=np.uint64))
-    for cid, mine in channel_rows(channel_ids):
-        rec = messages[mine]
-        first = int(rec[0])
-        first_len = int(lengths[np.searchsorted(offsets, first)]) - 22
-        plan = _plan(cid, data[first + 31 : first + 31 + first_len], state)
-        if plan is None:
-            state.skipped_messages += rec.size
-            continue
-        # a copy: a slice's view would keep every channel's times of the chunk alive
-        plan.add(buf, rec, np.ascontiguousarray(log_times[mine]), state.log)
+    channels = []
+    if messages.size:
+        channel_ids = gather(buf, messages + 9, "<u2").astype(np.int64)
+        log_times = log_times_ns(np.asarray(gather(buf, messages + 15, "<u8"), dtype=np.uint64))
+        for cid, mine in channel_rows(channel_ids):
+            rec = messages[mine]
+            first = int(rec[0])
+            first_len = int(lengths[np.searchsorted(offsets, first)]) - 22
+            # a copy: a slice's view would keep every channel's times of the chunk alive
+            times = np.ascontiguousarray(log_times[mine])
+            channels.append((cid, rec, times, data[first + 31 : first + 31 + first_len]))
+    return ChunkRecords(buf, inner, channels), ""
 
 
 def _inner_record(opcode: int, content: bytes) -> Schema | Channel | None:
@@ -290,8 +373,8 @@ _PIECE = 1 << 20
 """Decompressed bytes read at a time [bytes]."""
 
 
-def _decompress(chunk: Chunk, state: _State) -> bytes | None:
-    """The chunk's records, or None (with a warning) if they cannot be had within bounds.
+def _decompress(chunk: Chunk) -> tuple[bytes | None, str]:
+    """The chunk's records, or None and why they cannot be had within bounds.
 
     The header's uncompressed size is checked before anything is allocated, and the stream
     is inflated in pieces that stop one piece past that size: a 200-byte chunk claiming a
@@ -300,29 +383,22 @@ def _decompress(chunk: Chunk, state: _State) -> bytes | None:
     claimed = chunk.uncompressed_size
     compression = chunk.compression
     if compression not in {"", *MAX_EXPANSION}:
-        _skip_chunk(chunk, state, f"its compression {compression!r} is unknown")
-        return None
+        return None, f"its compression {compression!r} is unknown"
     limit = min(MAX_CHUNK_BYTES, len(chunk.data) * MAX_EXPANSION.get(compression, 1))
     if claimed > limit:
-        _skip_chunk(
-            chunk,
-            state,
+        return None, (
             f"its header claims {claimed} bytes from {len(chunk.data)} stored, more than "
-            f"{compression or 'an uncompressed chunk'} can hold ({limit} bytes at most)",
+            f"{compression or 'an uncompressed chunk'} can hold ({limit} bytes at most)"
         )
-        return None
     try:
         data = _inflate(chunk.data, compression, claimed)
     except (zstandard.ZstdError, RuntimeError, ValueError, MemoryError) as err:
-        _skip_chunk(chunk, state, f"it does not decompress ({err})")
-        return None
+        return None, f"it does not decompress ({err})"
     if len(data) != claimed:
-        _skip_chunk(chunk, state, "its size differs from its header")
-        return None
+        return None, "its size differs from its header"
     if chunk.uncompressed_crc and crc32(data) != chunk.uncompressed_crc:
-        _skip_chunk(chunk, state, "it fails its CRC check (corrupt bytes)")
-        return None
-    return bytes(data)
+        return None, "it fails its CRC check (corrupt bytes)"
+    return bytes(data), ""
 
 
 def _inflate(data: bytes, compression: str, claimed: int) -> bytes:
@@ -352,7 +428,7 @@ def _inflate(data: bytes, compression: str, claimed: int) -> bytes:
     return bytes(out)
 
 
-def _skip_chunk(chunk: Chunk, state: _State, reason: str) -> None:
+def _skip_chunk(chunk: Chunk | Inflated, state: _State, reason: str) -> None:
     state.warnings.append(
         f"{state.log}: skipped a chunk of {chunk.uncompressed_size} bytes with messages logged "
         f"between {chunk.message_start_time} and {chunk.message_end_time} ns: {reason}"
