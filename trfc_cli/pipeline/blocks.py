@@ -15,7 +15,9 @@ one-pass reader, which says it). Each signal's first `HEAD_INTERVALS` samples st
 log's `signals` (for the sample-rate gate and `trfc inspect`'s view), and mu_ref only where
 it changes (all that `analyze.reference_at` needs of it).
 
-MDF4, CAN and MCAP logs are read in one pass (their readers decode whole files).
+An MCAP log as large is read a chunk at a time the same way (`parsers/mcap_blocks.py`: its
+message indexes first, for the exact medians and the origin). MDF4 and CAN logs are read in
+one pass (their readers decode whole files).
 """
 
 from __future__ import annotations
@@ -39,6 +41,8 @@ from trfc.parsers.clock_blocks import (
 )
 from trfc.parsers.csv_blocks import ROWS, CsvBlocks
 from trfc.parsers.csv_reader import CsvReader
+from trfc.parsers.mcap_blocks import McapBlocks
+from trfc.parsers.mcap_reader import McapReader
 from trfc.parsers.series import LogData, TimeSeries
 
 FloatArray = NDArray[np.float64]
@@ -52,6 +56,7 @@ _HEAD_MARGIN_S = 2.0
 """Held beyond the latency search's span: it takes samples up to a second past it [s]."""
 
 Piece = tuple[FloatArray, FloatArray]
+Reader = CsvBlocks | McapBlocks
 
 
 @dataclass(frozen=True)
@@ -62,15 +67,16 @@ class Streaming:
     """
 
     min_bytes: int = STREAM_MIN_BYTES
-    """CSV files from this size on are read block by block [bytes]."""
+    """CSV and MCAP files from this size on are read block by block [bytes]."""
     block_s: float = BLOCK_S
     """Analysis-clock time resampled at once [s]."""
     rows: int = ROWS
     """Rows of the file parsed at once."""
 
     def applies(self, path: Path, channel_map: ChannelMap | None) -> bool:
-        """Whether `path` is a CSV log this large whose map derives nothing."""
-        if path.suffix.lower() not in CsvReader.suffixes or not path.is_file():
+        """Whether `path` is a CSV or MCAP log this large whose map derives nothing."""
+        suffixes = (*CsvReader.suffixes, *McapReader.suffixes)
+        if path.suffix.lower() not in suffixes or not path.is_file():
             return False
         if channel_map and any(spec.derive for spec in channel_map.values()):
             return False
@@ -102,7 +108,7 @@ class _Kept:
             self.ref.append((t[changed], v[changed]))
             self.ref_last = v[-1]
 
-    def series(self, name: str, reader: CsvBlocks) -> TimeSeries:
+    def series(self, name: str, reader: Reader) -> TimeSeries:
         pieces = self.ref if name == "mu_ref" else self.head[name]
         return TimeSeries(
             name=name,
@@ -122,7 +128,7 @@ def read_clocked(
     time_unit: str | None = None,
     streaming: Streaming | None = None,
 ) -> tuple[LogData, dict[str, Clocked]]:
-    """Read the CSV log `path` block by block onto each subsystem's analysis clock.
+    """Read the CSV or MCAP log `path` block by block onto each subsystem's analysis clock.
 
     Returns the log (its signals only in part: see the module docstring) and, per subsystem
     whose input and output it has, the signals on its clock, for `identify.identify`.
@@ -133,12 +139,16 @@ def read_clocked(
     """
     streaming = streaming or Streaming()
     block_s = streaming.block_s
-    reader = CsvBlocks(
-        path,
-        channel_map=channel_map,
-        time_column=time_column,
-        time_unit=time_unit,
-        rows=streaming.rows,
+    reader: Reader = (
+        McapBlocks(path, channel_map=channel_map)
+        if path.suffix.lower() in McapReader.suffixes
+        else CsvBlocks(
+            path,
+            channel_map=channel_map,
+            time_column=time_column,
+            time_unit=time_unit,
+            rows=streaming.rows,
+        )
     )
     reader.time_pass()
     kept = _Kept()
@@ -151,7 +161,9 @@ def read_clocked(
             kept.add(name, t, v)
         if streams is None:
             present = [
-                s for s in subsystems if s.input_signal in block and s.output_signal in block
+                s
+                for s in subsystems
+                if s.input_signal in reader.specs and s.output_signal in reader.specs
             ]
             resampled = {n for s in present for n in _resampled(s, reader)}
             held.append(block)
@@ -179,23 +191,31 @@ def read_clocked(
             gating=gating,
             delay_s=stream.signals[s.input_signal].shift_s,
             extents={n: kept.extents[n] for n in names if n in kept.extents},
-            rates=dict.fromkeys(_resampled(s, reader), 1.0 / reader.period_s),
+            rates={n: 1.0 / _period(reader, n) for n in _resampled(s, reader)},
         )
     logged = set(kept.head) | ({"mu_ref"} if kept.ref else set())
     signals = {n: kept.series(n, reader) for n in sorted(logged, key=list(reader.specs).index)}
     return reader.log(signals), clocked
 
 
-def _resampled(s: SubsystemSettings, reader: CsvBlocks) -> list[str]:
+def _period(reader: Reader, name: str) -> float:
+    """The median sample period of signal `name` [s] (a CSV's: its time column's)."""
+    return reader.periods[name] if isinstance(reader, McapBlocks) else reader.period_s
+
+
+def _resampled(s: SubsystemSettings, reader: Reader) -> list[str]:
     """The signals of `s` that its clock resamples (not only interpolates)."""
     names = [s.input_signal, s.output_signal]
-    return names + ([s.torque_signal] if s.torque_signal in reader.specs else [])
+    torque = s.torque_signal
+    return names + ([torque] if torque is not None and torque in reader.specs else [])
 
 
 def _head_covers(kept: _Kept, present: list[SubsystemSettings]) -> bool:
     """Whether the rows held so far cover the latency search of every subsystem."""
     for s in present:
         start = max(kept.extents[s.input_signal][0], kept.extents[s.output_signal][0])
+        if s.input_signal not in kept.extents or s.output_signal not in kept.extents:
+            return False  # an MCAP's chunk may hold some of the signals only
         for n in (s.input_signal, s.output_signal, s.torque_signal):
             short = (
                 n in kept.extents and kept.extents[n][1] <= start + SEARCH_SPAN_S + _HEAD_MARGIN_S
@@ -206,14 +226,14 @@ def _head_covers(kept: _Kept, present: list[SubsystemSettings]) -> bool:
 
 
 def _streams(
-    kept: _Kept, reader: CsvBlocks, present: list[SubsystemSettings], block_s: float
+    kept: _Kept, reader: Reader, present: list[SubsystemSettings], block_s: float
 ) -> dict[str, ClockStream]:
     """One stream per subsystem, its current shifted by the latency found in the head."""
     out = {}
     gating = [n for n in GATING if n in reader.specs]
     for s in present:
         torque_name = s.torque_signal if s.torque_signal in reader.specs else None
-        periods = dict.fromkeys(_resampled(s, reader), reader.period_s)
+        periods = {n: _period(reader, n) for n in _resampled(s, reader)}
         torque = kept.series(torque_name, reader) if torque_name else None
         delay = estimate_delay(
             kept.series(s.input_signal, reader),
@@ -225,8 +245,7 @@ def _streams(
         if set(names) & set(gating):  # one name, two uses: left to the one-pass read
             raise NotStreamable(f"{s.name}: a signal both resampled and gating")
         shifts = {s.input_signal: delay} | ({torque_name: delay} if torque_name else {})
-        assert reader.time_stats is not None  # noqa: S101 - time_pass() ran
-        span = reader.time_stats.end_s - reader.time_stats.start_s
+        span = _span(reader)
         out[s.name] = ClockStream(
             names,
             s.rate_hz,
@@ -237,6 +256,14 @@ def _streams(
             capacity=math.floor(span * s.rate_hz + 1e-9) + 2,
         )
     return out
+
+
+def _span(reader: Reader) -> float:
+    """The log's last timestamp less its first [s] (after `time_pass`)."""
+    if isinstance(reader, McapBlocks):
+        return reader.span_s
+    assert reader.time_stats is not None  # noqa: S101 - time_pass() ran
+    return reader.time_stats.end_s - reader.time_stats.start_s
 
 
 def _feed(streams: dict[str, ClockStream], blocks: list[dict[str, Piece]], until: float) -> None:
