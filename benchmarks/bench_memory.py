@@ -8,13 +8,16 @@ a simulated 60 s drive end to end, its timestamps shifted by 60 s per copy, and 
 copy: building an 8-hour log needs no more memory than the 60 s drive (simulating 8 hours
 would need about 50 GB). The CSV copies keep the simulated rows' text; the MCAP is written as
 ROS 2 ``std_msgs/msg/Float64`` messages in zstd chunks, as ``trfc simulate --encoding ros2``
-writes them (without the summary section, which ``trfc analyze`` does not need).
+writes them, each chunk followed by its message indexes and the file closed by a summary
+section with the chunk indexes (as the mcap and rosbag2 writers do; a long MCAP log's
+chunk-by-chunk read needs them, `parsers/mcap_blocks.py`).
 
 Each ``trfc analyze LOG -o DIR`` runs as its own subprocess and its peak resident set size
 comes from ``os.wait4``. A duration whose peak, extrapolated along the line through the two
 durations before it, would exceed half the memory available now is skipped with a note (the lead can run the
 full range on an idle machine). CSV logs from 256 MiB on (about 45 minutes) are read block
-by block (`trfc.pipeline.blocks`); shorter ones, and MCAP logs, in one pass.
+by block (`trfc.pipeline.blocks`), and MCAP logs as large chunk by chunk; shorter ones in one
+pass.
 
 What it prints per format, the lines that show target 4:
     ``<format>: peak ratio largest/smallest ...``  (target: about 1, flat)
@@ -35,6 +38,7 @@ import tempfile
 import time
 import zlib
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 import psutil
@@ -167,6 +171,7 @@ def tile_mcap(base: Path, out: Path, copies: int) -> None:
         for c in ids:
             sequence[channel == c] = np.arange(counts[c], dtype=np.uint32)
         period_ns = np.uint64(round(BASE_S * 1e9))
+        chunk_indexes: list[bytes] = []
         for k in range(copies):
             records = np.empty(t_ns.size, dtype=MESSAGE)
             records["opcode"], records["length"] = 0x05, MESSAGE.itemsize - 9
@@ -188,11 +193,50 @@ def tile_mcap(base: Path, out: Path, copies: int) -> None:
                     zlib.crc32(raw),
                 )
                 content = head + _text("zstd") + struct.pack("<Q", len(packed)) + packed
+                start = f.tell()
                 f.write(_record(0x06, content))
+                chunk_indexes.append(_chunk_index(f, part, start, len(packed), len(raw)))
         f.write(_record(0x0F, struct.pack("<I", 0)))
-        f.write(_record(0x02, struct.pack("<QQI", 0, 0, 0)))
+        summary_start = f.tell()
+        for schema in summary.schemas.values():
+            content = struct.pack("<H", schema.id) + _text(schema.name) + _text(schema.encoding)
+            f.write(_record(0x03, content + struct.pack("<I", len(schema.data)) + schema.data))
+        for c in ids:
+            ch = summary.channels[c]
+            entries = b"".join(_text(k) + _text(v) for k, v in ch.metadata.items())
+            content = struct.pack("<HH", ch.id, ch.schema_id) + _text(ch.topic)
+            content += _text(ch.message_encoding) + struct.pack("<I", len(entries)) + entries
+            f.write(_record(0x04, content))
+        for index in chunk_indexes:
+            f.write(index)
+        f.write(_record(0x02, struct.pack("<QQI", summary_start, 0, 0)))
         f.write(MAGIC)
     partial.replace(out)
+
+
+def _chunk_index(f: BinaryIO, part: np.ndarray, start: int, packed: int, raw: int) -> bytes:
+    """Write the message indexes of the chunk at `start` holding `part`; its chunk index."""
+    end = f.tell()
+    offsets: dict[int, int] = {}
+    for c in np.unique(part["channel"]).tolist():
+        mine = np.flatnonzero(part["channel"] == c)
+        pairs = np.empty((mine.size, 2), dtype="<u8")
+        pairs[:, 0] = part["log_time"][mine]
+        pairs[:, 1] = mine * MESSAGE.itemsize  # records of one size: offset in the chunk
+        offsets[c] = f.tell()
+        body = pairs.tobytes()
+        f.write(_record(0x07, struct.pack("<HI", c, len(body)) + body))
+    entries = b"".join(struct.pack("<HQ", c, at) for c, at in offsets.items())
+    content = struct.pack(
+        "<QQQQ",
+        int(part["log_time"].min()),
+        int(part["log_time"].max()),
+        start,
+        end - start,
+    )
+    content += struct.pack("<I", len(entries)) + entries
+    content += struct.pack("<Q", f.tell() - end) + _text("zstd") + struct.pack("<QQ", packed, raw)
+    return _record(0x08, content)
 
 
 def long_log(cache: Path, base: Path, fmt: str, seconds: float) -> Path:

@@ -49,7 +49,7 @@ from mcap.reader import make_reader
 from mcap.records import Chunk, ChunkIndex
 from mcap.writer import CompressionType, Writer
 from trfc.identification import identify as identify_module
-from trfc.parsers import mcap_decode, mcap_records
+from trfc.parsers import mcap_ahead, mcap_decode, mcap_records
 from trfc.parsers.mcap_reader import read_mcap
 from trfc.parsers.mcap_select import read_summary
 from trfc.parsers.series import LogData, TimeSeries
@@ -72,6 +72,58 @@ def medians(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, flo
             fn()
             times[name].append(time.perf_counter() - start)
     return {k: statistics.median(v) for k, v in times.items()}
+
+
+def timed_medians(
+    fns: dict[str, Callable[[], object]], repeats: int
+) -> dict[str, tuple[float, float]]:
+    """Median wall and CPU time [s] of each function, interleaved (see `medians`)."""
+    times: dict[str, list[tuple[float, float]]] = {k: [] for k in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            wall, cpu = time.perf_counter(), time.process_time()
+            fn()
+            times[name].append((time.perf_counter() - wall, time.process_time() - cpu))
+    return {
+        k: (statistics.median(w for w, _ in v), statistics.median(c for _, c in v))
+        for k, v in times.items()
+    }
+
+
+def in_series(fn: Callable[[], object]) -> Callable[[], object]:
+    """`fn` with the MCAP chunks made in series (`mcap_ahead.SERIAL`): the read before."""
+
+    def run() -> object:
+        saved = mcap_ahead.SERIAL
+        mcap_ahead.SERIAL = True
+        try:
+            return fn()
+        finally:
+            mcap_ahead.SERIAL = saved
+
+    return run
+
+
+def ahead_table(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
+    """Each of `fns` with the chunks worked ahead and in series: a table, and the wall medians.
+
+    Returns the wall medians of both ("NAME" and "NAME serial").
+    """
+    both = {**fns, **{f"{k} serial": in_series(fn) for k, fn in fns.items()}}
+    t = timed_medians(both, repeats)
+    print(
+        "Chunks read, decompressed and CRC-checked ahead on a second thread (`mcap_ahead`) "
+        "against in series (the code before), same run, medians:\n"
+    )
+    print(
+        "| what | ahead wall [s] | ahead CPU [s] | series wall [s] | series CPU [s] | wall series / ahead |"
+    )
+    print("|---|---|---|---|---|---|")
+    for name in fns:
+        (w, c), (ws, cs) = t[name], t[f"{name} serial"]
+        print(f"| {name} | {w:.2f} | {c:.2f} | {ws:.2f} | {cs:.2f} | {ws / w:.2f} |")
+    print()
+    return {k: w for k, (w, _) in t.items()}
 
 
 def generic_read(path: Path):
@@ -304,6 +356,18 @@ def bench_selective(tmp: Path, minutes: int, repeats: int) -> None:
         print(
             f"| {label} | {size:.0f} | {t['read ' + name]:.2f} | {t['floor ' + name]:.2f} | {t['read ' + name] / t['floor ' + name]:.2f} "
             f"| {t['analyze ' + name]:.2f} | {t['analyze ' + name] / t['analyze light']:.2f} |"
+        )
+    print()
+    timed = ahead_table(
+        {f"{what} {name}": fns[f"{what} {name}"] for what in ("read", "analyze") for name in bags},
+        repeats,
+    )
+    print("| layout | analyze / light analyze, ahead | in series (before) |")
+    print("|---|---|---|")
+    for name in ("own", "closing", "mixed"):
+        print(
+            f"| {name} | {timed[f'analyze {name}'] / timed['analyze light']:.2f} "
+            f"| {timed[f'analyze {name} serial'] / timed['analyze light serial']:.2f} |"
         )
     print()
     for name in ("own", "closing", "mixed"):
@@ -539,6 +603,14 @@ def bench_pipeline(tmp: Path, minutes: int, repeats: int) -> None:
             f"| {t[kind] / target:.2f} |"
         )
     print()
+    mcap = paths["ROS 2 MCAP"]
+    ahead_table(
+        {
+            "read ROS 2 MCAP": lambda: read_mcap(mcap),
+            "analyze ROS 2 MCAP": lambda: analyze_log(mcap),
+        },
+        repeats,
+    )
     _stages(paths, repeats)
 
 

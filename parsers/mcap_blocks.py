@@ -240,8 +240,8 @@ class McapBlocks:
         """
         state = self.state
         # the earliest start of the chunks after each one, in file order
-        starts = [c.message_start_time for c in self._chunks]
-        later = np.minimum.accumulate(np.array([*starts[::-1], 2**63 - 1]))[::-1][1:]
+        starts = np.array([c.message_start_time for c in self._chunks], dtype=np.uint64)
+        later = np.r_[np.minimum.accumulate(starts[::-1])[::-1][1:], np.uint64(2**63 - 1)]
         seen = 0
         with self.path.open("rb") as stream:
             stream.seek(len(MAGIC))
