@@ -91,15 +91,11 @@ def timed_medians(
 
 
 def in_series(fn: Callable[[], object]) -> Callable[[], object]:
-    """`fn` with the MCAP chunks made in series (`mcap_ahead.SERIAL`): the read before."""
+    """`fn` with the MCAP chunks worked in the calling thread: the read before."""
 
     def run() -> object:
-        saved = mcap_ahead.SERIAL
-        mcap_ahead.SERIAL = True
-        try:
+        with mcap_ahead.in_calling_thread():
             return fn()
-        finally:
-            mcap_ahead.SERIAL = saved
 
     return run
 

@@ -16,6 +16,8 @@ from __future__ import annotations
 import threading
 from collections import deque
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from typing import Generic, TypeVar
 
 T = TypeVar("T")
@@ -23,9 +25,26 @@ R = TypeVar("R")
 
 BUDGET_BYTES = 48 << 20
 """Bytes of items made ahead and not yet taken, at most (beyond a single larger item)."""
-SERIAL = False
-"""Make each item only once the one before has been dealt with: the same work in series
-(benchmarks/bench_speed compares both in the same run; tests check both agree)."""
+_IN_CALLING_THREAD: ContextVar[bool] = ContextVar("trfc_mcap_in_calling_thread", default=False)
+
+
+@contextmanager
+def in_calling_thread() -> Iterator[None]:
+    """MCAP reads within do all their work in the calling thread, no worker started.
+
+    For a caller that runs many analyses side by side (`trfc batch`'s workers,
+    ``analyze_log(threads=1)``), and for comparing the two ways (the results are the same).
+    """
+    token = _IN_CALLING_THREAD.set(True)
+    try:
+        yield
+    finally:
+        _IN_CALLING_THREAD.reset(token)
+
+
+def threads_allowed() -> bool:
+    """Whether reads may start a worker thread (not within `in_calling_thread`)."""
+    return not _IN_CALLING_THREAD.get()
 
 
 class _Stopped(BaseException):
@@ -45,8 +64,6 @@ class Ahead(Generic[T, R]):
     ) -> None:
         """Start `produce` on a worker thread (its items wait until taken, `budget` bytes)."""
         self._budget = budget
-        self._serial = SERIAL
-        self._asked = self._given = 0
         self._items: deque[tuple[T, int]] = deque()
         self._held = 0
         self._done = False
@@ -86,17 +103,12 @@ class Ahead(Generic[T, R]):
                 raise _Stopped
             self._items.append((item, size))
             self._held += size
-            self._given += 1
             self._cond.notify_all()
-            while self._serial and not self._stopped and self._asked <= self._given:
-                self._cond.wait()  # the next item is made once the caller asks for it
 
     def __iter__(self) -> Iterator[T]:
         """The items in the order they were made; the producer's error raised after them."""
         while True:
             with self._cond:
-                self._asked += 1
-                self._cond.notify_all()
                 while not self._items and not self._done:
                     self._cond.wait()
                 if not self._items:
@@ -135,3 +147,13 @@ def items_ahead(items: Iterator[T], size: Callable[[T], int]) -> Callable[..., N
             put(item, size(item))
 
     return produce
+
+
+@contextmanager
+def worked_ahead(items: Iterator[T], size: Callable[[T], int]) -> Iterator[Iterator[T]]:
+    """`items`, made on a worker thread (`Ahead`) unless `in_calling_thread`."""
+    if not threads_allowed():
+        yield items
+        return
+    with Ahead(items_ahead(items, size)) as ahead:
+        yield iter(ahead)

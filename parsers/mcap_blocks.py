@@ -37,7 +37,7 @@ from mcap.records import Channel, Chunk, ChunkIndex, Message, Schema
 from numpy.typing import NDArray
 from trfc.parsers.channels import ChannelMap
 from trfc.parsers.clock_blocks import NotStreamable
-from trfc.parsers.mcap_ahead import Ahead, items_ahead
+from trfc.parsers.mcap_ahead import worked_ahead
 from trfc.parsers.mcap_decode import ChannelPlan, make_plan
 from trfc.parsers.mcap_reader import (
     _STREAM_ERRORS,
@@ -154,10 +154,12 @@ class McapBlocks:
             times, offsets = pairs[0::2], pairs[1::2]
             if offsets.size == 0:
                 continue
-            order = np.argsort(offsets, kind="stable")  # file order, as the messages arrive
-            if np.any(np.diff(offsets[order]) == 0):
-                raise NotStreamable("a message index listing one message twice")
-            pieces.append(times[order])
+            if not bool(np.all(offsets[1:] > offsets[:-1])):  # the writers' order is the file's
+                order = np.argsort(offsets, kind="stable")  # file order, as messages arrive
+                if np.any(np.diff(offsets[order]) == 0):
+                    raise NotStreamable("a message index listing one message twice")
+                times = times[order]
+            pieces.append(times)
             first = k if first < 0 else first
         if first < 0:
             raise NotStreamable("a channel with empty message indexes")
@@ -245,9 +247,9 @@ class McapBlocks:
         seen = 0
         with self.path.open("rb") as stream:
             stream.seek(len(MAGIC))
-            with Ahead(items_ahead(_placed(stream, self._size), _held_bytes)) as ahead:
+            with worked_ahead(_placed(stream, self._size), _held_bytes) as records:
                 try:
-                    for record, _ in ahead:
+                    for record, _ in records:
                         if isinstance(record, Message):
                             raise NotStreamable("a message outside chunks")
                         if not isinstance(record, Inflated):

@@ -2,9 +2,10 @@
 
 One sequential pass over the records (decoded with the mcap library's record classes), so
 indexed and unindexed files read alike and a truncated file keeps everything before the cut.
-Chunks are read, decompressed and CRC-checked a few MiB ahead on a second thread
-(`mcap_ahead`: zstd and the CRC release the GIL) while this one parses the ones before in
-bulk (`mcap_records`); a corrupt chunk is skipped with a warning that says what was lost.
+Chunks are read, decompressed, CRC-checked and their records found a few MiB ahead on a
+second thread (`mcap_ahead`: zstd and the CRC release the GIL; not within
+`mcap_ahead.in_calling_thread`) while this one decodes the ones before in bulk
+(`mcap_records`); a corrupt chunk is skipped with a warning that says what was lost.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, DataEnd, Message, Metadata, Schema
 from trfc.errors import ChannelError, LogFormatError, reading
 from trfc.parsers.channels import ChannelMap, close_matches
-from trfc.parsers.mcap_ahead import Ahead, items_ahead
+from trfc.parsers.mcap_ahead import Ahead, threads_allowed, worked_ahead
 from trfc.parsers.mcap_decode import ChannelPlan, DecoderCache, make_plan
 from trfc.parsers.mcap_records import (
     OPCODE_CHANNEL,
@@ -108,8 +109,7 @@ def read_mcap(path: Path, *, channel_map: ChannelMap | None = None) -> LogData:
         stream.seek(len(MAGIC))
         good = len(MAGIC)
         # records read, chunks decompressed and checked on a second thread (`mcap_ahead`)
-        with Ahead(items_ahead(_placed(stream, size), _held_bytes)) as ahead:
-            records = iter(ahead)
+        with worked_ahead(_placed(stream, size), _held_bytes) as records:
             while True:
                 try:  # only reading the record stream is salvaged; decoding errors are not
                     record, end = next(records)
@@ -181,11 +181,15 @@ def _read_selected(
         def produce(put: Callable[[object, int], None]) -> PartialRead:
             return read_selected(stream, size, selection, lambda r: put(r, _record_bytes(r)))
 
+        partial: PartialRead | None
         try:  # the chunks read, decompressed and checked on a second thread (`mcap_ahead`)
-            with Ahead(produce) as ahead:
-                for record in ahead:
-                    _dispatch(record, state)
-                partial = ahead.result
+            if not threads_allowed():
+                partial = read_selected(stream, size, selection, lambda r: _dispatch(r, state))
+            else:
+                with Ahead(produce) as ahead:
+                    for record in ahead:
+                        _dispatch(record, state)
+                    partial = ahead.result
         except (ChannelError, LogFormatError):
             raise
         except _STREAM_ERRORS:

@@ -1,7 +1,8 @@
 """`mcap_ahead.Ahead`: chunks made on a worker thread reach the reader as a serial loop would
 give them (order, errors, early stops, a bounded backlog), and the MCAP reads with it equal
-the same reads in series."""
+the same reads done in the calling thread."""
 
+import contextlib
 import threading
 import time
 
@@ -83,25 +84,24 @@ def test_a_reader_that_stops_early_stops_the_producer():
     assert len(made) < 100  # stopped at the budget's edge, not after all 10,000
 
 
-def test_serial_makes_each_item_only_when_asked():
-    made = []
+def test_in_the_calling_thread_no_thread_is_started(tmp_path, monkeypatch):
+    path = tmp_path / "drive.mcap"
+    _small_chunks(path)
 
-    def produce(put):
-        for k in range(5):
-            made.append(k)
-            put(k, 1)
+    def no_thread(thread):
+        raise AssertionError(f"a read in the calling thread started {thread.name}")
 
-    with pytest.MonkeyPatch.context() as m:
-        m.setattr(mcap_ahead, "SERIAL", True)
-        with Ahead(produce) as ahead:
-            for k in ahead:
-                time.sleep(0.002)  # time for a producer running ahead to make more
-                assert made == list(range(k + 1))  # nothing made beyond the item in hand
+    with monkeypatch.context() as m:
+        m.setattr(threading.Thread, "start", no_thread)
+        with mcap_ahead.in_calling_thread():
+            alone = read_mcap(path)
+            assert not mcap_ahead.threads_allowed()
+    assert mcap_ahead.threads_allowed()
+    _assert_same(alone, read_mcap(path))
 
 
 def _read(path, serial, **kwargs):
-    with pytest.MonkeyPatch.context() as m:
-        m.setattr(mcap_ahead, "SERIAL", serial)
+    with mcap_ahead.in_calling_thread() if serial else contextlib.nullcontext():
         try:
             return read_mcap(path, **kwargs)
         except TrfcError as err:

@@ -8,6 +8,7 @@ subsystem through the calibration, and the fused μ.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import math
@@ -30,6 +31,7 @@ from trfc.identification.modes import Flag, flag_names
 from trfc.identification.settings import STEERING, WHEEL, SubsystemSettings
 from trfc.parsers.channels import ChannelMap
 from trfc.parsers.clock_blocks import Clocked, NotStreamable
+from trfc.parsers.mcap_ahead import in_calling_thread
 from trfc.parsers.registry import read_log
 from trfc.parsers.series import LogData
 from trfc.pipeline.blocks import Streaming, read_clocked
@@ -158,7 +160,9 @@ def analyze_log(
         data, path = log, None
     else:
         path = Path(log)
-        data, clocked = _read(path, channel_map, settings, streaming or Streaming())
+        # threads=1: not even the MCAP reader's worker thread (`mcap_ahead`)
+        with in_calling_thread() if threads == 1 else contextlib.nullcontext():
+            data, clocked = _read(path, channel_map, settings, streaming or Streaming())
     whole = path is not None and data.partial_read is None
     hashed = path if whole else None
     with ThreadPoolExecutor(max_workers=1) as pool:  # hashlib and reads release the GIL
