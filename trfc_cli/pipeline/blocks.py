@@ -50,8 +50,9 @@ FloatArray = NDArray[np.float64]
 GATING = ("yaw_rate", "speed", "lateral_acceleration", "steering_angle")
 """Signals identify's gates interpolate onto each analysis clock."""
 STREAM_MIN_BYTES = 256 << 20
-"""CSV files from this size on are read block by block (about 45 minutes of a 1 kHz log);
-smaller ones in one pass, which is faster and the same."""
+"""CSV and MCAP files from this size on are read block by block (about 45 minutes of a 1 kHz
+CSV log, 25-50 minutes of a ROS 2 MCAP); smaller ones in one pass, which is faster and the
+same."""
 _HEAD_MARGIN_S = 2.0
 """Held beyond the latency search's span: it takes samples up to a second past it [s]."""
 
