@@ -214,6 +214,7 @@ def bench_json(tmp: Path, minutes: int, repeats: int) -> None:
     print(
         f"\nspeed-up {speedup:.1f}x (target >= 5x), {to_floor:.2f}x the floor (target <= 1.5x): {'met' if ok else 'NOT met'}\n"
     )
+    ahead_table({"read JSON MCAP": lambda: read_mcap(path)}, repeats)
 
 
 IMAGE = b"uint32 height\nuint32 width\nstring encoding\nuint8[] data\n"
