@@ -183,3 +183,19 @@ def test_what_the_one_pass_reader_treats_otherwise_is_not_streamed(tmp_path, cas
     reader = McapBlocks(path)
     with pytest.raises(NotStreamable, match=reason):
         reader.time_pass()
+
+
+def test_message_index_stamps_that_are_not_the_messages_are_caught(tmp_path):
+    stamps = 1_700_000_000_000_000_000 + np.arange(3000) * 1_000_000
+    path = tmp_path / "bag.mcap"
+    _stamps_bag(path, stamps)
+    with path.open("rb") as f:
+        chunk = read_summary(f, path.stat().st_size).chunks[5]
+    at = min(chunk.message_index_offsets.values()) + 15 + 16  # the second message's log time
+    blob = bytearray(path.read_bytes())
+    blob[at : at + 8] = (int.from_bytes(blob[at : at + 8], "little") + 1).to_bytes(8, "little")
+    path.write_bytes(bytes(blob))  # 1 ns off, still in order: only the CRC can tell
+    reader = McapBlocks(path)
+    reader.time_pass()  # the index alone looks sound
+    with pytest.raises(NotStreamable, match="not their message index"):
+        list(reader.blocks())
