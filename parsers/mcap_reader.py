@@ -179,7 +179,11 @@ def _read_selected(
             return None
 
         def produce(put: Callable[[object, int], None]) -> PartialRead:
-            return read_selected(stream, size, selection, lambda r: put(r, _record_bytes(r)))
+            def ahead(record: object) -> None:  # the chunk's records found here too
+                done = inflated(record) if isinstance(record, Chunk) else record
+                put(done, _record_bytes(done))
+
+            return read_selected(stream, size, selection, ahead)
 
         partial: PartialRead | None
         try:  # the chunks read, decompressed and checked on a second thread (`mcap_ahead`)
