@@ -22,13 +22,17 @@ skip, a message index that does not match its chunk) returns None or raises, and
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import io
 import math
 import struct
 import zlib
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
+from contextlib import nullcontext
 from dataclasses import dataclass
 from typing import IO, Any
 
@@ -39,6 +43,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, ChunkIndex, Metadata, MetadataIndex, Schema, Statistics
 from trfc.parsers.channels import ChannelMap
+from trfc.parsers.mcap_ahead import threads_allowed
 from trfc.parsers.mcap_decode import DECODABLE
 from trfc.parsers.mcap_records import crc32, gather
 from trfc.parsers.ros2_layout import NUMERIC, Definitions
@@ -141,19 +146,37 @@ def read_selected(
     )
     batch = _Batch(dispatch)
     picked = _Picked()
-    for offset, length, k in places:
-        index = selection.chunks[k] if k >= 0 else None
-        if index is not None and set(index.message_index_offsets) - selection.needed:
-            part = _needed_part(index, selection.needed, reader, picked)
-            if part is not None:  # only the needed messages' records, decompressed
-                batch.add_records(part, index)
+    pending: deque[tuple[_Part, tuple[int, int, ChunkIndex]]] = deque()
+
+    def settle(keep: int) -> None:
+        """Finish the oldest parts, in file order, until `keep` are left in flight."""
+        while len(pending) > keep:
+            part, (offset, length, index) = pending.popleft()
+            records = part.finish(reader, picked)
+            if records is not None:  # only the needed messages' records, decompressed
+                batch.add_records(records, index)
+            else:  # it fails its checks: handed whole to the reader, which says so
+                chunk = _record(reader, offset, length, Chunk)
+                assert isinstance(chunk, Chunk)  # noqa: S101 - _record checked its opcode
+                batch.add(chunk)
+
+    with ThreadPoolExecutor(PICK_THREADS) if threads_allowed() else nullcontext() as pool:
+        for offset, length, k in places:
+            index = selection.chunks[k] if k >= 0 else None
+            if index is not None and set(index.message_index_offsets) - selection.needed:
+                pending.append(
+                    (_needed_part(index, selection.needed, reader, pool), (offset, length, index))
+                )
+                settle(2 * PICK_THREADS if pool else 0)
                 continue
-        parsed = _record(reader, offset, length, Chunk if index is not None else Metadata)
-        if isinstance(parsed, Chunk):
-            batch.add(parsed)
-        else:
-            batch.flush()
-            dispatch(parsed)
+            settle(0)
+            parsed = _record(reader, offset, length, Chunk if index is not None else Metadata)
+            if isinstance(parsed, Chunk):
+                batch.add(parsed)
+            else:
+                batch.flush()
+                dispatch(parsed)
+        settle(0)
     batch.flush()
     reader.read(summary.start, size - summary.start)
     return PartialRead(
@@ -180,14 +203,36 @@ class _HashingReader:
         self.digest = hashlib.sha256()
         self.ranges: list[tuple[int, int]] = []
 
+        self._deferred: list[tuple[int, bytes]] | None = None
+
     def read(self, start: int, length: int) -> bytes:
         data = self.read_unhashed(start, length)
+        if self._deferred is not None:
+            self._deferred.append((start, data))
+        else:
+            self._hash(start, data)
+        return data
+
+    def _hash(self, start: int, data: bytes) -> None:
         self.digest.update(data)
         if self.ranges and self.ranges[-1][1] == start:
-            self.ranges[-1] = (self.ranges[-1][0], start + length)
+            self.ranges[-1] = (self.ranges[-1][0], start + len(data))
         else:
-            self.ranges.append((start, start + length))
-        return data
+            self.ranges.append((start, start + len(data)))
+
+    @contextlib.contextmanager
+    def deferred(self, reads: list[tuple[int, bytes]]) -> Iterator[None]:
+        """Reads within are noted in `reads`, to be hashed by `commit` (in file order)."""
+        self._deferred = reads
+        try:
+            yield
+        finally:
+            self._deferred = None
+
+    def commit(self, reads: list[tuple[int, bytes]]) -> None:
+        """Hash and note `reads` (from `deferred`) as if read now."""
+        for start, data in reads:
+            self._hash(start, data)
 
     def read_unhashed(self, start: int, length: int) -> bytes:
         """The bytes, neither hashed nor noted (a picked chunk's data: its CRC stands for them)."""
@@ -276,9 +321,45 @@ class _Picked:
     """SHA-256 of the records picked from those, in file order."""
 
 
+class _Part:
+    """The needed records of one chunk, being made.
+
+    Its file reads (hashed once settled, in file order) and its records, or the
+    decompression that makes them (on a pool thread, or when settled without one).
+    """
+
+    def __init__(self, reads: list[tuple[int, bytes]]) -> None:
+        self.reads = reads
+        self.records: bytes | None = None
+        self.job: Future[bytes | None] | None = None
+        self.whole: tuple[Chunk, np.ndarray] | None = None
+        self.compressed_bytes = 0
+        self.prefix = False
+
+    def finish(self, reader: _HashingReader, picked: _Picked) -> bytes | None:
+        """Its records (None: the chunk fails its checks), its reads hashed, `picked` noted."""
+        reader.commit(self.reads)
+        whole = self.job is not None or self.whole is not None
+        if self.job is not None:
+            self.records = self.job.result()
+        elif self.whole is not None:
+            self.records = _whole_part(*self.whole)
+        if whole:
+            if self.records is not None:
+                picked.chunks += 1
+                picked.compressed_bytes += self.compressed_bytes
+                picked.digest.update(self.records)
+        elif self.prefix and self.records is not None:
+            picked.prefixes += 1
+        return self.records
+
+
 def _needed_part(
-    index: ChunkIndex, needed: set[int], reader: _HashingReader, picked: _Picked
-) -> bytes | None:
+    index: ChunkIndex,
+    needed: set[int],
+    reader: _HashingReader,
+    pool: ThreadPoolExecutor | None,
+) -> _Part:
     """The records of the needed messages of a chunk that also holds unneeded channels.
 
     Their offsets come from the chunk's message indexes. A camera frame usually closes the
@@ -286,54 +367,68 @@ def _needed_part(
     chunk, the compressed data is read and decompressed only that far (hashed, as the
     header and the message indexes are; the chunk's CRC covers all of its data, so it
     cannot be checked). Otherwise the chunk is decompressed whole (its compressed data is
-    read but not hashed), checked against its CRC and the needed records picked out: a
-    bag whose frames sit amid the signals costs the decompression, not the parsing of the
-    frames. None when the chunk fails its checks: the caller hands it to the reader whole,
-    which skips it with the warning of the linear pass.
+    read but not hashed), checked against its CRC and the needed records picked out, on a
+    `pool` thread when there is one: a bag whose frames sit amid the signals costs the
+    decompression, not the parsing of the frames. Records None when the chunk fails its
+    checks: the caller hands it to the reader whole, which skips it with the warning of
+    the linear pass. The reads are hashed when the caller settles the part, in file order.
 
     Raises:
         ValueError: the message indexes do not describe the chunk's records.
     """
-    header_length = 8 + 8 + 8 + 4
-    start = index.chunk_start_offset + 9
-    fixed = reader.read(start, header_length + 4)
-    name_length = int.from_bytes(fixed[-4:], "little")
-    compression = reader.read(start + header_length + 4, name_length).decode("utf-8", "replace")
-    data_start = start + header_length + 4 + name_length + 8
-    data_length = int.from_bytes(reader.read(data_start - 8, 8), "little")
-    size = int.from_bytes(fixed[16:24], "little")
-    crc = int.from_bytes(fixed[24:28], "little")
-    offsets = _needed_offsets(index, needed, reader.read)
-    if offsets.size == 0:
-        return b""
-    last = int(offsets[-1])
-    if compression in ("", "zstd") and last + 9 <= PREFIX_SHARE * size:
-        source = _Source(reader.read, data_start, data_length, compression)
-        head = source.take(last + 9)
-        end = last + 9 + int.from_bytes(head[last + 1 : last + 9], "little") if head else 0
-        prefix = source.take(end) if head and end <= size else None
-        if prefix is None:
-            return None
-        picked.prefixes += 1
-        return _pick(prefix, offsets)  # its bytes are hashed as read
-    raw = reader.read_unhashed(data_start, data_length)
-    data = _decompressed(
-        Chunk(
-            message_start_time=index.message_start_time,
-            message_end_time=index.message_end_time,
-            uncompressed_size=size,
-            uncompressed_crc=crc,
-            compression=compression,
-            data=raw,
-        )
+    reads: list[tuple[int, bytes]] = []
+    part = _Part(reads)
+    with reader.deferred(reads):
+        header_length = 8 + 8 + 8 + 4
+        start = index.chunk_start_offset + 9
+        fixed = reader.read(start, header_length + 4)
+        name_length = int.from_bytes(fixed[-4:], "little")
+        compression = reader.read(start + header_length + 4, name_length).decode("utf-8", "replace")
+        data_start = start + header_length + 4 + name_length + 8
+        data_length = int.from_bytes(reader.read(data_start - 8, 8), "little")
+        size = int.from_bytes(fixed[16:24], "little")
+        crc = int.from_bytes(fixed[24:28], "little")
+        offsets = _needed_offsets(index, needed, reader.read)
+        if offsets.size == 0:
+            part.records = b""
+            return part
+        last = int(offsets[-1])
+        if compression in ("", "zstd") and last + 9 <= PREFIX_SHARE * size:
+            source = _Source(reader.read, data_start, data_length, compression)
+            head = source.take(last + 9)
+            end = last + 9 + int.from_bytes(head[last + 1 : last + 9], "little") if head else 0
+            prefix = source.take(end) if head and end <= size else None
+            part.prefix = True
+            part.records = None if prefix is None else _pick(prefix, offsets)  # hashed as read
+            return part
+    chunk = Chunk(
+        message_start_time=index.message_start_time,
+        message_end_time=index.message_end_time,
+        uncompressed_size=size,
+        uncompressed_crc=crc,
+        compression=compression,
+        data=reader.read_unhashed(data_start, data_length),
     )
-    if data is None:
-        return None
-    records = _pick(data, offsets)
-    picked.chunks += 1
-    picked.compressed_bytes += data_length
-    picked.digest.update(records)
-    return records
+    part.compressed_bytes = data_length
+    if pool is None:
+        part.whole = (chunk, offsets)  # decompressed when settled, in this thread
+    else:
+        part.job = pool.submit(_whole_part, chunk, offsets)
+    return part
+
+
+def _whole_part(chunk: Chunk, offsets: np.ndarray) -> bytes | None:
+    """The records at `offsets` of `chunk` decompressed whole and checked (None: it fails).
+
+    Raises:
+        ValueError: an offset is not the start of a message record inside the chunk.
+    """
+    data = _decompressed(chunk)
+    return None if data is None else _pick(data, offsets)
+
+
+PICK_THREADS = 2
+"""Threads decompressing and checking whole chunks for their needed records at once."""
 
 
 def _needed_offsets(
