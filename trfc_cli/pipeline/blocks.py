@@ -26,6 +26,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,9 +42,11 @@ from trfc.parsers.clock_blocks import (
 )
 from trfc.parsers.csv_blocks import ROWS, CsvBlocks
 from trfc.parsers.csv_reader import CsvReader
-from trfc.parsers.mcap_blocks import McapBlocks
-from trfc.parsers.mcap_reader import McapReader
+from trfc.parsers.registry import READERS
 from trfc.parsers.series import LogData, TimeSeries
+
+if TYPE_CHECKING:
+    from trfc.parsers.mcap_blocks import McapBlocks
 
 FloatArray = NDArray[np.float64]
 
@@ -57,7 +60,7 @@ _HEAD_MARGIN_S = 2.0
 """Held beyond the latency search's span: it takes samples up to a second past it [s]."""
 
 Piece = tuple[FloatArray, FloatArray]
-Reader = CsvBlocks | McapBlocks
+Reader: TypeAlias = "CsvBlocks | McapBlocks"
 
 
 @dataclass(frozen=True)
@@ -76,8 +79,7 @@ class Streaming:
 
     def applies(self, path: Path, channel_map: ChannelMap | None) -> bool:
         """Whether `path` is a CSV or MCAP log this large whose map derives nothing."""
-        suffixes = (*CsvReader.suffixes, *McapReader.suffixes)
-        if path.suffix.lower() not in suffixes or not path.is_file():
+        if not (path.suffix.lower() in CsvReader.suffixes or _is_mcap(path)) or not path.is_file():
             return False
         if channel_map and any(spec.derive for spec in channel_map.values()):
             return False
@@ -145,8 +147,8 @@ def read_clocked(
     streaming = streaming or Streaming()
     block_s = streaming.block_s
     reader: Reader = (
-        McapBlocks(path, channel_map=channel_map)
-        if path.suffix.lower() in McapReader.suffixes
+        _mcap_blocks(path, channel_map)
+        if _is_mcap(path)
         else CsvBlocks(
             path,
             channel_map=channel_map,
@@ -204,9 +206,22 @@ def read_clocked(
     return reader.log(signals), clocked
 
 
+def _is_mcap(path: Path) -> bool:
+    """Whether `path` is named as an MCAP log (by the registry, without importing its reader)."""
+    reader = READERS.get(path.suffix.lower())
+    return reader is not None and reader.format == "mcap"
+
+
+def _mcap_blocks(path: Path, channel_map: ChannelMap | None) -> McapBlocks:
+    """The MCAP block reader of `path`; its module (and the mcap library) loaded only now."""
+    from trfc.parsers.mcap_blocks import McapBlocks  # noqa: PLC0415 - start-up of CSV runs
+
+    return McapBlocks(path, channel_map=channel_map)
+
+
 def _period(reader: Reader, name: str) -> float:
     """The median sample period of signal `name` [s] (a CSV's: its time column's)."""
-    return reader.periods[name] if isinstance(reader, McapBlocks) else reader.period_s
+    return reader.period_s if isinstance(reader, CsvBlocks) else reader.periods[name]
 
 
 def _resampled(s: SubsystemSettings, reader: Reader) -> list[str]:
@@ -266,7 +281,7 @@ def _streams(
 
 def _span(reader: Reader) -> float:
     """The log's last timestamp less its first [s] (after `time_pass`)."""
-    if isinstance(reader, McapBlocks):
+    if not isinstance(reader, CsvBlocks):
         return reader.span_s
     assert reader.time_stats is not None  # noqa: S101 - time_pass() ran
     return reader.time_stats.end_s - reader.time_stats.start_s
