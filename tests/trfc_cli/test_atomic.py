@@ -17,6 +17,23 @@ def _swap_with_ctrl_c(reached: list[str]) -> None:
         reached.append("end of block")
 
 
+@pytest.fixture
+def python_sigint():
+    """Python's own Ctrl-C handler for the test, whatever an earlier test or library left.
+
+    `_no_interrupt` holds back only a Python-level handler: under a handler set in C (e.g. by
+    a library while a leftover thread of an earlier test works) or SIG_IGN it just runs the
+    block, and the Ctrl-C this test sends would not come back as KeyboardInterrupt. The test
+    failed so a few times in full runs on a loaded machine, never alone.
+    """
+    before = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    if before is not None:
+        signal.signal(signal.SIGINT, before)
+
+
+@pytest.mark.usefixtures("python_sigint")
 def test_ctrl_c_waits_for_the_block_while_another_thread_runs():
     # Masking SIGINT in the main thread (the old way) sends it to the other thread; Python
     # then still raised KeyboardInterrupt in the main thread, inside the block.
