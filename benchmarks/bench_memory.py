@@ -47,6 +47,8 @@ import psutil
 import zstandard
 from mcap.reader import make_reader
 
+from benchmarks.long_logs import MESSAGE
+
 TRFC = [sys.executable, "-m", "trfc"]
 BASE_S = 60.0
 """Length of the simulated drive that is repeated [s]."""
@@ -59,19 +61,6 @@ MESSAGES_PER_CHUNK = 20_000
 MAGIC = b"\x89MCAP0\r\n"
 CDR_LE = b"\x00\x01\x00\x00"
 """CDR encapsulation header, little endian."""
-MESSAGE = np.dtype(
-    [
-        ("opcode", "u1"),
-        ("length", "<u8"),
-        ("channel", "<u2"),
-        ("sequence", "<u4"),
-        ("log_time", "<u8"),
-        ("publish_time", "<u8"),
-        ("cdr", "V4"),
-        ("data", "<f8"),
-    ]
-)
-"""One MCAP Message record holding a CDR Float64, packed (43 bytes)."""
 
 
 def parse_duration(text: str) -> float:

@@ -10,6 +10,8 @@ from trfc.pipeline.analyze import analyze_log
 from trfc.pipeline.blocks import Streaming
 from typer.testing import CliRunner
 
+from tests.trfc_cli.pipeline.streamed import assert_same_analysis
+
 runner = CliRunner()
 BLOCKS = Streaming(min_bytes=0, block_s=10.0, rows=7000)
 """Every CSV block by block, in blocks much shorter than the log (7 s of rows, 10 s of clock)."""
@@ -31,28 +33,7 @@ def both(drive):
 
 def test_the_blocks_give_the_one_pass_results(both):
     whole, blocks = both
-    assert blocks.log.sources == whole.log.sources
-    assert blocks.input_sha256 == whole.input_sha256
-    assert blocks.table.columns.tolist() == whole.table.columns.tolist()
-    for column in whole.table.columns:
-        a, b = whole.table[column].to_numpy(), blocks.table[column].to_numpy()
-        if a.dtype.kind != "f":
-            np.testing.assert_array_equal(b, a, err_msg=column)  # flags, fusion modes
-            continue
-        np.testing.assert_array_equal(np.isnan(b), np.isnan(a), err_msg=column)
-        # The anti-alias filter's runs are cut at the blocks (4 s overlap): the clocks agree
-        # to float round-off (about 1e-15 relative, see below), which the fits' window sums
-        # carry into f0 and μ at about 1e-13 relative (measured); 1e-9 leaves room.
-        np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-12, err_msg=column)
-    for name, sub in whole.identification.subsystems.items():
-        other = blocks.identification.subsystems[name]
-        assert other.clock_start_s == sub.clock_start_s
-        assert other.gaps == sub.gaps
-        assert other.arx_order == sub.arx_order
-        assert other.input_delay_s == sub.input_delay_s
-        for a, b in ((sub.current, other.current), (sub.speed, other.speed)):
-            scale = np.nanmax(np.abs(a))
-            np.testing.assert_allclose(b, a, rtol=0, atol=1e-13 * scale)
+    assert_same_analysis(whole, blocks)
 
 
 def test_the_blocks_keep_only_the_start_of_each_signal(both, drive):

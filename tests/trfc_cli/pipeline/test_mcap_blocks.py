@@ -17,6 +17,7 @@ from trfc.pipeline.blocks import Streaming
 from typer.testing import CliRunner
 
 from tests.parsers.logs import flip_byte
+from tests.trfc_cli.pipeline.streamed import assert_same_analysis
 
 runner = CliRunner()
 BLOCKS = Streaming(min_bytes=0, block_s=10.0)
@@ -90,29 +91,7 @@ def test_the_chunks_give_the_one_pass_read_bit_for_bit(drive):
 
 def test_analyze_by_chunks_gives_the_one_pass_results(both):
     whole, streamed = both
-    assert streamed.log.sources == whole.log.sources
-    assert streamed.input_sha256 == whole.input_sha256
-    assert streamed.table.columns.tolist() == whole.table.columns.tolist()
-    for column in whole.table.columns:
-        a, b = whole.table[column].to_numpy(), streamed.table[column].to_numpy()
-        if a.dtype.kind != "f":
-            np.testing.assert_array_equal(b, a, err_msg=column)  # flags, fusion modes
-            continue
-        np.testing.assert_array_equal(np.isnan(b), np.isnan(a), err_msg=column)
-        # As for the CSV blocks (tests/trfc_cli/pipeline/test_blocks.py): the anti-alias
-        # filter's runs are cut at the 10 s blocks with 4 s of overlap, so the clocks agree to
-        # float round-off (about 1e-15 relative), which the fits' window sums carry into f0
-        # and μ at about 1e-12 absolute (measured on this log); 1e-9 leaves room.
-        np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-12, err_msg=column)
-    for name, sub in whole.identification.subsystems.items():
-        other = streamed.identification.subsystems[name]
-        assert other.clock_start_s == sub.clock_start_s
-        assert other.gaps == sub.gaps
-        assert other.arx_order == sub.arx_order
-        assert other.input_delay_s == sub.input_delay_s
-        for a, b in ((sub.current, other.current), (sub.speed, other.speed)):
-            scale = np.nanmax(np.abs(a))
-            np.testing.assert_allclose(b, a, rtol=0, atol=1e-13 * scale)
+    assert_same_analysis(whole, streamed)
 
 
 def _corrupt_a_chunk(drive, tmp_path):
