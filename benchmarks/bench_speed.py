@@ -114,12 +114,25 @@ def in_series(fn: Callable[[], object]) -> Callable[[], object]:
     return run
 
 
+def ahead(fn: Callable[[], object]) -> Callable[[], object]:
+    """`fn` with every MCAP read's chunks worked ahead (linear reads only so if asked)."""
+
+    def run() -> object:
+        with mcap_ahead.linear_ahead():
+            return fn()
+
+    return run
+
+
 def ahead_table(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
     """Each of `fns` with the chunks worked ahead and in series: a table, and the wall medians.
 
     Returns the wall medians of both ("NAME" and "NAME serial").
     """
-    both = {**fns, **{f"{k} serial": in_series(fn) for k, fn in fns.items()}}
+    both = {
+        **{k: ahead(fn) for k, fn in fns.items()},
+        **{f"{k} serial": in_series(fn) for k, fn in fns.items()},
+    }
     t = timed_medians(both, repeats)
     print(
         "Chunks read, decompressed and CRC-checked ahead on a second thread (`mcap_ahead`) "

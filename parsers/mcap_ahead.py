@@ -42,6 +42,25 @@ def in_calling_thread() -> Iterator[None]:
         _IN_CALLING_THREAD.reset(token)
 
 
+_LINEAR_AHEAD: ContextVar[bool] = ContextVar("trfc_mcap_linear_ahead", default=False)
+
+
+@contextmanager
+def linear_ahead() -> Iterator[None]:
+    """Linear MCAP reads within work their chunks ahead on a worker thread too.
+
+    Off by default: on the quiet 2-core machine (`bench_speed`, same run, medians) the
+    thread cost more than it saved wherever the chunks are read in order: the JSON MCAP
+    read 0.80x the serial one's wall time, the 1-hour ROS 2 analyze 0.96x. The selective
+    read's pool for chunks decompressed whole stays on (analyze of the mixed bag 1.14x).
+    """
+    token = _LINEAR_AHEAD.set(True)
+    try:
+        yield
+    finally:
+        _LINEAR_AHEAD.reset(token)
+
+
 def threads_allowed() -> bool:
     """Whether reads may start a worker thread (not within `in_calling_thread`)."""
     return not _IN_CALLING_THREAD.get()
@@ -151,8 +170,8 @@ def items_ahead(items: Iterator[T], size: Callable[[T], int]) -> Callable[..., N
 
 @contextmanager
 def worked_ahead(items: Iterator[T], size: Callable[[T], int]) -> Iterator[Iterator[T]]:
-    """`items`, made on a worker thread (`Ahead`) unless `in_calling_thread`."""
-    if not threads_allowed():
+    """`items`, made on a worker thread (`Ahead`) within `linear_ahead` only."""
+    if not (threads_allowed() and _LINEAR_AHEAD.get()):
         yield items
         return
     with Ahead(items_ahead(items, size)) as ahead:

@@ -6,7 +6,7 @@ at a time: from them the log's origin, each channel's exact clock statistics (it
 interval, which the resampling needs before the first block, and its inventory entry), a
 CRC of its stamps, and each channel's decoding plan (made, as the one-pass reader makes it,
 from the channel's first message). Then `blocks` walks the file as `mcap_reader.read_mcap`
-does (the same record pass, chunks decompressed ahead on a second thread), and yields after
+does (the same record pass), and yields after
 each chunk the messages it held, per canonical signal, with the time before which every
 later chunk's messages lie (the summary's chunk start times).
 

@@ -2,10 +2,10 @@
 
 One sequential pass over the records (decoded with the mcap library's record classes), so
 indexed and unindexed files read alike and a truncated file keeps everything before the cut.
-Chunks are read, decompressed, CRC-checked and their records found a few MiB ahead on a
-second thread (`mcap_ahead`: zstd and the CRC release the GIL; not within
-`mcap_ahead.in_calling_thread`) while this one decodes the ones before in bulk
-(`mcap_records`); a corrupt chunk is skipped with a warning that says what was lost.
+Chunks are read, decompressed, CRC-checked and their records found, then decoded in bulk
+(`mcap_records`); within `mcap_ahead.linear_ahead` the first steps run a few MiB ahead on a
+second thread (off by default: it cost more than it saved here). A corrupt chunk is
+skipped with a warning that says what was lost.
 """
 
 from __future__ import annotations
@@ -108,7 +108,7 @@ def read_mcap(path: Path, *, channel_map: ChannelMap | None = None) -> LogData:
     with path.open("rb") as stream:
         stream.seek(len(MAGIC))
         good = len(MAGIC)
-        # records read, chunks decompressed and checked on a second thread (`mcap_ahead`)
+        # records read, chunks decompressed and checked (ahead only within `linear_ahead`)
         with worked_ahead(_placed(stream, size), _held_bytes) as records:
             while True:
                 try:  # only reading the record stream is salvaged; decoding errors are not

@@ -2,7 +2,6 @@
 give them (order, errors, early stops, a bounded backlog), and the MCAP reads with it equal
 the same reads done in the calling thread."""
 
-import contextlib
 import threading
 import time
 
@@ -100,8 +99,26 @@ def test_in_the_calling_thread_no_thread_is_started(tmp_path, monkeypatch):
     _assert_same(alone, read_mcap(path))
 
 
+def test_a_linear_read_starts_no_thread_unless_asked(tmp_path, monkeypatch):
+    path = tmp_path / "joint.mcap"
+    write_ros2_mcap(path, 400, compression=CompressionType.ZSTD)  # every topic mapped
+    started = []
+    start = threading.Thread.start
+
+    def noted(thread):
+        started.append(thread.name)
+        start(thread)
+
+    monkeypatch.setattr(threading.Thread, "start", noted)
+    serial = read_mcap(path)
+    assert started == []  # off by default: it cost more than it saved (mcap_ahead)
+    with mcap_ahead.linear_ahead():
+        _assert_same(read_mcap(path), serial)
+    assert started == ["mcap-ahead"]
+
+
 def _read(path, serial, **kwargs):
-    with mcap_ahead.in_calling_thread() if serial else contextlib.nullcontext():
+    with mcap_ahead.in_calling_thread() if serial else mcap_ahead.linear_ahead():
         try:
             return read_mcap(path, **kwargs)
         except TrfcError as err:
