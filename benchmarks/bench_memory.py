@@ -46,6 +46,7 @@ import numpy as np
 import psutil
 import zstandard
 from mcap.reader import make_reader
+from mcap.summary import Summary
 
 from benchmarks.long_logs import MESSAGE
 
@@ -124,6 +125,19 @@ def _text(value: str) -> bytes:
     return struct.pack("<I", len(raw)) + raw
 
 
+def _write_schemas_and_channels(f: BinaryIO, summary: Summary, ids: list[int]) -> None:
+    """The Schema and Channel records of `summary`'s channels `ids` (data and summary sections)."""
+    for schema in summary.schemas.values():
+        content = struct.pack("<H", schema.id) + _text(schema.name) + _text(schema.encoding)
+        f.write(_record(0x03, content + struct.pack("<I", len(schema.data)) + schema.data))
+    for c in ids:
+        ch = summary.channels[c]
+        entries = b"".join(_text(k) + _text(v) for k, v in ch.metadata.items())
+        content = struct.pack("<HH", ch.id, ch.schema_id) + _text(ch.topic)
+        content += _text(ch.message_encoding) + struct.pack("<I", len(entries)) + entries
+        f.write(_record(0x04, content))
+
+
 def tile_mcap(base: Path, out: Path, copies: int) -> None:
     """`copies` of the ROS 2 MCAP `base` end to end, each `BASE_S` later than the one before."""
     with base.open("rb") as f:
@@ -149,15 +163,7 @@ def tile_mcap(base: Path, out: Path, copies: int) -> None:
     with partial.open("wb") as f:
         f.write(MAGIC)
         f.write(_record(0x01, _text("ros2") + _text("trfc bench_memory")))
-        for schema in summary.schemas.values():
-            content = struct.pack("<H", schema.id) + _text(schema.name) + _text(schema.encoding)
-            f.write(_record(0x03, content + struct.pack("<I", len(schema.data)) + schema.data))
-        for c in ids:
-            ch = summary.channels[c]
-            entries = b"".join(_text(k) + _text(v) for k, v in ch.metadata.items())
-            content = struct.pack("<HH", ch.id, ch.schema_id) + _text(ch.topic)
-            content += _text(ch.message_encoding) + struct.pack("<I", len(entries)) + entries
-            f.write(_record(0x04, content))
+        _write_schemas_and_channels(f, summary, ids)
         sequence = np.zeros(t_ns.size, dtype=np.uint32)
         for c in ids:
             sequence[channel == c] = np.arange(counts[c], dtype=np.uint32)
@@ -189,15 +195,7 @@ def tile_mcap(base: Path, out: Path, copies: int) -> None:
                 chunk_indexes.append(_chunk_index(f, part, start, len(packed), len(raw)))
         f.write(_record(0x0F, struct.pack("<I", 0)))
         summary_start = f.tell()
-        for schema in summary.schemas.values():
-            content = struct.pack("<H", schema.id) + _text(schema.name) + _text(schema.encoding)
-            f.write(_record(0x03, content + struct.pack("<I", len(schema.data)) + schema.data))
-        for c in ids:
-            ch = summary.channels[c]
-            entries = b"".join(_text(k) + _text(v) for k, v in ch.metadata.items())
-            content = struct.pack("<HH", ch.id, ch.schema_id) + _text(ch.topic)
-            content += _text(ch.message_encoding) + struct.pack("<I", len(entries)) + entries
-            f.write(_record(0x04, content))
+        _write_schemas_and_channels(f, summary, ids)
         for index in chunk_indexes:
             f.write(index)
         f.write(_record(0x02, struct.pack("<QQI", summary_start, 0, 0)))

@@ -40,8 +40,8 @@ def test_the_version_literal_is_the_installed_one():
     assert trfc.__version__ == __version__ == importlib.metadata.version("trfc")
 
 
-@pytest.mark.parametrize("suffix", [".csv", ".mcap"])
-def test_analyze_imports_no_scipy_subpackage(tmp_path, suffix):
+def _loaded_by_analyze(tmp_path, suffix, modules):
+    """Which of `modules` `trfc analyze` of a short simulated `suffix` log imports."""
     log = tmp_path / f"drive{suffix}"
     trfc_command = str(Path(sys.executable).with_name("trfc"))
     subprocess.run(
@@ -52,7 +52,7 @@ def test_analyze_imports_no_scipy_subpackage(tmp_path, suffix):
     code = (
         "import sys\nfrom trfc.cli.app import app\n"
         "try:\n    app(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
-        f"print('loaded:' + ','.join(m for m in {ANALYZE_HEAVY!r} if m in sys.modules))"
+        f"print('loaded:' + ','.join(m for m in {modules!r} if m in sys.modules))"
     )
     out = subprocess.run(
         [sys.executable, "-c", code, "analyze", str(log), "-o", str(tmp_path / "out")],
@@ -61,7 +61,12 @@ def test_analyze_imports_no_scipy_subpackage(tmp_path, suffix):
         check=True,
     )
     assert (tmp_path / "out" / "summary.json").exists()  # the analysis ran
-    assert out.stdout.strip().endswith("loaded:")
+    return out.stdout.strip().rsplit("loaded:", 1)[1]
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".mcap"])
+def test_analyze_imports_no_scipy_subpackage(tmp_path, suffix):
+    assert _loaded_by_analyze(tmp_path, suffix, ANALYZE_HEAVY) == ""
 
 
 def test_importing_pauses_the_collector_and_freezes_what_exists():
@@ -93,27 +98,8 @@ def test_importing_leaves_a_disabled_collector_disabled():
 
 def test_analyze_of_a_csv_log_imports_no_other_reader(tmp_path):
     """The readers' modules load when a log of their kind is read (`registry.Deferred`)."""
-    log = tmp_path / "drive.csv"
-    trfc_command = str(Path(sys.executable).with_name("trfc"))
-    subprocess.run(
-        [trfc_command, "simulate", str(log), "--scenario", "paper", "--duration", "6"],
-        check=True,
-        capture_output=True,
-    )
     others = ("mcap", "trfc.parsers.mcap_reader", "trfc.parsers.can_reader", "trfc.parsers.dbc")
-    code = (
-        "import sys\nfrom trfc.cli.app import app\n"
-        "try:\n    app(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
-        f"print('loaded:' + ','.join(m for m in {others!r} if m in sys.modules))"
-    )
-    out = subprocess.run(
-        [sys.executable, "-c", code, "analyze", str(log), "-o", str(tmp_path / "out")],
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    assert (tmp_path / "out" / "summary.json").exists()  # the analysis ran
-    assert out.stdout.strip().endswith("loaded:")
+    assert _loaded_by_analyze(tmp_path, ".csv", others) == ""
 
 
 def test_the_command_starts_openblas_with_one_thread(tmp_path):
