@@ -11,6 +11,7 @@ variance of H1, (1 - γ²) |H|² / γ². Then f0 = √a0 / 2π. The interpolated
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,75 +63,179 @@ class WindowSpectra:
     """Peak |H1| over the band's median |H1|, per row [1]."""
 
 
-def spectral_track(
-    u: FloatArray,
-    y: FloatArray,
-    windows: Windows,
-    settings: SubsystemSettings,
-    base_flags: FlagArray,
-) -> tuple[ModeTrack, WindowSpectra]:
-    """Natural frequency per window from the Welch H1 estimate, and the spectra themselves."""
-    nseg = settings.welch_segments
-    nperseg = 2 * windows.length // (nseg + 1)
-    step = nperseg // 2
-    nfft = int(2 ** np.ceil(np.log2(ZERO_PAD * nperseg)))
-    freq = np.asarray(np.fft.rfftfreq(nfft, d=1.0 / settings.rate_hz), dtype=np.float64)
-    lo, hi = settings.band_hz
-    band = (freq >= lo) & (freq <= hi)
-    f_band = freq[band]
-    taper = dsp.hann(nperseg)
-    n = windows.end_s.size
-    f0, std, zeta, quality = (np.full(n, np.nan) for _ in range(4))
-    theta, cov_a = np.full((n, 4), np.nan), np.full((n, 2, 2), np.nan)  # [a1, a0, b1, b0]
-    flags = base_flags.copy()
-    covered = np.flatnonzero(windows.covered)
-    spoiled_windows = windows.spoiled(u, y)
-    # the kept rows, filled chunk by chunk
-    keep = np.unique(np.linspace(0, covered.size - 1, min(KEPT_WINDOWS, covered.size)).astype(int))
-    h_all = np.empty((keep.size, f_band.size), dtype=np.complex128, order="F")
-    c_all = np.empty((keep.size, f_band.size), order="F")
-    peaks, proms = np.empty(keep.size), np.empty(keep.size)
-    for start in range(0, covered.size, CHUNK):
-        idx = covered[start : start + CHUNK]
-        spoiled = spoiled_windows[start : start + CHUNK]
-        flags[idx[spoiled]] |= Flag.GAP
+def kept_rows(covered: int) -> NDArray[np.int64]:
+    """Which of `covered` windows (counted among the covered ones) keep their spectra."""
+    picked = np.linspace(0, covered - 1, min(KEPT_WINDOWS, covered)).astype(int)
+    return np.asarray(np.unique(picked), dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class SpectralChunk:
+    """The spectral method's numbers for `CHUNK` covered windows (fewer in the last chunk)."""
+
+    start_index: NDArray[np.int64]
+    """First sample of each window on the clock."""
+    spoiled: NDArray[np.bool_]
+    """Whether the window misses a sample (flag GAP)."""
+    theta: FloatArray
+    """[a1, a0, b1, b0] per window."""
+    cov_a: FloatArray
+    """Covariance of [a1, a0] per window."""
+    f0_hz: FloatArray
+    """Natural frequency per window [Hz] (before the flags refuse any)."""
+    f0_std_hz: FloatArray
+    """Its uncertainty [Hz]."""
+    zeta: FloatArray
+    """Damping ratio [1]."""
+    quality: FloatArray
+    """Mean coherence over the band [1]."""
+    rows: NDArray[np.int64]
+    """Positions in the chunk of the windows whose spectra follow, ascending."""
+    h1: ComplexArray
+    """H1 of those windows, shape (rows, bins)."""
+    coherence: FloatArray
+    """γ² of those windows, shape (rows, bins)."""
+    peak_hz: FloatArray
+    """Interpolated peak of |H1| of those windows [Hz]."""
+    prominence: FloatArray
+    """Peak over median |H1| of those windows [1]."""
+
+
+class SpectralSetup:
+    """The segments, FFT length and band bins of one subsystem's windows."""
+
+    def __init__(self, settings: SubsystemSettings, length: int) -> None:
+        """For windows of `length` samples on the clock of `settings`."""
+        self.settings = settings
+        self.length = length
+        self.nseg = settings.welch_segments
+        self.nperseg = 2 * length // (self.nseg + 1)
+        self.step = self.nperseg // 2
+        self.nfft = int(2 ** np.ceil(np.log2(ZERO_PAD * self.nperseg)))
+        freq = np.asarray(np.fft.rfftfreq(self.nfft, d=1.0 / settings.rate_hz), dtype=np.float64)
+        lo, hi = settings.band_hz
+        self.band = (freq >= lo) & (freq <= hi)
+        self.f_band = freq[self.band]
+        self.taper = dsp.hann(self.nperseg)
+
+    def chunk(
+        self, u: FloatArray, y: FloatArray, start_index: NDArray[np.int64], rows: NDArray[np.int64]
+    ) -> SpectralChunk:
+        """The numbers of the covered windows starting at `start_index` (ascending).
+
+        Each window's numbers do not depend on the others in the chunk, but numpy's
+        batched products round by the batch: chunks are always `CHUNK` covered windows
+        counted from the first (`spectral_track`), whoever computes them. `rows`: the
+        positions whose spectra are kept.
+        """
+        length = self.length
+        spoiled = Windows(start_index.astype(np.float64), start_index, length).spoiled(u, y)
         # the samples these windows span, gaps set to 0 (not a copy of the whole record)
-        first = int(windows.start_index[idx[0]])
-        last = int(windows.start_index[idx[-1]]) + windows.length
+        first = int(start_index[0])
+        last = int(start_index[-1]) + length
         sxx, syy, sxy = _cross_spectra(
             np.nan_to_num(u[first:last]),
             np.nan_to_num(y[first:last]),
-            windows.start_index[idx] - first,
-            n_segments=(windows.length - nperseg) // step + 1,
-            nperseg=nperseg,
-            step=step,
-            nfft=nfft,
-            taper=taper,
-            band=band,
+            start_index - first,
+            n_segments=(length - self.nperseg) // self.step + 1,
+            nperseg=self.nperseg,
+            step=self.step,
+            nfft=self.nfft,
+            taper=self.taper,
+            band=self.band,
         )
         with np.errstate(invalid="ignore", divide="ignore"):
             # in the column-major layout the band selection gave them before issue 16:
             # numpy's loops over strided and contiguous arrays round differently
             h = np.asfortranarray(sxy / sxx)
             coh = np.asfortranarray(np.abs(sxy) ** 2 / (sxx * syy))
-        peak, prominence = _peak(f_band, np.asarray(np.abs(h), dtype=np.float64))
-        theta[idx], cov_a[idx] = _fit(
-            f_band,
+        peak, prominence = _peak(self.f_band, np.asarray(np.abs(h), dtype=np.float64))
+        theta, cov_a = _fit(
+            self.f_band,
             h,
             np.asarray(coh, dtype=np.float64),
             peak,
-            n_segments=nseg,
-            oversampling=nfft / nperseg,
+            n_segments=self.nseg,
+            oversampling=self.nfft / self.nperseg,
         )
-        a1, a0, cov_a0 = theta[idx, 0], theta[idx, 1], cov_a[idx, 1, 1]
+        # copies, as the whole track's arrays gave them before (contiguous)
+        a1, a0, cov_a0 = theta[:, 0].copy(), theta[:, 1].copy(), cov_a[:, 1, 1].copy()
         freq0, damping = continuous_mode(a1, a0)
         with np.errstate(invalid="ignore", divide="ignore"):
             sd = freq0 * np.sqrt(cov_a0) / (2 * a0)
-        f0[idx], std[idx], zeta[idx], quality[idx] = freq0, sd, damping, _band_mean(coh)
-        lo, hi = np.searchsorted(keep, [start, start + idx.size])
-        mine = keep[lo:hi] - start
-        h_all[lo:hi], c_all[lo:hi] = h[mine], coh[mine]
-        peaks[lo:hi], proms[lo:hi] = peak[mine], prominence[mine]
+        return SpectralChunk(
+            start_index=start_index,
+            spoiled=spoiled,
+            theta=theta,
+            cov_a=cov_a,
+            f0_hz=freq0,
+            f0_std_hz=sd,
+            zeta=damping,
+            quality=_band_mean(coh),
+            rows=rows,
+            h1=h[rows],
+            coherence=coh[rows],
+            peak_hz=peak[rows],
+            prominence=prominence[rows],
+        )
+
+
+def _reusable(
+    chunk: SpectralChunk | None, start_index: NDArray[np.int64], rows: NDArray[np.int64]
+) -> NDArray[np.int64] | None:
+    """Where `rows` sit among `chunk`'s kept rows, if it is these windows' and keeps them."""
+    if chunk is None or not np.array_equal(chunk.start_index, start_index):
+        return None
+    at = np.searchsorted(chunk.rows, rows)
+    if at.size and (at[-1] >= chunk.rows.size or not np.array_equal(chunk.rows[at], rows)):
+        return None
+    return np.asarray(at, dtype=np.int64)
+
+
+def spectral_track(
+    u: FloatArray,
+    y: FloatArray,
+    windows: Windows,
+    settings: SubsystemSettings,
+    base_flags: FlagArray,
+    *,
+    ahead: Sequence[SpectralChunk | None] = (),
+) -> tuple[ModeTrack, WindowSpectra]:
+    """Natural frequency per window from the Welch H1 estimate, and the spectra themselves.
+
+    `ahead` holds chunks computed while the clock was still being read
+    (`identification.overlap`): the k-th is used for the k-th `CHUNK` of covered windows
+    where it is those windows' and holds the spectra of those to keep, and computed anew
+    otherwise. The results do not depend on it.
+    """
+    setup = SpectralSetup(settings, windows.length)
+    f_band = setup.f_band
+    lo, hi = settings.band_hz
+    n = windows.end_s.size
+    f0, std, zeta, quality = (np.full(n, np.nan) for _ in range(4))
+    theta, cov_a = np.full((n, 4), np.nan), np.full((n, 2, 2), np.nan)  # [a1, a0, b1, b0]
+    flags = base_flags.copy()
+    covered = np.flatnonzero(windows.covered)
+    # the kept rows, filled chunk by chunk
+    keep = kept_rows(covered.size)
+    h_all = np.empty((keep.size, f_band.size), dtype=np.complex128, order="F")
+    c_all = np.empty((keep.size, f_band.size), order="F")
+    peaks, proms = np.empty(keep.size), np.empty(keep.size)
+    for number, start in enumerate(range(0, covered.size, CHUNK)):
+        idx = covered[start : start + CHUNK]
+        first, last = np.searchsorted(keep, [start, start + idx.size])
+        mine = keep[first:last] - start
+        part = ahead[number] if number < len(ahead) else None
+        at = _reusable(part, windows.start_index[idx], mine)
+        if part is None or at is None:
+            part = setup.chunk(u, y, windows.start_index[idx], mine)
+            at = np.arange(mine.size)
+        flags[idx[part.spoiled]] |= Flag.GAP
+        theta[idx], cov_a[idx] = part.theta, part.cov_a
+        f0[idx], std[idx], zeta[idx] = part.f0_hz, part.f0_std_hz, part.zeta
+        quality[idx] = part.quality
+        h_all[first:last], c_all[first:last] = part.h1[at], part.coherence[at]
+        peaks[first:last], proms[first:last] = part.peak_hz[at], part.prominence[at]
     fitted = windows.covered & ((flags & Flag.GAP) == 0)
     flags[fitted & ~(quality >= settings.min_coherence)] |= Flag.LOW_COHERENCE
     flags[fitted & ~((f0 >= lo) & (f0 <= hi))] |= Flag.NO_MODE
