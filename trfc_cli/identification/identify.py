@@ -35,7 +35,7 @@ from trfc.identification.settings import (
     WHEEL,
     SubsystemSettings,
 )
-from trfc.identification.spectral import WindowSpectra
+from trfc.identification.spectral import SpectralChunk, WindowSpectra, spectral_track
 from trfc.identification.windows import (
     PrefixStream,
     Windows,
@@ -133,6 +133,7 @@ def identify(
     on_step: Callable[[str], None] | None = None,
     workers: int | None = None,
     clocked: Mapping[str, Clocked] | None = None,
+    ahead: Mapping[str, Sequence[SpectralChunk]] | None = None,
 ) -> Identification:
     """Identify the natural frequency of every subsystem the log has signals for.
 
@@ -142,6 +143,9 @@ def identify(
     `clocked` holds, per subsystem, its signals already on its analysis clock (a long log
     read block by block, `pipeline.blocks`): they are used instead of resampling `data`'s
     signals, which then hold only the first samples of each (for the sample-rate gate).
+    `ahead` holds, per subsystem, the spectral method's window chunks made while that clock
+    was read (`overlap.Ahead`); `spectral_track` checks each is the final windows' and
+    computes anew what is not, so the results do not depend on it.
 
     Raises:
         UsageError: unknown method, or subsystems with different hops.
@@ -169,6 +173,7 @@ def identify(
     if not present:
         return Identification(time_s=np.empty(0), subsystems={}, missing=missing)
     clocked = clocked or {}
+    ahead = ahead or {}
     hop = hops.pop()
     first, last = _check_spans(data, present, hop, clocked)
     times = estimate_times(first, last, hop)
@@ -187,7 +192,7 @@ def identify(
                 missing[s.name] = str(err)
                 warnings.append(f"{s.name}: not identified: {err}")
         runs = {
-            (p.settings.name, name): pool.submit(_run, p, name)
+            (p.settings.name, name): pool.submit(_run, p, name, ahead.get(p.settings.name, ()))
             for p in prepared
             for name in runs_in_order
         }
@@ -333,8 +338,11 @@ def _prepare(
     return _Prepared(settings, u_series, y_series, clock, windows, flags, warnings, delay, gates)
 
 
-def _run(p: _Prepared, name: str) -> MethodRun:
-    """One method on a prepared subsystem."""
+def _run(p: _Prepared, name: str, ahead: Sequence[SpectralChunk] = ()) -> MethodRun:
+    """One method on a prepared subsystem (the spectral one with the chunks made `ahead`)."""
+    if name == "spectral" and ahead:
+        track, spectra = spectral_track(p.u, p.y, p.windows, p.settings, p.flags, ahead=ahead)
+        return MethodRun(track, spectra=spectra)
     return ESTIMATORS[name](
         p.u, p.y, p.windows, p.settings, p.flags, clock_start_s=p.clock.start_s, torque=p.torque
     )

@@ -28,7 +28,9 @@ from trfc.friction.evaluation import Segment, convergence_time, segments, steady
 from trfc.friction.fusion import FusionSettings
 from trfc.identification.identify import ALL_METHODS, Identification, identify
 from trfc.identification.modes import Flag, flag_names
+from trfc.identification.overlap import Ahead
 from trfc.identification.settings import STEERING, WHEEL, SubsystemSettings
+from trfc.identification.spectral import SpectralChunk
 from trfc.parsers.channels import ChannelMap
 from trfc.parsers.clock_blocks import Clocked, NotStreamable
 from trfc.parsers.mcap_ahead import in_calling_thread
@@ -157,13 +159,16 @@ def analyze_log(
     if on_step:
         on_step("reading")
     clocked: dict[str, Clocked] | None = None
+    ahead: dict[str, list[SpectralChunk]] = {}
     if isinstance(log, LogData):
         data, path = log, None
     else:
         path = Path(log)
         # threads=1: not even the MCAP reader's worker thread (`mcap_ahead`)
         with in_calling_thread() if threads == 1 else contextlib.nullcontext():
-            data, clocked = _read(path, channel_map, settings, streaming or Streaming(), threads)
+            data, clocked, ahead = _read(
+                path, channel_map, settings, streaming or Streaming(), threads
+            )
     whole = path is not None and data.partial_read is None
     hashed = path if whole else None
     with ThreadPoolExecutor(max_workers=1) as pool:  # hashlib and reads release the GIL
@@ -175,6 +180,7 @@ def analyze_log(
             on_step=on_step,
             workers=threads,
             clocked=clocked,
+            ahead=ahead if "spectral" in methods else None,
         )
         input_sha256 = digest.result() if digest is not None else None
     if hashed is not None and digest is None:
@@ -211,22 +217,30 @@ def _read(
     settings: AnalysisSettings,
     streaming: Streaming,
     threads: int | None = None,
-) -> tuple[LogData, dict[str, Clocked] | None]:
-    """The log, and its analysis clocks when read block by block (a long CSV log)."""
+) -> tuple[LogData, dict[str, Clocked] | None, dict[str, list[SpectralChunk]]]:
+    """The log, and when read block by block (a long log) its analysis clocks.
+
+    Meanwhile (unless `threads` is 1) a thread makes the spectral method's window chunks
+    as each clock fills (`overlap.Ahead`), returned last.
+    """
     if streaming.applies(path, channel_map):
+        ahead = Ahead(settings.steering.hop_s) if threads != 1 else None
         try:
-            return read_clocked(
-                path,
-                subsystems=(settings.steering, settings.wheel),
-                channel_map=channel_map,
-                time_column=settings.options.get("time_column"),
-                time_unit=settings.options.get("time_unit"),
-                streaming=streaming,
-                workers=threads,
-            )
+            with ahead.running() if ahead else contextlib.nullcontext():
+                data, clocked = read_clocked(
+                    path,
+                    subsystems=(settings.steering, settings.wheel),
+                    channel_map=channel_map,
+                    time_column=settings.options.get("time_column"),
+                    time_unit=settings.options.get("time_unit"),
+                    streaming=streaming,
+                    workers=threads,
+                    on_clock=ahead.offer if ahead else None,
+                )
+            return data, clocked, ahead.spectral() if ahead else {}
         except (NotStreamable, TrfcError):  # e.g. the latency search refusing the first rows
             pass  # read in one pass, which says what is wrong with the log (if anything)
-    return read_log(path, channel_map=channel_map, **settings.options), None
+    return read_log(path, channel_map=channel_map, **settings.options), None, {}
 
 
 def reference_at(log: LogData, time_s: np.ndarray) -> np.ndarray | None:

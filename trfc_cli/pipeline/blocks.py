@@ -23,7 +23,7 @@ one pass (their readers decode whole files).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, TypeAlias
@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, TypeAlias
 import numpy as np
 from numpy.typing import NDArray
 from trfc.identification.latency import SEARCH_SPAN_S, estimate_delay
+from trfc.identification.overlap import ClockProgress
 from trfc.identification.settings import SubsystemSettings
 from trfc.parsers.channels import ChannelMap
 from trfc.parsers.clock_blocks import (
@@ -131,11 +132,14 @@ def read_clocked(
     time_unit: str | None = None,
     streaming: Streaming | None = None,
     workers: int | None = None,
+    on_clock: Callable[[list[ClockProgress]], None] | None = None,
 ) -> tuple[LogData, dict[str, Clocked]]:
     """Read the CSV or MCAP log `path` block by block onto each subsystem's analysis clock.
 
     `workers` threads parse the file ahead of the resampling (`csv_blocks.frames`; default:
-    one per core; 1 parses in the calling thread).
+    one per core; 1 parses in the calling thread). `on_clock` is told after every block
+    how far each clock is (`identification.overlap.Ahead.offer`: identification work that
+    starts while the read goes on).
 
     Returns the log (its signals only in part: see the module docstring) and, per subsystem
     whose input and output it has, the signals on its clock, for `identify.identify`.
@@ -180,8 +184,10 @@ def read_clocked(
             streams = _streams(kept, reader, present, block_s)
             _feed(streams, held, until)
             held = []
-            continue
-        _feed(streams, [block], until)
+        else:
+            _feed(streams, [block], until)
+        if on_clock is not None:
+            on_clock(_progress(streams, kept, reader, present))
     for name in resampled:  # their period is the time column's: a value in every row
         if name not in reader.full:
             raise NotStreamable(f"{name} has empty cells")
@@ -275,6 +281,26 @@ def _streams(
             block_s=block_s,
             periods=periods,
             capacity=math.floor(span * s.rate_hz + 1e-9) + 2,
+        )
+    return out
+
+
+def _progress(
+    streams: dict[str, ClockStream], kept: _Kept, reader: Reader, present: list[SubsystemSettings]
+) -> list[ClockProgress]:
+    """How far each clock is, with its final length predicted from the first pass."""
+    ends = [n for s in present for n in (s.input_signal, s.output_signal)]
+    first = min(kept.extents[n][0] for n in ends)  # as identify's estimate times start
+    last = first + _span(reader)  # every signal taken to end with the log
+    out = []
+    for s in present:
+        stream = streams[s.name]
+        if stream.done == 0 or not stream.arrays:
+            continue
+        end = min(last + stream.signals[n].shift_s for n in _resampled(s, reader))
+        samples = math.floor((end - stream.start_s) * s.rate_hz + 1e-9) + 1
+        out.append(
+            ClockProgress(s, stream.arrays, stream.done, stream.start_s, first, last, samples)
         )
     return out
 
