@@ -24,7 +24,9 @@
    in seconds by `benchmarks.long_logs` and kept in --keep's folder), against 1000x real
    time; a CSV from 256 MiB on (--minutes 60) is read block by block, and then also with
    the block reader's parse serial (the code before) and each stage alone. Target lines:
-   the first table of section 5 (``x real time`` >= 1000, ``wall / target time`` <= 1).
+   the first table of section 5 (``x real time`` >= 1000, ``wall / target time`` <= 1);
+   the overlap of reading and identifying (`identification.overlap`): the lines
+   "overlapped against serial, same run" under it, and the table "What the overlap moves".
 
 The machine is shared: each section prints the load average it ran under; the times are
 medians, and only the ratios measured in the same run mean much.
@@ -65,6 +67,7 @@ from trfc.parsers.csv_blocks import CsvBlocks
 from trfc.parsers.mcap_reader import read_mcap
 from trfc.parsers.mcap_select import read_summary
 from trfc.parsers.series import LogData, TimeSeries
+from trfc.pipeline import analyze as analyze_module
 from trfc.pipeline.analyze import analyze_log
 from trfc.pipeline.blocks import Streaming, read_clocked
 from trfc.simulation.writers import write_drive
@@ -673,13 +676,22 @@ def bench_pipeline(tmp: Path, minutes: int, repeats: int) -> None:
         with serial_parse():
             return analyze_log(paths["CSV"])
 
+    def serial(path: Path) -> object:
+        with no_overlap():
+            return analyze_log(path)
+
     runs: dict[str, Callable[[], object]] = {
         "CSV, serial parse (before)": before,
         "CSV": lambda: analyze_log(paths["CSV"]),
+        "CSV, no overlap (before)": lambda: serial(paths["CSV"]),
         "ROS 2 MCAP": lambda: analyze_log(paths["ROS 2 MCAP"]),
+        "ROS 2 MCAP, no overlap (before)": lambda: serial(paths["ROS 2 MCAP"]),
     }
     if not streamed:
         del runs["CSV, serial parse (before)"]  # one pass: pandas' own threads, as before
+        del runs["CSV, no overlap (before)"]
+    if not Streaming().applies(paths["ROS 2 MCAP"], None):
+        del runs["ROS 2 MCAP, no overlap (before)"]
     t, cpu = medians_cpu(runs, repeats)
     duration = 60 * minutes
     target = duration / 1000
@@ -693,11 +705,22 @@ def bench_pipeline(tmp: Path, minutes: int, repeats: int) -> None:
             f"| {kind} | {t[kind]:.2f} | {cpu[kind]:.2f} | {factor:.0f} | {factor / 1000:.2f} "
             f"| {t[kind] / target:.2f} |"
         )
+    for kind in ("CSV", "ROS 2 MCAP"):
+        if f"{kind}, no overlap (before)" in runs:
+            base = f"{kind}, no overlap (before)"
+            print(
+                f"\n{kind} overlapped against serial, same run: wall {t[kind] / t[base]:.2f}x, "
+                f"CPU {cpu[kind] / cpu[base]:.2f}x"
+            )
     if streamed:
         table = analyze_log(paths["CSV"]).table
         same = table.equals(before().table)
         print(f"\nCSV results (table) bit-identical with the serial parse: {same}")
+        same = table.equals(serial(paths["CSV"]).table)
+        print(f"CSV results (table) bit-identical without the overlap: {same}")
     print()
+    if streamed:
+        _overlap_stages(paths["CSV"], repeats)
     if streamed:
         _streamed_stages(paths["CSV"], repeats)
     mcap = paths["ROS 2 MCAP"]
@@ -709,6 +732,58 @@ def bench_pipeline(tmp: Path, minutes: int, repeats: int) -> None:
         repeats,
     )
     _stages(paths, repeats)
+
+
+def no_overlap():
+    """analyze as before the overlap: nothing identified until the read ends."""
+    return _patched(analyze_module, "Ahead", lambda _hop_s: None)
+
+
+def _overlap_stages(path: Path, repeats: int) -> None:
+    """What the overlap moves: identify after the read, with the chunks made ahead or not."""
+    from trfc.identification.overlap import Ahead
+    from trfc.identification.settings import STEERING, WHEEL
+
+    subsystems = (STEERING, WHEEL)
+
+    def read(ahead: Ahead | None):
+        with ahead.running() if ahead else contextlib.nullcontext():
+            return read_clocked(
+                path, subsystems=subsystems, on_clock=ahead.offer if ahead else None
+            )
+
+    ahead = Ahead(STEERING.hop_s)
+    data, clocks = read(ahead)
+    made = ahead.spectral()
+    stages: dict[str, Callable[[], object]] = {
+        "read_clocked (before)": lambda: read(None),
+        "read_clocked + spectral chunks on a thread": lambda: read(Ahead(STEERING.hop_s)),
+        "identify after the read (before)": lambda: identify_module.identify(
+            data, subsystems=subsystems, methods=DEFAULT_METHODS, clocked=clocks
+        ),
+        "identify after the read, chunks made ahead": lambda: identify_module.identify(
+            data, subsystems=subsystems, methods=DEFAULT_METHODS, clocked=clocks, ahead=made
+        ),
+    }
+    t, cpu = medians_cpu(stages, repeats)
+    print(f"What the overlap moves (CSV, each alone; {load()}):\n")
+    print("| stage | wall [s] | CPU [s] |")
+    print("|---|---|---|")
+    for name in stages:
+        print(f"| {name} | {t[name]:.2f} | {cpu[name]:.2f} |")
+    counts = ", ".join(f"{name} {len(chunks)}" for name, chunks in made.items())
+    print(f"\nspectral chunks made while reading: {counts} (of {_chunk_counts(data, clocks)})\n")
+
+
+def _chunk_counts(data: LogData, clocks: dict) -> str:
+    """The spectral chunks each subsystem has in all."""
+    from trfc.identification import spectral
+
+    result = identify_module.identify(data, methods=("spectral",), clocked=clocks)
+    return ", ".join(
+        f"{name} {-(-int(np.sum((sub.tracks['spectral'].flags & 1) == 0)) // spectral.CHUNK)}"
+        for name, sub in result.subsystems.items()
+    )
 
 
 def medians_cpu(
