@@ -76,13 +76,15 @@ from trfc.identification.settings import STEERING, WHEEL
 from trfc.parsers.series import LogData, TimeSeries
 from trfc.pipeline.analyze import AnalysisSettings, reference_at, results_table
 from trfc.pipeline.calibrate import _points
-from trfc.simulation.effects import EFFECTS, draw_effects
+from trfc.simulation.effects import EFFECTS, Curves, draw_effects
 from trfc.simulation.scenarios import MuStep
 from trfc.simulation.simulate import SimulatedDrive, SimulationSettings, simulate_drive
 from trfc.simulation.vehicle import PRESETS
 
 VEHICLES = ("paper", "light-damping", "suv")
 PROFILE = ((0.0, 0.8), (12.0, 0.2), (24.0, 0.5))
+"""The analyzed drive's μ profile: the nominal step times, moved onto straights (`place_steps`)
+except in the "steps inside curves" case, which keeps them."""
 DURATION_S = 36.0
 CAL_DURATION_S = 20.0
 ESTIMATORS = {"lateral": "lateral", "longitudinal": "longitudinal", "fused": "fused"}
@@ -99,6 +101,48 @@ DROPOUT_WINDOW_S = {
     "fused": WHEEL.window_s,
 }
 """Dropout recovery target: one window of the estimator's subsystem [s]."""
+CONVERGENCE_TARGET_S = 2.0
+"""Issue #11: every estimator within 0.1 of the new μ this long after each step [s]."""
+STEP_LEAD_S = 1.0
+"""A placed step lies on a straight at least this long after the preceding curve's exit [s]."""
+STEP_FOLLOW_S = CONVERGENCE_TARGET_S + STEERING.window_s + 1.0
+"""Straight after a placed step, and the least time between two steps: the convergence
+target, the longest window (the steering's) and 1 s [s]."""
+PLACEMENTS = ("straights", "nominal")
+"""Where the steps go: moved onto straights (the targets), or kept at the nominal times
+(the "steps inside curves" case, not a target)."""
+
+
+def place_steps(
+    curves: Curves | None, nominal: tuple[float, ...], duration_s: float
+) -> tuple[float, ...]:
+    """Each nominal step time moved to the nearest time on a straight (ties: the earlier).
+
+    A placed step has `STEP_LEAD_S` of straight before it and `STEP_FOLLOW_S` after it (the
+    drive's end counts as the end of a straight), and lies `STEP_FOLLOW_S` after the step
+    before it (the first: after the drive's start) at least, so that every estimator can be
+    read on a straight after every step, as in the paper's test. The curves are those drawn
+    for the drive, so the same seed gives the same times.
+
+    Raises:
+        ValueError: no such time is left for a step.
+    """
+    stretches = curves.straights(duration_s) if curves is not None else ((0.0, duration_s),)
+    placed: list[float] = []
+    earliest = STEP_FOLLOW_S
+    for step in nominal:
+        spans = [(max(a + STEP_LEAD_S, earliest), b - STEP_FOLLOW_S) for a, b in stretches]
+        options = sorted(
+            (abs(t - step), t) for t in (min(max(step, lo), hi) for lo, hi in spans if lo <= hi)
+        )
+        if not options:
+            raise ValueError(
+                f"no straight of {STEP_LEAD_S + STEP_FOLLOW_S:g} s left for the step at "
+                f"{step:g} s after {earliest:g} s (straights {stretches})"
+            )
+        placed.append(options[0][1])
+        earliest = placed[-1] + STEP_FOLLOW_S
+    return tuple(placed)
 
 
 def _reach_s(settings) -> float:
@@ -106,8 +150,20 @@ def _reach_s(settings) -> float:
     return settings.window_s + SETTLING_TIME_CONSTANTS / (2 * math.pi * settings.ct_prefilter_hz)
 
 
-def _simulate(vehicle: str, profile, duration: float, effects: tuple[str, ...], seed: int):
+def _simulate(
+    vehicle: str,
+    profile,
+    duration: float,
+    effects: tuple[str, ...],
+    seed: int,
+    *,
+    on_straights: bool = False,
+):
+    """The drive; `on_straights`: its steps moved by `place_steps` onto the drawn curves' straights."""
     fx = draw_effects(effects, seed=seed, duration_s=duration)
+    if on_straights:
+        times = place_steps(fx.curves, tuple(t for t, _ in profile[1:]), duration)
+        profile = (profile[0], *((t, m) for t, (_, m) in zip(times, profile[1:], strict=True)))
     settings = SimulationSettings(
         profile=tuple(MuStep(t, m) for t, m in profile),
         duration_s=duration,
@@ -205,7 +261,14 @@ def _calibrate(drives: dict[str, SimulatedDrive], settings: AnalysisSettings) ->
     return Calibration(lateral=fitted["steering"], longitudinal=fitted["wheel"], source="bench")
 
 
-def run_one(vehicle: str, effects: tuple[str, ...], seed: int, settings: AnalysisSettings) -> dict:
+def run_one(
+    vehicle: str,
+    effects: tuple[str, ...],
+    seed: int,
+    settings: AnalysisSettings,
+    steps: str = "straights",
+) -> dict:
+    """One drive's row values; `steps`: one of `PLACEMENTS`."""
     snow = _simulate(vehicle, ((0.0, 0.2),), CAL_DURATION_S, effects, seed + 1)
     cement = _simulate(vehicle, ((0.0, 0.8),), CAL_DURATION_S, effects, seed + 2)
     calibration = _calibrate({"snow": snow, "cement": cement}, settings)
@@ -222,7 +285,9 @@ def run_one(vehicle: str, effects: tuple[str, ...], seed: int, settings: Analysi
             sim = drives[point.log]
             truth = float(np.median(_true_at(sim, np.linspace(2, CAL_DURATION_S, 50), attr)))
             cal_err = max(cal_err, abs(point.f0_hz / truth - 1))
-    drive = _simulate(vehicle, PROFILE, DURATION_S, effects, seed)
+    drive = _simulate(
+        vehicle, PROFILE, DURATION_S, effects, seed, on_straights=steps == "straights"
+    )
     log = _log(drive, "drive")
     identification = identify(log, subsystems=(settings.steering, settings.wheel), methods=("ct",))
     mu = friction(identification, calibration, method="ct", fusion=settings.fusion)
@@ -314,18 +379,21 @@ def _worst_of(values: list[float]) -> float:
     return max(values)
 
 
+def _nominal() -> str:
+    """The nominal step times of `PROFILE`, "12 / 24"."""
+    return " / ".join(f"{t:g}" for t, _ in PROFILE[1:])
+
+
 def _seed(k: int) -> int:
     """The drive seed of the k-th seed of a run."""
     return 100 + 17 * k
 
 
-def _run(job: tuple[str, tuple[str, ...], int, AnalysisSettings]) -> dict:
+def _run(job: tuple) -> dict:
     return run_one(*job)
 
 
-def run_all(
-    jobs: dict[tuple, tuple[str, tuple[str, ...], int, AnalysisSettings]], workers: int
-) -> dict:
+def run_all(jobs: dict[tuple, tuple], workers: int) -> dict:
     """`run_one` for every job, in a pool of `workers` processes (1: in this one)."""
     if workers <= 1:
         return {key: _run(job) for key, job in jobs.items()}
@@ -383,14 +451,26 @@ def _runs(results: dict, case, vehicles_list) -> list[dict]:
     return [r for (c, v, _), r in results.items() if c == case and v in vehicles_list]
 
 
-def table(results: dict, cases, vehicles_list, how: str = "worst") -> None:
-    """One row per case; per column lateral / longitudinal / fused, the `how` over runs."""
-    head = "| effects | f0 err steer / wheel [%] | cal f0 err [%] |"
-    head += "".join(f" {name}: lat / lon / fused |" for name, _, _ in COLUMNS)
-    print(head)
-    print("|---|---|---|" + "---|" * len(COLUMNS))
+def table(
+    results: dict,
+    cases,
+    vehicles_list,
+    how: str = "worst",
+    *,
+    all_label: str = "all",
+    header: bool = True,
+) -> None:
+    """One row per case; per column lateral / longitudinal / fused, the `how` over runs.
+
+    The case of all effects is labelled `all_label`; `header`: print the table's head first.
+    """
+    if header:
+        head = "| effects | f0 err steer / wheel [%] | cal f0 err [%] |"
+        head += "".join(f" {name}: lat / lon / fused |" for name, _, _ in COLUMNS)
+        print(head)
+        print("|---|---|---|" + "---|" * len(COLUMNS))
     for case in cases:
-        label = "all" if len(case) > 1 else case[0]
+        label = all_label if len(case) > 1 else case[0]
         runs = _runs(results, case, vehicles_list)
         if not runs:
             continue
@@ -418,6 +498,7 @@ def step_table(results: dict, case, vehicles_list) -> None:
     print("|---|---|---|---|---|---|---|")
     inside = straight = 0
     on_straights: list[float] = []
+    in_curves: dict[str, list[list[float]]] = {"step": [], "end": []}
     for (c, vehicle, k), run in results.items():
         if c != case or vehicle not in vehicles_list:
             continue
@@ -430,6 +511,9 @@ def step_table(results: dict, case, vehicles_list) -> None:
             straight += not in_curve
             if not in_curve:
                 on_straights += conv
+            else:
+                in_curves["step"].append(conv)
+                in_curves["end"].append([max(v, 0.0) if not math.isnan(v) else v for v in after])
             print(
                 f"| {vehicle} | {_seed(k)} | {step['step_s']:.2f} | {step['ay']:.2f} "
                 f"| {_fmt(left, digits=2) if in_curve else 'straight'} "
@@ -444,6 +528,19 @@ def step_table(results: dict, case, vehicles_list) -> None:
         f"above |ay| {CURVE_AY_MPS2:g} m/s² by design, `identification.settings`); the worst "
         f"convergence of any estimator after the steps on a straight: {shown}"
     )
+    if inside:
+        worst_in = {
+            how: " / ".join(
+                _fmt(_worst_of([row[k] for row in rows]), digits=2, never="never")
+                for k in range(len(ESTIMATORS))
+            )
+            for how, rows in in_curves.items()
+        }
+        print(
+            f"The worst of the {inside} steps in a curve, lat / lon / fused (not a target: a "
+            f"linear-range estimator refuses there by design): from the step {worst_in['step']} "
+            f"s, after the curve's end {worst_in['end']} s"
+        )
 
 
 def targets(results: dict, cases, vehicles_list) -> list[tuple[str, float, str, bool]]:
@@ -495,11 +592,21 @@ def targets(results: dict, cases, vehicles_list) -> list[tuple[str, float, str, 
     return out
 
 
-def print_targets(results: dict, cases, vehicles_list) -> None:
-    print("\nTargets (issue #11; worst over vehicles and seeds):\n")
+def print_targets(results: dict, cases, vehicles_list, in_curves: dict | None = None) -> None:
+    """The targets' lines; then, from `in_curves` (the steps kept at their nominal times,
+    all effects), the worst convergence, marked as not a target."""
+    print("\nTargets (issue #11; worst over vehicles and seeds; steps on straights):\n")
     for name, value, limit, met in targets(results, cases, vehicles_list):
         shown = f"{value:.3g}" if np.isfinite(value) else "never"
         print(f"- {name}: {shown} (target {limit}) {'met' if met else 'NOT met'}")
+    runs = _runs(in_curves or {}, EFFECTS, vehicles_list)
+    if not runs:
+        return
+    print(f"\nNot a target: steps at the nominal {_nominal()} s, in curves or not (all effects):\n")
+    for key, how in (("conv", "from the step"), ("seen", "from straight")):
+        values = [_stat([r[e][key] for r in runs], "worst") for e in ESTIMATORS]
+        shown = " / ".join(_fmt(v, digits=2, never="never") for v in values)
+        print(f"- convergence {how} [s], lat / lon / fused: {shown}")
 
 
 def variants() -> dict[str, AnalysisSettings]:
@@ -562,9 +669,24 @@ def main(argv: list[str] | None = None) -> int:
         for vehicle in vehicles
         for k in range(seeds)
     }
+    # the "steps inside curves" case: all effects with the steps at their nominal times
+    nominal = {
+        (EFFECTS, vehicle, k): (vehicle, EFFECTS, _seed(k), settings, "nominal")
+        for vehicle in vehicles
+        for k in range(seeds)
+        if EFFECTS in cases
+    }
     started = time.perf_counter()
-    results = run_all(jobs, args.jobs)
+    both = run_all(
+        {
+            **{("straights", *k): j for k, j in jobs.items()},
+            **{("nominal", *k): j for k, j in nominal.items()},
+        },
+        args.jobs,
+    )
     elapsed = time.perf_counter() - started
+    results = {k[1:]: r for k, r in both.items() if k[0] == "straights"}
+    in_curves = {k[1:]: r for k, r in both.items() if k[0] == "nominal"}
     size = f"{len(vehicles)} vehicles × {seeds} seeds"
     print(f"\n## Realistic drives: worst over {size}\n")
     table(results, cases, vehicles)
@@ -575,10 +697,29 @@ def main(argv: list[str] | None = None) -> int:
             print(f"\n### {v} (worst over {seeds} seeds)\n")
             table(results, cases, (v,))
     if EFFECTS in cases:
-        print(f"\n## Steps with all effects on, per drive ({size})\n")
+        print(f"\n## Steps with all effects on, placed on straights, per drive ({size})\n")
         step_table(results, EFFECTS, vehicles)
-    print_targets(results, cases, vehicles)
-    print(f"\n{len(jobs)} drives in {elapsed:.0f} s with {args.jobs} worker(s)")
+        print(
+            f"\n## Steps inside curves (not a target): all effects, steps at the nominal "
+            f"{_nominal()} s ({size})\n\nA step inside a curve beyond the linear tire range "
+            "cannot be read by a linear-range estimator without a confidently wrong μ: the "
+            "curve gates refuse the estimates there by design, and they converge after the "
+            "curve's end.\n"
+        )
+        table(in_curves, (EFFECTS,), vehicles, all_label="all, nominal steps (worst)")
+        table(
+            in_curves,
+            (EFFECTS,),
+            vehicles,
+            how="median",
+            all_label="all, nominal steps (median)",
+            header=False,
+        )
+        print()
+        step_table(in_curves, EFFECTS, vehicles)
+    print_targets(results, cases, vehicles, in_curves)
+    drives = len(jobs) + len(nominal)
+    print(f"\n{drives} drives in {elapsed:.0f} s with {args.jobs} worker(s)")
     return 0
 
 

@@ -109,6 +109,11 @@ class Curve:
     sign: float
     """+1 left, -1 right."""
 
+    @property
+    def end_s(self) -> float:
+        """Curve exit ends [s]."""
+        return self.start_s + 2 * self.ramp_s + self.hold_s
+
 
 @dataclass(frozen=True)
 class Curves:
@@ -132,6 +137,22 @@ class Curves:
             shape = np.clip(np.minimum(t, 2 * c.ramp_s + c.hold_s - t) / c.ramp_s, 0.0, 1.0)
             out += c.sign * c.utilisation * shape
         return out
+
+    def straights(self, duration_s: float) -> tuple[tuple[float, float], ...]:
+        """The stretches (start, end) of [0, `duration_s`] outside every curve [s].
+
+        The curvature and so the lateral acceleration is zero there; a curve's stretch runs
+        from its entry's start to its exit's end. Empty stretches are left out.
+        """
+        out: list[tuple[float, float]] = []
+        start = 0.0
+        for c in self.curves:
+            if c.start_s > start:
+                out.append((start, min(c.start_s, duration_s)))
+            start = max(start, c.end_s)
+        if start < duration_s:
+            out.append((start, duration_s))
+        return tuple((a, b) for a, b in out if b > a)
 
 
 def aligning_factor(utilisation: FloatArray) -> FloatArray:

@@ -126,6 +126,24 @@ def test_draws_are_seeded_within_their_ranges_and_independent():
     assert a.speed.speed(t).min() >= 8.0 and a.speed.speed(t).max() <= 30.0
 
 
+def test_straights_are_the_stretches_without_curvature():
+    curves = Curves(
+        (Curve(2.0, 1.0, 2.0, 0.3, 1.0), Curve(10.0, 0.5, 1.0, 0.2, -1.0))  # 2-6 s, 10-12 s
+    )
+    assert curves.straights(14.0) == ((0.0, 2.0), (6.0, 10.0), (12.0, 14.0))
+    assert curves.straights(11.0) == ((0.0, 2.0), (6.0, 10.0))  # the drive ends in a curve
+    assert curves.straights(5.0) == ((0.0, 2.0),)
+    assert Curves(()).straights(8.0) == ((0.0, 8.0),)
+    # the utilisation is zero on every straight and not zero anywhere strictly inside a curve
+    t = np.linspace(0.0, 14.0, 14001)
+    on = np.zeros(t.size, dtype=bool)
+    for a, b in curves.straights(14.0):
+        on |= (t >= a) & (t <= b)
+    u = np.abs(curves.utilisation(t))
+    assert np.all(u[on] == 0.0)
+    assert np.all(u[~on] > 0.0)
+
+
 def test_unknown_effect_and_too_slow_a_profile_are_refused():
     with pytest.raises(UsageError, match="unknown effect 'rain'; use one of speed-ramp"):
         draw_effects(["rain"], seed=0, duration_s=10.0)
