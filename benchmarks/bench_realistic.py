@@ -118,7 +118,7 @@ DROPOUT_WINDOW_S = {
 CONVERGENCE_TARGET_S = 2.0
 """Issue #11: every estimator within 0.1 of the new μ this long after each step [s]."""
 STEP_LEAD_S = 1.0
-"""A placed step lies on a straight at least this long after the preceding curve's exit [s]."""
+"""Straight before a placed step: at least this long after the preceding curve's exit [s]."""
 STEP_FOLLOW_S = CONVERGENCE_TARGET_S + STEERING.window_s + 1.0
 """Straight after a placed step, and the least time between two steps: the convergence
 target, the longest window (the steering's) and 1 s [s]."""
@@ -283,6 +283,8 @@ def run_one(
     steps: str = "straights",
 ) -> dict:
     """One drive's row values; `steps`: one of `PLACEMENTS`."""
+    if steps not in PLACEMENTS:
+        raise ValueError(f"steps {steps!r}: use one of {', '.join(PLACEMENTS)}")
     snow = _simulate(vehicle, ((0.0, 0.2),), CAL_DURATION_S, effects, seed + 1)
     cement = _simulate(vehicle, ((0.0, 0.8),), CAL_DURATION_S, effects, seed + 2)
     calibration = _calibrate({"snow": snow, "cement": cement}, settings)

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from trfc.pipeline.analyze import AnalysisSettings
 from trfc.simulation.effects import EFFECTS, Curve, Curves, RealisticEffects, draw_effects
 from trfc.simulation.scenarios import MuStep
 from trfc.simulation.simulate import SimulationSettings, simulate_drive
@@ -20,6 +21,7 @@ from benchmarks.bench_realistic import (
     _simulate,
     _straight_for,
     place_steps,
+    run_one,
     step_table,
 )
 
@@ -138,3 +140,8 @@ def test_without_curves_the_steps_stay_and_without_a_straight_they_are_refused()
     busy = Curves((Curve(3.0, 2.0, 26.0, 0.3, 1.0),))  # 3-33 s: no straight of 6 s after 5 s
     with pytest.raises(ValueError, match="no straight of 6 s left for the step at 12 s after 5 s"):
         place_steps(busy, NOMINAL, DURATION_S)
+
+
+def test_an_unknown_step_placement_is_refused():
+    with pytest.raises(ValueError, match="steps 'anywhere': use one of straights, nominal"):
+        run_one("paper", ("curves",), 100, AnalysisSettings(), "anywhere")
