@@ -261,7 +261,8 @@ RANGES: dict[str, str] = {
     "speed kept in 8-30 m/s",
     "driver-torque": "0.1-0.3 N m RMS below 0.3-0.8 Hz, hands on for 2-6 s stretches, "
     "about half the time",
-    "curves": "one curve per 10-15 s, 1-2 s entry/exit, 2-4 s held, utilisation 0.15-0.45",
+    "curves": "a curve every 10-18 s (1-2 s entry/exit, 2-4 s held, then 6-10 s of "
+    "straight), utilisation 0.15-0.45",
     "eps": "damping Kd 0.05-0.15 A/(rad/s), assist 1-3 times the driver's torque, "
     "dither 0.08-0.15 A RMS in 0.5-8 Hz, EPS speed noise 0.005-0.02 rad/s",
     "roughness": "1-4 N m RMS below 20-60 Hz",
