@@ -22,8 +22,8 @@ from viser import uplot
 
 FloatArray = NDArray[np.float64]
 
-CHART_COLUMNS = 600
-"""Bins of the time charts: about the pixel columns of their plot area (the panel is 620 px).
+CHART_COLUMNS = 480
+"""Bins of the time charts: about the pixel columns of their plot area (the panel is 540 px).
 Each bin is drawn as its lowest and highest value, so no peak between samples is lost."""
 CALIBRATION_POINTS = 1500
 """This log's windows drawn on the calibration chart, evenly spread (a cloud: more add nothing)."""
@@ -148,6 +148,16 @@ def _column(table: pd.DataFrame, name: str) -> FloatArray:
     return np.asarray(table[name].to_numpy(dtype=float), dtype=np.float64)
 
 
+def time_scale(time_s: FloatArray) -> uplot.Scale:
+    """The time axis of the charts over time: from the log's start (0 s) to its last window.
+
+    (uPlot's own range would start at the first window's end, with no 0 tick.)
+    """
+    finite = time_s[np.isfinite(time_s)]
+    end = float(finite.max()) if finite.size else 1.0
+    return uplot.Scale(time=False, range=(0.0, max(end, 1e-6)))
+
+
 def mu_chart(results: Results, rows: Columns, index: int, compare: Results | None) -> Chart:
     """μ over time: per subsystem, fused, eq. 26, reference, a compared folder, the selection."""
     t = results.table
@@ -180,7 +190,7 @@ def mu_chart(results: Results, rows: Columns, index: int, compare: Results | Non
         tuple(data),
         tuple(series),
         "μ [1] against time [s]",
-        scales={"x": uplot.Scale(time=False), "y": uplot.Scale(range=(0.0, 1.3))},
+        scales={"x": time_scale(all_times), "y": uplot.Scale(range=(0.0, 1.3))},
         axes=(uplot.Axis(label="time [s]"), uplot.Axis(label="μ [1]")),
     )
 
@@ -213,7 +223,7 @@ def f0_chart(results: Results, name: str, rows: Columns, index: int) -> Chart | 
         tuple(data),
         tuple(series),
         f"{name} f0 [Hz] against time [s] (dots: refused windows)",
-        scales={"x": uplot.Scale(time=False), "y": uplot.Scale(range=(lo, hi))},
+        scales={"x": time_scale(_column(t, "time_s")), "y": uplot.Scale(range=(lo, hi))},
         axes=(uplot.Axis(label="time [s]"), uplot.Axis(label="f0 [Hz]")),
     )
 

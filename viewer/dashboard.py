@@ -43,10 +43,11 @@ CURSOR_DELAY_S = 0.3
 """Quiet time after the last selector move before the time charts' cursors and the 3D
 highlight follow [s]: stepping through windows shows each at once, and these (325 kB of
 chart data on 1-hour results, a 3D frame) come once the stepping stops."""
-MAIN_WIDTH = 380
+MAIN_WIDTH = 320
 """Width of the control panel [px]."""
-CHARTS_WIDTH = 620
-"""Width of the charts panel [px]: with the control panel, 1000 of 1280 px."""
+CHARTS_WIDTH = 540
+"""Width of the charts panel [px]: with the control panel, 860 of 1280 px, leaving the 3D
+view 420 px (a third; it was 272 px with 380 + 620, too narrow to read the waterfalls)."""
 HEIGHTS = {
     "magnitude": 230,
     "phase": 170,
@@ -56,12 +57,15 @@ HEIGHTS = {
     "calibration": 300,
 }
 """Chart heights [px]."""
+CHART_PADDING = (12, 24, 0, 0)
+"""uPlot's padding around each chart, top, right, bottom, left [px]: viser's default has
+none at the top, where the top y tick's label (centred on its tick) was cut in half."""
 _PARALLEL = 1e-9
 """A click ray this close to parallel with the waterfalls' floor misses it."""
 VIEW_FOV_RAD = 0.55
 """Vertical field of view of the 3D view (31.5°; viser's default 75° from this close tilts
 the waterfalls' edges and relief by the perspective) [rad]."""
-NARROWEST_VIEW = 0.34
+NARROWEST_VIEW = 0.525
 """Width over height of the 3D view at 1280 x 800 with both panels docked."""
 FRAMED_ASPECT = 0.02
 """A view's aspect this close to the one framed is left as it is."""
@@ -86,6 +90,7 @@ def _add_chart(gui: viser.GuiApi, chart: Chart, height: int) -> viser.GuiUplotHa
         bands=chart.bands or None,
         cursor={"sync": {"key": chart.sync}} if chart.sync else None,
         height=height,
+        padding=CHART_PADDING,
     )
 
 
@@ -447,7 +452,7 @@ class Dashboard:
         self.view_centre, self.view_extent = scene.framing(len(waterfalls))
         self.server.initial_camera.fov = VIEW_FOV_RAD
         self.server.initial_camera.look_at = self.view_centre
-        # framed for the narrowest view the layout leaves (272 x 800 px at 1280 x 800); each
+        # framed for the narrowest view the layout leaves (420 x 800 px at 1280 x 800); each
         # client is framed again for its own view once it reports its size (`Session`)
         self.server.initial_camera.position = self.camera_position(NARROWEST_VIEW)
         return waterfalls

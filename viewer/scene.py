@@ -1,12 +1,23 @@
-"""The 3D waterfall: |H1| over time and frequency as a colour-mapped surface with axes.
+"""The 3D view: |H1| over time and frequency as a spectrogram image, with axes and f0 track.
 
-Each subsystem's surface lies in a box of `SIZE` scene units (time along x, frequency along
-y, level in dB along z). viser meshes take one colour each, so the colour map is drawn as
-`LEVELS` meshes, one per colour band (faces by their mean level), like a filled contour
-plot, with its colour bar (the level scale in dB) beside it. Axes carry ticks with values
-and titles with units; the f0 track of the main method runs on the surface; the selected
-window is drawn on it per client (`selection_points`). `waterfall` computes a subsystem's
-once; `draw` adds it to a client's scene (after that client's panels: see the dashboard).
+Each subsystem's spectrogram lies flat (z = 0) in a box of `SIZE` scene units (time along x,
+frequency along y, log axis), as one image: each pixel the mean level in dB of the windows
+of its time column, coloured by a continuous colour map (viridis), with its colour bar (the
+level scale in dB) beside it. Axes carry ticks with values and titles with units; the f0
+track of the main method runs on it; the selected window is a line across it per client
+(`selection_points`). `waterfall` computes a subsystem's once; `draw` adds it to a
+client's scene (after that client's panels: see the dashboard).
+
+Why an image, not the relief mesh of earlier versions (10 meshes, one per colour band, of
+60 windows x 24 frequencies): (1) speed, with software WebGL (SwiftShader, as in the
+tests and on machines without a GPU) a frame cost by the mesh's triangles, and viser draws
+frames for 250 ms after every pointer event on the view, so a click on the waterfall waited
+behind them (116 ms against 78 ms for a button; the meshes alone were about 40 % of each
+frame); one textured quad costs almost nothing, at a finer resolution (`COLUMNS` windows
+x `FREQUENCIES`); (2) reading, the colour is the level, unlit (the mesh's lighting shaded
+the colour map, so one level read as two colours), with no relief to hide the f0 track or
+to cut the edges into a sawtooth in perspective; levels are read on the colour bar and,
+for the selected window, on its |H1| chart. The 3D camera still pans, zooms and tilts.
 """
 
 from __future__ import annotations
@@ -21,31 +32,29 @@ from viser import SceneApi
 
 FloatArray = NDArray[np.float64]
 
-SIZE = (10.0, 4.0, 2.0)
-"""Extent of each waterfall: time, frequency, level [scene units]."""
+SIZE = (10.0, 4.0)
+"""Extent of each spectrogram: time, frequency [scene units]."""
 GAP = 3.4
-"""Space between the subsystems' waterfalls along y, for the labels (at 1280 x 800 a
+"""Space between the subsystems' spectrograms along y, for the labels (at 1280 x 800 a
 smaller gap let one's time title run into the next one's colour-bar title) [scene units]."""
-ROWS = 60
-"""Windows drawn per surface (an overview: the charts show every window, one a minute of a
-1-hour log). With software WebGL (SwiftShader) a frame costs by the triangles' edges more
-than by their pixels, and each blocks the page: 300 rows x 48 frequencies took 500 ms a
-frame; at 1600 x 1000 on a loaded machine, 120 x 24 cost the GPU process 63 ms of CPU a frame
-for the surfaces, 60 x 24 28 ms (40 rows: 23; the rest of the scene 47 ms). A click on the
-view draws a frame while its window is on its way (`benchmarks/bench_viewer.py`)."""
-FREQUENCIES = 24
-"""Points across the band (the spectra's bins, interpolated in dB)."""
+COLUMNS = 480
+"""Time columns of each image (each the mean of its windows: about 150 windows of a 1-hour
+log's 72,000; about the pixels the view gives it at 1600 x 1000)."""
+FREQUENCIES = 96
+"""Rows of each image, log-spaced across the band (the spectra's bins interpolated in dB)."""
+BAR_PIXELS = 128
+"""Rows of the colour bar's image."""
 TIME_FROM_ZERO = 0.25
 """A time axis whose first window ends within this share of the span starts at 0 s."""
-LEVELS = 10
-"""Colour bands of the surface."""
 TRACK_POINTS = 200
 """Bins of the f0 track (each drawn at its windows' median f0)."""
 TRACK_COLOUR = (230, 30, 30)
 """The f0 track's colour (the selected window's is alike: the legend names both)."""
+LIFT = (0.02, 0.03)
+"""Height of the f0 track and of the selection line above the image (drawn over it) [scene
+units]."""
 BAR_X = (SIZE[0] + 0.35, SIZE[0] + 0.65)
-"""The colour bar's x span, right of each surface, on the box's top (z = SIZE[2]: no relief
-hides it) [scene units]."""
+"""The colour bar's x span, right of each spectrogram [scene units]."""
 _VIRIDIS = np.array(
     [[68, 1, 84], [72, 40, 120], [62, 74, 137], [49, 104, 142], [38, 130, 142],
      [31, 158, 137], [53, 183, 121], [109, 205, 89], [180, 222, 44], [253, 231, 37]],
@@ -66,7 +75,7 @@ class Surface:
     band_hz: tuple[float, float]
     """Frequency span [Hz]."""
     db: tuple[float, float]
-    """Level span mapped to z ∈ [0, SIZE[2]] [dB re 1 rad/s per A]."""
+    """Level span of the colour map, its first colour to its last [dB re 1 rad/s per A]."""
     grid_hz: FloatArray
     """Frequencies across the surface [Hz]."""
 
@@ -84,10 +93,10 @@ class Surface:
             self.y0 + (np.log(f_hz) - lo) / max(hi - lo, 1e-9) * SIZE[1], dtype=np.float64
         )
 
-    def z(self, db: FloatArray) -> FloatArray:
-        """Scene z of a level."""
+    def level(self, db: FloatArray | float) -> FloatArray:
+        """Where a level lies on the colour map, 0 (first colour) to 1 (last), clipped."""
         lo, hi = self.db
-        return np.asarray(np.clip((db - lo) / max(hi - lo, 1e-9), 0, 1) * SIZE[2], dtype=np.float64)
+        return np.asarray(np.clip((np.asarray(db) - lo) / max(hi - lo, 1e-9), 0, 1))
 
     def time_at(self, x: float) -> float:
         """The time at scene x (clipped to the span)."""
@@ -100,34 +109,66 @@ def level_db(magnitude: FloatArray) -> FloatArray:
     return np.asarray(20 * np.log10(np.maximum(magnitude, 1e-12)), dtype=np.float64)
 
 
-def resampled_db(spec: Spectra, rows: NDArray[np.int64], grid_hz: FloatArray) -> FloatArray:
-    """Rows of |H1| in dB, interpolated from the bins onto `grid_hz` (log frequency)."""
-    db = level_db(spec.magnitude[rows].astype(np.float64))
-    x = np.log(spec.frequency_hz)
-    return np.stack([np.interp(np.log(grid_hz), x, r) for r in db])
+def resampled_db(spec: Spectra, grid_hz: FloatArray) -> NDArray[np.float32]:
+    """|H1| of every window in dB, interpolated from the bins onto `grid_hz` (log frequency)."""
+    x, at = np.log(spec.frequency_hz), np.log(grid_hz)
+    right = np.clip(np.searchsorted(x, at), 1, x.size - 1)
+    w = np.clip((at - x[right - 1]) / (x[right] - x[right - 1]), 0, 1).astype(np.float32)
+    db = level_db(spec.magnitude.astype(np.float64)).astype(np.float32)
+    return np.asarray(db[:, right - 1] * (1 - w) + db[:, right] * w, dtype=np.float32)
 
 
-def surface_mesh(
-    surface: Surface, time_s: FloatArray, db: FloatArray
-) -> tuple[FloatArray, list[NDArray[np.int64]]]:
-    """Vertices of the surface grid and the faces of each colour band (pure)."""
-    tt, ff = np.meshgrid(time_s, surface.grid_hz, indexing="ij")
-    vertices = np.stack(
-        [surface.x(tt).ravel(), surface.y(ff).ravel(), surface.z(db).ravel()], axis=1
-    )
-    n_t, n_f = tt.shape
-    k = np.arange(n_t * n_f).reshape(n_t, n_f)
-    a, b, c, d = k[:-1, :-1].ravel(), k[1:, :-1].ravel(), k[1:, 1:].ravel(), k[:-1, 1:].ravel()
-    quad_level = (db[:-1, :-1] + db[1:, :-1] + db[1:, 1:] + db[:-1, 1:]).ravel() / 4
-    lo, hi = surface.db
-    band = np.clip(((quad_level - lo) / max(hi - lo, 1e-9) * LEVELS).astype(int), 0, LEVELS - 1)
-    faces = []
-    for level in range(LEVELS):
-        q = band == level
-        faces.append(
-            np.concatenate([np.stack([a[q], b[q], c[q]], 1), np.stack([a[q], c[q], d[q]], 1)])
-        )
-    return vertices, faces
+def column_means(
+    time_s: FloatArray, db: NDArray[np.float32], span: tuple[float, float], columns: int
+) -> FloatArray:
+    """The mean level of the windows in each of `columns` equal spans of time (pure).
+
+    A column holding no window takes the nearest window's level if that is at most one
+    spacing of the windows away (columns narrower than the spacing), else NaN (a gap in
+    the log). Returns (columns, frequencies).
+    """
+    edges = np.linspace(span[0], span[1], columns + 1)
+    which = np.clip(np.searchsorted(edges, time_s, side="right") - 1, 0, columns - 1)
+    order = np.argsort(which, kind="stable")
+    present, starts = np.unique(which[order], return_index=True)
+    finite = np.isfinite(db[order])
+    sums = np.full((columns, db.shape[1]), np.nan)
+    counts = np.zeros((columns, db.shape[1]))
+    if present.size:
+        sums[present] = np.add.reduceat(np.where(finite, db[order], 0.0), starts, axis=0)
+        counts[present] = np.add.reduceat(finite, starts, axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        means = np.asarray(sums / counts, dtype=np.float64)
+    empty = np.flatnonzero(~np.isfinite(means).any(axis=1))
+    if empty.size and time_s.size > 1:
+        centres = (edges[empty] + edges[empty + 1]) / 2
+        nearest = np.clip(np.searchsorted(time_s, centres), 1, time_s.size - 1)
+        nearest -= centres - time_s[nearest - 1] < time_s[nearest] - centres
+        near = np.abs(time_s[nearest] - centres) <= float(np.median(np.diff(time_s)))
+        means[empty[near]] = db[nearest[near]]
+    return means
+
+
+def colours(level: FloatArray) -> NDArray[np.uint8]:
+    """RGB of levels in [0, 1] on the viridis colour map (its 10 anchors, interpolated)."""
+    at = np.clip(level, 0, 1) * (len(_VIRIDIS) - 1)
+    anchors = np.arange(len(_VIRIDIS))
+    rgb = [np.interp(at, anchors, _VIRIDIS[:, c]) for c in range(3)]
+    return np.rint(np.stack(rgb, axis=-1)).astype(np.uint8)
+
+
+def spectrogram_image(surface: Surface, means: FloatArray) -> NDArray[np.uint8]:
+    """RGBA image of the column means (pure).
+
+    Row r is the r-th frequency from the lowest, column c the c-th time column;
+    transparent where a column has no window.
+
+    (viser draws an image's row 0 at its lower edge, -y, and column 0 at -x.)
+    """
+    rgba = np.zeros((*means.T.shape, 4), dtype=np.uint8)
+    rgba[..., :3] = colours(surface.level(np.nan_to_num(means.T, nan=surface.db[0])))
+    rgba[..., 3] = np.where(np.isfinite(means.T), 255, 0)
+    return rgba
 
 
 def nice_ticks(lo: float, hi: float, count: int = 6) -> FloatArray:
@@ -151,24 +192,22 @@ def log_ticks(lo: float, hi: float) -> FloatArray:
 
 @dataclass(frozen=True)
 class Waterfall:
-    """One subsystem's waterfall, computed once and drawn in each client's scene (`draw`)."""
+    """One subsystem's spectrogram, computed once and drawn in each client's scene (`draw`)."""
 
     surface: Surface
     """Where it lies and what its axes mean."""
-    bands: tuple[tuple[NDArray[np.float32], NDArray[np.uint32], tuple[int, int, int]], ...]
-    """Per colour band: vertices, faces and colour (its square of the colour bar included)."""
+    image: NDArray[np.uint8]
+    """The spectrogram, RGBA (`spectrogram_image`)."""
     track: NDArray[np.float32] | None
     """The f0 track as line segments (None without one)."""
 
 
 def waterfall(spec: Spectra, k: int, f0: tuple[FloatArray, FloatArray] | None) -> Waterfall:
-    """Subsystem `spec`'s waterfall (the `k`-th, along -y) with its f0 track (pure)."""
-    rows = np.unique(
-        np.linspace(0, spec.time_s.size - 1, min(spec.time_s.size, ROWS)).astype(np.int64)
-    )
+    """Subsystem `spec`'s spectrogram (the `k`-th, along -y) with its f0 track (pure)."""
     grid = np.geomspace(spec.frequency_hz[0], spec.frequency_hz[-1], FREQUENCIES)
-    db = resampled_db(spec, rows, grid)
-    lo, hi = (float(v) for v in np.nanpercentile(db, [2, 99.5]))
+    db = resampled_db(spec, grid)
+    finite = db[np.isfinite(db)]
+    lo, hi = (float(v) for v in np.percentile(finite, [2, 99.5])) if finite.size else (0.0, 1.0)
     t_lo, t_hi = float(spec.time_s[0]), float(max(spec.time_s[-1], spec.time_s[0] + 1e-6))
     if 0 <= t_lo <= TIME_FROM_ZERO * (t_hi - t_lo):
         t_lo = 0.0  # the axis starts at the log's start (its first window ends just after)
@@ -177,40 +216,36 @@ def waterfall(spec: Spectra, k: int, f0: tuple[FloatArray, FloatArray] | None) -
         -k * (SIZE[1] + GAP),
         (t_lo, t_hi),
         (float(grid[0]), float(grid[-1])),
-        (lo, hi),
+        (lo, max(hi, lo + 1e-6)),
         grid,
     )
-    vertices, faces = surface_mesh(surface, spec.time_s[rows], db)
-    bands = []
-    for level, f in enumerate(faces):
-        used, local = np.unique(f, return_inverse=True)  # each band only its vertices
-        v, tri = vertices[used], local.reshape(f.shape)
-        y_lo = surface.y0 + level / LEVELS * SIZE[1]  # the band's square of the colour bar
-        y_hi = surface.y0 + (level + 1) / LEVELS * SIZE[1]
-        square = np.array([[BAR_X[0], y_lo, SIZE[2]], [BAR_X[1], y_lo, SIZE[2]],
-                           [BAR_X[1], y_hi, SIZE[2]], [BAR_X[0], y_hi, SIZE[2]]])  # fmt: skip
-        n = v.shape[0]
-        tri = np.concatenate([tri, np.array([[n, n + 1, n + 2], [n, n + 2, n + 3]])])
-        r, g, b = (int(c) for c in _VIRIDIS[level])
-        bands.append(
-            (np.concatenate([v, square]).astype(np.float32), tri.astype(np.uint32), (r, g, b))
-        )
-    track = None if f0 is None else track_segments(surface, spec, f0)
-    return Waterfall(surface, tuple(bands), track)
+    # each window's column holds the time it ends at; a column's width is the span / COLUMNS
+    means = column_means(spec.time_s.astype(np.float64), db, surface.time_s, COLUMNS)
+    track = None if f0 is None else track_segments(surface, f0)
+    return Waterfall(surface, spectrogram_image(surface, means), track)
+
+
+def colour_bar() -> NDArray[np.uint8]:
+    """The colour bar's image: the colour map from its first colour (row 0, below) up."""
+    return colours(np.linspace(0, 1, BAR_PIXELS))[:, None, :]
 
 
 def draw(scene: SceneApi, w: Waterfall, *, legend: bool) -> None:
-    """Add waterfall `w` to `scene` (a client's): surface, colour bar, axes, f0 track.
+    """Add spectrogram `w` to `scene` (a client's): image, colour bar, axes, f0 track.
 
-    `legend`: name the red lines below it (said once, under the last waterfall: a legend
+    `legend`: name the red lines below it (said once, under the last spectrogram: a legend
     under each would crowd the labels of the next at 1280 x 800).
     """
     name = f"/{w.surface.name}"
-    for level, (vertices, faces, colour) in enumerate(w.bands):
-        scene.add_mesh_simple(
-            f"{name}/surface/{level}", vertices, faces, color=colour, side="double",
-            material="toon3", cast_shadow=False, receive_shadow=False,
-        )  # fmt: skip
+    middle = w.surface.y0 + SIZE[1] / 2
+    scene.add_image(
+        f"{name}/spectrogram", w.image, SIZE[0], SIZE[1], format="png",
+        position=(SIZE[0] / 2, middle, 0.0), cast_shadow=False, receive_shadow=False,
+    )  # fmt: skip
+    scene.add_image(
+        f"{name}/colour bar", colour_bar(), BAR_X[1] - BAR_X[0], SIZE[1], format="png",
+        position=(sum(BAR_X) / 2, middle, 0.0), cast_shadow=False, receive_shadow=False,
+    )  # fmt: skip
     _axes(scene, w.surface, name)
     if legend:
         scene.add_label(
@@ -228,8 +263,7 @@ def _axes(scene: SceneApi, s: Surface, name: str) -> None:
     """Axis lines, ticks with values, titles with units, the colour bar's scale.
 
     Seen from above every label lies flat beside its edge: the time axis below the surface,
-    frequency left of it, the level (dB) on the colour bar right of it (a z axis would
-    project to one point from above: its ticks would overlap).
+    frequency left of it, the level (dB) on the colour bar right of it.
     """
     x0, y0, y1 = 0.0, s.y0, s.y0 + SIZE[1]
     segments: list[list[list[float]]] = [
@@ -250,12 +284,12 @@ def _axes(scene: SceneApi, s: Surface, name: str) -> None:
             f"{name}/axes/f{f:g}", f"{f:g}", position=(x0 - 0.2, y, 0.0), anchor="center-right"
         )
     for level in nice_ticks(*s.db, count=3):
-        y = s.y0 + float(s.z(np.array(level))) / SIZE[2] * SIZE[1]
-        segments.append([[BAR_X[1], y, SIZE[2]], [BAR_X[1] + tick, y, SIZE[2]]])
+        y = s.y0 + float(s.level(level)) * SIZE[1]
+        segments.append([[BAR_X[1], y, 0.0], [BAR_X[1] + tick, y, 0.0]])
         scene.add_label(
             f"{name}/axes/db{level:g}",
             f"{level:g}",
-            position=(BAR_X[1] + 0.2, y, SIZE[2]),
+            position=(BAR_X[1] + 0.2, y, 0.0),
             anchor="center-left",
         )
     scene.add_line_segments(
@@ -271,14 +305,11 @@ def _axes(scene: SceneApi, s: Surface, name: str) -> None:
         ("level", "|H1| [dB re 1 rad/s/A]", (BAR_X[1] + 0.6, y1 + 0.15), "bottom-right"),
     )
     for key, text, (x, y), anchor in labels:
-        z = SIZE[2] if key == "level" else 0.0  # the colour bar lies on the box's top
-        scene.add_label(f"{name}/axes/{key}", text, position=(x, y, z), anchor=anchor)  # type: ignore[arg-type]  # a Literal from the table
+        scene.add_label(f"{name}/axes/{key}", text, position=(x, y, 0.0), anchor=anchor)  # type: ignore[arg-type]  # a Literal from the table
 
 
-def track_segments(
-    s: Surface, spec: Spectra, f0: tuple[FloatArray, FloatArray]
-) -> NDArray[np.float32] | None:
-    """The f0 track on the surface (a little above it), as line segments (pure).
+def track_segments(s: Surface, f0: tuple[FloatArray, FloatArray]) -> NDArray[np.float32] | None:
+    """The f0 track on the spectrogram (a little above it), as line segments (pure).
 
     One dash per `TRACK_POINTS`-th of the time span, at the median f0 of its windows: a
     1-hour log has 72,000 windows, and friction may change every few bins; a line joining
@@ -297,13 +328,8 @@ def track_segments(
     have = np.isfinite(f)
     if not have.any():
         return None
-    rows = np.clip(np.searchsorted(spec.time_s, t[have]), 0, spec.time_s.size - 1)
-    db = resampled_db(spec, rows, s.grid_hz)
-    level = np.array(
-        [np.interp(np.log(fi), np.log(s.grid_hz), r) for fi, r in zip(f[have], db, strict=True)]
-    )
     x_lo, x_hi = s.x(edges[:-1][have]), s.x(edges[1:][have])
-    y, z = s.y(f[have]), s.z(level) + 0.06
+    y, z = s.y(f[have]), np.full(int(have.sum()), LIFT[0])
     ends = np.stack([np.stack([x_lo, y, z], 1), np.stack([x_hi, y, z], 1)], axis=1)
     return np.asarray(ends, dtype=np.float32)
 
@@ -318,19 +344,21 @@ def _groups(labels: NDArray[np.int64]) -> list[tuple[int, NDArray[np.int64]]]:
 
 
 def selection_points(s: Surface, spec: Spectra, time_s: float) -> FloatArray:
-    """The selected window's spectrum on the surface, as line segments (pure)."""
+    """The selected window as a line across the spectrogram at its time (pure).
+
+    Its ends stand out beyond the band's edges, where the f0 track does not hide it.
+    """
     row = int(np.argmin(np.abs(spec.time_s - time_s)))
-    db = resampled_db(spec, np.array([row]), s.grid_hz)[0]
     x = float(s.x(float(spec.time_s[row])))
-    points = np.stack([np.full(s.grid_hz.size, x), s.y(s.grid_hz), s.z(db) + 0.04], axis=1)
-    profile = np.stack([points[:-1], points[1:]], axis=1)
-    post = np.array([[[x, s.y0, 0.0], [x, s.y0, SIZE[2]]]])
-    return np.concatenate([profile, post]).astype(np.float64)
+    over = 0.25
+    return np.array(
+        [[[x, s.y0 - over, LIFT[1]], [x, s.y0 + SIZE[1] + over, LIFT[1]]]], dtype=np.float64
+    )
 
 
-VIEW_DIRECTION = (0.0, -0.3, 1.0)
-"""From the scene's centre towards the camera: from above, a little in front (reads as a
-spectrogram; drag to tilt and see the relief)."""
+VIEW_DIRECTION = (0.0, -0.05, 1.0)
+"""From the scene's centre towards the camera: from above (the spectrograms read as flat
+charts), a little in front so that the camera's up (+z) is not its view direction."""
 
 
 def camera_position(
@@ -350,4 +378,4 @@ def framing(count: int) -> tuple[tuple[float, float, float], tuple[float, float]
     top = SIZE[1] + 0.9  # the titles above the first surface
     bottom = -(count - 1) * (SIZE[1] + GAP) - 2.2  # the legend below the last
     left, right = -1.7, BAR_X[1] + 1.4  # frequency ticks; the colour bar's values
-    return ((left + right) / 2, (top + bottom) / 2, 0.5), (right - left, top - bottom)
+    return ((left + right) / 2, (top + bottom) / 2, 0.0), (right - left, top - bottom)
