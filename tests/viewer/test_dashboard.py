@@ -117,14 +117,58 @@ def test_layout_is_readable(dashboard, tmp_path, width, height):
         text = page.inner_text("body")
         _screenshot(page, tmp_path, f"dashboard-{width}x{height}.png")
     # separate charts on one frequency axis: the same plot-area columns, stacked
-    assert mag["width"] >= 450
+    assert mag["width"] >= 400  # the plot area in the 540 px panel
     for other in (phase, coherence):
         assert other["x"] == pytest.approx(mag["x"], abs=1)
         assert other["width"] == pytest.approx(mag["width"], abs=1)
     assert mag["y"] < phase["y"] < coherence["y"]
-    assert canvas >= 250  # the 3D waterfall keeps room between the panels
+    # the 3D view keeps room between the panels: at 1280 x 800 it was 272 px (21 %), too
+    # narrow to read the spectrograms' time axis; now a third of the window or more
+    assert canvas >= 0.3 * width
     for expected in ("current std [A]", "input share [1]", "model f0 [Hz]", "± ", "ζ [1]"):
         assert expected in text
+
+
+INK_AT_TOP = """t => {
+  const u = [...document.querySelectorAll('.uplot')].find(u =>
+    (u.querySelector('.u-title') || {}).textContent === t);
+  const canvas = u.querySelector('canvas');
+  const left = u.querySelector('.u-over').getBoundingClientRect().left
+    - canvas.getBoundingClientRect().left;
+  const scale = canvas.width / canvas.getBoundingClientRect().width;
+  const rows = canvas.getContext('2d').getImageData(0, 0, Math.floor(left * scale), 3).data;
+  let ink = 0;
+  for (let i = 3; i < rows.length; i += 4) ink += rows[i] > 64 ? 1 : 0;
+  return ink;
+}"""
+"""Pixels with ink in the top 3 rows of a chart's canvas left of its plot area (where the
+y tick labels are): a label cut by the canvas' top edge has ink there."""
+
+
+@pytest.mark.parametrize(("width", "height"), SIZES)
+def test_top_tick_labels_lie_inside_the_charts(dashboard, width, height):
+    # the defect: the calibration chart's top y label "8" and the steering f0 chart's top
+    # "3" were cut in half by the canvas' top edge (uPlot's padding at the top was 0)
+    titles = {
+        "over time": ("μ [1] against time [s]",
+                      "steering f0 [Hz] against time [s] (dots: refused windows)"),
+        "calibration": ("steering: f0² [Hz²] against μ [1] (ct method)",
+                        "wheel: f0² [Hz²] against μ [1] (ct method)"),
+        "steering window": ("steering: |H1| [rad/s per A] with ±2σ band, fitted models",
+                            "steering: phase of H1 [°]", "steering: coherence γ² [1]"),
+    }  # fmt: skip
+    with browser_page(width, height) as page:
+        _open(page, dashboard)
+        for tab, names in titles.items():
+            page.get_by_role("tab", name=tab).click()
+            for title in names:
+                page.wait_for_function(
+                    f"[...document.querySelectorAll('.uplot')].some(u => (u.querySelector('.u-title') || {{}}).textContent === {title!r} && u.querySelector('canvas').width > 100)",
+                    timeout=10000,
+                )
+            page.wait_for_timeout(300)  # drawn on the next frame
+            for title in names:
+                assert page.evaluate(INK_AT_TOP, title) == 0, title
 
 
 def test_panels_reach_the_browser_before_the_waterfalls(dashboard, monkeypatch):
@@ -247,7 +291,7 @@ def test_tabs_over_time_calibration_and_summary(dashboard, tmp_path):
             "[...document.querySelectorAll('.u-title')].some(t => t.textContent === 'μ [1] against time [s]')",
             timeout=10000,
         )
-        assert _box(page, "μ [1] against time [s]")["width"] >= 450
+        assert _box(page, "μ [1] against time [s]")["width"] >= 400
         _screenshot(page, tmp_path, "dashboard-over-time.png")
         page.get_by_role("tab", name="calibration").click()
         title = "steering: f0² [Hz²] against μ [1] (ct method)"
@@ -255,7 +299,7 @@ def test_tabs_over_time_calibration_and_summary(dashboard, tmp_path):
             f"[...document.querySelectorAll('.u-title')].some(t => t.textContent === '{title}')",
             timeout=10000,
         )
-        assert _box(page, title)["width"] >= 450
+        assert _box(page, title)["width"] >= 400
         _screenshot(page, tmp_path, "dashboard-calibration.png")
         page.get_by_role("tab", name="summary").click()
         page.wait_for_function("document.body.innerText.includes('SHA-256')", timeout=10000)

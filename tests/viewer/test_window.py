@@ -9,7 +9,7 @@ import pytest
 from scipy import signal
 from trfc.errors import InputFileError, TrfcError
 from trfc.identification.modes import Flag, TransferModel
-from trfc.reports.spectra import MethodWindows, Thresholds, WindowTable
+from trfc.reports.spectra import MethodWindows, Spectra, Thresholds, WindowTable
 from trfc.viewer import charts, scene
 from trfc.viewer.dashboard import scene_click_time
 from trfc.viewer.folder import load_results
@@ -117,12 +117,45 @@ def test_scene_geometry():
     for origin, direction in (((5.0, -4.0, 3.0), (1.0, 0.0, 0.0)), ((5.0, -4.0, 3.0), (0.0, 0.0, 1.0)),
                               ((math.nan, 0.0, 3.0), (0.0, 0.0, -1.0))):  # fmt: skip
         assert scene_click_time(surfaces, origin, direction) is None  # parallel, away, not a number
-    _, faces = scene.surface_mesh(
-        s, np.array([0.0, 50.0, 100.0]), np.array([[-10.0] * 4, [0.0] * 4, [10.0] * 4])
-    )
-    assert (
-        sum(f.shape[0] for f in faces) == 2 * 2 * 3
-    )  # two triangles per cell, every cell coloured once
+
+
+def test_spectrogram_image_puts_a_moving_peak_where_its_axes_say():
+    # a resonance sweeping 1 -> 4 Hz over 100 s: in each column of the image the brightest
+    # row must be the one the frequency axis puts at that column's f0 (one row of 96 over a
+    # 0.3-10 Hz log band is 3.7 %: the tolerance is 1.5 rows, the interpolation's smear)
+    time_s = np.linspace(10.0, 100.0, 400)  # the first window ends at 10 s: no data before
+    f = np.geomspace(0.3, 10.0, 40)
+    peak = np.geomspace(1.0, 4.0, time_s.size)
+    magnitude = np.exp(-(np.log(f[None, :] / peak[:, None]) ** 2) / 0.02).astype(np.float32)
+    spec = Spectra("steering", f, time_s, magnitude + 1e-3, magnitude, magnitude)
+    w = scene.waterfall(spec, 0, None)
+    s, image = w.surface, w.image
+    assert s.time_s == (0.0, 100.0)  # the first window ends within a quarter: axis from 0 s
+    assert image.shape == (scene.FREQUENCIES, scene.COLUMNS, 4)
+    edges = np.linspace(0.0, 100.0, scene.COLUMNS + 1)
+    centres = (edges[:-1] + edges[1:]) / 2
+    filled = image[..., 3].max(axis=0) == 255
+    # columns before the first window are transparent, every later one is filled
+    np.testing.assert_array_equal(filled, centres >= 10.0 - 100.0 / scene.COLUMNS / 2)
+    rows = np.argmax(image[..., :3].astype(int).sum(axis=2), axis=0)  # viridis: bright = high
+    expected = np.interp(centres, time_s, np.log(peak))
+    row_of = (expected - np.log(s.band_hz[0])) / np.log(s.band_hz[1] / s.band_hz[0])
+    row_of *= scene.FREQUENCIES - 1
+    inner = filled & (centres > 12.0)  # away from the first, partly filled columns
+    assert np.max(np.abs(rows[inner] - row_of[inner])) <= 1.5
+    # the frequency axis: row r at y of the r-th grid frequency (row 0 drawn at y0)
+    assert float(s.y(s.grid_hz[0])) == pytest.approx(s.y0)
+    assert float(s.y(s.grid_hz[-1])) == pytest.approx(s.y0 + scene.SIZE[1])
+
+
+def test_column_means_average_their_windows_and_fill_narrow_gaps_only():
+    time_s = np.array([0.5, 1.5, 2.5, 3.5, 8.5])  # a gap of 5 s after 3.5 s
+    db = np.arange(5, dtype=np.float32)[:, None] * np.ones((1, 2), dtype=np.float32)
+    means = scene.column_means(time_s, db, (0.0, 10.0), 5)  # 2 s columns: 2 windows each
+    np.testing.assert_allclose(means[:, 0], [0.5, 2.5, np.nan, np.nan, 4.0])  # the gap stays
+    fine = scene.column_means(time_s[:4], db[:4], (0.0, 4.0), 8)  # columns of 0.5 s
+    # a column without a window takes the nearest one's level (one spacing of 1 s at most)
+    assert np.isfinite(fine).all()
 
 
 def test_charts_of_the_demo(demo):
@@ -185,13 +218,14 @@ class _Recorder:
     """A scene API that records what the waterfall adds (name, kind, arguments)."""
 
     def __init__(self):
-        self.labels, self.meshes, self.lines = {}, {}, {}
+        self.labels, self.images, self.lines = {}, {}, {}
 
     def add_label(self, name, text, *, position, anchor):
         self.labels[name] = (text, np.asarray(position, dtype=float), anchor)
 
-    def add_mesh_simple(self, name, vertices, faces, **_):
-        self.meshes[name] = (vertices, faces)
+    def add_image(self, name, image, width, height, *, format, position, **_):  # noqa: A002
+        self.images[name] = {"image": image, "size": (width, height), "format": format,
+                             "position": tuple(float(v) for v in position)}  # fmt: skip
 
     def add_line_segments(self, name, points, **_):
         self.lines[name] = points
@@ -224,14 +258,13 @@ def test_waterfall_labels_lie_beside_their_edges_and_inside_the_framing(demo):
         assert min(np.diff(ys)) > 0.5 and all(
             w.surface.y0 <= y <= w.surface.y0 + scene.SIZE[1] for y in ys
         )
-        # each colour band carries its square of the bar: LEVELS squares stacked over the height
-        squares = [
-            v[-4:]
-            for v, _ in (recorder.meshes[f"/{name}/surface/{k}"] for k in range(scene.LEVELS))
-        ]
-        assert all(np.allclose(sorted(set(sq[:, 0])), scene.BAR_X) for sq in squares)
-        lows = [float(sq[:, 1].min()) for sq in squares]
-        np.testing.assert_allclose(np.diff(lows), scene.SIZE[1] / scene.LEVELS, rtol=1e-5)
+        # the image fills the band and the colour bar its x span, both flat at z = 0
+        image = recorder.images[f"/{name}/spectrogram"]
+        assert image["size"] == scene.SIZE and image["position"][2] == 0.0
+        assert image["position"][:2] == (scene.SIZE[0] / 2, w.surface.y0 + scene.SIZE[1] / 2)
+        bar = recorder.images[f"/{name}/colour bar"]
+        assert bar["size"] == pytest.approx((scene.BAR_X[1] - scene.BAR_X[0], scene.SIZE[1]))
+        assert bar["format"] == image["format"] == "png"  # no JPEG ringing on the colour map
     assert sum(1 for key in recorder.labels if key.endswith("/legend")) == 1  # said once
 
 
@@ -246,7 +279,7 @@ def test_f0_track_is_one_dash_per_bin_at_its_median(demo):
     f0 = level * (1 + rng.normal(0, 0.02, n))
     refused = (bins >= 50) & (bins < 60)
     f0[refused] = np.nan
-    segments = scene.track_segments(s, spec, (time_s, f0))
+    segments = scene.track_segments(s, (time_s, f0))
     assert segments.shape == (scene.TRACK_POINTS - 10, 2, 3)  # no dash where all were refused
     # flat dashes, no stroke from one level to the other (the 1-hour scribble)
     np.testing.assert_array_equal(segments[:, 0, 1], segments[:, 1, 1])
@@ -258,7 +291,7 @@ def test_f0_track_is_one_dash_per_bin_at_its_median(demo):
     # the median of 20 windows with 2 % scatter has a std of about 1.25 · 2 % / √20 = 0.56 %:
     # 2.5 % is 4.5 of them (190 bins); the level of the neighbouring bin is 50-100 % away
     np.testing.assert_allclose(drawn_hz, np.where(kept % 2 == 0, 1.0, 2.0), rtol=0.025)
-    assert scene.track_segments(s, spec, (time_s, np.full(n, np.nan))) is None
+    assert scene.track_segments(s, (time_s, np.full(n, np.nan))) is None
 
 
 def test_phase_axis_has_ticks_between_the_limits(demo):
@@ -268,3 +301,17 @@ def test_phase_axis_has_ticks_between_the_limits(demo):
     lo, hi = phase.scales["y"]["range"]
     # uPlot takes the smallest step whose ticks are far enough apart; each gives ≥ 3 ticks
     assert all(len(np.arange(math.ceil(lo / d) * d, hi + 1e-9, d)) >= 3 for d in steps)
+
+
+def test_time_axes_start_at_the_logs_start(demo):
+    # the first window ends at 2 s (its length): uPlot's own range would start there, so
+    # the axes had no 0 tick; both charts over time must span 0 s to the last window
+    results = load_results(demo.folder / "paper")
+    rows = charts.Columns.of(len(results.table))
+    last = float(results.table["time_s"].max())
+    assert float(results.table["time_s"].min()) > 0
+    mu = charts.mu_chart(results, rows, 0, None)
+    f0 = charts.f0_chart(results, "steering", rows, 0)
+    assert f0 is not None
+    for chart in (mu, f0):
+        assert chart.scales["x"]["range"] == (0.0, last)
