@@ -6,8 +6,8 @@ validity checks (value against threshold, and which flag it raised); a charts pa
 right (`CHARTS_WIDTH` px) has one tab per subsystem with the window's |H1| (±2σ band and
 each method's fitted model), phase and coherence on one frequency axis and its current and
 speed, a tab of μ and f0 over time, the calibration (f0² against μ) and the summary. The
-3D view between them shows each subsystem's waterfall as a surface with axes, the f0 track
-and the selected window. Each browser tab is its own client with its own selection.
+3D view between them shows each subsystem's spectrogram (`trfc.viewer.scene`) with axes,
+the f0 track and the selected window. Each browser tab is its own client with its own selection.
 
 Every value a client sends is checked here: a window number out of range, negative, huge
 or not a number is clamped or ignored and the widget put back; a folder to compare must be

@@ -8,16 +8,16 @@ track of the main method runs on it; the selected window is a line across it per
 (`selection_points`). `waterfall` computes a subsystem's once; `draw` adds it to a
 client's scene (after that client's panels: see the dashboard).
 
-Why an image, not the relief mesh of earlier versions (10 meshes, one per colour band, of
-60 windows x 24 frequencies): (1) speed, with software WebGL (SwiftShader, as in the
-tests and on machines without a GPU) a frame cost by the mesh's triangles, and viser draws
-frames for 250 ms after every pointer event on the view, so a click on the waterfall waited
-behind them (116 ms against 78 ms for a button; the meshes alone were about 40 % of each
-frame); one textured quad costs almost nothing, at a finer resolution (`COLUMNS` windows
-x `FREQUENCIES`); (2) reading, the colour is the level, unlit (the mesh's lighting shaded
-the colour map, so one level read as two colours), with no relief to hide the f0 track or
-to cut the edges into a sawtooth in perspective; levels are read on the colour bar and,
-for the selected window, on its |H1| chart. The 3D camera still pans, zooms and tilts.
+Why an image, not the relief mesh of earlier versions (10 lit meshes, one per colour band,
+of 60 windows x 24 frequencies): (1) reading, the colour is the level, unlit (the mesh's
+lighting shaded the colour map, so one level read as two colours), with straight edges
+(the relief cut them into a sawtooth in perspective) and no relief to hide the f0 track;
+levels are read on the colour bar and, for the selected window, on its |H1| chart; at a
+finer resolution (`COLUMNS` x `FREQUENCIES`); (2) speed, with software WebGL (SwiftShader)
+viser draws frames for 250 ms after every pointer event on the view, and a click on it
+waits behind one: the browser's GPU process spent 96-108 ms of CPU a frame with the meshes,
+60 ms with the images in the same view, 29 ms with nothing drawn (1600 x 1000, loaded
+machine, same run; `benchmarks/bench_viewer.py`). The camera still pans, zooms and tilts.
 """
 
 from __future__ import annotations
