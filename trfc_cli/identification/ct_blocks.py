@@ -26,6 +26,8 @@ Bank = Sequence[tuple[FloatArray, FloatArray]]
 
 STRETCH_ROWS = 1 << 16
 """Samples made at once where nothing else sets the stretch (the scales' pass, skipping)."""
+FRAME_ROWS = 4096
+"""Samples `frames` makes at once at least (its working memory: 200 KiB of 6 columns)."""
 
 
 class ColumnStream:
@@ -181,18 +183,26 @@ class MomentStream:
 def frames(stream: ColumnStream, start: NDArray[np.int64], length: int) -> FloatArray:
     """The columns of the spans [start, start + length) (`start` ascending).
 
-    Shape (spans, length, columns); consumes `stream` up to the last span's end.
+    Shape (spans, length, columns); consumes `stream` up to the last span's end. The
+    columns are made `FRAME_ROWS` at a time at least (never past the last span), not span
+    by span: sliding windows advance by a hop of a few samples, and making each hop's
+    columns alone costs a dozen small filter calls (start-up, issue 16: 2/3 of writing a
+    60 s log's spectra files). The rows are the same to the last bit for any stretches.
     """
     out = np.empty((start.size, length, stream.n_columns))
+    if start.size == 0:
+        return out
+    last = int(start[-1]) + length
     kept, kept_lo = np.empty((0, stream.n_columns)), stream.position
     for row, first in enumerate(start.tolist()):
-        if first >= stream.position:  # nothing kept is needed: skip to the span
-            while stream.position < first:
-                stream.advance(min(first, stream.position + STRETCH_ROWS))
-            kept, kept_lo = np.empty((0, stream.n_columns)), first
-        else:
-            kept, kept_lo = kept[first - kept_lo :], first
         if stream.position < first + length:
-            kept = np.concatenate([kept, stream.advance(first + length)])
-        out[row] = kept[:length]
+            if first >= stream.position:  # nothing kept is needed: skip to the span
+                while stream.position < first:
+                    stream.advance(min(first, stream.position + STRETCH_ROWS))
+                kept, kept_lo = np.empty((0, stream.n_columns)), first
+            else:
+                kept, kept_lo = kept[first - kept_lo :], first
+            ahead = max(first + length, min(stream.position + FRAME_ROWS, last))
+            kept = np.concatenate([kept, stream.advance(ahead)])
+        out[row] = kept[first - kept_lo : first - kept_lo + length]
     return out

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import trfc.identification.identify as identify_module
 import trfc.identification.windows as windows_module
-from trfc.identification import arx, ct
+from trfc.identification import arx, ct, ct_blocks
 from trfc.identification.ct_blocks import ColumnStream, column_scale
 from trfc.identification.identify import (
     _acceleration_changes,
@@ -97,6 +97,20 @@ def test_the_column_stream_makes_the_whole_record_columns():
     good = whole[np.isfinite(whole).all(axis=1)]
     scale = column_scale(ColumnStream([u, y, torque], bank, settle))
     np.testing.assert_array_equal(scale, np.sqrt(np.mean(good**2, axis=0)))
+
+
+@pytest.mark.parametrize("ahead", [1, 7, 4096])
+def test_frames_made_any_stretch_at_a_time_are_the_whole_record_columns(monkeypatch, ahead):
+    """Sliding windows a hop apart, sparse ones, repeated ones, across a gap and the end."""
+    monkeypatch.setattr(ct_blocks, "FRAME_ROWS", ahead)
+    u, y, torque, windows = _record(WHEEL, 40.0, seed=5)
+    whole = ct.regression_columns(u, y, WHEEL, torque=torque)
+    dense = windows.start_index[windows.covered]
+    start = np.concatenate([dense[:300], dense[300:700:37], dense[[700, 700]], dense[-5:]])
+    framed = ct.regression_frames(u, y, WHEEL, start, windows.length, torque=torque)
+    assert np.isnan(framed).any() and (start[-1] + windows.length == u.size)
+    for row, first in enumerate(start):
+        np.testing.assert_array_equal(framed[row], whole[first : first + windows.length])
 
 
 def test_the_prefix_stream_gives_the_whole_record_prefix_sums():
