@@ -89,11 +89,12 @@ def write_results(
 
 
 def _write_set(analysis: Analysis, folder: Path, *, report: bool) -> list[str]:
-    # the spectra files on a thread of their own meanwhile: Arrow encodes and compresses
-    # without the GIL (start-up, issue 16: a 60 s log's files take about as long as its
-    # identification)
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        spectra = pool.submit(write_spectra, analysis, folder)
+    # each subsystem's spectra files on a thread of its own meanwhile: Arrow encodes and
+    # compresses without the GIL (start-up, issue 16: the spectra files of a 60 s log take
+    # twice the time of the results files, their two subsystems about the same)
+    subsystems = list(analysis.identification.subsystems)
+    with ThreadPoolExecutor(max_workers=max(len(subsystems), 1)) as pool:
+        parts = [pool.submit(write_spectra, analysis, folder, (name,)) for name in subsystems]
         table = analysis.table
         write_csv(table, folder / "results.csv")
         table.to_parquet(folder / "results.parquet", index=False, compression="zstd")
@@ -102,7 +103,8 @@ def _write_set(analysis: Analysis, folder: Path, *, report: bool) -> list[str]:
             json.dumps(summary.to_json(), indent=2, sort_keys=True) + "\n", encoding="utf-8"
         )
         names = ["results.csv", "results.parquet", "summary.json"]
-        names += [p.name for p in spectra.result()]
+        spectra = [p.name for part in parts for p in part.result()]
+        names += sorted(spectra, key=lambda name: not name.startswith("spectra_"))  # stable
     if report:
         from trfc.reports.html import write_report  # noqa: PLC0415 - plotly: the reports extra
 

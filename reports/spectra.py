@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -134,11 +135,18 @@ class WindowTable:
     """What the gates compared with."""
 
 
-def write_spectra(analysis: Analysis, out_dir: Path) -> list[Path]:
-    """Write the spectra and windows files of each identified subsystem."""
+def write_spectra(
+    analysis: Analysis, out_dir: Path, subsystems: Collection[str] | None = None
+) -> list[Path]:
+    """Write the spectra and windows files of each identified subsystem (of `subsystems`)."""
     written = []
     times = analysis.identification.time_s
-    for name, sub in analysis.identification.subsystems.items():
+    chosen = {
+        name: sub
+        for name, sub in analysis.identification.subsystems.items()
+        if subsystems is None or name in subsystems
+    }
+    for name, sub in chosen.items():
         spectra = sub.spectra
         if spectra is None or spectra.h1.shape[0] == 0:
             continue
@@ -166,7 +174,7 @@ def write_spectra(analysis: Analysis, out_dir: Path) -> list[Path]:
         with atomic_path(path, force=True) as tmp:
             pq.write_table(table, tmp, compression="zstd")
         written.append(path)
-    for name, sub in analysis.identification.subsystems.items():
+    for name, sub in chosen.items():
         path = out_dir / f"windows_{name}.parquet"
         with atomic_path(path, force=True) as tmp:
             pq.write_table(_window_table(sub, times), tmp, compression="zstd")

@@ -1,4 +1,4 @@
-"""The spectra files are written on a thread beside the results: one set still, errors as before."""
+"""The spectra files are written on threads beside the results: one set still, errors as before."""
 
 import errno
 import threading
@@ -23,12 +23,14 @@ def test_the_spectra_are_written_beside_the_results(analysis, tmp_path, monkeypa
     spectra = results.write_spectra
 
     def on_thread(*args):
-        writers.append(threading.current_thread())
+        writers.append((threading.current_thread(), args[2]))
         return spectra(*args)
 
     monkeypatch.setattr(results, "write_spectra", on_thread)
     written = write_results(analysis, tmp_path / "out")
-    assert writers and writers[0] is not threading.main_thread()
+    assert writers and all(thread is not threading.main_thread() for thread, _ in writers)
+    # one task per subsystem, side by side (each writes its spectra and windows files)
+    assert sorted(subsystems for _, subsystems in writers) == [("steering",), ("wheel",)]
     assert [p.name for p in written] == list(results.RESULT_FILES)  # the names in their order
     assert all(p.is_file() for p in written)
 
