@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import copy
 import gc
 import os
 import signal
@@ -44,8 +45,10 @@ import threading
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from collections.abc import Iterator
+    from collections.abc import Iterator, Sequence
     from types import FrameType
+
+    import typer
 
 READY = "trfc: ready"
 """The line `main` prints on stderr once its handler is in place, if TRFC_SAY_READY is set."""
@@ -149,10 +152,34 @@ def _run_command() -> int | str | None:
         from trfc.cli.app import app  # noqa: PLC0415 - after the handler: typer takes a while
 
     try:
-        app(prog_name="trfc")
+        only_invoked(app, sys.argv[1:])(prog_name="trfc")
     except SystemExit as end:
         return end.code
     return 0  # pragma: no cover - typer exits itself
+
+
+def only_invoked(app: typer.Typer, args: Sequence[str]) -> typer.Typer:
+    """`app` with only the command that `args` begin with (`app` itself if they do not).
+
+    On every run, typer makes the click command of each of the app's commands: their
+    annotations evaluated and every parameter built, 0.02-0.025 s CPU measured here, of
+    which the command run needs a quarter (start-up, issue 16). A command's own help, usage
+    and errors name the command alone, so they read the same; ``trfc --help`` and a
+    mistyped command, which list or suggest the others, get the whole app.
+    """
+    from typer.main import get_command_name  # noqa: PLC0415 - typer is loaded with the app
+
+    first = args[0] if args else ""
+    commands = [
+        c
+        for c in app.registered_commands
+        if first == (c.name or get_command_name(c.callback.__name__ if c.callback else ""))
+    ]
+    if len(commands) != 1 or app.registered_groups:
+        return app
+    one = copy.copy(app)
+    one.registered_commands = commands
+    return one
 
 
 def main() -> None:

@@ -12,7 +12,11 @@ from pathlib import Path
 
 import pytest
 import trfc
+from trfc.cli.app import app
+from trfc.cli.entry import only_invoked
 from trfc.version import __version__
+from typer.main import get_command_name
+from typer.testing import CliRunner
 
 from benchmarks.bench_speed import HEAVY_MODULES as ANALYZE_HEAVY
 
@@ -188,3 +192,25 @@ def test_end_process_returns_while_other_threads_run_or_for_a_message():
     finally:
         release.set()
         worker.join()
+
+
+COMMANDS = [c.name or get_command_name(c.callback.__name__) for c in app.registered_commands]
+
+
+def test_a_command_run_makes_only_its_own_click_command():
+    one = only_invoked(app, ["analyze", "drive.csv", "--force"])
+    assert [c.callback.__name__ for c in one.registered_commands] == ["analyze"]
+    assert len(app.registered_commands) == len(COMMANDS) > 1  # the app itself is left whole
+    for args in (["--help"], ["--version"], ["analyz"], [], ["drive.csv"]):
+        assert only_invoked(app, args) is app  # the root's help and suggestions list them all
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+@pytest.mark.parametrize("extra", [["--help"], ["--no-such-option"]])
+def test_a_command_reads_the_same_in_the_one_command_app(command, extra):
+    """Its help, usage and errors, with the whole app and with the one `main` runs."""
+    args = [command, *extra]
+    whole = CliRunner().invoke(app, args, prog_name="trfc")
+    one = CliRunner().invoke(only_invoked(app, args), args, prog_name="trfc")
+    assert (one.exit_code, one.output) == (whole.exit_code, whole.output)
+    assert f"trfc {command}" in whole.output
