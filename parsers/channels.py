@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import difflib
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -99,6 +98,8 @@ def load_channel_map(path: Path) -> ChannelMap:
         LogFormatError: the file is not valid TOML or has no [channels] table.
         ChannelError: an entry names an unknown signal or is malformed.
     """
+    import tomllib  # noqa: PLC0415 - its regexes: 0.01-0.02 s of every run without a map
+
     try:
         with reading(path, "channel map"):
             text = path.read_text(encoding="utf-8")

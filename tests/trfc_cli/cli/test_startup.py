@@ -106,6 +106,12 @@ def test_analyze_of_a_csv_log_imports_no_other_reader(tmp_path):
     assert _loaded_by_analyze(tmp_path, ".csv", others) == ""
 
 
+@pytest.mark.parametrize("suffix", [".csv", ".mcap"])
+def test_analyze_without_a_channel_map_imports_no_toml_parser(tmp_path, suffix):
+    """tomllib (0.01-0.02 s of regexes) loads with a channel map (`channels.load_channel_map`)."""
+    assert _loaded_by_analyze(tmp_path, suffix, ("tomllib",)) == ""
+
+
 def test_the_command_starts_openblas_with_one_thread(tmp_path):
     """numpy loaded by a command after `entry.main` set the variable: its OpenBLAS has one."""
     code = (
