@@ -455,6 +455,14 @@ HEAVY_MODULES = (
 checks it): scipy.signal alone cost 0.6-1 s; pydantic, typer 0.29's option coercion, 0.17 s."""
 
 
+ANALYZE_IMPORTS = (
+    "import trfc.cli.app, trfc.cli.progress, trfc.parsers.csv_reader, trfc.pipeline.analyze, "
+    "trfc.reports.results, trfc.reports.text, threadpoolctl; "
+    "from trfc.parsers import dsp; dsp._compiled('_sigtools'); dsp._compiled('_sosfilt')"
+)
+"""What `trfc analyze` of a CSV log imports, as a program that does nothing else."""
+
+
 def stale_bytecode(package: Path) -> list[Path]:
     """The modules under `package` whose cached bytecode is missing or older than the source."""
     stale = []
@@ -506,6 +514,8 @@ def bench_startup(tmp: Path, minutes: int, repeats: int) -> None:
     cases: dict[str, list[str]] = {
         'python -c "import numpy" (baseline)': [sys.executable, "-c", "import numpy"],
         "trfc --help": [trfc, "--help"],
+        # the floor the imports set: the modules trfc analyze of a CSV log loads, no work
+        "imports of trfc analyze (CSV), no work": [sys.executable, "-c", ANALYZE_IMPORTS],
     }
     for kind, log in logs.items():
         cases[f"trfc analyze (60 s {kind})"] = [
