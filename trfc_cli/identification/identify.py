@@ -180,17 +180,17 @@ def identify(
             (s, pool.submit(_prepare, data, s, times, clocked.get(s.name))) for s in present
         ]
         prepared = []
+        runs: dict[tuple[str, str], Future[MethodRun]] = {}
         for s, future in preparing:
             try:
                 prepared.append(future.result())
             except LogFormatError as err:  # this subsystem's signals cannot be used; others may
                 missing[s.name] = str(err)
                 warnings.append(f"{s.name}: not identified: {err}")
-        runs = {
-            (p.settings.name, name): pool.submit(_run, p, name)
-            for p in prepared
-            for name in runs_in_order
-        }
+                continue
+            # its methods start while the other subsystems are still being prepared
+            p = prepared[-1]
+            runs |= {(s.name, name): pool.submit(_run, p, name) for name in runs_in_order}
         for p in prepared:
             if on_step:
                 on_step(p.settings.name)

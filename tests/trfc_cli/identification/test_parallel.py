@@ -1,7 +1,10 @@
 """Subsystems and methods on a thread pool, BLAS on one thread: the same results, bit for bit."""
 
+import threading
+
 import numpy as np
 import pytest
+import trfc.identification.identify as identify_module
 from numpy.testing import assert_array_equal
 from threadpoolctl import threadpool_info
 from trfc.errors import UsageError
@@ -55,3 +58,25 @@ def test_an_error_in_a_worker_reaches_the_caller():
         future = pool.submit(lambda: 1 / 0)
         with pytest.raises(ZeroDivisionError):
             future.result()
+
+
+def test_a_subsystems_methods_start_while_the_next_is_prepared(monkeypatch):
+    """Start-up (issue 16): the steering's methods use the second thread while the wheel's
+    signals are still being prepared (its latency search, the longer one), not after."""
+    prepare, run = identify_module._prepare, identify_module._run
+    started = threading.Event()
+
+    def wheel_waits(data, settings, *args):
+        if settings.name == "wheel":
+            assert started.wait(timeout=60)  # else no method ran before every preparation ended
+        return prepare(data, settings, *args)
+
+    def run_seen(prepared, name):
+        started.set()
+        return run(prepared, name)
+
+    monkeypatch.setattr(identify_module, "_prepare", wheel_waits)
+    monkeypatch.setattr(identify_module, "_run", run_seen)
+    log, _ = simulated("paper", ((0.0, 0.8),), duration_s=6.0, noise=0.1, seed=4)
+    result = identify(log, methods=("ct",), workers=2)
+    assert set(result.subsystems) == {"steering", "wheel"}
