@@ -28,8 +28,8 @@ prints `READY` on stderr once the handler is in place (tests wait for it).
 
 The command's imports run without Python's cyclic garbage collector (`importing`), and what
 exists when the command is done is frozen before the interpreter shuts down; OpenBLAS is held
-to one thread before numpy loads it (`one_blas_thread`). Both for start-up time (issue 16);
-the results do not depend on them.
+to one thread before numpy loads it (`one_blas_thread`), and typer builds only the command
+run (`only_invoked`). All for start-up time (issue 16); the results do not depend on them.
 """
 
 from __future__ import annotations
