@@ -71,9 +71,9 @@ def test_a_subsystems_methods_start_while_the_next_is_prepared(monkeypatch):
             assert started.wait(timeout=60)  # else no method ran before every preparation ended
         return prepare(data, settings, *args)
 
-    def run_seen(prepared, name):
+    def run_seen(prepared, name, *args):
         started.set()
-        return run(prepared, name)
+        return run(prepared, name, *args)
 
     monkeypatch.setattr(identify_module, "_prepare", wheel_waits)
     monkeypatch.setattr(identify_module, "_run", run_seen)
