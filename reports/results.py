@@ -26,6 +26,7 @@ from trfc.atomic import AtomicFolder
 from trfc.defaults import SUBSYSTEMS
 from trfc.errors import InputFileError, LogFormatError, RunInterruptedError, reading, writing
 from trfc.pipeline.analyze import Analysis
+from trfc.reports.row_groups import ROW_GROUP, write_pieces
 from trfc.reports.spectra import Spectra, read_spectra, write_spectra
 from trfc.reports.summary import Summary
 
@@ -96,7 +97,7 @@ def _write_set(analysis: Analysis, folder: Path, *, report: bool) -> list[str]:
         spectra = pool.submit(write_spectra, analysis, folder)
         table = analysis.table
         write_csv(table, folder / "results.csv")
-        table.to_parquet(folder / "results.parquet", index=False, compression="zstd")
+        write_parquet(table, folder / "results.parquet")
         summary = Summary.from_analysis(analysis)
         (folder / "summary.json").write_text(
             json.dumps(summary.to_json(), indent=2, sort_keys=True) + "\n", encoding="utf-8"
@@ -144,26 +145,44 @@ CSV_DIGITS = 9
 """Significant digits of the numbers in results.csv (results.parquet keeps all)."""
 
 
-def write_csv(table: pd.DataFrame, path: Path) -> None:
+def write_parquet(table: pd.DataFrame, path: Path, *, rows: int = ROW_GROUP) -> None:
+    """`table` as Parquet (zstd), converted and written `rows` rows at a time.
+
+    The file is ``table.to_parquet(path, index=False, compression="zstd")``'s, byte for byte,
+    up to `rows` rows; a longer table is written in row groups of `rows` (`reports.row_groups`).
+    """
+    write_pieces(
+        path,
+        len(table),
+        lambda lo, hi: pa.Table.from_pandas(table.iloc[lo:hi], preserve_index=False),
+        rows=rows,
+    )
+
+
+def write_csv(table: pd.DataFrame, path: Path, *, rows: int = ROW_GROUP) -> None:
     """`table` as CSV: numbers to `CSV_DIGITS` significant digits, empty cells for NaN.
 
     Written by Arrow's CSV writer, ten times faster than pandas' for long results. Text
     columns (flag names, fusion modes) never hold commas or quotes, so nothing is quoted.
+    Converted `rows` rows at a time (the text does not depend on it), so that a long table
+    is never whole in Arrow beside its rounded copy.
     """
-    columns = {}
-    for name in table.columns:
-        values = table[name]
-        if pd.api.types.is_float_dtype(values):
-            columns[name] = pa.array(significant(values.to_numpy(), CSV_DIGITS), from_pandas=True)
-        else:
-            columns[name] = pa.array(values, from_pandas=True)
     with path.open("wb") as f:
         f.write((",".join(map(str, table.columns)) + "\n").encode())
-        pa_csv.write_csv(
-            pa.table(columns),
-            f,
-            pa_csv.WriteOptions(include_header=False, quoting_style="none"),
-        )
+        for lo in range(0, len(table), rows):
+            columns = {}
+            for name in table.columns:
+                values = table[name].iloc[lo : lo + rows]
+                if pd.api.types.is_float_dtype(values):
+                    rounded = significant(values.to_numpy(), CSV_DIGITS)
+                    columns[name] = pa.array(rounded, from_pandas=True)
+                else:
+                    columns[name] = pa.array(values, from_pandas=True)
+            pa_csv.write_csv(
+                pa.table(columns),
+                f,
+                pa_csv.WriteOptions(include_header=False, quoting_style="none"),
+            )
 
 
 def significant(x: np.ndarray, digits: int) -> np.ndarray:

@@ -40,6 +40,7 @@ from trfc.identification.identify import SubsystemIdentification
 from trfc.identification.modes import MIN_INPUT_SHARE, TransferModel
 from trfc.identification.spectral import KEPT_WINDOWS
 from trfc.identification.windows import make_windows
+from trfc.reports.row_groups import write_pieces
 from trfc.pipeline.analyze import Analysis
 
 MAX_ROWS = KEPT_WINDOWS
@@ -169,7 +170,7 @@ def write_spectra(analysis: Analysis, out_dir: Path) -> list[Path]:
     for name, sub in analysis.identification.subsystems.items():
         path = out_dir / f"windows_{name}.parquet"
         with atomic_path(path, force=True) as tmp:
-            pq.write_table(_window_table(sub, times), tmp, compression="zstd")
+            write_pieces(tmp, times.size, lambda lo, hi, sub=sub: _window_table(sub, times, lo, hi))
         written.append(path)
     return written
 
@@ -203,36 +204,37 @@ def _traces(
     return out
 
 
-def _window_table(sub: SubsystemIdentification, times: Float64) -> pa.Table:
-    n = times.size
-    nan = np.full(n, np.nan)
+def _window_table(sub: SubsystemIdentification, times: Float64, lo: int, hi: int) -> pa.Table:
+    """Rows ``lo:hi`` of the windows file (`write_pieces` writes it a row group at a time)."""
+    part = slice(lo, hi)
+    nan = np.full(hi - lo, np.nan)
     gates = sub.gates
-    columns: dict[str, Any] = {"time_s": times}
+    columns: dict[str, Any] = {"time_s": times[part]}
     if gates is not None:
         for key in GATES:
             value = getattr(gates, key)
-            columns[key] = nan if value is None else value
+            columns[key] = nan if value is None else value[part]
     models: dict[str, dict[str, Any]] = {}
     for method, track in sub.tracks.items():
         columns |= {
-            f"{method}_f0_hz": track.f0_hz,
-            f"{method}_f0_std_hz": track.f0_std_hz,
-            f"{method}_zeta": track.zeta,
-            f"{method}_quality": track.quality,
-            f"{method}_flags": track.flags,
+            f"{method}_f0_hz": track.f0_hz[part],
+            f"{method}_f0_std_hz": track.f0_std_hz[part],
+            f"{method}_zeta": track.zeta[part],
+            f"{method}_quality": track.quality[part],
+            f"{method}_flags": track.flags[part],
         }
         model = track.model
         if model is None:
             continue
         models[method] = {"domain": model.domain, "rate_hz": model.rate_hz}
         for k in range(model.numerator.shape[1]):
-            columns[f"{method}_num_{k}"] = model.numerator[:, k]
+            columns[f"{method}_num_{k}"] = model.numerator[part, k]
         for k in range(1, model.denominator.shape[1]):
-            columns[f"{method}_den_{k}"] = model.denominator[:, k]
+            columns[f"{method}_den_{k}"] = model.denominator[part, k]
         if model.denominator_cov is not None:
             cov = model.denominator_cov
             for key, (i, j) in zip(_COV, ((0, 0), (0, 1), (1, 1)), strict=True):
-                columns[f"{method}_{key}"] = cov[:, i, j]
+                columns[f"{method}_{key}"] = cov[part, i, j]
     s = sub.settings
     meta = {
         "subsystem": sub.settings.name,

@@ -86,7 +86,7 @@ def test_replacing_needs_force_and_keeps_old_set_on_failure(analysis, tmp_path, 
     def full(*_args, **_kwargs):
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(pd.DataFrame, "to_parquet", full)
+    monkeypatch.setattr("trfc.reports.results.write_parquet", full)
     with pytest.raises(
         OutputError,
         match=rf"^{out}: no space left on the device; free some or choose another output path$",
