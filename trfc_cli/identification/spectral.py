@@ -39,6 +39,9 @@ SK_ITERATIONS = 2
 HANN_BIN_CORRELATION = 1.5
 """Equivalent noise bandwidth of a Hann window [bins]: neighbouring bins are not independent."""
 CHUNK = 2048
+WELCH_BLOCK = 1024
+"""Segments `welch_spectra` transforms at a time (a few MiB; the whole 4-hour wheel clock's
+segments took some 220 MiB at once)."""
 KEPT_WINDOWS = 1500
 """Per-window spectra kept: at most this many covered windows, evenly spread (what the
 spectra file holds, `reports.spectra`); every window's spectra of a 4-hour log took 120 MiB."""
@@ -205,14 +208,25 @@ def _cross_spectra(
 
 
 def welch_spectra(
-    u: FloatArray, y: FloatArray, *, nperseg: int, rate_hz: float
+    u: FloatArray,
+    y: FloatArray,
+    *,
+    nperseg: int,
+    rate_hz: float,
+    segments_per_block: int = WELCH_BLOCK,
 ) -> tuple[FloatArray, ComplexArray, FloatArray]:
     """Welch cross spectrum S_uy and auto spectrum S_uu of a gap-free record, one-sided.
 
     What `scipy.signal.csd` and `scipy.signal.welch` return with their defaults (periodic
     Hann segments of `nperseg`, half overlap, constant detrend, density scaling), equal to
-    within round-off (about 1e-14 relative), all segments transformed in one batched FFT:
+    within round-off (about 1e-14 relative), the segments transformed in batched FFTs:
     scipy transforms them one at a time in Python, 30x slower on an hour-long log.
+    `segments_per_block` segments at a time (memory for a block, not for the whole record:
+    issue 16, target 4), their products summed on to the running sums row after row, the
+    order of numpy's mean over all segments at once: the result does not depend on it, bit
+    for bit.
+
+    The record must hold at least `nperseg` samples (one segment).
 
     Returns:
         Bin frequencies [Hz], S_uy [output unit · A / Hz] and S_uu [A² / Hz].
@@ -222,18 +236,27 @@ def welch_spectra(
     count = (u.size - noverlap) // hop
     taper = dsp.hann(nperseg)
 
-    def segment_spectra(x: FloatArray) -> ComplexArray:
-        segments = sliding_window_view(x, nperseg)[::hop][:count]
+    def segment_spectra(x: FloatArray, lo: int, hi: int) -> ComplexArray:
+        segments = sliding_window_view(x, nperseg)[::hop][lo:hi]
         segments = segments - segments.mean(axis=1, keepdims=True)
         return np.asarray(np.fft.rfft(segments * taper, axis=1), dtype=np.complex128)
 
-    xu, xy = segment_spectra(u), segment_spectra(y)
-    scale = np.full(nperseg // 2 + 1, 2.0 / (rate_hz * float(np.sum(taper**2))))
+    bins = nperseg // 2 + 1
+    sum_uy: ComplexArray = np.empty((0, bins), dtype=np.complex128)
+    sum_uu: FloatArray = np.empty((0, bins), dtype=np.float64)
+    for lo in range(0, count, max(segments_per_block, 1)):
+        hi = min(lo + max(segments_per_block, 1), count)
+        xu, xy = segment_spectra(u, lo, hi), segment_spectra(y, lo, hi)
+        # the running sum as the first row: numpy's reduction over rows adds them one after
+        # the other into the first, so this continues the sum over all segments exactly
+        sum_uy = np.add.reduce(np.concatenate([sum_uy, np.conj(xu) * xy]), axis=0)[None]
+        sum_uu = np.add.reduce(np.concatenate([sum_uu, xu.real**2 + xu.imag**2]), axis=0)[None]
+    scale = np.full(bins, 2.0 / (rate_hz * float(np.sum(taper**2))))
     scale[0] /= 2
     if nperseg % 2 == 0:
         scale[-1] /= 2  # the Nyquist bin, like DC, is not doubled
-    s_uy = np.asarray((np.conj(xu) * xy).mean(axis=0) * scale, dtype=np.complex128)
-    s_uu = np.asarray((xu.real**2 + xu.imag**2).mean(axis=0) * scale, dtype=np.float64)
+    s_uy = np.asarray(sum_uy[0] / count * scale, dtype=np.complex128)
+    s_uu = np.asarray(sum_uu[0] / count * scale, dtype=np.float64)
     freq = np.asarray(np.fft.rfftfreq(nperseg, d=1.0 / rate_hz), dtype=np.float64)
     return freq, s_uy, s_uu
 

@@ -34,6 +34,37 @@ def test_welch_spectra_is_scipys_csd_and_welch(nperseg, size):
     np.testing.assert_allclose(s_uu, ref_uu, rtol=1e-11, atol=0)
 
 
+def _welch_at_once(u, y, nperseg, rate_hz):
+    """welch_spectra as it was: every segment transformed at once, then numpy's mean."""
+    hop = nperseg - nperseg // 2
+    count = (u.size - nperseg // 2) // hop
+    taper = signal.get_window("hann", nperseg)
+
+    def spectra(x):
+        segments = np.lib.stride_tricks.sliding_window_view(x, nperseg)[::hop][:count]
+        return np.fft.rfft((segments - segments.mean(axis=1, keepdims=True)) * taper, axis=1)
+
+    xu, xy = spectra(u), spectra(y)
+    scale = np.full(nperseg // 2 + 1, 2.0 / (rate_hz * float(np.sum(taper**2))))
+    scale[0] /= 2
+    if nperseg % 2 == 0:
+        scale[-1] /= 2
+    return (np.conj(xu) * xy).mean(axis=0) * scale, (xu.real**2 + xu.imag**2).mean(axis=0) * scale
+
+
+@pytest.mark.parametrize(("nperseg", "size"), [(62, 20_001), (125, 9_000), (31, 62)])
+def test_welch_spectra_in_blocks_is_the_all_at_once_mean_bit_for_bit(nperseg, size):
+    """Blocks of segments summed on row after row: the order of numpy's mean, so no tolerance."""
+    rng = np.random.default_rng(4)
+    u = rng.standard_normal(size) + 0.5
+    y = np.convolve(u, [0.5, 0.3, 0.2], mode="same") + 0.1 * rng.standard_normal(size)
+    ref_uy, ref_uu = _welch_at_once(u, y, nperseg, 250.0)
+    for block in (1, 3, 64, 10**6):
+        _, s_uy, s_uu = welch_spectra(u, y, nperseg=nperseg, rate_hz=250.0, segments_per_block=block)
+        np.testing.assert_array_equal(s_uy, ref_uy)
+        np.testing.assert_array_equal(s_uu, ref_uu)
+
+
 @pytest.fixture(scope="module")
 def drive():
     """A 12 s drive with a gap in both speeds, on each subsystem's analysis clock."""
