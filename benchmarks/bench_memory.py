@@ -22,9 +22,12 @@ pass. Identification works a stretch of windows at a time with its state carried
 per-window results and the results table.
 
 What it prints per format, the lines that show target 4:
-    ``<format>: peak ratio largest/smallest ...``  (target: about 1, flat)
+    ``<format>: peak ratio 8h/1h ...``  (target: at most 1.5, flat)
+    ``<format>: growth ... MiB per hour of log``  (least-squares from 1 h on; bounded: about 0)
     ``<format>: 4 h peak ... MiB against 1024 MiB ...``  (target: under)
-and the growth in MiB per hour of log (a bounded pipeline has about 0).
+and, per duration, the peak and its growth per hour since the duration before. Logs over
+1 GiB built by the run are deleted after their measurement unless ``--keep``; a log that would
+take more than half the free disk is skipped with a note.
 """
 
 from __future__ import annotations
@@ -53,8 +56,15 @@ from benchmarks.long_logs import MESSAGE
 TRFC = [sys.executable, "-m", "trfc"]
 BASE_S = 60.0
 """Length of the simulated drive that is repeated [s]."""
-DURATIONS = "1m,10m,30m,1h,2h,4h,8h"
+DURATIONS = "1m,15m,1h,2h,4h,8h"
 """Default durations, from 1 minute to 8 hours."""
+FLAT_FROM_S = 3600.0
+"""The flatness ratio is taken from this duration on (the longest peak over this one's)."""
+FLAT = 1.5
+"""Largest ratio of the longest log's peak to the 1-hour one's called flat."""
+BIG_LOG_MIB = 1024.0
+"""Logs built by a run and larger than this are deleted after their measurement (``--keep``
+keeps them)."""
 GIB = 1024.0
 """Target of a 4-hour log's peak [MiB]."""
 MESSAGES_PER_CHUNK = 20_000
@@ -264,10 +274,21 @@ def predicted(points: list[tuple[float, float]], seconds: float) -> float:
     return m2 + max(slope, 0.0) * (seconds - t2)
 
 
-def run_format(cache: Path, base: Path, fmt: str, durations: list[float]) -> None:
+def _room(base: Path, seconds: float) -> str | None:
+    """Why the log of `seconds` cannot be built beside the cache (None: it can)."""
+    size = base.stat().st_size * max(round(seconds / BASE_S), 1) / 2**20
+    free = shutil.disk_usage(base.parent).free / 2**20
+    if size > free / 2:
+        return f"its log needs {size:.0f} MiB, more than half the {free:.0f} MiB free on disk"
+    return None
+
+
+def run_format(
+    cache: Path, base: Path, fmt: str, durations: list[float], *, keep: bool = False
+) -> None:
     """Measure and print one format's peaks against duration."""
     points: list[tuple[float, float]] = []
-    print(f"{fmt}: duration  peak RSS [MiB]  CPU [s]")
+    print(f"{fmt}: duration  peak RSS [MiB]  CPU [s]  MiB per hour since the one before")
     for seconds in durations:
         guess = predicted(points, seconds)
         available = psutil.virtual_memory().available / 2**20
@@ -277,26 +298,57 @@ def run_format(cache: Path, base: Path, fmt: str, durations: list[float]) -> Non
                 f"{available:.0f} MiB available"
             )
             continue
+        copies = max(round(seconds / BASE_S), 1)
+        built = not (cache / f"drive-{label(copies * BASE_S)}.{fmt}").exists()
+        no_room = _room(base, seconds) if built else None
+        if no_room is not None:
+            print(f"  {label(seconds):>8}  skipped: {no_room}")
+            continue
         log = long_log(cache, base, fmt, seconds)
         out = Path(tempfile.mkdtemp(prefix="trfc-bench-memory-out-"))
         try:
             peak, cpu, code = peak_rss_mib([*TRFC, "analyze", str(log), "-o", str(out / "r")])
         finally:
             shutil.rmtree(out, ignore_errors=True)
+            if built and not keep and log.stat().st_size / 2**20 > BIG_LOG_MIB:
+                log.unlink()  # an 8-hour log takes some 2.6 GB of disk
         if code != 0:
             continue
+        step = ""
+        if points:
+            t0, m0 = points[-1]
+            step = f"{(peak - m0) / ((seconds - t0) / 3600):+.0f}"
         points.append((seconds, peak))
-        print(f"  {label(seconds):>8}  {peak:14.0f}  {cpu:7.1f}")
+        print(f"  {label(seconds):>8}  {peak:14.0f}  {cpu:7.1f}  {step:>8}")
     if len(points) < 2:
         print(f"{fmt}: fewer than two durations measured, no ratio")
         return
+    summarise(fmt, points)
+
+
+def growth_per_hour(points: list[tuple[float, float]]) -> float:
+    """Least-squares slope of peak against duration [MiB per hour] (from 1 h on, if 2 there)."""
+    long = [(t, m) for t, m in points if t >= FLAT_FROM_S]
+    use = long if len(long) >= 2 else points
+    hours = np.array([t for t, _ in use]) / 3600
+    return float(np.polyfit(hours, np.array([m for _, m in use]), 1)[0])
+
+
+def summarise(fmt: str, points: list[tuple[float, float]]) -> None:
+    """The lines that show target 4 for one format's measured `points` (duration [s], MiB)."""
     peaks = [m for _, m in points]
-    (t1, m1), (t2, m2) = points[0], points[-1]
+    (t1, _), (t2, m2) = points[0], points[-1]
     print(
         f"{fmt}: peak ratio largest/smallest {max(peaks) / min(peaks):.2f} "
-        f"({label(t2)} against {label(t1)}; target: about 1, flat)"
+        f"({label(t2)} against {label(t1)}; includes the {min(peaks):.0f} MiB of imports and "
+        "one-pass read of the shortest)"
     )
-    print(f"{fmt}: growth {(m2 - m1) / ((t2 - t1) / 3600):.0f} MiB per hour of log")
+    hour = [m for t, m in points if math.isclose(t, FLAT_FROM_S)]
+    if hour and t2 > FLAT_FROM_S:
+        ratio = m2 / hour[0]
+        verdict = "flat" if ratio <= FLAT else "NOT flat"
+        print(f"{fmt}: peak ratio {label(t2)}/1h {ratio:.2f} (target: at most {FLAT:g}): {verdict}")
+    print(f"{fmt}: growth {growth_per_hour(points):.0f} MiB per hour of log (fit from 1 h on)")
     four = [m for t, m in points if math.isclose(t, 4 * 3600)]
     if four:
         verdict = "met" if four[0] < GIB else "NOT met"
@@ -313,13 +365,18 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--cache", type=Path, default=Path(tempfile.gettempdir()) / "trfc-bench-memory"
     )
+    parser.add_argument(
+        "--keep",
+        action="store_true",
+        help=f"keep the logs built (by default those over {BIG_LOG_MIB:.0f} MiB are deleted)",
+    )
     args = parser.parse_args(argv)
     durations = sorted(parse_duration(d) for d in args.durations.split(","))
     one, five, _ = os.getloadavg()
     print(f"bench_memory: load average {one:.2f}, {five:.2f} on {os.cpu_count()} cores")
     bases = base_logs(args.cache)
     for fmt in args.formats.split(","):
-        run_format(args.cache, bases[fmt.strip()], fmt.strip(), durations)
+        run_format(args.cache, bases[fmt.strip()], fmt.strip(), durations, keep=args.keep)
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -40,8 +41,8 @@ from trfc.identification.identify import SubsystemIdentification
 from trfc.identification.modes import MIN_INPUT_SHARE, TransferModel
 from trfc.identification.spectral import KEPT_WINDOWS
 from trfc.identification.windows import make_windows
-from trfc.reports.row_groups import write_pieces
 from trfc.pipeline.analyze import Analysis
+from trfc.reports.row_groups import write_pieces
 
 MAX_ROWS = KEPT_WINDOWS
 """Windows kept per subsystem in the spectra file (what identification keeps)."""
@@ -170,7 +171,7 @@ def write_spectra(analysis: Analysis, out_dir: Path) -> list[Path]:
     for name, sub in analysis.identification.subsystems.items():
         path = out_dir / f"windows_{name}.parquet"
         with atomic_path(path, force=True) as tmp:
-            write_pieces(tmp, times.size, lambda lo, hi, sub=sub: _window_table(sub, times, lo, hi))
+            write_pieces(tmp, times.size, partial(_window_table, sub, times))
         written.append(path)
     return written
 

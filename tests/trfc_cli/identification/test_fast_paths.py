@@ -60,7 +60,9 @@ def test_welch_spectra_in_blocks_is_the_all_at_once_mean_bit_for_bit(nperseg, si
     y = np.convolve(u, [0.5, 0.3, 0.2], mode="same") + 0.1 * rng.standard_normal(size)
     ref_uy, ref_uu = _welch_at_once(u, y, nperseg, 250.0)
     for block in (1, 3, 64, 10**6):
-        _, s_uy, s_uu = welch_spectra(u, y, nperseg=nperseg, rate_hz=250.0, segments_per_block=block)
+        _, s_uy, s_uu = welch_spectra(
+            u, y, nperseg=nperseg, rate_hz=250.0, segments_per_block=block
+        )
         np.testing.assert_array_equal(s_uy, ref_uy)
         np.testing.assert_array_equal(s_uu, ref_uu)
 
