@@ -9,7 +9,16 @@ from trfc.simulation.simulate import SensorSettings, SimulationSettings, simulat
 from trfc.simulation.vehicle import PRESETS
 from trfc.simulation.writers import write_drive
 
-from benchmarks.bench_memory import BASE_S, label, parse_duration, predicted, tile_csv, tile_mcap
+from benchmarks.bench_memory import (
+    BASE_S,
+    growth_per_hour,
+    label,
+    parse_duration,
+    predicted,
+    summarise,
+    tile_csv,
+    tile_mcap,
+)
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".mcap"])
@@ -44,3 +53,18 @@ def test_durations_and_extrapolation():
     # the line through (1 h, 1000) and (2 h, 2000) gives 4000 at 4 h; one point: itself
     assert predicted([(3600, 1000), (7200, 2000)], 14400) == pytest.approx(4000)
     assert predicted([(3600, 1000)], 14400) == 1000
+
+
+def test_the_curve_is_summarised_from_one_hour_on(capsys):
+    # peaks on a line of 100 MiB per hour from 1 h on, the 1-minute one below it (one pass)
+    points = [(60.0, 200.0), (3600.0, 500.0), (7200.0, 600.0), (4 * 3600.0, 800.0)]
+    points.append((8 * 3600.0, 1200.0))
+    assert growth_per_hour(points) == pytest.approx(100.0, rel=1e-9)
+    assert growth_per_hour(points[:2]) == pytest.approx(300.0 / (3540 / 3600), rel=1e-9)
+    summarise("csv", points)
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("csv: peak ratio largest/smallest 6.00 (8h against 1m;")
+    assert lines[1] == "csv: peak ratio 8h/1h 2.40 (target: at most 1.5): NOT flat"
+    assert lines[2] == "csv: growth 100 MiB per hour of log (fit from 1 h on)"
+    summarise("mcap", [(3600.0, 500.0), (8 * 3600.0, 700.0)])
+    assert "mcap: peak ratio 8h/1h 1.40 (target: at most 1.5): flat" in capsys.readouterr().out
