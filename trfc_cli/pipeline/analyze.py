@@ -31,6 +31,7 @@ from trfc.identification.modes import Flag, flag_names
 from trfc.identification.settings import STEERING, WHEEL, SubsystemSettings
 from trfc.parsers.channels import ChannelMap
 from trfc.parsers.clock_blocks import Clocked, NotStreamable
+from trfc.parsers.heap import release
 from trfc.parsers.mcap_ahead import in_calling_thread
 from trfc.parsers.registry import read_log
 from trfc.parsers.series import LogData
@@ -164,6 +165,7 @@ def analyze_log(
         # threads=1: not even the MCAP reader's worker thread (`mcap_ahead`)
         with in_calling_thread() if threads == 1 else contextlib.nullcontext():
             data, clocked = _read(path, channel_map, settings, streaming or Streaming(), threads)
+        release()  # what reading freed, before identification (issue 16, target 4)
     whole = path is not None and data.partial_read is None
     hashed = path if whole else None
     with ThreadPoolExecutor(max_workers=1) as pool:  # hashlib and reads release the GIL
@@ -186,6 +188,7 @@ def analyze_log(
             f"{data.name}: no subsystem can be identified ({reasons}); signals found: {found}. "
             "Map them with --channels (see trfc inspect)"
         )
+    release()  # what identification freed, before the table
     mu = friction(
         identification, settings.calibration, method=settings.method, fusion=settings.fusion
     )
