@@ -109,6 +109,11 @@ class Curve:
     sign: float
     """+1 left, -1 right."""
 
+    @property
+    def end_s(self) -> float:
+        """Curve exit ends [s]."""
+        return self.start_s + 2 * self.ramp_s + self.hold_s
+
 
 @dataclass(frozen=True)
 class Curves:
@@ -132,6 +137,22 @@ class Curves:
             shape = np.clip(np.minimum(t, 2 * c.ramp_s + c.hold_s - t) / c.ramp_s, 0.0, 1.0)
             out += c.sign * c.utilisation * shape
         return out
+
+    def straights(self, duration_s: float) -> tuple[tuple[float, float], ...]:
+        """The stretches (start, end) of [0, `duration_s`] outside every curve [s].
+
+        The curvature and so the lateral acceleration is zero there; a curve's stretch runs
+        from its entry's start to its exit's end. Empty stretches are left out.
+        """
+        out: list[tuple[float, float]] = []
+        start = 0.0
+        for c in self.curves:
+            if c.start_s > start:
+                out.append((start, min(c.start_s, duration_s)))
+            start = max(start, c.end_s)
+        if start < duration_s:
+            out.append((start, duration_s))
+        return tuple((a, b) for a, b in out if b > a)
 
 
 def aligning_factor(utilisation: FloatArray) -> FloatArray:
@@ -240,7 +261,8 @@ RANGES: dict[str, str] = {
     "speed kept in 8-30 m/s",
     "driver-torque": "0.1-0.3 N m RMS below 0.3-0.8 Hz, hands on for 2-6 s stretches, "
     "about half the time",
-    "curves": "one curve per 10-15 s, 1-2 s entry/exit, 2-4 s held, utilisation 0.15-0.45",
+    "curves": "a curve every 10-18 s (1-2 s entry/exit, 2-4 s held, then 6-10 s of "
+    "straight), utilisation 0.15-0.45",
     "eps": "damping Kd 0.05-0.15 A/(rad/s), assist 1-3 times the driver's torque, "
     "dither 0.08-0.15 A RMS in 0.5-8 Hz, EPS speed noise 0.005-0.02 rad/s",
     "roughness": "1-4 N m RMS below 20-60 Hz",
