@@ -31,15 +31,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from trfc.parsers import dsp
 from trfc.parsers.resample import (
     ANTI_ALIAS_FRACTION,
-    ANTI_ALIAS_ORDER,
     CLOCK_SAMPLES_PER_LOGGED,
     CLOCK_SLACK,
     DECIMATION_MARGIN,
     Gap,
     UniformSignals,
+    anti_alias_sos,
     fill_run,
 )
 from trfc.parsers.series import GAP_PERIODS
@@ -309,7 +308,7 @@ class ClockStream:
         source_rate = 1.0 / s.period
         if source_rate > DECIMATION_MARGIN * self.rate_hz and t.size > 1:
             cutoff = ANTI_ALIAS_FRACTION * self.rate_hz / 2
-            sos = dsp.butter_lowpass_sos(ANTI_ALIAS_ORDER, cutoff, source_rate)
+            sos = anti_alias_sos(self.rate_hz, source_rate)
             m = math.floor((t[-1] - t[0]) * source_rate) + 1
             padlen = min(round(10 * source_rate / cutoff), m - 2)
             if padlen > 0:

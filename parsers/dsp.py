@@ -289,6 +289,18 @@ def sosfilt(sos: FloatArray, x: FloatArray, zi: FloatArray) -> tuple[FloatArray,
     return y.reshape(-1), state.reshape(sos.shape[0], 2)
 
 
+def sosfilt_in_place(sos: FloatArray, x: FloatArray, state: FloatArray) -> None:
+    """`dsp.sosfilt(sos, x, state)` written over `x`, the final state over `state`.
+
+    `x` is 1-D, float64 and C-contiguous (a slice of a buffer: no copy is made); `state`
+    float64 of shape (sections, 2), carried from the samples before. The same numbers as
+    `sosfilt`, bit for bit.
+    """
+    _compiled("_sosfilt")._sosfilt(  # noqa: SLF001
+        np.asarray(sos, dtype=np.float64), x.reshape(1, -1), state.reshape(1, sos.shape[0], 2)
+    )
+
+
 def sosfilt_zi(sos: FloatArray) -> FloatArray:
     """`scipy.signal.sosfilt_zi(sos)`: the sections' steady states for a unit step."""
     zi = np.empty((sos.shape[0], 2), dtype=sos.dtype)

@@ -10,6 +10,7 @@ are NaN and marked invalid: they are never interpolated over.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -78,6 +79,25 @@ class UniformSignals:
         for v in self.values.values():
             valid &= np.isfinite(v)
         return valid
+
+
+def anti_alias_sos(rate_hz: float, source_rate_hz: float) -> FloatArray:
+    """The anti-alias filter of a source at `source_rate_hz` [Hz] for a clock at `rate_hz` [Hz].
+
+    Designed once per pair of rates (a millisecond each time: a long log resampled a block
+    at a time asks for it once per block and signal); each caller gets its own copy.
+
+    Raises:
+        ValueError: the cut-off is not below the source's Nyquist frequency (as
+            `dsp.butter_lowpass_sos` says).
+    """
+    return _designed(rate_hz, source_rate_hz).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _designed(rate_hz: float, source_rate_hz: float) -> FloatArray:
+    cutoff = ANTI_ALIAS_FRACTION * rate_hz / 2
+    return dsp.butter_lowpass_sos(ANTI_ALIAS_ORDER, cutoff, source_rate_hz)
 
 
 def to_uniform_clock(
@@ -166,7 +186,7 @@ def fill_run(
     if source_rate > DECIMATION_MARGIN * rate_hz and t.size > 1:
         m = math.floor((t[-1] - t[0]) * source_rate) + 1
         cutoff = ANTI_ALIAS_FRACTION * rate_hz / 2
-        sos = dsp.butter_lowpass_sos(ANTI_ALIAS_ORDER, cutoff, source_rate)
+        sos = anti_alias_sos(rate_hz, source_rate)
         # Odd extension over ten periods of the cut-off lets the edge transients die out.
         padlen = min(round(10 * source_rate / cutoff), m - 1)
         if padlen > 0:  # block by block, one copy of the run instead of five (zero_phase)

@@ -53,8 +53,11 @@ def filtered_on_clock(
     offset = 0 if anchor_s is None else max(math.ceil((t[0] - start) * source_rate_hz), 0)
     m = math.floor((t[-1] - start) * source_rate_hz) + 1 - offset
 
-    def grid(a: int, b: int) -> FloatArray:
-        return np.asarray(start + np.arange(offset + a, offset + b) / source_rate_hz)
+    def grid(a: int, b: int) -> FloatArray:  # start + arange(...) / rate, made in place
+        points = np.arange(offset + a, offset + b, dtype=np.float64)
+        points /= source_rate_hz
+        points += start
+        return points
 
     def smooth(a: int, b: int) -> FloatArray:
         return np.asarray(np.interp(grid(a, b), t, v))
@@ -110,15 +113,17 @@ def _filtfilt(
     for piece in itertools.chain([left], middle, [right]):
         if piece.size == 0:
             continue
-        buffer[position : position + piece.size], state = dsp.sosfilt(sos, piece, state)
+        part = buffer[position : position + piece.size]
+        part[:] = piece
+        dsp.sosfilt_in_place(sos, part, state)
         position += piece.size
     # backward, from the end, in place: each block is read before it is overwritten
     state = zi * buffer[-1]
     end = buffer.size
     while end > 0:
         begin = max(end - block, 0)
-        reversed_part = np.ascontiguousarray(buffer[begin:end][::-1])
-        out, state = dsp.sosfilt(sos, reversed_part, state)
-        buffer[begin:end] = out[::-1]
+        reversed_part = buffer[begin:end][::-1].copy()
+        dsp.sosfilt_in_place(sos, reversed_part, state)
+        buffer[begin:end] = reversed_part[::-1]
         end = begin
     return buffer[p : p + m]
