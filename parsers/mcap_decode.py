@@ -18,11 +18,12 @@ from typing import Any
 
 import numpy as np
 from mcap.records import Channel, Schema
+from numpy.typing import NDArray
 from trfc.errors import ChannelError, LogFormatError
 from trfc.parsers.channels import ChannelMap, ChannelSpec
 from trfc.parsers.fieldpath import FieldPath, extract, field_names, format_field_path
 from trfc.parsers.mcap_json import json_columns, json_columns_in
-from trfc.parsers.mcap_records import MESSAGE_DATA, ByteArray, IntArray, gather
+from trfc.parsers.mcap_records import MESSAGE_DATA, ByteArray, Fields, IntArray
 from trfc.parsers.ros2_layout import NUMERIC, Definitions, FixedField, RecursiveSchemaError
 from trfc.parsers.signals import CANONICAL_SIGNALS
 from trfc.parsers.units import factor_to_si
@@ -115,22 +116,32 @@ class ChannelPlan:
 
         All targets are decoded before anything is kept, so an error leaves the plan as it was.
         """
-        data_offsets = record_offsets + MESSAGE_DATA
-        lengths = gather(buf, record_offsets + 1, "<u8").astype(np.int64) - (MESSAGE_DATA - 9)
+        fields = Fields(buf, record_offsets)  # the records' spacing found once
+        # every length below the chunk's size (`record_offsets` checked them)
+        record_lengths = np.asarray(fields.at(1, "<u8"), dtype=np.uint64)
         if self._json_paths():  # JSON in bulk (mcap_json); None: the generic loop below
+            data_offsets, lengths = _payloads(record_offsets, record_lengths)
             bulk = json_columns_in(buf, data_offsets, lengths, self._json_paths())
             if bulk is not None:
                 self._keep(log_times, self._scaled(bulk))
                 return
         decoded = []
+        little: bool | None = None
         for target in self.targets:
             if target.fixed is not None:
                 need = target.fixed.offset + np.dtype(target.fixed.dtype).itemsize
                 # every payload long enough for the field (and so for the CDR header) first
-                if np.all(lengths >= need) and _all_little_endian(buf, data_offsets):
-                    raw = gather(buf, data_offsets + target.fixed.offset, "<" + target.fixed.dtype)
-                    decoded.append(raw.astype(np.float64) * target.scale)
-                    continue
+                if np.all(record_lengths >= need + MESSAGE_DATA - 9):
+                    if little is None:
+                        little = _all_little_endian(fields)
+                    if little:
+                        raw = fields.at(
+                            MESSAGE_DATA + target.fixed.offset, "<" + target.fixed.dtype
+                        )
+                        # one pass from the chunk: as raw.astype(float64) * scale, bit for bit
+                        decoded.append(np.multiply(raw, target.scale, dtype=np.float64))
+                        continue
+            data_offsets, lengths = _payloads(record_offsets, record_lengths)
             payloads = [
                 buf[o : o + n].tobytes()
                 for o, n in zip(data_offsets.tolist(), lengths.tolist(), strict=True)
@@ -357,9 +368,17 @@ _CDR_LITTLE_ENDIAN = 0x0100
 """The encapsulation header's first two bytes, 00 01, read as one little-endian uint16."""
 
 
-def _all_little_endian(buf: ByteArray, data_offsets: IntArray) -> bool:
+def _all_little_endian(messages: Fields) -> bool:
     """Every payload starts with the plain little-endian CDR header 00 01."""
-    return bool(np.all(gather(buf, data_offsets, "<u2") == _CDR_LITTLE_ENDIAN))
+    return bool(np.all(messages.at(MESSAGE_DATA, "<u2") == _CDR_LITTLE_ENDIAN))
+
+
+def _payloads(
+    record_offsets: IntArray, record_lengths: NDArray[np.generic]
+) -> tuple[IntArray, IntArray]:
+    """Where each message's payload starts in the chunk, and its length [bytes]."""
+    lengths = record_lengths.astype(np.int64) - (MESSAGE_DATA - 9)
+    return record_offsets + MESSAGE_DATA, lengths
 
 
 def _number(value: object, *, topic: str, path: FieldPath, log: str) -> float:

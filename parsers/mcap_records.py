@@ -68,13 +68,23 @@ def record_offsets(buf: ByteArray) -> tuple[IntArray, NDArray[np.uint8], IntArra
         if streak >= _STREAK:
             pieces.append(np.array(singles, dtype=np.int64))
             singles = []
-            pos = _equal_run(buf, pos, step, pieces)
+            pos = _equal_run(buf, pos, step, pieces, whole=len(pieces) == 1)
             streak = 0
     if offsets is None:  # walked to the end (the guess is checked the same way below)
         pieces.append(np.array(singles, dtype=np.int64))
         offsets = np.concatenate(pieces)
-    opcodes = buf[offsets]
-    lengths = gather_u64(buf, offsets + 1).astype(np.int64)
+    if offsets.size and _common_step(offsets) is not None:  # one run: strided views, no gathers
+        step = int(offsets[1] - offsets[0])
+        flat = np.ascontiguousarray(buf)
+        count = offsets.size
+        first = int(offsets[0])
+        opcodes = np.ndarray((count,), np.uint8, buffer=flat, offset=first, strides=(step,))
+        opcodes = opcodes.copy()
+        lengths = np.ndarray((count,), "<u8", buffer=flat, offset=first + 1, strides=(step,))
+        lengths = lengths.astype(np.int64)
+    else:
+        opcodes = buf[offsets]
+        lengths = gather_u64(buf, offsets + 1).astype(np.int64)
     short = (opcodes == OPCODE_MESSAGE) & (lengths < MESSAGE_HEADER)
     if short.any():
         k = int(np.argmax(short))
@@ -136,9 +146,17 @@ _STREAK = 8
 """Equal-length records in a row before a vectorised run is tried."""
 
 
-def _equal_run(buf: ByteArray, pos: int, step: int, pieces: list[IntArray]) -> int:
-    """Append the starts of the records of length `step` from `pos` on; return the next start."""
-    opcode, length, block = buf[pos - step], step - RECORD_HEADER, 256
+def _equal_run(
+    buf: ByteArray, pos: int, step: int, pieces: list[IntArray], *, whole: bool = False
+) -> int:
+    """Append the starts of the records of length `step` from `pos` on; return the next start.
+
+    `whole`: try every record to the end at once first (the chunk's first run: in the usual
+    chunk, of one message type, it is the rest of the chunk). Later runs grow their blocks
+    from a few hundred records, so that many short runs cost no more than their records.
+    """
+    opcode, length = buf[pos - step], step - RECORD_HEADER
+    block = max((buf.size - pos) // step, 1) if whole else 256
     flat = np.ascontiguousarray(buf)
     while True:
         count = min(block, (buf.size - pos) // step)
@@ -158,19 +176,47 @@ def _equal_run(buf: ByteArray, pos: int, step: int, pieces: list[IntArray]) -> i
 
 def gather(buf: ByteArray, offsets: IntArray, dtype: str) -> NDArray[np.generic]:
     """Values of `dtype` (with byte order, e.g. ``<f8``) starting at each of `offsets`."""
-    size = np.dtype(dtype).itemsize
-    flat = np.ascontiguousarray(buf)
-    stride = _common_step(offsets)
-    if stride is not None and stride >= size:  # records of one length: one strided copy
-        first = int(offsets[0])
-        if first >= 0 and first + stride * (offsets.size - 1) + size <= flat.size:
-            values = np.ndarray(
-                (offsets.size,), np.dtype(dtype), buffer=flat, offset=first, strides=(stride,)
-            )
-            return values.copy()
-    # a view whose row k is flat[k : k + size]: one fancy index takes every value's bytes
-    rows = np.ndarray((max(flat.size - size + 1, 0), size), np.uint8, buffer=flat, strides=(1, 1))
-    return rows[offsets].view(dtype).reshape(offsets.size)
+    return Fields(buf, offsets).at(0, dtype, copy=True)
+
+
+class Fields:
+    """The fields at one distance from each of a chunk's record `offsets`, read in bulk.
+
+    Records of one length one after another (the usual chunk) are equally spaced: every
+    field is then a strided view of the chunk (no index array, no copy), and the spacing
+    is found once for all the fields read. Otherwise each field is one fancy-index gather.
+    """
+
+    def __init__(self, buf: ByteArray, offsets: IntArray) -> None:
+        """The records of `buf` (a decompressed chunk) that start at `offsets` [bytes]."""
+        self.flat = np.ascontiguousarray(buf)
+        self.offsets = offsets
+        self.step = _common_step(offsets)
+
+    def at(self, distance: int, dtype: str, *, copy: bool = False) -> NDArray[np.generic]:
+        """The `dtype` value (with byte order) at `distance` [bytes] past each offset.
+
+        Without `copy`, a read-only view of the chunk where the offsets are equally spaced:
+        do not keep it longer than the chunk.
+        """
+        offsets, flat = self.offsets, self.flat
+        size = np.dtype(dtype).itemsize
+        step = self.step
+        if step is not None and step >= size:  # records of one length: one strided view
+            first = int(offsets[0]) + distance
+            if first >= 0 and first + step * (offsets.size - 1) + size <= flat.size:
+                view = np.ndarray(
+                    (offsets.size,), np.dtype(dtype), buffer=flat, offset=first, strides=(step,)
+                )
+                if copy:
+                    return view.copy()
+                view.flags.writeable = False
+                return view
+        # a view whose row k is flat[k : k + size]: one fancy index takes every value's bytes
+        rows = np.ndarray(
+            (max(flat.size - size + 1, 0), size), np.uint8, buffer=flat, strides=(1, 1)
+        )
+        return rows[offsets + distance].view(dtype).reshape(offsets.size)
 
 
 def _common_step(offsets: IntArray) -> int | None:

@@ -145,3 +145,18 @@ def test_threads_filtering_at_once_load_the_compiled_loops_once():
             [sys.executable, "-c", code], capture_output=True, text=True, check=True
         )
         assert run.stdout.strip() == "[]"
+
+
+def test_filtering_in_place_equals_sosfilt_bit_for_bit():
+    """`sosfilt_in_place` on a slice of a buffer: sosfilt's numbers and final state, the
+    state carried across pieces as across one call (the zero-phase filter's blocks)."""
+    x = np.random.default_rng(11).normal(size=10_001)
+    sos = dsp.butter_lowpass_sos(6, 20.0, 1000.0)
+    zi = dsp.sosfilt_zi(sos) * x[0]
+    expected, final = dsp.sosfilt(sos, x, zi)
+    buffer = x.copy()
+    state = zi.copy()
+    for a in range(0, x.size, 4096):
+        dsp.sosfilt_in_place(sos, buffer[a : a + 4096], state)
+    assert buffer.tobytes() == expected.tobytes()
+    assert state.tobytes() == final.tobytes()

@@ -95,3 +95,56 @@ def test_one_call_zstd_gives_the_stream_or_leaves_it_to_the_stream():
 def test_crc32_is_zlibs():
     data = np.random.default_rng(8).integers(0, 256, 100_003, dtype=np.uint8).tobytes()
     assert mcap_records.crc32(data) == zlib.crc32(data)
+
+
+def _walked(buf):
+    """Record starts, opcodes and lengths by the plain one-by-one walk (the reference)."""
+    raw, pos, starts = buf.tobytes(), 0, []
+    while pos < len(raw):
+        starts.append(pos)
+        pos += 9 + int.from_bytes(raw[pos + 1 : pos + 9], "little")
+    offsets = np.array(starts, dtype=np.int64)
+    lengths = np.array([int.from_bytes(raw[o + 1 : o + 9], "little") for o in starts])
+    return offsets, buf[offsets], lengths
+
+
+def _record(opcode, content_length, rng):
+    content = rng.integers(0, 256, content_length, dtype=np.uint8).tobytes()
+    return bytes([opcode]) + content_length.to_bytes(8, "little") + content
+
+
+@pytest.mark.parametrize(
+    "layout",
+    [
+        [(5, 34)] * 5000,  # one run to the end: found at once (issue 16)
+        [(3, 80), (4, 60)] + [(5, 34)] * 5000,  # schema and channel records, then one run
+        ([(5, 34)] * 300 + [(5, 41)] * 20) * 12,  # many runs of two lengths
+        [(5, 34)] * 4000 + [(5, 50)] + [(5, 34)] * 7,  # a run broken near the end
+    ],
+)
+def test_record_offsets_equal_the_one_by_one_walk(layout):
+    rng = np.random.default_rng(8)
+    buf = np.frombuffer(b"".join(_record(op, n, rng) for op, n in layout), np.uint8)
+    offsets, opcodes, lengths = mcap_records.record_offsets(buf)
+    expected = _walked(buf)
+    for got, want in zip((offsets, opcodes, lengths), expected, strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert offsets.dtype == lengths.dtype == np.int64
+    assert opcodes.dtype == np.uint8
+
+
+@pytest.mark.parametrize(
+    ("offsets", "viewed"), [(np.arange(3, 3900, 43), True), (np.array([0, 43, 90, 129]), False)]
+)
+def test_fields_views_and_gathers_hold_the_same_values(offsets, viewed):
+    """`Fields.at` is a read-only view of the chunk for equal steps, a gather otherwise."""
+    buf = np.random.default_rng(6).integers(0, 256, 4003, dtype=np.uint8)
+    fields = mcap_records.Fields(buf, offsets.astype(np.int64))
+    for distance, dtype in ((0, "<u2"), (9, "<u8"), (22, "<f8"), (5, "<i4")):
+        got = fields.at(distance, dtype)
+        np.testing.assert_array_equal(got, _generic(buf, offsets + distance, dtype))
+        assert np.shares_memory(got, buf) == viewed
+        assert not (viewed and got.flags.writeable)
+        copied = fields.at(distance, dtype, copy=True)
+        assert not np.shares_memory(copied, buf)
+        np.testing.assert_array_equal(copied, got)

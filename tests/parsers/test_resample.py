@@ -6,6 +6,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 from trfc.errors import LogFormatError, UsageError
+from trfc.parsers import dsp, resample
 from trfc.parsers.resample import to_uniform_clock
 from trfc.parsers.series import TimeSeries
 
@@ -109,3 +110,15 @@ def test_clock_covers_the_common_span(rate, n, source_rate):
     assert t[-1] - u.time_s[-1] < 1 / rate
     assert_allclose(np.diff(u.time_s), 1 / rate, rtol=1e-9)
     assert_allclose(u.values["speed"], 1.0)
+
+
+def test_anti_alias_filter_is_designed_once_and_each_caller_gets_a_copy():
+    first = resample.anti_alias_sos(50.0, 1000.0)
+    expected = dsp.butter_lowpass_sos(
+        resample.ANTI_ALIAS_ORDER, resample.ANTI_ALIAS_FRACTION * 50.0 / 2, 1000.0
+    )
+    assert first.tobytes() == expected.tobytes()
+    first[:] = 0.0  # a caller's copy: the next one is the design again
+    assert resample.anti_alias_sos(50.0, 1000.0).tobytes() == expected.tobytes()
+    with pytest.raises(ValueError, match="critical frequencies"):
+        resample.anti_alias_sos(1000.0, 500.0)  # a cut-off above the source's Nyquist
