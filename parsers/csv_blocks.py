@@ -366,20 +366,22 @@ class CsvBlocks:
     def _signals(
         self, frame: pd.DataFrame, t: FloatArray
     ) -> dict[str, tuple[FloatArray, FloatArray]]:
-        numeric: dict[str, FloatArray] = {}
+        numeric: dict[str, tuple[FloatArray, NDArray[np.bool_] | None]] = {}
         for col, stats in self.stats.items():
             values = _numeric(frame[col]).to_numpy(dtype=float)
-            numeric[col] = values
-            present = ~np.isnan(values)
-            full = bool(present.all())
-            stats.add(t if full else t[present], full=full, kind=str(frame[col].dtype))
+            missing = np.isnan(values)
+            full = not bool(missing.any())
+            numeric[col] = (values, None if full else ~missing)
+            stats.add(t if full else t[~missing], full=full, kind=str(frame[col].dtype))
         out = {}
         for name, (col, scale) in self.specs.items():
-            values = numeric[col]
+            values, keep = numeric[col]
+            if keep is None:  # a value in every row (the usual): no mask, no copy to take
+                out[name] = (t, values * scale)
+                continue
             if _first_non_numeric(frame[col], values) is not None:
                 raise NotStreamable(f"column {col!r} has a cell that is not a number")
-            keep = ~np.isnan(values)
-            out[name] = (t if keep.all() else t[keep], values[keep] * scale)
+            out[name] = (t[keep], values[keep] * scale)
         return out
 
     def log(self, signals: dict[str, TimeSeries]) -> LogData:

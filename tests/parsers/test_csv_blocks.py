@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from trfc.parsers.csv_blocks import CsvBlocks, frames
-from trfc.parsers.csv_reader import dialect
+from trfc.parsers.csv_reader import dialect, read_csv
 
 
 def _log(path, *, sep=",", decimal=".", bom=False, newline="\n", rows=1000, seed=0):
@@ -88,3 +88,37 @@ def test_the_block_reader_reads_the_same_on_one_thread_and_on_two(tmp_path):
         for name in a:
             np.testing.assert_array_equal(b[name][0], a[name][0])
             np.testing.assert_array_equal(b[name][1], a[name][1])
+
+
+def test_the_blocks_hold_the_one_pass_readers_numbers_bit_for_bit(tmp_path):
+    """Awkward values (17 significant digits, exponents, subnormals, a scaled unit, a slow
+    column with empty cells) come out of the blocks as `read_csv` gives them whole: the
+    full columns without a mask or copy, the others masked, both scaled alike."""
+    rng = np.random.default_rng(12)
+    rows = 2000
+    t = np.arange(rows) / 1000.0 + rng.uniform(0, 2e-4, rows)
+    current = rng.normal(size=rows) * 10.0 ** rng.integers(-310, 5, rows)  # subnormals too
+    speed = rng.normal(size=rows)
+    slow = np.where(np.arange(rows) % 10 == 0, rng.normal(size=rows), np.nan)
+    lines = ["time [s],steer_current [mA],steer_speed [rad/s],yaw_rate [rad/s]"]
+    lines += [
+        f"{a!r},{b:.16e},{c!r},{'' if np.isnan(d) else repr(d)}"
+        for a, b, c, d in zip(t.tolist(), current, speed.tolist(), slow.tolist(), strict=True)
+    ]
+    path = tmp_path / "log.csv"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    whole = read_csv(path)
+    reader = CsvBlocks(path, rows=300, workers=2)
+    reader.time_pass()
+    pieces: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    for block, _ in reader.blocks():
+        for name, piece in block.items():
+            pieces.setdefault(name, []).append(piece)
+    assert pieces.keys() == whole.signals.keys()
+    for name, parts in pieces.items():
+        times = np.concatenate([p[0] for p in parts])
+        values = np.concatenate([p[1] for p in parts])
+        assert times.tobytes() == whole.signals[name].time_s.tobytes(), name
+        assert values.tobytes() == whole.signals[name].values.tobytes(), name
+    assert whole.signals["steer_current"].values.size == rows  # scaled from mA, every row
+    assert whole.signals["yaw_rate"].values.size == rows // 10
