@@ -24,7 +24,8 @@
    in seconds by `benchmarks.long_logs` and kept in --keep's folder), against 1000x real
    time; a CSV from 256 MiB on (--minutes 60) is read block by block, and then also with
    the block reader's parse serial (the code before) and each stage alone. Target lines:
-   the first table of section 5 (``x real time`` >= 1000, ``wall / target time`` <= 1).
+   the first table of section 5 (``x real time`` >= 1000, ``wall / target time`` <= 1);
+   the read stage of both logs (`read_clocked`) against the floors of their parse follows.
 
 The machine is shared: each section prints the load average it ran under; the times are
 medians, and only the ratios measured in the same run mean much.
@@ -698,6 +699,7 @@ def bench_pipeline(tmp: Path, minutes: int, repeats: int) -> None:
         same = table.equals(before().table)
         print(f"\nCSV results (table) bit-identical with the serial parse: {same}")
     print()
+    _read_stages(paths, repeats)
     if streamed:
         _streamed_stages(paths["CSV"], repeats)
     mcap = paths["ROS 2 MCAP"]
@@ -727,6 +729,31 @@ def medians_cpu(
         {k: statistics.median(v) for k, v in wall.items()},
         {k: statistics.median(v) for k, v in cpu.items()},
     )
+
+
+def _read_stages(paths: dict[str, Path], repeats: int) -> None:
+    """The read stage of analyze (`read_clocked`: read and resampled onto the clocks) of
+    each log, wall and CPU, against the floor of its parse (same run, medians)."""
+    from trfc.identification.settings import STEERING, WHEEL
+
+    streaming = Streaming(min_bytes=0)  # block by block whatever the size, as analyze reads these
+
+    def clocked(path: Path):
+        return read_clocked(path, subsystems=(STEERING, WHEEL), streaming=streaming)
+
+    fns: dict[str, Callable[[], object]] = {
+        "read_clocked CSV": lambda: clocked(paths["CSV"]),
+        "floor: pandas.read_csv of the file": lambda: pd.read_csv(paths["CSV"]),
+        "read_clocked ROS 2 MCAP": lambda: clocked(paths["ROS 2 MCAP"]),
+        "floor: decompress, CRC, one reshape per chunk": lambda: cdr_floor(paths["ROS 2 MCAP"]),
+    }
+    t, cpu = medians_cpu(fns, repeats)
+    print(f"Read stage of analyze, each log block by block onto both clocks ({load()}):\n")
+    print("| stage | wall [s] | CPU [s] |")
+    print("|---|---|---|")
+    for name in fns:
+        print(f"| {name} | {t[name]:.2f} | {cpu[name]:.2f} |")
+    print()
 
 
 def _streamed_stages(path: Path, repeats: int) -> None:
