@@ -80,6 +80,28 @@ def _set(handle: viser.GuiInputHandle[int], value: int) -> None:
     handle.value = value  # type: ignore[misc]  # viser 1.1 stubs: the setter is not seen
 
 
+def same_data(old: Sequence[FloatArray], new: Sequence[FloatArray]) -> bool:
+    """True if a chart's `new` data equals what it shows (`old`), NaN gaps included."""
+    return len(old) == len(new) and all(
+        a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
+        for a, b in zip(old, new, strict=True)
+    )
+
+
+def update_chart(handle: viser.GuiUplotHandle, data: tuple[FloatArray, ...]) -> bool:
+    """Send `data` to the chart of `handle` unless it already shows it; True if sent.
+
+    Each chart sent makes the browser re-render and redraw it (uPlot, a few ms each on a
+    loaded machine). A step of one window mostly keeps the same stored spectrum (long logs
+    keep some windows' spectra: 1-hour results one in 48), whose charts need not move.
+    viser itself compares single arrays, not a chart's tuple of them.
+    """
+    if same_data(handle.data, data):
+        return False
+    handle.data = data
+    return True
+
+
 def _add_chart(gui: viser.GuiApi, chart: Chart, height: int) -> viser.GuiUplotHandle:
     return gui.add_uplot(
         chart.data,
@@ -252,12 +274,12 @@ class Session:
                 charts.frf_charts(self.results, name, self.index, self.compare),
                 strict=True,
             ):
-                handle.data = chart.data
+                update_chart(handle, chart.data)
         for name, handles in self.traces.items():
             traces = charts.trace_data(self.results, name, self.index)
             if traces is not None:
                 for handle, data in zip(handles, traces, strict=True):
-                    handle.data = data
+                    update_chart(handle, data)
 
     def _schedule_cursors(self) -> None:
         """Follow the selection on the time charts and in the 3D view, after a pause.
@@ -293,13 +315,14 @@ class Session:
             if self.mu_data is None:
                 self.mu_data = charts.mu_chart(self.results, rows, self.index, self.compare).data
             cursor = charts.mu_cursor(self.results, rows, self.index)
-            self.mu_chart.data = (*self.mu_data[:-1], cursor)
+            update_chart(self.mu_chart, (*self.mu_data[:-1], cursor))
             for name, (handle, data) in self.f0_charts.items():
-                handle.data = (*data[:-1], charts.f0_cursor(self.results, name, rows, self.index))
+                cursor = charts.f0_cursor(self.results, name, rows, self.index)
+                update_chart(handle, (*data[:-1], cursor))
             for name, handle in self.calibration.items():
                 cal = charts.calibration_chart(self.results, name, self.index)
                 if cal is not None:
-                    handle.data = cal.data
+                    update_chart(handle, cal.data)
         self.client.flush()
         with self.client.atomic():
             for name, line in self.lines.items():
