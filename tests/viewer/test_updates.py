@@ -3,10 +3,13 @@
 from types import SimpleNamespace
 
 import numpy as np
+import viser
 from trfc.viewer import charts
 from trfc.viewer.dashboard import Session, same_data, update_chart
 from trfc.viewer.folder import load_results
 from trfc.viewer.window import spectrum_row
+
+from tests.viewer.conftest import free_port
 
 
 class Recorder:
@@ -42,6 +45,21 @@ def test_update_chart_sends_only_a_change():
     assert update_chart(handle, (np.arange(3.0), np.full(3, 2.0)))
     assert handle.sent == 1
     np.testing.assert_array_equal(handle.data[1], 2.0)
+
+
+def test_update_chart_on_a_viser_chart_compares_what_viser_keeps():
+    # viser stores a chart's data cast to its own arrays: the comparison must see through it
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        x, y = np.linspace(0.0, 1.0, 5), np.array([1.0, np.nan, 3.0, 4.0, 5.0])
+        handle = server.gui.add_uplot(
+            (x, y), (viser.uplot.Series(label="x"), viser.uplot.Series(label="y"))
+        )
+        assert not update_chart(handle, (x.copy(), y.copy()))
+        assert update_chart(handle, (x, y + 1))
+        assert not update_chart(handle, (x, y + 1))
+    finally:
+        server.stop()
 
 
 def _session(results, index):
