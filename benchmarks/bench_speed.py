@@ -25,8 +25,9 @@
    time; a CSV from 256 MiB on (--minutes 60) is read block by block, and then also with
    the block reader's parse serial (the code before) and each stage alone. Target lines:
    the first table of section 5 (``x real time`` >= 1000, ``wall / target time`` <= 1);
-   the overlap of reading and identifying (`identification.overlap`): the lines
-   "overlapped against serial, same run" under it, and the table "What the overlap moves";
+   the overlap of reading and identifying (`identification.overlap`, off by default): the
+   lines "overlapped against serial (the default), same run" under it, and the table "What
+   the overlap moves";
    the read stage of both logs (`read_clocked`) against the floors of their parse follows.
 
 The machine is shared: each section prints the load average it ran under; the times are
@@ -63,12 +64,12 @@ from mcap.records import Chunk, ChunkIndex
 from mcap.writer import CompressionType, Writer
 from trfc.defaults import DEFAULT_METHODS
 from trfc.identification import identify as identify_module
+from trfc.identification.overlap import overlapped
 from trfc.parsers import csv_blocks, mcap_ahead, mcap_decode, mcap_records
 from trfc.parsers.csv_blocks import CsvBlocks
 from trfc.parsers.mcap_reader import read_mcap
 from trfc.parsers.mcap_select import read_summary
 from trfc.parsers.series import LogData, TimeSeries
-from trfc.pipeline import analyze as analyze_module
 from trfc.pipeline.analyze import analyze_log
 from trfc.pipeline.blocks import Streaming, read_clocked
 from trfc.simulation.writers import write_drive
@@ -687,22 +688,22 @@ def bench_pipeline(tmp: Path, minutes: int, repeats: int) -> None:
         with serial_parse():
             return analyze_log(paths["CSV"])
 
-    def serial(path: Path) -> object:
-        with no_overlap():
+    def with_overlap(path: Path) -> object:
+        with overlapped():
             return analyze_log(path)
 
     runs: dict[str, Callable[[], object]] = {
         "CSV, serial parse (before)": before,
         "CSV": lambda: analyze_log(paths["CSV"]),
-        "CSV, no overlap (before)": lambda: serial(paths["CSV"]),
+        "CSV, overlapped (overlap.overlapped)": lambda: with_overlap(paths["CSV"]),
         "ROS 2 MCAP": lambda: analyze_log(paths["ROS 2 MCAP"]),
-        "ROS 2 MCAP, no overlap (before)": lambda: serial(paths["ROS 2 MCAP"]),
+        "ROS 2 MCAP, overlapped (overlap.overlapped)": lambda: with_overlap(paths["ROS 2 MCAP"]),
     }
     if not streamed:
         del runs["CSV, serial parse (before)"]  # one pass: pandas' own threads, as before
-        del runs["CSV, no overlap (before)"]
+        del runs["CSV, overlapped (overlap.overlapped)"]
     if not Streaming().applies(paths["ROS 2 MCAP"], None):
-        del runs["ROS 2 MCAP, no overlap (before)"]
+        del runs["ROS 2 MCAP, overlapped (overlap.overlapped)"]
     t, cpu = medians_cpu(runs, repeats)
     duration = 60 * minutes
     target = duration / 1000
@@ -717,18 +718,18 @@ def bench_pipeline(tmp: Path, minutes: int, repeats: int) -> None:
             f"| {t[kind] / target:.2f} |"
         )
     for kind in ("CSV", "ROS 2 MCAP"):
-        if f"{kind}, no overlap (before)" in runs:
-            base = f"{kind}, no overlap (before)"
+        if f"{kind}, overlapped (overlap.overlapped)" in runs:
+            lap = f"{kind}, overlapped (overlap.overlapped)"
             print(
-                f"\n{kind} overlapped against serial, same run: wall {t[kind] / t[base]:.2f}x, "
-                f"CPU {cpu[kind] / cpu[base]:.2f}x"
+                f"\n{kind} overlapped against serial (the default), same run: wall "
+                f"{t[lap] / t[kind]:.2f}x, CPU {cpu[lap] / cpu[kind]:.2f}x"
             )
     if streamed:
         table = analyze_log(paths["CSV"]).table
         same = table.equals(before().table)
         print(f"\nCSV results (table) bit-identical with the serial parse: {same}")
-        same = table.equals(serial(paths["CSV"]).table)
-        print(f"CSV results (table) bit-identical without the overlap: {same}")
+        same = table.equals(with_overlap(paths["CSV"]).table)
+        print(f"CSV results (table) bit-identical with the overlap: {same}")
     print()
     _read_stages(paths, repeats)
     if streamed:
@@ -744,11 +745,6 @@ def bench_pipeline(tmp: Path, minutes: int, repeats: int) -> None:
         repeats,
     )
     _stages(paths, repeats)
-
-
-def no_overlap():
-    """analyze as before the overlap: nothing identified until the read ends."""
-    return _patched(analyze_module, "Ahead", lambda _hop_s: None)
 
 
 def _overlap_stages(path: Path, repeats: int) -> None:

@@ -29,6 +29,7 @@ from __future__ import annotations
 import contextlib
 import threading
 from collections.abc import Iterator, Mapping, Sequence
+from contextvars import ContextVar
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,6 +43,31 @@ FloatArray = NDArray[np.float64]
 
 KEEP_MARGIN = 2
 """Window counts either side of the predicted one whose kept rows a chunk made ahead holds."""
+
+_WANTED: ContextVar[bool] = ContextVar("trfc_overlap_wanted", default=False)
+
+
+@contextlib.contextmanager
+def overlapped() -> Iterator[None]:
+    """`trfc analyze` of a long log within makes the spectral chunks while reading (`Ahead`).
+
+    Off by default: on the quiet 2-core machine (`bench_speed --only pipeline --minutes 60`,
+    same run, medians of 3) the thread cost more than it saved, because the block read
+    already keeps both cores busy (its parse runs on threads): the 1-hour CSV analyze 1.03x
+    the serial wall time (CPU 1.07x), the ROS 2 MCAP 1.14x (CPU 1.22x); the read itself
+    took 0.96 s longer while identify after it took 0.76 s less. The results are the same
+    either way.
+    """
+    token = _WANTED.set(True)
+    try:
+        yield
+    finally:
+        _WANTED.reset(token)
+
+
+def wanted() -> bool:
+    """Whether analyze should read and identify overlapped (within `overlapped`)."""
+    return _WANTED.get()
 
 
 @dataclass(frozen=True)

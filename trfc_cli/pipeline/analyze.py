@@ -26,6 +26,7 @@ from trfc.friction.calibration import PAPER_DEFAULT, Calibration, check_calibrat
 from trfc.friction.estimate import FrictionEstimates, friction
 from trfc.friction.evaluation import Segment, convergence_time, segments, steady_stats
 from trfc.friction.fusion import FusionSettings
+from trfc.identification import overlap
 from trfc.identification.identify import ALL_METHODS, Identification, identify
 from trfc.identification.modes import Flag, flag_names
 from trfc.identification.overlap import Ahead
@@ -223,11 +224,11 @@ def _read(
 ) -> tuple[LogData, dict[str, Clocked] | None, dict[str, list[SpectralChunk]]]:
     """The log, and when read block by block (a long log) its analysis clocks.
 
-    Meanwhile (unless `threads` is 1) a thread makes the spectral method's window chunks
-    as each clock fills (`overlap.Ahead`), returned last.
+    Within `overlap.overlapped` (and unless `threads` is 1) a thread meanwhile makes the
+    spectral method's window chunks as each clock fills (`overlap.Ahead`), returned last.
     """
     if streaming.applies(path, channel_map):
-        ahead = Ahead(settings.steering.hop_s) if threads != 1 else None
+        ahead = Ahead(settings.steering.hop_s) if threads != 1 and overlap.wanted() else None
         try:
             with ahead.running() if ahead else contextlib.nullcontext():
                 data, clocked = read_clocked(

@@ -9,7 +9,7 @@ from trfc.cli.app import app
 from trfc.identification import spectral
 from trfc.identification.identify import identify
 from trfc.identification.modes import Flag
-from trfc.identification.overlap import Ahead
+from trfc.identification.overlap import Ahead, overlapped
 from trfc.identification.settings import STEERING, WHEEL
 from trfc.pipeline import analyze
 from trfc.pipeline.blocks import Streaming, read_clocked
@@ -127,9 +127,27 @@ def test_the_spectral_flags_do_not_depend_on_the_chunks(drive, monkeypatch):
 @pytest.mark.usefixtures("small_chunks")
 def test_the_overlapped_analyze_gives_the_serial_results(drive):
     serial = analyze.analyze_log(drive, threads=1, streaming=TINY)
-    overlapped = analyze.analyze_log(drive, threads=2, streaming=TINY)
-    assert overlapped.table.equals(serial.table)
-    _same_spectral(serial.identification, overlapped.identification)
+    with overlapped():
+        lapped = analyze.analyze_log(drive, threads=2, streaming=TINY)
+    assert lapped.table.equals(serial.table)
+    _same_spectral(serial.identification, lapped.identification)
+
+
+def test_analyze_overlaps_only_when_asked(drive, monkeypatch):
+    """Off by default (it cost more than it saved on 2 cores: `overlap.overlapped`)."""
+    offered = []
+    real = analyze.read_clocked
+
+    def seen(*args, on_clock, **kwargs):
+        offered.append(on_clock is not None)
+        return real(*args, on_clock=on_clock, **kwargs)
+
+    monkeypatch.setattr(analyze, "read_clocked", seen)
+    analyze.analyze_log(drive, threads=2, streaming=TINY)
+    with overlapped():
+        analyze.analyze_log(drive, threads=2, streaming=TINY)
+        analyze.analyze_log(drive, threads=1, streaming=TINY)  # threads=1: never a thread
+    assert offered == [False, True, False]
 
 
 def test_an_interrupted_read_stops_the_worker(drive, monkeypatch):
@@ -138,6 +156,6 @@ def test_an_interrupted_read_stops_the_worker(drive, monkeypatch):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(analyze, "read_clocked", interrupted)
-    with pytest.raises(KeyboardInterrupt):
+    with overlapped(), pytest.raises(KeyboardInterrupt):
         analyze.analyze_log(drive, threads=2, streaming=TINY)
     assert not [t for t in threading.enumerate() if t.name == "trfc-ahead"]
