@@ -773,12 +773,7 @@ def _overlap_stages(path: Path, repeats: int) -> None:
             data, subsystems=subsystems, methods=DEFAULT_METHODS, clocked=clocks, ahead=made
         ),
     }
-    t, cpu = medians_cpu(stages, repeats)
-    print(f"What the overlap moves (CSV, each alone; {load()}):\n")
-    print("| stage | wall [s] | CPU [s] |")
-    print("|---|---|---|")
-    for name in stages:
-        print(f"| {name} | {t[name]:.2f} | {cpu[name]:.2f} |")
+    stage_table("What the overlap moves (CSV, each alone", stages, repeats)
     counts = ", ".join(f"{name} {len(chunks)}" for name, chunks in made.items())
     print(f"\nspectral chunks made while reading: {counts} (of {_chunk_counts(data, clocks)})\n")
 
@@ -828,13 +823,25 @@ def _read_stages(paths: dict[str, Path], repeats: int) -> None:
         "read_clocked ROS 2 MCAP": lambda: clocked(paths["ROS 2 MCAP"]),
         "floor: decompress, CRC, one reshape per chunk": lambda: cdr_floor(paths["ROS 2 MCAP"]),
     }
+    stage_table("Read stage of analyze, each log block by block onto both clocks (", fns, repeats)
+    print()
+
+
+def stage_table(
+    title: str, fns: dict[str, Callable[[], object]], repeats: int
+) -> tuple[dict[str, float], dict[str, float]]:
+    """Time each of `fns` (medians) and print a table of wall and CPU seconds under `title`.
+
+    `title` ends where the load average goes: "...(each alone" gets "; load ...):".
+    """
     t, cpu = medians_cpu(fns, repeats)
-    print(f"Read stage of analyze, each log block by block onto both clocks ({load()}):\n")
+    joint = "" if title.endswith("(") else "; "
+    print(f"{title}{joint}{load()}):\n")
     print("| stage | wall [s] | CPU [s] |")
     print("|---|---|---|")
     for name in fns:
         print(f"| {name} | {t[name]:.2f} | {cpu[name]:.2f} |")
-    print()
+    return t, cpu
 
 
 def _streamed_stages(path: Path, repeats: int) -> None:
@@ -868,12 +875,7 @@ def _streamed_stages(path: Path, repeats: int) -> None:
         ),
         "SHA-256 of the file (beside identify)": lambda: file_sha256(path),
     }
-    t, cpu = medians_cpu(stages, repeats)
-    print(f"Stages of the block-by-block CSV analyze (each alone; {load()}):\n")
-    print("| stage | wall [s] | CPU [s] |")
-    print("|---|---|---|")
-    for name in stages:
-        print(f"| {name} | {t[name]:.2f} | {cpu[name]:.2f} |")
+    t, cpu = stage_table("Stages of the block-by-block CSV analyze (each alone", stages, repeats)
     base = "read_clocked (both + resampling), serial (before)"
     print(
         f"\nread_clocked threaded / serial: wall {t['read_clocked, threaded'] / t[base]:.2f}, "
