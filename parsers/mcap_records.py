@@ -73,18 +73,9 @@ def record_offsets(buf: ByteArray) -> tuple[IntArray, NDArray[np.uint8], IntArra
     if offsets is None:  # walked to the end (the guess is checked the same way below)
         pieces.append(np.array(singles, dtype=np.int64))
         offsets = np.concatenate(pieces)
-    if offsets.size and _common_step(offsets) is not None:  # one run: strided views, no gathers
-        step = int(offsets[1] - offsets[0])
-        flat = np.ascontiguousarray(buf)
-        count = offsets.size
-        first = int(offsets[0])
-        opcodes = np.ndarray((count,), np.uint8, buffer=flat, offset=first, strides=(step,))
-        opcodes = opcodes.copy()
-        lengths = np.ndarray((count,), "<u8", buffer=flat, offset=first + 1, strides=(step,))
-        lengths = lengths.astype(np.int64)
-    else:
-        opcodes = buf[offsets]
-        lengths = gather_u64(buf, offsets + 1).astype(np.int64)
+    records = Fields(buf, offsets)  # one run (the usual chunk): strided views, no gathers
+    opcodes = np.asarray(records.at(0, "u1", copy=True), dtype=np.uint8)
+    lengths = records.at(1, "<u8").astype(np.int64)
     short = (opcodes == OPCODE_MESSAGE) & (lengths < MESSAGE_HEADER)
     if short.any():
         k = int(np.argmax(short))
