@@ -43,7 +43,7 @@ from trfc.identification.modes import MIN_INPUT_SHARE, TransferModel
 from trfc.identification.spectral import KEPT_WINDOWS
 from trfc.identification.windows import make_windows
 from trfc.pipeline.analyze import Analysis
-from trfc.reports.row_groups import write_pieces
+from trfc.reports.row_groups import COMPRESSION, write_pieces
 
 MAX_ROWS = KEPT_WINDOWS
 """Windows kept per subsystem in the spectra file (what identification keeps)."""
@@ -174,7 +174,7 @@ def write_spectra(
         table = pa.table(columns).replace_schema_metadata(meta)
         path = out_dir / f"spectra_{name}.parquet"
         with atomic_path(path, force=True) as tmp:
-            pq.write_table(table, tmp, compression="zstd")
+            pq.write_table(table, tmp, compression=COMPRESSION)
         written.append(path)
     for name, sub in chosen.items():
         path = out_dir / f"windows_{name}.parquet"
