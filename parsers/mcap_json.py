@@ -53,7 +53,7 @@ def json_columns(
         return None
     decode = layout.decode
     try:
-        messages = [decode(p) for p in payloads]
+        messages = list(map(decode, payloads))
     except msgspec.DecodeError:  # ValidationError too: a field missing or of another type
         return None
     columns = []
@@ -162,4 +162,6 @@ def _struct(name: str, tree: dict[str, Any]) -> Any:  # noqa: ANN401 - a msgspec
         (key, _struct(f"{name}_{key}", sub) if isinstance(sub, dict) else sub)
         for key, sub in tree.items()
     ]
-    return msgspec.defstruct(name, fields)
+    # gc=False: a decoded JSON value holds no cycles, and untracked structs spare the cyclic
+    # collector a pass over every message of the batch (a third of the decode time)
+    return msgspec.defstruct(name, fields, gc=False)

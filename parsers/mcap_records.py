@@ -203,11 +203,12 @@ class Fields:
                     return view.copy()
                 view.flags.writeable = False
                 return view
-        # a view whose row k is flat[k : k + size]: one fancy index takes every value's bytes
-        rows = np.ndarray(
-            (max(flat.size - size + 1, 0), size), np.uint8, buffer=flat, strides=(1, 1)
+        # a view whose item k is the value at byte k (items overlap: a stride of one byte), so
+        # one 1-D fancy index takes every value (3x faster than rows of `size` bytes)
+        values = np.ndarray(
+            (max(flat.size - size + 1, 0),), np.dtype(dtype), buffer=flat, strides=(1,)
         )
-        return rows[offsets + distance].view(dtype).reshape(offsets.size)
+        return values[offsets + distance]
 
 
 def _common_step(offsets: IntArray) -> int | None:
