@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from trfc.errors import ChannelError, LogFormatError
 from trfc.parsers.channels import ChannelMap, ChannelSpec
 from trfc.parsers.fieldpath import FieldPath, extract, field_names, format_field_path
-from trfc.parsers.mcap_json import json_columns, json_columns_in
+from trfc.parsers.mcap_json import chunk_columns, json_columns, json_columns_in
 from trfc.parsers.mcap_records import MESSAGE_DATA, ByteArray, Fields, IntArray
 from trfc.parsers.ros2_layout import NUMERIC, Definitions, FixedField, RecursiveSchemaError
 from trfc.parsers.signals import CANONICAL_SIGNALS
@@ -104,6 +104,8 @@ class ChannelPlan:
     """Generic decoder for targets without a fixed location."""
     times: list[np.ndarray[Any, np.dtype[np.int64]]] = field(default_factory=list)
     """Log times [ns], in arrival order, one array per chunk."""
+    chunk_misses: int = 0
+    """Chunks that `json_chunk` could not decode whole with this channel in them."""
 
     @property
     def kind(self) -> str:
@@ -157,6 +159,12 @@ class ChannelPlan:
             return
         self._keep(log_times, [self._decode(t, payloads, log) for t in self.targets])
 
+    def keep(
+        self, log_times: IntArray, columns: list[np.ndarray[Any, np.dtype[np.float64]]]
+    ) -> None:
+        """Keep the targets' values decoded elsewhere (`json_chunk`), before scaling."""
+        self._keep(log_times, self._scaled(columns))
+
     def _keep(
         self, log_times: IntArray, decoded: list[np.ndarray[Any, np.dtype[np.float64]]]
     ) -> None:
@@ -198,6 +206,49 @@ class ChannelPlan:
                 ) from err
             out[k] = _number(value, topic=topic, path=target.path, log=log)
         return out * target.scale
+
+
+MAX_CHUNK_MISSES = 2
+"""Chunks a channel may fail to be decoded whole in before `json_chunk` stops trying."""
+
+
+def json_chunk(
+    buf: ByteArray,
+    messages: IntArray,
+    channels: list[tuple[int, IntArray]],
+    plans: dict[int, ChannelPlan],
+) -> dict[int, list[np.ndarray[Any, np.dtype[np.float64]]]]:
+    """The JSON channels of a chunk decoded in one call (`mcap_json.chunk_columns`).
+
+    `buf` holds message records only, at `messages`; `channels` lists each channel id with
+    its records' offsets. Tried only when every channel has a plan already and is JSON.
+    Returns per channel with targets its values [SI]; a channel left out (or all, when
+    the chunk cannot be decoded whole) takes `ChannelPlan.add`, which gives the values
+    or the error of today's path.
+    """
+    mine = [plans.get(cid) for cid, _ in channels]
+    if not all(
+        p is not None and p.channel.message_encoding == "json" and p.chunk_misses < MAX_CHUNK_MISSES
+        for p in mine
+    ):
+        return {}
+    known = [p for p in mine if p is not None]
+    if not any(p.targets for p in known):
+        return {}
+    columns = chunk_columns(
+        buf,
+        messages,
+        [(rec, [t.path for t in p.targets]) for (_, rec), p in zip(channels, known, strict=True)],
+    )
+    if columns is None:
+        for plan in known:
+            plan.chunk_misses += 1
+        return {}
+    return {
+        cid: got
+        for (cid, _), plan, got in zip(channels, known, columns, strict=True)
+        if got is not None and plan.targets
+    }
 
 
 def make_plan(

@@ -14,15 +14,18 @@ is decoded here gives the values `json.loads` gives, bit for bit (tests/parsers/
 from __future__ import annotations
 
 import functools
+import math
 import operator
+import secrets
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import msgspec
 import numpy as np
 from numpy.typing import NDArray
 from trfc.parsers.fieldpath import FieldPath, extract
+from trfc.parsers.mcap_records import MESSAGE_DATA, MESSAGE_HEADER, OPCODE_MESSAGE, gather
 
 FloatArray = NDArray[np.float64]
 Payload = bytes | memoryview
@@ -84,6 +87,157 @@ def json_columns_in(
     return json_columns(payloads, paths)
 
 
+def chunk_columns(
+    buf: NDArray[np.uint8],
+    messages: NDArray[np.int64],
+    channels: Sequence[tuple[NDArray[np.int64], Sequence[FieldPath]]],
+) -> list[list[FloatArray] | None] | None:
+    """Each channel's numbers at its paths, for a chunk of JSON message records only, in one call.
+
+    `buf` is a decompressed chunk that holds message records only, at `messages` (ascending);
+    `channels` gives per channel the offsets of its records (some of `messages`) and its
+    paths (none for a channel only counted; its messages must still fit the layout).
+
+    The chunk itself becomes one JSON array: a copy whose record headers (31 bytes before
+    each payload) are overwritten with ``,N,`` and spaces, N a random 63-bit number drawn
+    once per process, so the text reads ``[p0 ,N, p1 ,N, ... ]``. It is decoded in one
+    msgspec call as a list of layout structs and N's. Exactly 2n - 1 items with N at every
+    odd place prove that each payload was one JSON value of its own: a payload that ends
+    inside a string or an object swallows the N after it, one holding two values adds an
+    item, and to make up for either a payload would have to guess N. Each item is then what
+    `json_columns` decodes from that payload alone, and so is each value.
+
+    Returns per channel its columns (one float64 array per path, `[]` without paths), or
+    None for a channel whose values a message leaves in doubt (a field missing or null, an
+    array item that is not a number): that channel takes the per-channel path. None for the
+    whole chunk when it is not such a chunk, a message does not fit the layout (any JSON
+    error, a field of another type, ``NaN``), the text is not ASCII, or the paths cannot be
+    one struct.
+    """
+    n = messages.size
+    layout = _chunk_layout(tuple(tuple(paths) for _, paths in channels))
+    if layout is None or n == 0 or not _tiled(buf, messages):
+        return None
+    work = np.empty(buf.size + 1, np.uint8)  # the chunk and a closing bracket
+    work[:-1] = buf
+    work[-1] = ord("]")
+    # items k of this view are work[k : k + MESSAGE_DATA] (a stride of one byte): one fancy
+    # assignment overwrites every record header
+    heads = np.ndarray((work.size - MESSAGE_DATA + 1,), _SEPARATOR.dtype, buffer=work, strides=(1,))
+    heads[messages[1:]] = _SEPARATOR
+    heads[0] = _OPENING
+    if int(work.max()) >= 0x80:  # noqa: PLR2004 - not ASCII: the per-payload UTF-8 check
+        return None
+    try:
+        items = layout.decode(work.data)
+    except msgspec.DecodeError:  # ValidationError too
+        return None
+    if len(items) != 2 * n - 1 or items[1::2].count(_NONCE) != n - 1:
+        return None
+    structs = items[0::2]
+    out: list[list[FloatArray] | None] = []
+    for offsets, paths in channels:
+        rows = np.searchsorted(messages, offsets)
+        if rows.size == 0 or not np.array_equal(messages[np.minimum(rows, n - 1)], offsets):
+            return None
+        mine = _rows(structs, rows)
+        out.append(_struct_columns(mine, [layout.getters[p] for p in paths]))
+    return out
+
+
+@dataclass(frozen=True)
+class _ChunkLayout:
+    """A msgspec decoder for a chunk's text (`chunk_columns`), and how to read each path."""
+
+    decode: Callable[[memoryview], list[Any]]
+    """msgspec's decode for a list of structs (every path's fields, all optional) and N's."""
+    getters: dict[FieldPath, tuple[_Getter, FieldPath]]
+    """Per path: attribute getter of a decoded struct, and the rest after an array index."""
+
+
+_NONCE = secrets.randbits(63)
+"""The number between the payloads of a chunk's text: random, so no payload can forge it."""
+_SEPARATOR = np.void(f",{_NONCE},".encode().ljust(MESSAGE_DATA))
+"""What every record header but the first becomes in a chunk's text."""
+_OPENING = np.void(b"[".ljust(MESSAGE_DATA))
+"""What the first record header becomes."""
+
+
+def _tiled(buf: NDArray[np.uint8], messages: NDArray[np.int64]) -> bool:
+    """The message records at `messages` follow one another from byte 0 to the end of `buf`."""
+    if int(messages[0]) != 0 or int(messages[-1]) + MESSAGE_DATA > buf.size:
+        return False
+    lengths = gather(buf, messages + 1, "<u8").astype(np.int64)
+    ends = messages + (MESSAGE_DATA - MESSAGE_HEADER) + lengths
+    return (
+        bool(np.all(gather(buf, messages, "u1") == OPCODE_MESSAGE))
+        and bool(np.all(lengths >= MESSAGE_HEADER))
+        and int(ends[-1]) == buf.size
+        and bool(np.array_equal(ends[:-1], messages[1:]))
+    )
+
+
+def _rows(structs: list[Any], rows: NDArray[np.int64]) -> list[Any]:
+    """The items at `rows` of `structs`: a slice when they are evenly spaced (the usual)."""
+    first, last = int(rows[0]), int(rows[-1])
+    if rows.size > 1:
+        step = int(rows[1]) - first
+        if (
+            step > 0
+            and last - first == step * (rows.size - 1)
+            and bool(np.all(np.diff(rows) == step))
+        ):
+            return structs[first : last + 1 : step]
+    return [structs[k] for k in rows.tolist()]
+
+
+def _struct_columns(
+    messages: list[Any], getters: list[tuple[_Getter, FieldPath]]
+) -> list[FloatArray] | None:
+    """The columns of decoded chunk structs, or None when one is missing or not a number."""
+    columns = []
+    for getter, rest in getters:
+        try:
+            if rest:
+                numbers = _numbers(list(map(getter, messages)), rest)
+                if numbers is None:
+                    return None
+                column = np.array(numbers, dtype=np.float64)
+            else:
+                column = np.fromiter(map(getter, messages), np.float64, count=len(messages))
+        except AttributeError:  # an object on the way is missing or null (None)
+            return None
+        # NaN only where a field is missing (its default): msgspec refuses NaN literals; an
+        # int too large for float64 after an array index (the generic decoder says so)
+        if not bool(np.isfinite(column).all()):
+            return None
+        columns.append(column)
+    return columns
+
+
+@functools.lru_cache(maxsize=256)
+def _chunk_layout(channels: tuple[tuple[FieldPath, ...], ...]) -> _ChunkLayout | None:
+    """The chunk decoder for every channel's paths, or None when they cannot be one struct."""
+    tree: dict[str, Any] = {}
+    getters: dict[FieldPath, tuple[_Getter, FieldPath]] = {}
+    for path in dict.fromkeys(p for paths in channels for p in paths):
+        names = _names(path)
+        if names is None:
+            return None
+        rest = path[len(names) :]
+        if not _insert(tree, names, Any if rest else float):
+            return None
+        getters[path] = (operator.attrgetter(".".join(names)), rest)
+    if not getters:
+        return None
+    try:
+        struct = _struct("Message", tree, optional=True)
+    except (TypeError, ValueError):  # a name msgspec cannot take as a field
+        return None
+    item = struct | Literal[_NONCE]
+    return _ChunkLayout(msgspec.json.Decoder(list[item]).decode, getters)  # type: ignore[valid-type]
+
+
 def _utf8(payloads: Sequence[Payload]) -> bool:
     """Every payload is text `json.loads` reads as UTF-8 (msgspec skips fields unread)."""
     joined = b"".join(payloads)
@@ -124,12 +278,8 @@ def _layout(paths: tuple[FieldPath, ...]) -> _Layout | None:
     tree: dict[str, Any] = {}
     getters: list[tuple[_Getter, FieldPath]] = []
     for path in paths:
-        names: list[str] = []
-        for part in path:
-            if isinstance(part, int):
-                break
-            names.append(part)
-        if not names or any(n.startswith("__") for n in names):
+        names = _names(path)
+        if names is None:
             return None
         rest = path[len(names) :]
         if not _insert(tree, names, Any if rest else float):
@@ -140,6 +290,18 @@ def _layout(paths: tuple[FieldPath, ...]) -> _Layout | None:
     except (TypeError, ValueError):  # a name msgspec cannot take as a field
         return None
     return _Layout(msgspec.json.Decoder(struct).decode, getters)
+
+
+def _names(path: FieldPath) -> list[str] | None:
+    """The names `path` starts with (up to an array index); None when there are none to use."""
+    names: list[str] = []
+    for part in path:
+        if isinstance(part, int):
+            break
+        names.append(part)
+    if not names or any(n.startswith("__") for n in names):
+        return None
+    return names
 
 
 def _insert(tree: dict[str, Any], names: list[str], leaf: object) -> bool:
@@ -157,11 +319,17 @@ def _insert(tree: dict[str, Any], names: list[str], leaf: object) -> bool:
     return True
 
 
-def _struct(name: str, tree: dict[str, Any]) -> Any:  # noqa: ANN401 - a msgspec Struct type
-    fields = [
-        (key, _struct(f"{name}_{key}", sub) if isinstance(sub, dict) else sub)
-        for key, sub in tree.items()
-    ]
+def _struct(name: str, tree: dict[str, Any], *, optional: bool = False) -> Any:  # noqa: ANN401 - a msgspec Struct type
+    """A struct type for `tree`; `optional`: every field may be missing (NaN, None: its default)."""
+    fields: list[Any] = []
+    for key, sub in tree.items():
+        kind = _struct(f"{name}_{key}", sub, optional=optional) if isinstance(sub, dict) else sub
+        if not optional:
+            fields.append((key, kind))
+        elif kind is float:
+            fields.append((key, float, math.nan))
+        else:
+            fields.append((key, kind | None, None))
     # gc=False: a decoded JSON value holds no cycles, and untracked structs spare the cyclic
     # collector a pass over every message of the batch (a third of the decode time)
     return msgspec.defstruct(name, fields, gc=False)

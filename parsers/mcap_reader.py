@@ -27,7 +27,7 @@ from mcap.records import Channel, Chunk, DataEnd, Message, Metadata, Schema
 from trfc.errors import ChannelError, LogFormatError, reading
 from trfc.parsers.channels import ChannelMap, close_matches
 from trfc.parsers.mcap_ahead import Ahead, threads_allowed, worked_ahead
-from trfc.parsers.mcap_decode import ChannelPlan, DecoderCache, make_plan
+from trfc.parsers.mcap_decode import ChannelPlan, DecoderCache, json_chunk, make_plan
 from trfc.parsers.mcap_records import (
     OPCODE_CHANNEL,
     OPCODE_MESSAGE,
@@ -312,12 +312,19 @@ def _chunk(chunk: Chunk | Inflated, state: _State) -> None:
     for record in records.inner:
         _dispatch(record, state)
     buf = records.buf
+    # a chunk of JSON messages only, every channel known: decoded in one call where it can be
+    whole = [(cid, rec) for cid, rec, _, _ in records.channels] if not records.inner else []
+    bulk = json_chunk(buf, records.messages, whole, state.plans) if whole else {}
     for cid, rec, log_times, first_payload in records.channels:
         plan = _plan(cid, first_payload, state)
         if plan is None:
             state.skipped_messages += rec.size
             continue
-        plan.add(buf, rec, log_times, state.log)
+        columns = bulk.get(cid)
+        if columns is not None:
+            plan.keep(log_times, columns)
+        else:
+            plan.add(buf, rec, log_times, state.log)
 
 
 @dataclass(frozen=True)
@@ -331,6 +338,8 @@ class ChunkRecords:
     channels: list[tuple[int, IntArray, IntArray, bytes]]
     """Per channel id, ascending: its message records' offsets in `buf`, their log times
     [ns] and the first message's payload (for the channel's plan)."""
+    messages: IntArray
+    """Every message record's offset in `buf`, ascending."""
 
 
 def chunk_records(data: bytes) -> tuple[ChunkRecords | None, str]:
@@ -359,7 +368,7 @@ def chunk_records(data: bytes) -> tuple[ChunkRecords | None, str]:
             # a copy: a slice's view would keep every channel's times of the chunk alive
             times = np.ascontiguousarray(log_times[mine])
             channels.append((cid, rec, times, data[first + 31 : first + 31 + first_len]))
-    return ChunkRecords(buf, inner, channels), ""
+    return ChunkRecords(buf, inner, channels, messages), ""
 
 
 def _inner_record(opcode: int, content: bytes) -> Schema | Channel | None:
