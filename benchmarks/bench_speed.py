@@ -65,7 +65,7 @@ from mcap.writer import CompressionType, Writer
 from trfc.defaults import DEFAULT_METHODS
 from trfc.identification import identify as identify_module
 from trfc.identification.overlap import overlapped
-from trfc.parsers import csv_blocks, mcap_ahead, mcap_decode, mcap_records
+from trfc.parsers import csv_blocks, mcap_ahead, mcap_decode, mcap_reader, mcap_records
 from trfc.parsers.csv_blocks import CsvBlocks
 from trfc.parsers.mcap_reader import read_mcap
 from trfc.parsers.mcap_select import read_summary
@@ -157,13 +157,16 @@ def ahead_table(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str,
 def generic_read(path: Path):
     """read_mcap as before issue 16: json.loads per message, records walked one by one."""
     saved = (mcap_decode.json_columns_in, mcap_decode.json_columns, mcap_records._GUESS_AFTER)  # noqa: SLF001
+    saved_chunk = mcap_reader.json_chunk
     mcap_decode.json_columns_in = lambda *_: None
     mcap_decode.json_columns = lambda *_: None
+    mcap_reader.json_chunk = lambda *_: {}
     mcap_records._GUESS_AFTER = -1  # noqa: SLF001
     try:
         return read_mcap(path)
     finally:
         mcap_decode.json_columns_in, mcap_decode.json_columns, mcap_records._GUESS_AFTER = saved  # noqa: SLF001
+        mcap_reader.json_chunk = saved_chunk
 
 
 def _checked_chunks(f: BinaryIO) -> Iterator[tuple[ChunkIndex, bytes]]:
@@ -213,6 +216,43 @@ def json_floor(path: Path) -> dict[int, np.ndarray]:
     return {cid: np.concatenate(v) for cid, v in out.items()}
 
 
+def json_chunk_floor(path: Path) -> dict[int, np.ndarray]:
+    """`json_floor` with one msgspec call per chunk instead of per channel and chunk.
+
+    The least work of trfc's whole-chunk decode (`mcap_json.chunk_columns`): decompress,
+    CRC, every message's offset from the message indexes, each record header overwritten
+    with a comma and spaces (one assignment through a view of overlapping items), one
+    decode of the chunk as a JSON array, the values split by channel. No checks.
+    """
+    field = msgspec.defstruct("Float64", [("data", float)], gc=False)
+    decode = msgspec.json.Decoder(list[field]).decode
+    head = mcap_records.MESSAGE_DATA
+    comma, bracket = np.void(b",".ljust(head)), np.void(b"[".ljust(head))
+    out: dict[int, list[np.ndarray]] = {}
+    with path.open("rb") as f:
+        for index, data in _checked_chunks(f):
+            first = min(index.message_index_offsets.values())
+            f.seek(first)
+            raw = f.read(index.message_index_length)
+            per_channel = []
+            for cid, at in index.message_index_offsets.items():
+                start = at - first
+                pairs = int.from_bytes(raw[start + 11 : start + 15], "little") // 16
+                offsets = np.frombuffer(raw, "<u8", 2 * pairs, start + 15)[1::2].astype(np.int64)
+                per_channel.append((cid, offsets))
+            starts = np.sort(np.concatenate([o for _, o in per_channel]))
+            work = np.empty(len(data) + 1, np.uint8)
+            work[:-1] = np.frombuffer(data, np.uint8)
+            work[-1] = ord("]")
+            heads = np.ndarray((work.size - head + 1,), comma.dtype, buffer=work, strides=(1,))
+            heads[starts[1:]] = comma
+            heads[starts[0]] = bracket  # chunks of messages only: the first starts at 0
+            values = np.fromiter((m.data for m in decode(work.data)), np.float64, starts.size)
+            for cid, offsets in per_channel:
+                out.setdefault(cid, []).append(values[np.searchsorted(starts, offsets)])
+    return {cid: np.concatenate(v) for cid, v in out.items()}
+
+
 def bench_json(tmp: Path, minutes: int, repeats: int) -> None:
     print(f"## 1. JSON MCAP reading, a {minutes}-minute simulated drive\n")
     path = tmp / f"drive-{minutes}min.mcap"
@@ -222,6 +262,9 @@ def bench_json(tmp: Path, minutes: int, repeats: int) -> None:
     n = sum(s.values.size for s in ours.signals.values())
     for name, series in ours.signals.items():
         np.testing.assert_array_equal(series.values, generic.signals[name].values)
+    floors = json_floor(path), json_chunk_floor(path)
+    for cid, values in floors[0].items():  # the floors read what trfc reads
+        np.testing.assert_array_equal(values, floors[1][cid])
     print(
         f"{n} messages, {path.stat().st_size / 1e6:.0f} MB; values identical to the generic path; {load()}\n"
     )
@@ -230,6 +273,7 @@ def bench_json(tmp: Path, minutes: int, repeats: int) -> None:
             "generic": lambda: generic_read(path),
             "ours": lambda: read_mcap(path),
             "floor": lambda: json_floor(path),
+            "chunk floor": lambda: json_chunk_floor(path),
         },
         repeats,
     )
@@ -239,12 +283,17 @@ def bench_json(tmp: Path, minutes: int, repeats: int) -> None:
         ("generic", "generic path (before)"),
         ("ours", "trfc read_mcap"),
         ("floor", "floor"),
+        ("chunk floor", "floor, one call per chunk (no checks)"),
     ):
         print(f"| {label} | {t[name]:.2f} | {n / t[name]:,.0f} | {t['ours'] / t[name]:.2f} |")
     speedup, to_floor = t["generic"] / t["ours"], t["ours"] / t["floor"]
     ok = speedup >= 5 and to_floor <= 1.5
     print(
-        f"\nspeed-up {speedup:.1f}x (target >= 5x), {to_floor:.2f}x the floor (target <= 1.5x): {'met' if ok else 'NOT met'}\n"
+        f"\nspeed-up {speedup:.1f}x (target >= 5x), {to_floor:.2f}x the floor (target <= 1.5x): {'met' if ok else 'NOT met'}"
+    )
+    print(
+        f"against the floor of one call per chunk (trfc's own method, without its checks): "
+        f"{t['ours'] / t['chunk floor']:.2f}x\n"
     )
     ahead_table({"read JSON MCAP": lambda: read_mcap(path)}, repeats)
 

@@ -7,7 +7,7 @@ import pytest
 from mcap.writer import CompressionType, Writer
 from numpy.testing import assert_array_equal
 from trfc.errors import ChannelError, LogFormatError
-from trfc.parsers import mcap_decode, mcap_json, mcap_records
+from trfc.parsers import mcap_decode, mcap_json, mcap_reader, mcap_records
 from trfc.parsers.channels import ChannelSpec
 from trfc.parsers.fieldpath import extract
 from trfc.parsers.mcap_json import json_columns
@@ -136,6 +136,7 @@ def _write(path, payloads, *, chunk_size=4000):
 
 def _generic_read(monkeypatch, path, **kwargs):
     with monkeypatch.context() as m:
+        m.setattr(mcap_reader, "json_chunk", lambda *_: {})
         m.setattr(mcap_decode, "json_columns_in", lambda *_: None)
         m.setattr(mcap_decode, "json_columns", lambda *_: None)
         m.setattr(mcap_records, "_GUESS_AFTER", -1)  # the record walk, never the guess
