@@ -246,7 +246,8 @@ def json_chunk_floor(path: Path) -> dict[int, np.ndarray]:
             work[-1] = ord("]")
             heads = np.ndarray((work.size - head + 1,), comma.dtype, buffer=work, strides=(1,))
             heads[starts[1:]] = comma
-            heads[starts[0]] = bracket  # chunks of messages only: the first starts at 0
+            work[: starts[0]] = ord(" ")  # the schema and channel records of the first chunk
+            heads[starts[0]] = bracket  # (in this drive no other records lie between messages)
             values = np.fromiter((m.data for m in decode(work.data)), np.float64, starts.size)
             for cid, offsets in per_channel:
                 out.setdefault(cid, []).append(values[np.searchsorted(starts, offsets)])

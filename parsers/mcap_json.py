@@ -114,10 +114,30 @@ def chunk_columns(
     error, a field of another type, ``NaN``), the text is not ASCII, or the paths cannot be
     one struct.
     """
-    n = messages.size
     layout = _chunk_layout(tuple(tuple(paths) for _, paths in channels))
-    if layout is None or n == 0 or not _tiled(buf, messages):
+    if layout is None or messages.size == 0 or not _tiled(buf, messages):
         return None
+    structs = _chunk_items(layout, _chunk_text(buf, messages), messages.size)
+    if structs is None:
+        return None
+    # the item of the record at byte k is row[k] (a scatter, then a gather per channel: 10x
+    # faster than a binary search); bytes where no record starts hold garbage, so each
+    # channel's rows are checked to lead back to its offsets
+    row = np.empty(buf.size, np.int32)  # a chunk holds < 2^31 records: MAX_CHUNK_BYTES
+    row[messages] = np.arange(messages.size, dtype=np.int32)
+    out: list[list[FloatArray] | None] = []
+    for offsets, paths in channels:
+        if offsets.size == 0 or int(offsets.min()) < 0 or int(offsets.max()) >= buf.size:
+            return None
+        rows = row[offsets]
+        if not np.array_equal(messages.take(rows, mode="clip"), offsets):
+            return None
+        out.append(_struct_columns(_rows(structs, rows), [layout.getters[p] for p in paths]))
+    return out
+
+
+def _chunk_text(buf: NDArray[np.uint8], messages: NDArray[np.int64]) -> NDArray[np.uint8]:
+    """The chunk as ``[p0 ,N, p1 ,N, ... ]``: a copy, its record headers overwritten."""
     work = np.empty(buf.size + 1, np.uint8)  # the chunk and a closing bracket
     work[:-1] = buf
     work[-1] = ord("]")
@@ -126,23 +146,20 @@ def chunk_columns(
     heads = np.ndarray((work.size - MESSAGE_DATA + 1,), _SEPARATOR.dtype, buffer=work, strides=(1,))
     heads[messages[1:]] = _SEPARATOR
     heads[0] = _OPENING
-    if int(work.max()) >= 0x80:  # noqa: PLR2004 - not ASCII: the per-payload UTF-8 check
+    return work
+
+
+def _chunk_items(layout: _ChunkLayout, text: NDArray[np.uint8], n: int) -> list[Any] | None:
+    """The `n` structs of a chunk's `text`, or None unless it is n values N apart in ASCII."""
+    if int(text.max()) >= 0x80:  # noqa: PLR2004 - not ASCII: the per-payload UTF-8 check
         return None
     try:
-        items = layout.decode(work.data)
+        items = layout.decode(text.data)
     except msgspec.DecodeError:  # ValidationError too
         return None
     if len(items) != 2 * n - 1 or items[1::2].count(_NONCE) != n - 1:
         return None
-    structs = items[0::2]
-    out: list[list[FloatArray] | None] = []
-    for offsets, paths in channels:
-        rows = np.searchsorted(messages, offsets)
-        if rows.size == 0 or not np.array_equal(messages[np.minimum(rows, n - 1)], offsets):
-            return None
-        mine = _rows(structs, rows)
-        out.append(_struct_columns(mine, [layout.getters[p] for p in paths]))
-    return out
+    return items[0::2]
 
 
 @dataclass(frozen=True)
