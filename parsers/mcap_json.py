@@ -194,7 +194,7 @@ def _tiled(buf: NDArray[np.uint8], messages: NDArray[np.int64]) -> bool:
     )
 
 
-def _rows(structs: list[Any], rows: NDArray[np.int64]) -> list[Any]:
+def _rows(structs: list[Any], rows: NDArray[np.integer[Any]]) -> list[Any]:
     """The items at `rows` of `structs`: a slice when they are evenly spaced (the usual)."""
     first, last = int(rows[0]), int(rows[-1])
     if rows.size > 1:
