@@ -7,7 +7,9 @@
    (json.loads and a field lookup per message, records walked one by one: the code before
    issue 16, switched back on by monkeypatching) and against a floor: decompress, CRC, the
    message offsets from the message index records (numpy), and one msgspec call per
-   channel and chunk on the payloads joined into one JSON array.
+   channel and chunk on the payloads joined into one JSON array. Target line: "speed-up
+   ... the floor". A second floor, one msgspec call per chunk on the chunk itself with its
+   record headers overwritten (trfc's own method without its checks), is printed below it.
 2. Selective reading of a bag with a large unmapped camera topic against the same drive
    without it, and against each layout's floor (summary, chunk indexes, the chunks that
    hold mapped channels decompressed, the mapped records picked by the message index; no

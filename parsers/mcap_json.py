@@ -9,6 +9,12 @@ any message that msgspec rejects (a missing field, a string or bool where a numb
 ``NaN``, a number out of range, a byte-order mark, non-UTF-8 text) sends the whole batch back
 to the generic decoder, so values and error messages are the generic ones. A batch that
 is decoded here gives the values `json.loads` gives, bit for bit (tests/parsers/test_mcap_json.py).
+
+A chunk of JSON message records only (every chunk but the first, in the usual file) is
+decoded whole first (`chunk_columns`): the chunk itself, its record headers overwritten,
+is one JSON array read in one msgspec call, with no payload cut out; a random separator
+proves that each payload was one value of its own. A chunk or channel it cannot vouch for
+goes to the per-channel path above (tests/parsers/test_mcap_json_chunk.py).
 """
 
 from __future__ import annotations
