@@ -126,16 +126,17 @@ def chunk_columns(
     structs = _chunk_items(layout, _chunk_text(buf, messages), messages.size)
     if structs is None:
         return None
-    # the item of the record at byte k is row[k] (a scatter, then a gather per channel: 10x
-    # faster than a binary search); bytes where no record starts hold garbage, so each
-    # channel's rows are checked to lead back to its offsets
-    row = np.empty(buf.size, np.int32)  # a chunk holds < 2^31 records: MAX_CHUNK_BYTES
-    row[messages] = np.arange(messages.size, dtype=np.int32)
+    # the item of the record at byte k is row[k // 31] (records hold 31 bytes at least, so
+    # no two starts share a slot): a scatter, then a gather per channel, 10x faster than a
+    # binary search. Slots where no record starts hold garbage, so each channel's rows are
+    # checked to lead back to its offsets
+    row = np.empty(buf.size // MESSAGE_DATA + 1, np.int32)  # < 2^31 records: MAX_CHUNK_BYTES
+    row[messages // MESSAGE_DATA] = np.arange(messages.size, dtype=np.int32)
     out: list[list[FloatArray] | None] = []
     for offsets, paths in channels:
         if offsets.size == 0 or int(offsets.min()) < 0 or int(offsets.max()) >= buf.size:
             return None
-        rows = row[offsets]
+        rows = row[offsets // MESSAGE_DATA]
         if not np.array_equal(messages.take(rows, mode="clip"), offsets):
             return None
         out.append(_struct_columns(_rows(structs, rows), [layout.getters[p] for p in paths]))
