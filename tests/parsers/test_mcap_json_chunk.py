@@ -241,3 +241,43 @@ def test_a_channel_that_keeps_failing_stops_being_tried(tmp_path, chunk_calls):
     assert_array_equal(read.signals["steer_speed"].values, np.arange(300.0))
     assert len(chunk_calls) > mcap_decode.MAX_CHUNK_MISSES + 2  # every chunk asked, but
     assert not any(chunk_calls)  # the string field refused each: the per-channel path read it
+
+
+def test_random_damage_never_gives_values_the_messages_alone_do_not():
+    """Chunks of payloads with bytes changed, cut or added at random, JSON's own most often.
+
+    Wherever chunk_columns answers for a channel, each message decoded alone must give the
+    same values (json_columns, and the generic decoder); where a message alone fails, the
+    chunk must not answer for its channel.
+    """
+    rng = np.random.default_rng(24)
+    alphabet = np.frombuffer(b'{}[],:"\\ \t\n0123456789.eE-+datnulrsfNI\xff', np.uint8)
+    answered = refused = damaged_answered = 0
+    for _ in range(400):
+        messages, damaged = [], set()
+        for k in range(int(rng.integers(1, 30))):
+            cid = int(rng.integers(1, 3))
+            text = json.dumps({"data": float(rng.normal()), "s": 'q"\\,}' * (k % 2)}).encode()
+            edited = bytearray(text)
+            for _ in range(int(rng.poisson(0.15))):
+                at, cut = int(rng.integers(0, len(edited) + 1)), int(rng.integers(0, 3))
+                edited[at : at + cut] = bytes([int(rng.choice(alphabet))]) * int(rng.integers(0, 3))
+            if edited != text:
+                damaged.add(cid)
+            messages.append((cid, bytes(edited)))
+        buf, offsets, ids = _chunk(messages)
+        present = [c for c in (1, 2) if (ids == c).any()]
+        got = chunk_columns(buf, offsets, [(offsets[ids == c], DATA) for c in present])
+        for j, c in enumerate(present):
+            if got is None or got[j] is None:
+                refused += 1
+                continue
+            answered += 1
+            damaged_answered += c in damaged
+            payloads = [m for i, m in messages if i == c]
+            alone = json_columns(payloads, DATA)
+            assert alone is not None
+            _same_bits(got[j][0], alone[0])
+            _same_bits(got[j][0], _generic(payloads, ("data",)))
+    assert answered > 100 and refused > 100  # both branches are exercised, and damage that
+    assert damaged_answered > 20  # leaves each payload one value (in a string, a digit) too
