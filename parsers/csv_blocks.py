@@ -31,10 +31,9 @@ from collections import deque
 from collections.abc import Generator, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 from numpy.typing import NDArray
 from trfc.errors import TrfcError
 from trfc.parsers.channels import ChannelMap
@@ -57,6 +56,9 @@ from trfc.parsers.csv_reader import (
 from trfc.parsers.series import GAP_PERIODS, LogData, SourceStats, TimeSeries
 from trfc.parsers.signals import CANONICAL_SIGNALS
 from trfc.parsers.timecheck import OUTLIER_RUN, far_stamps
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 FloatArray = NDArray[np.float64]
 ROWS = 1 << 17
@@ -84,6 +86,8 @@ def frames(
     Raises:
         pandas.errors.ParserError, UnicodeDecodeError, ValueError: as pandas raises them.
     """
+    import pandas as pd  # noqa: PLC0415 - streamed logs only: a short log's analyze starts without
+
     with path.open("rb") as f:
         header = f.readline(1 << 20)
         sample = f.read(1 << 16)
@@ -147,8 +151,17 @@ def _parse_body(
     header: bytes, body: memoryview, usecols: list[str] | None, options: dict[str, Any]
 ) -> pd.DataFrame:
     """The rows of `body` under the `header` line, as pandas parses them."""
+    import pandas as pd  # noqa: PLC0415 - streamed logs only: a short log's analyze starts without
+
     frame: pd.DataFrame = pd.read_csv(io.BytesIO(header + body), usecols=usecols, **options)
     return frame
+
+
+def _numeric_dtypes(frame: pd.DataFrame) -> bool:
+    """Whether every column of `frame` is of a numeric dtype."""
+    import pandas as pd  # noqa: PLC0415 - see `frames`
+
+    return all(pd.api.types.is_numeric_dtype(d) for d in frame.dtypes)
 
 
 class _Stats:
@@ -246,6 +259,8 @@ class CsvBlocks:
             NotStreamable: the file needs the one-pass reader (which says why, if it is
                 wrong).
         """
+        import pandas as pd  # noqa: PLC0415 - see `frames`
+
         log = self.path.name
         steps: list[FloatArray] = []
         first = last = math.nan
@@ -302,6 +317,8 @@ class CsvBlocks:
             NotStreamable: the file needs the one-pass reader (which says why, if it is
                 wrong: no time column, a mapped column missing, a cell not a number...).
         """
+        import pandas as pd  # noqa: PLC0415 - see `frames`
+
         log = self.path.name
         row0 = 0
         tail = np.empty(0)
@@ -337,7 +354,7 @@ class CsvBlocks:
             raise NotStreamable("times go back")
 
     def _start(self, frame: pd.DataFrame, *, log: str) -> None:
-        if not all(pd.api.types.is_numeric_dtype(d) for d in frame.dtypes):
+        if not _numeric_dtypes(frame):
             raise NotStreamable("a column is not numbers")
         columns = [str(c) for c in frame.columns]
         self.tcol = _time_column(columns, self.time_column, log=log)
@@ -354,7 +371,7 @@ class CsvBlocks:
 
     def _times(self, frame: pd.DataFrame, row0: int, *, log: str) -> FloatArray:
         assert self.basis is not None  # noqa: S101 - set by _start
-        if not all(pd.api.types.is_numeric_dtype(d) for d in frame.dtypes):
+        if not _numeric_dtypes(frame):
             raise NotStreamable("a column is not numbers")
         values = time_values(frame[self.tcol], self.tcol, log=log, row0=row0)
         raw = values.to_numpy()

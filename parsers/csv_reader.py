@@ -11,19 +11,27 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeAlias, overload
 
 import numpy as np
-import pandas as pd
 from trfc.errors import ChannelError, LogFormatError, UsageError, reading
 from trfc.parsers.channels import ChannelMap, close_matches
+from trfc.parsers.csv_numbers import plain_numbers
 from trfc.parsers.series import LogData, SourceStats, TimeSeries, clock_stats, source_stats
 from trfc.parsers.signals import CANONICAL_SIGNALS
 from trfc.parsers.timecheck import far_stamps
 from trfc.parsers.units import factor_to_si
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+Column: TypeAlias = "pd.Series[Any] | np.ndarray[Any, Any]"
+"""A column as read: pandas' (a file pandas parsed) or numbers only (`csv_numbers`)."""
+Table: TypeAlias = "pd.DataFrame | dict[str, np.ndarray[Any, Any]]"
 
 TIME_NAMES = (
     "time",
@@ -102,12 +110,15 @@ def read_csv(
     """
     log = path.name
     frame = _load(path)
-    columns = [str(c) for c in frame.columns]
+    columns = [str(c) for c in frame]
     tcol = _time_column(columns, time_column, log=log)
     time_s, start_time_ns = _time_seconds(frame[tcol], tcol, time_unit, log=log)
     time_s, kept_rows, time_warning = _screen_times(time_s, tcol, log=log)
     if kept_rows is not None:
-        frame = frame.loc[kept_rows].reset_index(drop=True)
+        if isinstance(frame, dict):
+            frame = {name: values[kept_rows] for name, values in frame.items()}
+        else:
+            frame = frame.loc[kept_rows].reset_index(drop=True)
         if start_time_ns and not kept_rows[0]:  # the epoch came from a dropped first row
             start_time_ns += round(float(time_s[0]) * 1e9)
             time_s = time_s - time_s[0]
@@ -118,7 +129,7 @@ def read_csv(
     for col in columns:
         if col == tcol:
             continue
-        values = _numeric(frame[col]).to_numpy(dtype=float)
+        values = _floats(_numeric(frame[col]))
         numeric[col] = values
         present = ~np.isnan(values)
         if present.all():  # most columns of a CSV: the time column's own statistics
@@ -135,7 +146,7 @@ def read_csv(
         bad = _first_non_numeric(frame[col], values)
         if bad is not None:
             raise ChannelError(
-                f"{log}: column {col!r} has {frame[col].iloc[bad]!r} in data row {bad + 1}, "
+                f"{log}: column {col!r} has {_cell(frame[col], bad)!r} in data row {bad + 1}, "
                 "not a number; fix the export or leave the cell empty"
             )
         keep = ~np.isnan(values)
@@ -201,8 +212,13 @@ HANDLED = {"skipinitialspace": True, "comment": "#"}
 """Options that handle comment lines and spaces after the delimiter."""
 
 
-def _load(path: Path) -> pd.DataFrame:
+def _load(path: Path) -> Table:
     options, plain = dialect(path)
+    numbers = plain_numbers(path, options) if plain else None
+    if numbers is not None:  # a table of plain numbers: pandas' columns, without pandas
+        return numbers
+    import pandas as pd  # noqa: PLC0415 - 0.3-0.4 s of start-up: only for the files that need it
+
     # Comment lines and spaces after the delimiter cost the parser three times its plain
     # speed: a file whose start shows neither is read plainly first, and read again with
     # both handled if anything in it did not parse as numbers.
@@ -219,11 +235,30 @@ def _load(path: Path) -> pd.DataFrame:
 
 
 def _parse(path: Path, options: dict[str, Any]) -> pd.DataFrame:
+    import pandas as pd  # noqa: PLC0415 - see `_load`
+
     try:
         frame: pd.DataFrame = pd.read_csv(path, **options)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
         raise LogFormatError(f"{path.name}: not a readable CSV table: {err}") from err
     return frame
+
+
+def _floats(values: Column) -> np.ndarray[Any, np.dtype[np.float64]]:
+    """A numeric column as float64."""
+    if isinstance(values, np.ndarray):
+        return values.astype(float)
+    return values.to_numpy(dtype=float)
+
+
+def _array(values: Column) -> np.ndarray[Any, Any]:
+    """A numeric column's numpy array."""
+    return values if isinstance(values, np.ndarray) else values.to_numpy()
+
+
+def _cell(column: Column, row: int) -> object:
+    """The cell of `column` in data row `row` + 1, as read."""
+    return column[row] if isinstance(column, np.ndarray) else column.iloc[row]
 
 
 def _time_column(columns: list[str], given: str | None, *, log: str) -> str:
@@ -258,18 +293,26 @@ class TimeBasis:
 
 
 def _time_seconds(
-    series: pd.Series[Any], col: str, unit: str | None, *, log: str
+    series: Column, col: str, unit: str | None, *, log: str
 ) -> tuple[np.ndarray[Any, np.dtype[np.float64]], int]:
     """Times [s] on the log's own axis, or from row 1 when they are an absolute epoch."""
     values = time_values(series, col, log=log)
     factor = _time_factor(values, col, unit, log=log)
-    raw = values.to_numpy()
+    raw = _array(values)
     check_finite(raw, col, log=log)
     basis = time_basis(raw, factor, col, log=log)
     return seconds_of(raw, basis), basis.start_ns
 
 
-def time_values(series: pd.Series[Any], col: str, *, log: str, row0: int = 0) -> pd.Series[Any]:
+@overload
+def time_values(
+    series: pd.Series[Any], col: str, *, log: str, row0: int = 0
+) -> pd.Series[Any]: ...
+@overload
+def time_values(
+    series: np.ndarray[Any, Any], col: str, *, log: str, row0: int = 0
+) -> np.ndarray[Any, Any]: ...
+def time_values(series: Column, col: str, *, log: str, row0: int = 0) -> Column:
     """The time column's numbers (rows from `row0` on).
 
     Raises:
@@ -281,10 +324,10 @@ def time_values(series: pd.Series[Any], col: str, *, log: str, row0: int = 0) ->
             f"{log}: time column {col!r} holds true/false values, not times; name the time "
             "column with --time-column"
         )
-    bad = _first_non_numeric(series, values.to_numpy(dtype=float), empty_is_bad=True)
+    bad = _first_non_numeric(series, _floats(values), empty_is_bad=True)
     if bad is not None:
-        cell = series.iloc[bad]
-        what = "an empty cell" if pd.isna(cell) else repr(cell)
+        cell = _cell(series, bad)
+        what = "an empty cell" if _missing(cell) else repr(cell)
         raise LogFormatError(
             f"{log}: time column {col!r} has {what} in data row {row0 + bad + 1}, "
             "not a number; every row needs a time"
@@ -359,8 +402,27 @@ def _screen_times(
     return kept, keep, screened.warning
 
 
-def _numeric(series: pd.Series[Any]) -> pd.Series[Any]:
+def _missing(cell: object) -> bool:
+    """Whether a cell as read is empty (NaN, None or pandas' NA)."""
+    if isinstance(cell, float | np.floating):
+        return math.isnan(cell)
+    if isinstance(cell, int | str | np.integer):
+        return False
+    import pandas as pd  # noqa: PLC0415 - a cell pandas read
+
+    return bool(pd.isna(cell))
+
+
+@overload
+def _numeric(series: pd.Series[Any]) -> pd.Series[Any]: ...
+@overload
+def _numeric(series: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]: ...
+def _numeric(series: Column) -> Column:
     """Numbers of a column, NaN where a cell is not one (integers too long for a float too)."""
+    if isinstance(series, np.ndarray):
+        return series  # numbers only (`csv_numbers`)
+    import pandas as pd  # noqa: PLC0415 - a column pandas read
+
     try:
         return pd.to_numeric(series, errors="coerce")
     except OverflowError:  # pandas gives up on a 400-digit integer instead of coercing it
@@ -374,7 +436,7 @@ def _cell_number(value: object) -> float:
         return float("nan")
 
 
-def _time_factor(values: pd.Series[Any], col: str, unit: str | None, *, log: str) -> float:
+def _time_factor(values: Column, col: str, unit: str | None, *, log: str) -> float:
     if unit is not None:
         if unit not in TIME_UNITS:
             raise UsageError(f"--time-unit {unit!r}: use one of {', '.join(TIME_UNITS)}")
@@ -390,7 +452,7 @@ def _time_factor(values: pd.Series[Any], col: str, unit: str | None, *, log: str
     if suffix in TIME_UNITS:
         return TIME_UNITS[suffix]
     if values.dtype.kind in "iu" and values.size > 1:
-        if float(np.median(np.diff(values.to_numpy()))) >= _INT_NS_MIN_STEP:
+        if float(np.median(np.diff(_array(values)))) >= _INT_NS_MIN_STEP:
             return 1e-9
         raise LogFormatError(
             f"{log}: time column {col!r} holds small integers; say their unit with "
@@ -400,7 +462,7 @@ def _time_factor(values: pd.Series[Any], col: str, unit: str | None, *, log: str
 
 
 def _first_non_numeric(
-    raw: pd.Series[Any],
+    raw: Column,
     values: np.ndarray[Any, np.dtype[np.float64]],
     *,
     empty_is_bad: bool = False,
@@ -408,6 +470,8 @@ def _first_non_numeric(
     missing = np.isnan(values)
     if not missing.any():
         return None
+    if isinstance(raw, np.ndarray):  # numbers only: NaN is an empty cell
+        return int(np.argmax(missing)) if empty_is_bad else None
     blank = raw.isna().to_numpy() | raw.astype(str).str.strip().isin(["", "nan", "NaN"]).to_numpy()
     bad = missing if empty_is_bad else (missing & ~blank)
     return int(np.argmax(bad)) if bad.any() else None

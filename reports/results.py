@@ -17,16 +17,26 @@ import json
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 import pyarrow as pa
 import pyarrow.csv as pa_csv
 from trfc.atomic import AtomicFolder
 from trfc.defaults import SUBSYSTEMS
 from trfc.errors import InputFileError, LogFormatError, RunInterruptedError, reading, writing
-from trfc.pipeline.analyze import Analysis
+from trfc.pipeline.analyze import Analysis, ResultColumns, table_of
+from trfc.reports.arrow_table import (
+    arrow_array,
+    arrow_piece,
+    column_rows,
+    pandas_schema,
+    text_array,
+)
 from trfc.reports.row_groups import ROW_GROUP, write_pieces
+
+if TYPE_CHECKING:
+    import pandas as pd
 from trfc.reports.spectra import Spectra, read_spectra, write_spectra
 from trfc.reports.summary import Summary
 
@@ -96,9 +106,8 @@ def _write_set(analysis: Analysis, folder: Path, *, report: bool) -> list[str]:
     subsystems = list(analysis.identification.subsystems)
     with ThreadPoolExecutor(max_workers=max(len(subsystems), 1)) as pool:
         parts = [pool.submit(write_spectra, analysis, folder, (name,)) for name in subsystems]
-        table = analysis.table
-        write_csv(table, folder / "results.csv")
-        write_parquet(table, folder / "results.parquet")
+        write_csv(analysis.columns, folder / "results.csv")
+        write_parquet(analysis.columns, folder / "results.parquet")
         summary = Summary.from_analysis(analysis)
         (folder / "summary.json").write_text(
             json.dumps(summary.to_json(), indent=2, sort_keys=True) + "\n", encoding="utf-8"
@@ -133,6 +142,8 @@ def read_results(folder: Path | str) -> Results:
     except ValueError as err:
         raise LogFormatError(f"{summary_path}: not JSON ({err}); rerun trfc analyze") from err
     summary = Summary.from_json(raw, source=str(summary_path))
+    import pandas as pd  # noqa: PLC0415 - not imported by trfc analyze (start-up)
+
     with reading(table_path):
         table = pd.read_parquet(table_path)
     spectra = {
@@ -147,21 +158,33 @@ CSV_DIGITS = 9
 """Significant digits of the numbers in results.csv (results.parquet keeps all)."""
 
 
-def write_parquet(table: pd.DataFrame, path: Path, *, rows: int = ROW_GROUP) -> None:
-    """`table` as Parquet (zstd), converted and written `rows` rows at a time.
+def write_parquet(
+    table: pd.DataFrame | ResultColumns, path: Path, *, rows: int = ROW_GROUP
+) -> None:
+    """`table` (a DataFrame or the results columns) as Parquet (zstd), `rows` rows at a time.
 
     The file is ``table.to_parquet(path, index=False, compression="zstd")``'s, byte for byte,
-    up to `rows` rows; a longer table is written in row groups of `rows` (`reports.row_groups`).
+    up to `rows` rows, for the columns too (`arrow_table`: pandas' schema metadata included);
+    a longer table is written in row groups of `rows` (`reports.row_groups`).
     """
+    if isinstance(table, dict):
+        schema = pandas_schema(table)
+        if schema is not None:
+            write_pieces(
+                path, column_rows(table), lambda lo, hi: arrow_piece(table, schema, lo, hi), rows=rows
+            )
+            return
+        table = table_of(table)  # a kind of column `arrow_table` does not make: as pandas does
+    frame = table
     write_pieces(
         path,
-        len(table),
-        lambda lo, hi: pa.Table.from_pandas(table.iloc[lo:hi], preserve_index=False),
+        len(frame),
+        lambda lo, hi: pa.Table.from_pandas(frame.iloc[lo:hi], preserve_index=False),
         rows=rows,
     )
 
 
-def write_csv(table: pd.DataFrame, path: Path, *, rows: int = ROW_GROUP) -> None:
+def write_csv(table: pd.DataFrame | ResultColumns, path: Path, *, rows: int = ROW_GROUP) -> None:
     """`table` as CSV: numbers to `CSV_DIGITS` significant digits, empty cells for NaN.
 
     Written by Arrow's CSV writer, ten times faster than pandas' for long results. Text
@@ -169,19 +192,25 @@ def write_csv(table: pd.DataFrame, path: Path, *, rows: int = ROW_GROUP) -> None
     Converted `rows` rows at a time (the text does not depend on it), so that a long table
     is never whole in Arrow beside its rounded copy.
     """
+    if isinstance(table, dict):
+        columns = table
+    else:
+        columns = {str(name): table[name].to_numpy() for name in table.columns}
+    n = column_rows(columns)
     with path.open("wb") as f:
-        f.write((",".join(map(str, table.columns)) + "\n").encode())
-        for lo in range(0, len(table), rows):
-            columns = {}
-            for name in table.columns:
-                values = table[name].iloc[lo : lo + rows]
-                if pd.api.types.is_float_dtype(values):
-                    rounded = significant(values.to_numpy(), CSV_DIGITS)
-                    columns[name] = pa.array(rounded, from_pandas=True)
+        f.write((",".join(map(str, columns)) + "\n").encode())
+        for lo in range(0, n, rows):
+            piece = {}
+            for name, column in columns.items():
+                values = column[lo : lo + rows]
+                if isinstance(values, np.ndarray) and values.dtype.kind == "f":
+                    piece[name] = arrow_array(significant(values, CSV_DIGITS), nan_is_null=True)
+                elif isinstance(values, list):
+                    piece[name] = text_array(values)
                 else:
-                    columns[name] = pa.array(values, from_pandas=True)
+                    piece[name] = pa.array(values, from_pandas=True)
             pa_csv.write_csv(
-                pa.table(columns),
+                pa.Table.from_arrays(list(piece.values()), names=list(piece)),
                 f,
                 pa_csv.WriteOptions(include_header=False, quoting_style="none"),
             )

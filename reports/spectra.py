@@ -43,6 +43,7 @@ from trfc.identification.modes import MIN_INPUT_SHARE, TransferModel
 from trfc.identification.spectral import KEPT_WINDOWS
 from trfc.identification.windows import make_windows
 from trfc.pipeline.analyze import Analysis
+from trfc.reports.arrow_table import arrow_array
 from trfc.reports.row_groups import COMPRESSION, write_pieces
 
 MAX_ROWS = KEPT_WINDOWS
@@ -158,8 +159,8 @@ def write_spectra(
         h1 = spectra.h1[keep]
         rows = spectra.window_index[keep]
         columns = {
-            "time_s": pa.array(times[rows], pa.float64()),
-            "window": pa.array(rows, pa.int64()),
+            "time_s": arrow_array(times[rows].astype(np.float64)),
+            "window": arrow_array(rows.astype(np.int64)),
             "magnitude": _lists(np.abs(h1)),
             "phase_rad": _lists(np.angle(h1)),
             "coherence": _lists(spectra.coherence[keep]),
@@ -171,7 +172,7 @@ def write_spectra(
             "rate_hz": repr(sub.settings.rate_hz),
             "welch_segments": str(sub.settings.welch_segments),
         }
-        table = pa.table(columns).replace_schema_metadata(meta)
+        table = _table(columns).replace_schema_metadata(meta)
         path = out_dir / f"spectra_{name}.parquet"
         with atomic_path(path, force=True) as tmp:
             pq.write_table(table, tmp, compression=COMPRESSION)
@@ -258,15 +259,20 @@ def _window_table(sub: SubsystemIdentification, times: Float64, lo: int, hi: int
             "band_hz": list(s.band_hz),
         },
     }
-    table = pa.table({k: np.asarray(v) for k, v in columns.items()})
+    table = _table({k: arrow_array(np.asarray(v)) for k, v in columns.items()})
     return table.replace_schema_metadata({"trfc": json.dumps(meta, allow_nan=True)})
+
+
+def _table(columns: dict[str, pa.Array]) -> pa.Table:
+    """``pa.table(columns)`` (which would import pandas: `arrow_table`)."""
+    return pa.Table.from_arrays(list(columns.values()), names=list(columns))
 
 
 def _lists(values: Float64) -> pa.Array:
     """Rows of equal length as a list column of float32."""
     rows = np.asarray(values, dtype=np.float32)
     offsets = np.arange(rows.shape[0] + 1, dtype=np.int32) * rows.shape[1]
-    return pa.ListArray.from_arrays(pa.array(offsets), pa.array(rows.ravel()))
+    return pa.ListArray.from_arrays(arrow_array(offsets), arrow_array(rows.ravel()))
 
 
 def _stack(table: pa.Table, column: str) -> Float32:

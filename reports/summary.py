@@ -202,7 +202,7 @@ class Summary:
                 name: _subsystem(sub) for name, sub in analysis.identification.subsystems.items()
             },
             missing=dict(analysis.identification.missing),
-            columns={str(c): column_doc(str(c)) for c in analysis.table.columns},
+            columns={str(c): column_doc(str(c)) for c in analysis.columns},
         )
 
     def to_json(self) -> dict[str, Any]:

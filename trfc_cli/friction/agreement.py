@@ -14,8 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 from numpy.typing import NDArray
+from trfc.identification.rolling import trailing_median
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -60,7 +60,7 @@ def disagreement(
     var = np.nan_to_num(std_y, nan=0.0) ** 2 + np.nan_to_num(std_x, nan=0.0) ** 2
     z = np.where(both, (mu_y - mu_x) / np.sqrt(var + 2 * floor_mu**2), np.nan)
     window = max(int(window), 1)
-    running = pd.Series(z).rolling(window, min_periods=max(window // 2, 1)).median().to_numpy()
+    running = trailing_median(z, window, min_periods=max(window // 2, 1))
     mask = both & (np.abs(running) > DISAGREE_SIGMAS)
     if not mask.any():
         return Disagreement(mask, None)

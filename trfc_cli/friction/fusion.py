@@ -18,9 +18,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 from numpy.typing import NDArray
 from trfc.defaults import DEFAULT_FUSION, LATERAL_RESTART_S, TAU0_S
+from trfc.identification.rolling import forward_filled, shifted, trailing_median
 
 FloatArray = NDArray[np.float64]
 
@@ -181,18 +181,19 @@ def detect_steps(
     `noise_samples` estimates before the reference: a scatter that wide is noise of the
     fast estimate, and a threshold fixed in μ would turn it into false steps.
     """
-    series = pd.Series(mu_x).ffill()  # a refused estimate (NaN) keeps the last value
-    recent = series.rolling(samples, min_periods=samples).median()
+    series = forward_filled(mu_x)  # a refused estimate (NaN) keeps the last value
+    recent = trailing_median(series, samples, min_periods=samples)
     span = samples if reference_samples is None else reference_samples
-    reference = series.rolling(span, min_periods=span).median().shift(samples)
+    reference = shifted(trailing_median(series, span, min_periods=span), samples)
     threshold = np.full(mu_x.size, step_mu)
     if noise_factor > 0:
-        centre = series.rolling(noise_samples, min_periods=samples).median()
-        deviation = (series - centre).abs()
-        spread = 1.4826 * deviation.rolling(noise_samples, min_periods=samples).median()
-        scatter = noise_factor * spread.shift(2 * samples).fillna(0.0).to_numpy()
+        centre = trailing_median(series, noise_samples, min_periods=samples)
+        deviation = np.abs(series - centre)
+        spread = 1.4826 * trailing_median(deviation, noise_samples, min_periods=samples)
+        late = shifted(spread, 2 * samples)
+        scatter = noise_factor * np.where(np.isnan(late), 0.0, late)
         threshold = np.maximum(threshold, scatter)
-    moved = (recent - reference).abs().to_numpy() > threshold
+    moved = np.abs(recent - reference) > threshold
     steps = []
     k, n = 0, mu_x.size
     while k < n:

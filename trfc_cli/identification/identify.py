@@ -18,13 +18,13 @@ from dataclasses import dataclass
 from typing import Any, TypeVar
 
 import numpy as np
-import pandas as pd
 from numpy.typing import NDArray
 from trfc.errors import LogFormatError, UsageError
 from trfc.identification.ct import SETTLING_TIME_CONSTANTS
 from trfc.identification.latency import estimate_delay, shifted
 from trfc.identification.methods import ESTIMATORS, MethodRun
 from trfc.identification.modes import Flag, FlagArray, ModeTrack
+from trfc.identification.rolling import centred_max, centred_mean, trailing_median
 from trfc.identification.sanity import direction_problem, sample_rate_problem
 from trfc.identification.settings import (
     ACCELERATION_CHANGE_SPAN_S,
@@ -609,11 +609,11 @@ def _acceleration_changes(
         at = np.arange(c0, max(c1, c0))
         change = np.full(r1 - r0, np.nan)
         change[at - r0] = np.abs(slope(at, at + h) - slope(at - h, at))
-        largest = pd.Series(change).rolling(2 * h + 1, center=True, min_periods=1).max()
+        largest = centred_max(change, 2 * h + 1)
         mine = slice(b0 - r0, b1 - r0)
         with np.errstate(invalid="ignore"):
             out[b0:b1] = (change[mine] > settings.max_acceleration_change_mps2) & (
-                change[mine] >= largest.to_numpy()[mine]
+                change[mine] >= largest[mine]
             )
     return out
 
@@ -638,8 +638,7 @@ def _cornering(
     def smoothed(x: FloatArray) -> FloatArray:
         # centred: a trailing mean lags by half its span, so at a curve's entry the last
         # 0.1 s of a window went unchecked (true |ay| 0.43 m/s², lateral μ 0.96 for 0.8)
-        mean = pd.Series(x).rolling(smooth, min_periods=1, center=True).mean()
-        return np.asarray(mean.to_numpy())
+        return centred_mean(x, smooth)
 
     found = False
     out = np.zeros(n_samples, dtype=bool)
@@ -653,7 +652,7 @@ def _cornering(
     if angle is not None:
         found = True
         span = max(round(STRAIGHT_REFERENCE_S * settings.rate_hz), 1)
-        ahead = pd.Series(angle).rolling(span, min_periods=1).median().to_numpy()
+        ahead = trailing_median(angle, span, min_periods=1)
         out |= np.abs(smoothed(angle) - ahead) > settings.max_steering_angle_rad
         if math.isfinite(settings.max_steering_rate_rad_s):
             out |= np.abs(_rate(smoothed(angle), smooth, settings.rate_hz)) > (

@@ -15,11 +15,11 @@ import math
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numpy as np
-import pandas as pd
 from trfc.defaults import DEFAULT_METHOD, DEFAULT_METHODS, SUBSYSTEMS
 from trfc.errors import LogFormatError, TrfcError, UsageError
 from trfc.friction.calibration import PAPER_DEFAULT, Calibration, check_calibration
@@ -39,6 +39,12 @@ from trfc.parsers.mcap_ahead import in_calling_thread
 from trfc.parsers.registry import read_log
 from trfc.parsers.series import LogData
 from trfc.pipeline.blocks import Streaming, read_clocked
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+ResultColumns: TypeAlias = dict[str, np.ndarray | list[str]]
+"""The results table as columns: float64 arrays and lists of text, all one row per estimate."""
 
 
 @dataclass(frozen=True)
@@ -73,14 +79,20 @@ class Analysis:
     was read: see `input_identity`)."""
     identification: Identification
     """Natural frequencies per subsystem and method."""
-    table: pd.DataFrame
-    """One row per estimate time (see `results_table`)."""
+    columns: ResultColumns
+    """The results table's columns (see `results_columns`), as the files are written from."""
     friction: FrictionEstimates
     """μ per subsystem and fused."""
     segments: list[dict[str, object]]
     """Per-segment statistics against mu_ref (one whole-log segment without it)."""
     settings: AnalysisSettings
     """Settings used."""
+
+    @cached_property
+    def table(self) -> pd.DataFrame:
+        """One row per estimate time (see `results_columns`), made on first use: pandas is
+        not imported by an analysis that only writes its files (issue 16, target 5)."""
+        return table_of(self.columns)
 
 
 def file_sha256(path: Path) -> str:
@@ -203,12 +215,12 @@ def analyze_log(
     if noticed:
         data = dataclasses.replace(data, warnings=(*data.warnings, *noticed))
     mu_ref = reference_at(data, identification.time_s)
-    table = results_table(identification, main_method=settings.method, mu=mu, mu_ref=mu_ref)
+    columns = results_columns(identification, main_method=settings.method, mu=mu, mu_ref=mu_ref)
     return Analysis(
         log=data,
         input_sha256=input_sha256,
         identification=identification,
-        table=table,
+        columns=columns,
         friction=mu,
         segments=segment_summary(identification, mu, mu_ref),
         settings=settings,
@@ -301,7 +313,27 @@ def results_table(
     mu: FrictionEstimates,
     mu_ref: np.ndarray | None,
 ) -> pd.DataFrame:
-    """The results table: one row per estimate time.
+    """The results table (`results_columns`) as a DataFrame."""
+    return table_of(
+        results_columns(identification, main_method=main_method, mu=mu, mu_ref=mu_ref)
+    )
+
+
+def table_of(columns: ResultColumns) -> pd.DataFrame:
+    """The DataFrame of the results `columns` (text columns of pandas' ``str`` dtype)."""
+    import pandas as pd  # noqa: PLC0415 - 0.3-0.4 s of start-up: only where a table is asked for
+
+    return pd.DataFrame(columns)
+
+
+def results_columns(
+    identification: Identification,
+    *,
+    main_method: str,
+    mu: FrictionEstimates,
+    mu_ref: np.ndarray | None,
+) -> ResultColumns:
+    """The results table's columns: one row per estimate time.
 
     Columns ``time_s``, then per subsystem (stem ``steer`` or ``wheel``): ``f0_<stem>_hz``,
     ``f0_<stem>_std_hz``, ``zeta_<stem>``, ``flags_<stem>`` from the main method (for the
@@ -313,7 +345,7 @@ def results_table(
     fusions), and ``mu_ref`` if logged.
     """
     n = identification.time_s.size
-    columns: dict[str, object] = {"time_s": identification.time_s}
+    columns: ResultColumns = {"time_s": identification.time_s}
     for name, stem in SUBSYSTEMS.items():
         sub = identification.subsystems.get(name)
         if sub is None:
@@ -345,4 +377,4 @@ def results_table(
     }
     if mu_ref is not None:
         columns["mu_ref"] = mu_ref
-    return pd.DataFrame(columns)
+    return columns
