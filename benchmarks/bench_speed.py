@@ -451,13 +451,16 @@ HEAVY_MODULES = (
     "scipy.signal",
     "scipy.linalg",
     "scipy.stats",
+    "pandas",
+    "pyarrow.compute",
     "plotly",
     "viser",
     "dask",
     "pydantic",
 )
 """Modules `trfc analyze` no longer imports (issue 16, target 5; tests/trfc_cli/cli/test_startup.py
-checks it): scipy.signal alone cost 0.6-1 s; pydantic, typer 0.29's option coercion, 0.17 s."""
+checks it): scipy.signal alone cost 0.6-1 s; pandas 0.3-0.4 s with the pyarrow.compute it
+imports; pydantic, typer 0.29's option coercion, 0.17 s."""
 
 
 ANALYZE_IMPORTS = (
@@ -562,13 +565,16 @@ def bench_startup(tmp: Path, minutes: int, repeats: int) -> None:
         "try:\n    app(sys.argv[1:], prog_name='trfc')\nexcept SystemExit:\n    pass\n"
         f"print(' '.join(m for m in {HEAVY_MODULES!r} if m in sys.modules) or 'none')"
     )
-    heavy = subprocess.run(  # noqa: S603 - our own interpreter
-        [sys.executable, "-c", probe, "analyze", str(logs["CSV"]), "-o", str(out), "--force"],
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout.split("\n")[-2]
-    print(f"\nheavy modules imported by trfc analyze: {heavy} (of {', '.join(HEAVY_MODULES)})")
+    print()
+    for kind, log in logs.items():
+        heavy = subprocess.run(  # noqa: S603 - our own interpreter
+            [sys.executable, "-c", probe, "analyze", str(log), "-o", str(out), "--force"],
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout.split("\n")[-2]
+        print(f"heavy modules imported by trfc analyze ({kind}): {heavy}")
+    print(f"(of {', '.join(HEAVY_MODULES)})")
     imports = {}
     for module in ("typer", "pandas", "pyarrow.parquet", "scipy.signal"):
         code = (
@@ -581,7 +587,7 @@ def bench_startup(tmp: Path, minutes: int, repeats: int) -> None:
     print(
         "import CPU [s] after numpy (each alone, fresh interpreter): "
         + ", ".join(f"{m} {v:.2f}" for m, v in imports.items())
-        + " (scipy.signal no longer imported)"
+        + " (scipy.signal and pandas no longer imported)"
     )
     shutil.rmtree(out, ignore_errors=True)
     print()

@@ -39,7 +39,7 @@ def _classes(delimiter: bytes) -> bytes:
     table = bytearray(b"x" * 256)
     for byte in b"0123456789.":
         table[byte] = ord("d")
-    for byte in b"eE-\n\r" + delimiter:
+    for byte in b"eE+-\n\r" + delimiter:
         table[byte] = ord(",")
     return bytes(table)
 
@@ -100,6 +100,8 @@ def plain_numbers(path: Path, options: dict[str, Any]) -> dict[str, np.ndarray] 
     classes = data.translate(_classes(delimiter))
     if classes.find(b"x", end) >= 0 or classes.find(b"d" * (_LONGEST_RUN + 1), end) >= 0:
         return None
+    if data.count(b"+", end) != data.count(b"e+", end) + data.count(b"E+", end):
+        return None  # a plus sign not in an exponent: pandas reads "+5" as an integer
     if not pandas_rounds_correctly():
         return None
     try:

@@ -39,7 +39,7 @@ def _kind(values: Sequence[Any] | np.ndarray) -> str | None:
     """``"float"`` for a float64 array, ``"text"`` for a list of strings, else None."""
     if isinstance(values, np.ndarray):
         return "float" if values.dtype == np.float64 else None
-    if isinstance(values, list) and all(isinstance(v, str) for v in values):
+    if type(values) is list and set(map(type, values)) <= {str}:
         return "text"
     return None
 
@@ -122,8 +122,14 @@ def arrow_array(values: np.ndarray, *, nan_is_null: bool = False) -> pa.Array:
 
 def text_array(values: Sequence[str]) -> pa.Array:
     """``pa.array(values, pa.large_string())`` of a list of strings."""
-    encoded = [v.encode() for v in values]
-    offsets = np.zeros(len(encoded) + 1, dtype=np.int64)
-    np.cumsum(np.fromiter(map(len, encoded), dtype=np.int64, count=len(encoded)), out=offsets[1:])
-    buffers = [None, pa.py_buffer(offsets), pa.py_buffer(b"".join(encoded))]
-    return pa.Array.from_buffers(pa.large_string(), len(encoded), buffers)
+    joined = "".join(values)
+    data = joined.encode()
+    if len(data) == len(joined):  # ASCII: a character per byte
+        lengths = np.fromiter(map(len, values), dtype=np.int64, count=len(values))
+    else:
+        encoded = [v.encode() for v in values]
+        lengths = np.fromiter(map(len, encoded), dtype=np.int64, count=len(encoded))
+    offsets = np.zeros(len(values) + 1, dtype=np.int64)
+    np.cumsum(lengths, out=offsets[1:])
+    buffers = [None, pa.py_buffer(offsets), pa.py_buffer(data)]
+    return pa.Array.from_buffers(pa.large_string(), len(values), buffers)

@@ -44,12 +44,12 @@ def test_the_version_literal_is_the_installed_one():
     assert trfc.__version__ == __version__ == importlib.metadata.version("trfc")
 
 
-def _loaded_by_analyze(tmp_path, suffix, modules):
+def _loaded_by_analyze(tmp_path, suffix, modules, drive=("--scenario", "paper")):
     """Which of `modules` `trfc analyze` of a short simulated `suffix` log imports."""
     log = tmp_path / f"drive{suffix}"
     trfc_command = str(Path(sys.executable).with_name("trfc"))
     subprocess.run(
-        [trfc_command, "simulate", str(log), "--scenario", "paper", "--duration", "6"],
+        [trfc_command, "simulate", str(log), *drive, "--duration", "6"],
         check=True,
         capture_output=True,
     )
@@ -71,6 +71,21 @@ def _loaded_by_analyze(tmp_path, suffix, modules):
 @pytest.mark.parametrize("suffix", [".csv", ".mcap"])
 def test_analyze_imports_no_scipy_subpackage(tmp_path, suffix):
     assert _loaded_by_analyze(tmp_path, suffix, ANALYZE_HEAVY) == ""
+
+
+REALISTIC = ("--drive", "realistic", "--mu", "0.8")
+"""A drive with every gate's signal (steering angle, lateral acceleration) and sensor faults."""
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".mcap"])
+@pytest.mark.parametrize("drive", [("--scenario", "paper"), REALISTIC])
+def test_analyze_imports_no_pandas(tmp_path, suffix, drive):
+    """pandas (0.3-0.4 s with the pyarrow.compute it imports) is left to the commands that
+    need it: the running statistics (`identification.rolling`), the CSV parse
+    (`parsers.csv_numbers`) and the result files (`reports.arrow_table`) do without."""
+    assert "pandas" in ANALYZE_HEAVY
+    loaded = _loaded_by_analyze(tmp_path, suffix, ("pandas", "pyarrow.compute"), drive)
+    assert loaded == ""
 
 
 def test_importing_pauses_the_collector_and_freezes_what_exists():
