@@ -34,8 +34,10 @@ column uint64 or text, Arrow float64)."""
 
 
 def _classes(delimiter: bytes) -> bytes:
-    """A `bytes.translate` table: digits and points to ``d``, the other allowed bytes to
-    ``,``, everything else to ``x``."""
+    """A `bytes.translate` table: digits and points to ``d``, the others allowed to ``,``.
+
+    Every other byte becomes ``x``.
+    """
     table = bytearray(b"x" * 256)
     for byte in b"0123456789.":
         table[byte] = ord("d")
@@ -83,25 +85,12 @@ def plain_numbers(path: Path, options: dict[str, Any]) -> dict[str, np.ndarray] 
     if options["decimal"] != "." or options["encoding"] != "utf-8-sig" or len(delimiter) != 1:
         return None
     try:
-        if path.stat().st_size > MOST_BYTES:
-            return None
-        data = path.read_bytes()
+        data = path.read_bytes() if path.stat().st_size <= MOST_BYTES else b""
     except OSError:
-        return None  # pandas says what is wrong
-    start = len(codecs.BOM_UTF8) if data.startswith(codecs.BOM_UTF8) else 0
-    end = data.find(b"\n", start)
-    header = data[start:end].rstrip(b"\r")
-    try:
-        names = header.decode("utf-8").split(delimiter.decode())
-    except UnicodeDecodeError:
+        data = b""  # pandas says what is wrong
+    header = _header(data, delimiter)
+    if header is None or not _only_numbers(data, header[1], delimiter):
         return None
-    if end < 0 or b'"' in header or not all(names) or len(set(names)) < len(names):
-        return None
-    classes = data.translate(_classes(delimiter))
-    if classes.find(b"x", end) >= 0 or classes.find(b"d" * (_LONGEST_RUN + 1), end) >= 0:
-        return None
-    if data.count(b"+", end) != data.count(b"e+", end) + data.count(b"E+", end):
-        return None  # a plus sign not in an exponent: pandas reads "+5" as an integer
     if not pandas_rounds_correctly():
         return None
     try:
@@ -109,11 +98,39 @@ def plain_numbers(path: Path, options: dict[str, Any]) -> dict[str, np.ndarray] 
             pa.py_buffer(data), parse_options=pa_csv.ParseOptions(delimiter=delimiter.decode())
         )
     except pa.ArrowInvalid:
-        return None  # a line of another width, a type that changes after the first block...
-    if table.column_names != names or table.num_rows == 0:
+        return None  # a line of another width...
+    if table.column_names != header[0] or table.num_rows == 0:
         return None
+    return _columns(table)
+
+
+def _header(data: bytes, delimiter: bytes) -> tuple[list[str], int] | None:
+    """The names in the first line, and where it ends; None unless distinct and plain."""
+    start = len(codecs.BOM_UTF8) if data.startswith(codecs.BOM_UTF8) else 0
+    end = data.find(b"\n", start)
+    line = data[start:end].rstrip(b"\r")
+    try:
+        names = line.decode("utf-8").split(delimiter.decode())
+    except UnicodeDecodeError:
+        return None
+    if end < 0 or b'"' in line or not all(names) or len(set(names)) < len(names):
+        return None
+    return names, end
+
+
+def _only_numbers(data: bytes, start: int, delimiter: bytes) -> bool:
+    """Whether the bytes from `start` on are numbers pandas and Arrow type and read alike."""
+    classes = data.translate(_classes(delimiter))
+    if classes.find(b"x", start) >= 0 or classes.find(b"d" * (_LONGEST_RUN + 1), start) >= 0:
+        return False
+    # a plus sign outside an exponent: pandas reads "+5" as an integer, Arrow as a float
+    return data.count(b"+", start) == data.count(b"e+", start) + data.count(b"E+", start)
+
+
+def _columns(table: pa.Table) -> dict[str, np.ndarray] | None:
+    """The numbers of each column, or None if one is not int64, float64 or empty."""
     columns: dict[str, np.ndarray] = {}
-    for name, column in zip(names, table.columns, strict=True):
+    for name, column in zip(table.column_names, table.columns, strict=True):
         kind = column.type
         if pa.types.is_null(kind):  # only empty cells
             columns[name] = np.full(table.num_rows, np.nan)
@@ -125,11 +142,10 @@ def plain_numbers(path: Path, options: dict[str, Any]) -> dict[str, np.ndarray] 
 
 
 def _values(column: pa.ChunkedArray) -> np.ndarray:
-    """An int64 or float64 column's numbers, NaN for its empty cells (an int64 column with
-    some: float64), as pandas has them.
+    """An int64 or float64 column's numbers, NaN for its empty cells, as pandas has them.
 
-    From the Arrow buffers: `to_numpy` would import pandas (pyarrow's conversions go
-    through its pandas shim).
+    An int64 column with empty cells becomes float64. Taken from the Arrow buffers:
+    `to_numpy` would import pandas (pyarrow's conversions go through its pandas shim).
     """
     dtype = np.int64 if pa.types.is_int64(column.type) else np.float64
     empty = column.null_count > 0

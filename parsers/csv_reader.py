@@ -115,10 +115,7 @@ def read_csv(
     time_s, start_time_ns = _time_seconds(frame[tcol], tcol, time_unit, log=log)
     time_s, kept_rows, time_warning = _screen_times(time_s, tcol, log=log)
     if kept_rows is not None:
-        if isinstance(frame, dict):
-            frame = {name: values[kept_rows] for name, values in frame.items()}
-        else:
-            frame = frame.loc[kept_rows].reset_index(drop=True)
+        frame = _rows(frame, kept_rows)
         if start_time_ns and not kept_rows[0]:  # the epoch came from a dropped first row
             start_time_ns += round(float(time_s[0]) * 1e9)
             time_s = time_s - time_s[0]
@@ -244,6 +241,13 @@ def _parse(path: Path, options: dict[str, Any]) -> pd.DataFrame:
     return frame
 
 
+def _rows(frame: Table, kept: np.ndarray[Any, np.dtype[np.bool_]]) -> Table:
+    """The rows of `frame` where `kept` is true."""
+    if isinstance(frame, dict):
+        return {name: values[kept] for name, values in frame.items()}
+    return frame.loc[kept].reset_index(drop=True)
+
+
 def _floats(values: Column) -> np.ndarray[Any, np.dtype[np.float64]]:
     """A numeric column as float64."""
     if isinstance(values, np.ndarray):
@@ -305,9 +309,7 @@ def _time_seconds(
 
 
 @overload
-def time_values(
-    series: pd.Series[Any], col: str, *, log: str, row0: int = 0
-) -> pd.Series[Any]: ...
+def time_values(series: pd.Series[Any], col: str, *, log: str, row0: int = 0) -> pd.Series[Any]: ...
 @overload
 def time_values(
     series: np.ndarray[Any, Any], col: str, *, log: str, row0: int = 0

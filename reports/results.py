@@ -168,13 +168,17 @@ def write_parquet(
     a longer table is written in row groups of `rows` (`reports.row_groups`).
     """
     if isinstance(table, dict):
-        schema = pandas_schema(table)
+        columns = table
+        schema = pandas_schema(columns)
         if schema is not None:
             write_pieces(
-                path, column_rows(table), lambda lo, hi: arrow_piece(table, schema, lo, hi), rows=rows
+                path,
+                column_rows(columns),
+                lambda lo, hi: arrow_piece(columns, schema, lo, hi),
+                rows=rows,
             )
             return
-        table = table_of(table)  # a kind of column `arrow_table` does not make: as pandas does
+        table = table_of(columns)  # a kind of column `arrow_table` does not make: as pandas does
     frame = table
     write_pieces(
         path,

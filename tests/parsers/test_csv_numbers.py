@@ -23,9 +23,7 @@ def _cells(rng: np.random.Generator, n: int, kind: str) -> list[str]:
         digits = rng.integers(0, 17, n)
         mantissas = rng.uniform(-10, 10, n)
         exponents = rng.integers(-330, 330, n)
-        return [
-            f"{m:.{d}f}e{e:+03d}" for m, d, e in zip(mantissas, digits, exponents, strict=True)
-        ]
+        return [f"{m:.{d}f}e{e:+03d}" for m, d, e in zip(mantissas, digits, exponents, strict=True)]
     digits = rng.integers(1, 11, n)  # at most 18 digits and a point in a row
     values = rng.normal(size=n) * 10.0 ** rng.integers(-6, 6, n)
     return [f"{v:.{d}f}" for v, d in zip(values, digits, strict=True)]
@@ -33,7 +31,9 @@ def _cells(rng: np.random.Generator, n: int, kind: str) -> list[str]:
 
 def _table(path, rng, n=2000, *, sep=",", empty=0.0):
     kinds = ["f", "g", "int", "g", "int"]
-    columns = {f"c{k} [A]" if k else "time [s]": _cells(rng, n, kind) for k, kind in enumerate(kinds)}
+    columns = {
+        f"c{k} [A]" if k else "time [s]": _cells(rng, n, kind) for k, kind in enumerate(kinds)
+    }
     columns["time [s]"] = [f"{t:.6f}" for t in np.arange(n) * 1e-3]
     for name in list(columns)[1:]:
         gone = rng.random(n) < empty

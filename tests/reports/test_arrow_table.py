@@ -37,7 +37,7 @@ def test_the_results_columns_give_pandas_parquet_bytes(analysis, tmp_path):
     assert (tmp_path / "columns.parquet").read_bytes() == (tmp_path / "pandas.parquet").read_bytes()
     write_parquet(frame, tmp_path / "p7.parquet", rows=PIECE)
     write_parquet(columns, tmp_path / "c7.parquet", rows=PIECE)
-    assert pq.ParquetFile(tmp_path / "c7.parquet").metadata.num_row_groups > 20  # noqa: PLR2004
+    assert pq.ParquetFile(tmp_path / "c7.parquet").metadata.num_row_groups > 20
     assert (tmp_path / "c7.parquet").read_bytes() == (tmp_path / "p7.parquet").read_bytes()
     pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "c7.parquet"), frame)
 

@@ -55,7 +55,7 @@ def missing_as_nan(x: FloatArray) -> FloatArray:
 
 def _pandas_rolling(
     values: FloatArray, window: int, *, min_periods: int, center: bool = False
-) -> pd.api.typing.Rolling:
+) -> pd.api.typing.Rolling[pd.Series[float]]:
     import pandas as pd  # noqa: PLC0415 - long series only: its import is most of a short run
 
     return pd.Series(values).rolling(window, min_periods=min_periods, center=center)
@@ -144,7 +144,9 @@ def centred_max(x: FloatArray, window: int) -> FloatArray:
         return np.empty(0)
     before, after = _centred_extent(int(window))
     present = np.pad(~np.isnan(values), (before, after))
-    v = np.pad(np.where(np.isnan(values), -np.inf, values), (before, after), constant_values=-np.inf)
+    v = np.pad(
+        np.where(np.isnan(values), -np.inf, values), (before, after), constant_values=-np.inf
+    )
     width = before + after + 1
     level, span = v, 1  # level[i]: the largest of v[i : i + span]
     while 2 * span <= width:
@@ -175,7 +177,7 @@ def centred_mean(x: FloatArray, window: int) -> FloatArray:
 
 
 def _roll_mean(values: list[float], start: list[int], end: list[int]) -> list[float]:  # noqa: C901, PLR0912 - one loop, as in pandas
-    """pandas' ``roll_mean`` (pandas/_libs/window/aggregations.pyx) with min_periods 1.
+    """Pandas' ``roll_mean`` (pandas/_libs/window/aggregations.pyx) with min_periods 1.
 
     For windows `start`, `end` that only move forward. Every float operation is the one
     pandas does, in its order: Python's floats are the same IEEE doubles.
@@ -238,7 +240,7 @@ def forward_filled(x: FloatArray) -> FloatArray:
 
 
 def shifted(x: FloatArray, periods: int) -> FloatArray:
-    """``pd.Series(x).shift(periods).to_numpy()`` for `periods` ≥ 0: later by that many, NaN first."""
+    """``pd.Series(x).shift(periods).to_numpy()`` for `periods` ≥ 0 (NaN first)."""
     values = np.asarray(x, dtype=np.float64)
     out = np.full(values.size, np.nan)
     if periods < values.size:

@@ -90,8 +90,10 @@ class Analysis:
 
     @cached_property
     def table(self) -> pd.DataFrame:
-        """One row per estimate time (see `results_columns`), made on first use: pandas is
-        not imported by an analysis that only writes its files (issue 16, target 5)."""
+        """One row per estimate time (see `results_columns`), made on first use.
+
+        pandas is not imported by an analysis that only writes its files (issue 16, target 5).
+        """
         return table_of(self.columns)
 
 
@@ -314,9 +316,7 @@ def results_table(
     mu_ref: np.ndarray | None,
 ) -> pd.DataFrame:
     """The results table (`results_columns`) as a DataFrame."""
-    return table_of(
-        results_columns(identification, main_method=main_method, mu=mu, mu_ref=mu_ref)
-    )
+    return table_of(results_columns(identification, main_method=main_method, mu=mu, mu_ref=mu_ref))
 
 
 def table_of(columns: ResultColumns) -> pd.DataFrame:

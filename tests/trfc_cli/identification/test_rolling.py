@@ -27,7 +27,7 @@ def _series(seed: int) -> np.ndarray:
     x[rng.random(n) < 0.02] = -np.inf
     x[rng.random(n) < 0.05] = 0.0
     x[rng.random(n) < 0.05] = -0.0
-    if n > 400:  # noqa: PLR2004
+    if n > 400:
         x[100:250] = 0.3
         x[300:380] = np.nan
     return x
