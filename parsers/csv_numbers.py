@@ -19,11 +19,12 @@ import codecs
 import importlib.util
 import re
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.csv as pa_csv
+
+if TYPE_CHECKING:
+    import pyarrow as pa
 
 MOST_BYTES = 64 << 20
 """Largest file parsed here (about 12 minutes of a 1 kHz log): beyond it pandas' import is
@@ -93,6 +94,9 @@ def plain_numbers(path: Path, options: dict[str, Any]) -> dict[str, np.ndarray] 
         return None
     if not pandas_rounds_correctly():
         return None
+    import pyarrow as pa  # noqa: PLC0415 - not needed to read an MCAP log (start-up)
+    import pyarrow.csv as pa_csv  # noqa: PLC0415
+
     try:
         table = pa_csv.read_csv(
             pa.py_buffer(data), parse_options=pa_csv.ParseOptions(delimiter=delimiter.decode())
@@ -129,6 +133,8 @@ def _only_numbers(data: bytes, start: int, delimiter: bytes) -> bool:
 
 def _columns(table: pa.Table) -> dict[str, np.ndarray] | None:
     """The numbers of each column, or None if one is not int64, float64 or empty."""
+    import pyarrow as pa  # noqa: PLC0415 - see `plain_numbers`
+
     columns: dict[str, np.ndarray] = {}
     for name, column in zip(table.column_names, table.columns, strict=True):
         kind = column.type
@@ -147,7 +153,7 @@ def _values(column: pa.ChunkedArray) -> np.ndarray:
     An int64 column with empty cells becomes float64. Taken from the Arrow buffers:
     `to_numpy` would import pandas (pyarrow's conversions go through its pandas shim).
     """
-    dtype = np.int64 if pa.types.is_int64(column.type) else np.float64
+    dtype = np.int64 if str(column.type) == "int64" else np.float64
     empty = column.null_count > 0
     pieces = []
     for chunk in column.chunks:
