@@ -26,9 +26,10 @@ import numpy as np
 if TYPE_CHECKING:
     import pyarrow as pa
 
-MOST_BYTES = 64 << 20
-"""Largest file parsed here (about 12 minutes of a 1 kHz log): beyond it pandas' import is
-small beside the parse, and the bytes are not held twice."""
+MOST_BYTES = 32 << 20
+"""Largest file parsed here (about 6 minutes of a 1 kHz log): beyond it pandas' import is
+small beside the parse, and its chunked parse holds less at once (here the file's bytes
+and Arrow's columns, then their numpy copies)."""
 _LONGEST_RUN = 18
 """Most digits and points in a row: 19 digits may not fit an int64 (pandas then makes the
 column uint64 or text, Arrow float64)."""
@@ -103,6 +104,7 @@ def plain_numbers(path: Path, options: dict[str, Any]) -> dict[str, np.ndarray] 
         )
     except pa.ArrowInvalid:
         return None  # a line of another width...
+    del data  # Arrow's columns hold their own copy
     if table.column_names != header[0] or table.num_rows == 0:
         return None
     return _columns(table)
