@@ -22,6 +22,7 @@ pandas on series with NaN, ±inf, signed zeros and runs of equal values.
 
 from __future__ import annotations
 
+import math
 from bisect import bisect_left, insort
 from math import copysign
 from typing import TYPE_CHECKING
@@ -169,56 +170,61 @@ def centred_mean(x: FloatArray, window: int) -> FloatArray:
     if n > MEAN_SAMPLES:
         rolled = _pandas_rolling(values, int(window), min_periods=1, center=True)
         return np.asarray(rolled.mean().to_numpy(), dtype=np.float64)
+    if int(window) <= 1 or n == 0:  # pandas starts each one-sample window afresh: the value
+        return values.copy()
     before, after = _centred_extent(int(window))
-    i = np.arange(n)
-    start = np.clip(i - before, 0, n).tolist()
-    end = np.clip(i + after + 1, 0, n).tolist()
-    return np.array(_roll_mean(values.tolist(), start, end), dtype=np.float64)
+    return np.array(_roll_mean(values.tolist(), before, after), dtype=np.float64)
 
 
-def _roll_mean(values: list[float], start: list[int], end: list[int]) -> list[float]:  # noqa: C901, PLR0912 - one loop, as in pandas
+def _roll_mean(values: list[float], before: int, after: int) -> list[float]:  # noqa: C901, PLR0912 - one loop, as pandas'
     """Pandas' ``roll_mean`` (pandas/_libs/window/aggregations.pyx) with min_periods 1.
 
-    For windows `start`, `end` that only move forward. Every float operation is the one
-    pandas does, in its order: Python's floats are the same IEEE doubles.
+    For the windows ``[i - before, i + after]`` (cut at the ends), ``before + after`` ≥ 1.
+    Every float operation is the one pandas does, in its order (Python's floats are the same
+    IEEE doubles): the first window's values added, then at each sample the one leaving
+    removed and the one entering added, each with its own Kahan compensation.
     """
+    n = len(values)
     out: list[float] = []
-    nan = float("nan")
+    nan = math.nan
     total = add_comp = remove_comp = 0.0
     nobs = negative = same = 0
-    previous = nan
-    last_end = 0
-    for row, (s, e) in enumerate(zip(start, end, strict=True)):
-        if row == 0 or s >= last_end:  # a fresh window: pandas' "setup"
-            total = add_comp = remove_comp = 0.0
-            nobs = negative = same = 0
-            previous = values[s] if s < len(values) else nan
-            adds = range(s, e)
-        else:
-            for j in range(start[row - 1], s):
-                val = values[j]
-                if val == val:  # noqa: PLR0124 - not NaN, as pandas tests it
+    previous = values[0]
+    for val in values[: min(after + 1, n)]:  # pandas' "setup" of the first window
+        if val == val:  # noqa: PLR0124 - not NaN, as pandas tests it
+            nobs += 1
+            y = val - add_comp
+            t = total + y
+            add_comp = t - total - y
+            total = t
+            if val < 0 or (val == 0 and copysign(1.0, val) < 0):  # C's signbit
+                negative += 1
+            same = same + 1 if val == previous else 1
+            previous = val
+    for i in range(n):
+        if i:
+            if i > before:
+                val = values[i - before - 1]
+                if val == val:  # noqa: PLR0124
                     nobs -= 1
                     y = -val - remove_comp
                     t = total + y
                     remove_comp = t - total - y
                     total = t
-                    if val < 0 or (val == 0 and copysign(1.0, val) < 0):  # C's signbit
+                    if val < 0 or (val == 0 and copysign(1.0, val) < 0):
                         negative -= 1
-            adds = range(last_end, e)
-        for j in adds:
-            val = values[j]
-            if val == val:  # noqa: PLR0124
-                nobs += 1
-                y = val - add_comp
-                t = total + y
-                add_comp = t - total - y
-                total = t
-                if val < 0 or (val == 0 and copysign(1.0, val) < 0):
-                    negative += 1
-                same = same + 1 if val == previous else 1
-                previous = val
-        last_end = e
+            if i + after < n:
+                val = values[i + after]
+                if val == val:  # noqa: PLR0124
+                    nobs += 1
+                    y = val - add_comp
+                    t = total + y
+                    add_comp = t - total - y
+                    total = t
+                    if val < 0 or (val == 0 and copysign(1.0, val) < 0):
+                        negative += 1
+                    same = same + 1 if val == previous else 1
+                    previous = val
         if nobs > 0:
             mean = total / nobs
             if same >= nobs:
