@@ -130,7 +130,8 @@ def _only_numbers(data: bytes, start: int, delimiter: bytes) -> bool:
     if classes.find(b"x", start) >= 0 or classes.find(b"d" * (_LONGEST_RUN + 1), start) >= 0:
         return False
     # a plus sign outside an exponent: pandas reads "+5" as an integer, Arrow as a float
-    return data.count(b"+", start) == data.count(b"e+", start) + data.count(b"E+", start)
+    plus = data.count(b"+", start)
+    return not plus or plus == data.count(b"e+", start) + data.count(b"E+", start)
 
 
 def _columns(table: pa.Table) -> dict[str, np.ndarray] | None:
