@@ -1,6 +1,6 @@
 """The dashboard in headless Chromium on the results of a 1-hour log.
 
-    python -m benchmarks.bench_viewer [--minutes N] [--results DIR] [--before]
+    python -m benchmarks.bench_viewer [--minutes N] [--results DIR] [--before] [--fixed-panels]
 
 Measures, in the browser at 1600 x 1000: time from opening the page until it is usable
 (connected, the window's charts drawn, its text shown) and, over 15 moves of the window
@@ -21,7 +21,9 @@ main thread (viser draws a frame each second, and after each pointer event on th
 
 `--before` first runs every path with the dashboard sending every chart again on each
 selection (as before it skipped the charts whose data did not change), in the same run, and
-prints both.
+prints both. `--fixed-panels` likewise first runs them with the charts panel kept at its
+540 px (as before it widened to leave the 3D view a third of the window: 732 px of 1600
+then, 533 now) and prints both.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ from playwright.sync_api import TimeoutError as PlaywrightTimeout
 from trfc.pipeline.analyze import analyze_log
 from trfc.reports.results import write_results
 from trfc.simulation.writers import write_drive
-from trfc.viewer import dashboard
+from trfc.viewer import dashboard, layout
 from trfc.viewer.dashboard import Dashboard, Session, update_chart
 
 from benchmarks.common import hour_like_drive
@@ -144,9 +146,16 @@ class Run:
     camera_moved: dict[str, bool]
     browser_ms: dict[str, float]
     main_ms: dict[str, float]
+    view_px: float
 
 
-def measure(folder: Path, *, resend_all: bool = False) -> Run:
+def fixed(window: float, main: int, narrowest: int) -> int:
+    """`trfc.viewer.layout.charts_width` as it was: the charts panel keeps its width."""
+    del window, main
+    return narrowest
+
+
+def measure(folder: Path, *, resend_all: bool = False, fixed_panels: bool = False) -> Run:
     """Open the dashboard of `folder` in the browser and time every selection path."""
     cpu: list[float] = []
     select = Session.select
@@ -159,6 +168,9 @@ def measure(folder: Path, *, resend_all: bool = False) -> Run:
     Session.select = timed_select  # type: ignore[method-assign]
     if resend_all:  # the dashboard before: every chart sent again on every selection
         dashboard.update_chart = resend
+    charts_width = layout.charts_width
+    if fixed_panels:  # the layout before: the charts panel 540 px wide in any window
+        layout.charts_width = fixed
     start = time.perf_counter()
     board = Dashboard(folder, port=8765)
     ready = time.perf_counter() - start
@@ -177,6 +189,8 @@ def measure(folder: Path, *, resend_all: bool = False) -> Run:
             page.wait_for_function(f"{DRAWN} >= 5", timeout=60000)
             usable = time.perf_counter() - start
             at_start = sum(received)
+            page.wait_for_timeout(1000)  # the panels fitted to the window (trfc.viewer.layout)
+            view_px = page.evaluate(CANVAS)["width"]
 
             def dismiss() -> None:
                 """Close viser's notices ("WebGL is running in software" may come late and
@@ -270,6 +284,7 @@ def measure(folder: Path, *, resend_all: bool = False) -> Run:
         board.stop()
         Session.select = select  # type: ignore[method-assign]
         dashboard.update_chart = update_chart
+        layout.charts_width = charts_width
     return Run(
         usable,
         ready,
@@ -281,6 +296,7 @@ def measure(folder: Path, *, resend_all: bool = False) -> Run:
         camera_moved,
         browser_ms,
         main_ms,
+        view_px,
     )
 
 
@@ -289,6 +305,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--minutes", type=int, default=60)
     parser.add_argument(
         "--results", type=Path, help="reuse (or first write) the results folder here"
+    )
+    parser.add_argument(
+        "--fixed-panels",
+        action="store_true",
+        help="first run the paths with the charts panel fixed at 540 px (as before it widened "
+        "in a wide window) and print both",
     )
     parser.add_argument(
         "--before",
@@ -304,12 +326,14 @@ def main(argv: list[str] | None = None) -> int:
             folder = results_folder(args.results or Path(tmp), args.minutes)
         # the dashboard as it was first (--before), then as it is, one after the other
         before = measure(folder, resend_all=True) if args.before else None
+        old_layout = measure(folder, fixed_panels=True) if args.fixed_panels else None
         run = measure(folder)
     base_usable, base_keys, base_clicks = baseline()
     key, click = statistics.median(base_keys), statistics.median(base_clicks)
     print(
         f"results of a {args.minutes}-minute log: {run.rows} estimate times; server start "
-        f"{run.ready:.2f} s; {run.at_start / 1e6:.2f} MB received until usable\n"
+        f"{run.ready:.2f} s; {run.at_start / 1e6:.2f} MB received until usable; 3D view "
+        f"{run.view_px:.0f} px wide of 1600\n"
         f"baseline, viser alone (a slider and a text) in the same run: usable {base_usable:.2f} s, "
         f"↑ in the number box {1000 * key:.0f} ms, mouse click on a button {1000 * click:.0f} ms "
         "(medians of 15)\n"
@@ -346,6 +370,24 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"| {label} | {1000 * was:.0f} ms | {1000 * now:.0f} ms | {now / was:.2f} | {before.main_ms[label]:.0f} ms | {run.main_ms[label]:.0f} ms | {before.kilobytes[label]:.0f} kB | {run.kilobytes[label]:.0f} kB |"
             )
+    if old_layout is not None:
+        print(
+            f"\nFixed panels (--fixed-panels: the charts panel 540 px, the 3D view "
+            f"{old_layout.view_px:.0f} px; now {run.view_px:.0f} px), same run, medians:\n"
+            "| path | shown, fixed panels | shown now | now / fixed | × baseline fixed | now "
+            "| browser CPU fixed | now |\n|---|---|---|---|---|---|---|---|"
+        )
+        for label, times in run.latencies.items():
+            was, now = statistics.median(old_layout.latencies[label]), statistics.median(times)
+            base = key if label in KEYBOARD else click
+            print(
+                f"| {label} | {1000 * was:.0f} ms | {1000 * now:.0f} ms | {now / was:.2f} | {was / base:.1f} | {now / base:.1f} | {old_layout.browser_ms[label]:.0f} ms | {run.browser_ms[label]:.0f} ms |"
+            )
+        print(
+            f"| page usable | {old_layout.usable:.2f} s | {run.usable:.2f} s | "
+            f"{run.usable / old_layout.usable:.2f} | {old_layout.usable / base_usable:.1f} | "
+            f"{run.usable / base_usable:.1f} | - | - |"
+        )
     return 0
 
 

@@ -11,6 +11,8 @@ every HTTP request and websocket handshake goes through `Access.refusal` first.
 - Origin: a websocket handshake whose Origin header is not ``http://<Host>`` (the page the
   dashboard itself served) is refused: another site open in the browser cannot read the
   results or drive the dashboard (browsers always send Origin on websockets).
+- A request that passes and reports a browser tab's window (`trfc.viewer.layout`) goes to
+  `Access.on_window` and is answered 204, with nothing served.
 - Token: when the dashboard is bound to anything but loopback, every request needs the
   per-run token, given once in the URL (``?token=...``, as Jupyter does) and then carried by
   a same-site cookie, which the websocket handshake sends too (viser's client connects to
@@ -32,6 +34,7 @@ from urllib.parse import parse_qs, urlsplit
 
 import viser
 import websockets.asyncio.server
+from trfc.viewer.layout import parse_fit
 from websockets.asyncio.server import ServerConnection
 from websockets.http11 import Request, Response
 
@@ -72,6 +75,8 @@ class Access:
 
     token: str | None = None
     """Required on every request when set (then any Host name is allowed)."""
+    on_window: Callable[[str, float | None], None] | None = None
+    """Called with the nonce and window width [CSS px] of a window report (`parse_fit`)."""
 
     def refusal(self, request: Request) -> str | None:
         """Why `request` is refused, or None to let it through."""
@@ -114,6 +119,10 @@ class Access:
             reason = self.refusal(request)
             if reason is not None:
                 return connection.respond(http.HTTPStatus.FORBIDDEN, f"trfc view: {reason}\n")
+            report = parse_fit(request.path) if self.on_window is not None else None
+            if report is not None and self.on_window is not None:
+                self.on_window(*report)
+                return connection.respond(http.HTTPStatus.NO_CONTENT, "")
             response = inner(connection, request) if inner is not None else None
             if (
                 isinstance(response, Response)

@@ -17,6 +17,7 @@ one the command line offered. Requests pass `trfc.viewer.access` (Origin, Host, 
 from __future__ import annotations
 
 import math
+import secrets
 import signal
 import threading
 from collections.abc import Callable, Sequence
@@ -28,7 +29,7 @@ import viser
 from numpy.typing import NDArray
 from trfc.defaults import HOST, PORT
 from trfc.errors import TrfcError
-from trfc.viewer import charts, keys, scene
+from trfc.viewer import charts, keys, layout, scene
 from trfc.viewer.access import Access, guarded_server, is_loopback, new_token
 from trfc.viewer.charts import STEMS, Chart, FloatArray
 from trfc.viewer.folder import Results, load_results
@@ -46,8 +47,10 @@ chart data on 1-hour results, a 3D frame) come once the stepping stops."""
 MAIN_WIDTH = 320
 """Width of the control panel [px]."""
 CHARTS_WIDTH = 540
-"""Width of the charts panel [px]: with the control panel, 860 of 1280 px, leaving the 3D
-view 420 px (a third; it was 272 px with 380 + 620, too narrow to read the waterfalls)."""
+"""Width of the charts panel as it opens, and its least [px]: with the control panel, 860
+of 1280 px, leaving the 3D view 412 px (a third; it was 272 px with 380 + 620, too narrow
+to read the waterfalls). In a wider window it widens to leave the view a third
+(`trfc.viewer.layout`)."""
 HEIGHTS = {
     "magnitude": 230,
     "phase": 170,
@@ -159,6 +162,10 @@ class Session:
                 button = gui.add_button(f"download {name}")
                 button.on_click(self._downloader(name))
         self._build_charts(gui)
+        self._fitted = False
+        self.fit_nonce = secrets.token_urlsafe(16)
+        board.fits[self.fit_nonce] = self
+        keys.run_script(client, layout.fit_script(self.fit_nonce))
         client.flush()  # the panels in a batch of their own, applied at once (see Dashboard)
         for k, w in enumerate(board.waterfalls.values()):
             scene.draw(client.scene, w, legend=k == len(board.waterfalls) - 1)
@@ -199,10 +206,22 @@ class Session:
             camera.position = self._framed[-1]
             camera.look_at = self.board.view_centre
 
+    def fit_panels(self, window: float | None) -> None:
+        """Widen the charts panel for a window `window` CSS px wide (once; None: ignored)."""
+        with self._lock:
+            if self._closed or self._fitted or window is None:
+                return
+            self._fitted = True
+            width = layout.charts_width(window, MAIN_WIDTH, CHARTS_WIDTH)
+            if width != CHARTS_WIDTH:
+                self.charts_panel.set_width(width)
+        self.client.flush()
+
     def _build_charts(self, gui: viser.GuiApi) -> None:
         panel = gui.add_panel()
         panel.dock_right()
         panel.set_width(CHARTS_WIDTH)
+        self.charts_panel = panel
         self.frf: dict[str, tuple[viser.GuiUplotHandle, ...]] = {}
         self.traces: dict[str, tuple[viser.GuiUplotHandle, ...]] = {}
         for name in self.results.spectra:
@@ -379,6 +398,7 @@ class Session:
 
     def close(self) -> None:
         """Stop the pending cursor update; send nothing more."""
+        self.board.fits.pop(self.fit_nonce, None)
         with self._lock:
             self._closed = True
             if self._timer is not None:
@@ -411,7 +431,11 @@ class Dashboard:
         self.initial_compare = load_results(given[0]) if given else None
         self.compare_choices = compare_choices(folder, given)
         self.token = token or (None if is_loopback(host) else new_token())
-        self.server = guarded_server(Access(self.token), host=host, port=port)
+        self.fits: dict[str, Session] = {}
+        """Sessions by the nonce of their window report (`trfc.viewer.layout`)."""
+        self.server = guarded_server(
+            Access(self.token, on_window=self._window_report), host=host, port=port
+        )
         self.rows = charts.Columns.of(len(self.results.table))
         self.sessions: dict[int, Session] = {}
         self._lock = threading.Lock()
@@ -436,6 +460,12 @@ class Dashboard:
         for session in list(self.sessions.values()):
             session.close()
         self.server.stop()
+
+    def _window_report(self, nonce: str, window: float | None) -> None:
+        """A tab reported its window's width: fit its panels (an unknown nonce: nothing)."""
+        session = self.fits.get(nonce)
+        if session is not None:
+            session.fit_panels(window)
 
     def _connect(self, client: viser.ClientHandle) -> None:
         session = Session(self, client)

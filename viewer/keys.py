@@ -38,6 +38,11 @@ if (!window.__trfcArrowKeys) {{
 
 def keep_arrow_keys_off_the_camera(client: viser.ClientHandle) -> None:
     """Run `SCRIPT` in `client`'s browser tab."""
+    run_script(client, SCRIPT)
+
+
+def run_script(client: viser.ClientHandle, source: str) -> None:
+    """Run the JavaScript `source` in `client`'s browser tab (see the module's docstring)."""
     client.gui._websock_interface.queue_message(  # noqa: SLF001 - see the module's docstring
-        _messages.RunJavascriptMessage(source=SCRIPT)
+        _messages.RunJavascriptMessage(source=source)
     )
