@@ -15,8 +15,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import viser
-from trfc.viewer import scene
-from trfc.viewer.dashboard import Dashboard, Session
+from trfc.viewer import layout, scene
+from trfc.viewer.dashboard import CHARTS_WIDTH, MAIN_WIDTH, Dashboard, Session
 from trfc.viewer.window import model_response
 
 from tests.browser import browser_page
@@ -117,7 +117,7 @@ def test_layout_is_readable(dashboard, tmp_path, width, height):
         text = page.inner_text("body")
         _screenshot(page, tmp_path, f"dashboard-{width}x{height}.png")
     # separate charts on one frequency axis: the same plot-area columns, stacked
-    assert mag["width"] >= 400  # the plot area in the 540 px panel
+    assert mag["width"] >= 400  # the plot area in the 540 px panel (or wider)
     for other in (phase, coherence):
         assert other["x"] == pytest.approx(mag["x"], abs=1)
         assert other["width"] == pytest.approx(mag["width"], abs=1)
@@ -125,6 +125,11 @@ def test_layout_is_readable(dashboard, tmp_path, width, height):
     # the 3D view keeps room between the panels: at 1280 x 800 it was 272 px (21 %), too
     # narrow to read the spectrograms' time axis; now a third of the window or more
     assert canvas >= 0.3 * width
+    # and about a third in a wider window too, the charts panel widened (its WebGL frames
+    # cost less with fewer pixels: trfc.viewer.layout): 533 of 1600 px, 412 of 1280
+    charts = layout.charts_width(width, MAIN_WIDTH, CHARTS_WIDTH)
+    assert canvas == pytest.approx(width - MAIN_WIDTH - layout.DOCK_CHROME - charts, abs=2)
+    assert canvas <= 0.34 * width
     for expected in ("current std [A]", "input share [1]", "model f0 [Hz]", "± ", "ζ [1]"):
         assert expected in text
 
