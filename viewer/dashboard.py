@@ -462,10 +462,14 @@ class Dashboard:
         self.server.stop()
 
     def _window_report(self, nonce: str, window: float | None) -> None:
-        """A tab reported its window's width: fit its panels (an unknown nonce: nothing)."""
+        """A tab reported its window's width: fit its panels (an unknown nonce: nothing).
+
+        Called on the server's event loop (its request hook): the session's lock is taken
+        on a thread of its own, so that the loop never waits for a selection in progress.
+        """
         session = self.fits.get(nonce)
         if session is not None:
-            session.fit_panels(window)
+            threading.Thread(target=session.fit_panels, args=(window,), daemon=True).start()
 
     def _connect(self, client: viser.ClientHandle) -> None:
         session = Session(self, client)

@@ -1,6 +1,7 @@
 """The charts panel's width for the window: the rule, the tab's report, once per tab."""
 
 import math
+import time
 import urllib.request
 
 import pytest
@@ -71,6 +72,7 @@ def test_a_tab_fits_its_panel_once(dashboard, monkeypatch):
         assert _report(dashboard, session.fit_nonce, 1600) == 204
         _wait(lambda: widths == [(session.charts_panel, 739)])
         assert _report(dashboard, session.fit_nonce, 1280) == 204  # later: the user's panels
+        time.sleep(0.5)  # the report is handled on a thread of its own: time to act, if it did
         assert widths == [(session.charts_panel, 739)]
     finally:
         client.close()
