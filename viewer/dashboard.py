@@ -3,11 +3,12 @@
 Layout: the control panel, docked left, holds the window selector (slider with its number
 box, ◀ ▶ buttons), the selected window's f0 and ζ per method with uncertainties, and its
 validity checks (value against threshold, and which flag it raised); a charts panel docked
-right (`CHARTS_WIDTH` px, wider in a wide window: `trfc.viewer.layout`) has one tab per subsystem with the window's |H1| (±2σ band and
-each method's fitted model), phase and coherence on one frequency axis and its current and
-speed, a tab of μ and f0 over time, the calibration (f0² against μ) and the summary. The
-3D view between them shows each subsystem's spectrogram (`trfc.viewer.scene`) with axes,
-the f0 track and the selected window. Each browser tab is its own client with its own selection.
+right (`CHARTS_WIDTH` px, wider in a wide window: `trfc.viewer.layout`) has one tab per
+subsystem with the window's |H1| (±2σ band and each method's fitted model), phase and
+coherence on one frequency axis and its current and speed, a tab of μ and f0 over time, the
+calibration (f0² against μ) and the summary. The 3D view between them shows each subsystem's
+spectrogram (`trfc.viewer.scene`) with axes, the f0 track and the selected window.
+Each browser tab is its own client with its own selection.
 
 Every value a client sends is checked here: a window number out of range, negative, huge
 or not a number is clamped or ignored and the widget put back; a folder to compare must be
