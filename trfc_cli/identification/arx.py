@@ -20,9 +20,8 @@ from trfc.identification.lsq import (
     INFLATION_SAMPLE,
     BatchFit,
     batched_lstsq,
-    gram_lstsq,
-    gram_scale,
     inflation_of,
+    invert_gram_stack,
 )
 from trfc.identification.modes import (
     MIN_INPUT_SHARE,
@@ -161,53 +160,88 @@ def _fit_windows(
     rows: the same fits to round-off, in a fraction of the time. The residuals (for their
     variance, and their colour as `batched_lstsq` measures it on up to
     `INFLATION_SAMPLE` evenly spread windows) are computed row by row, lag by lag.
+    Bit for bit `gram_lstsq`'s numbers for the moments' normal equations: the windows
+    are laid time first (rows of samples, windows along them), where every step is one
+    pass over contiguous memory, and each sum is taken in the order `gram_lstsq` takes it.
     """
     frames = start[:, None] + np.arange(length)
     fu, fy = ud[frames], yd[frames]
     fu -= fu.mean(axis=1, keepdims=True)
     fy -= fy.mean(axis=1, keepdims=True)
     gram = _window_moments(fu, fy, order)
+    fu_t, fy_t = np.ascontiguousarray(fu.T), np.ascontiguousarray(fy.T)  # (length, windows)
     rows = length - order
     p = 2 * order + 2
-    scale = gram_scale(gram[:, :p, :p], rows)
+    # `gram_scale`: the diagonal summed over the windows, one window after the other
+    diagonal = np.stack([gram[i, i] for i in range(p)], axis=1)
+    scale = np.sqrt(np.einsum("wi->i", diagonal) / max(start.size * rows, 1))
+    scale[scale == 0] = 1.0
     n = start.size
+    everything = list(range(p))
     own = [*range(order), p - 1]  # output lags and the constant
-
-    def ssr(theta: FloatArray, columns: list[int]) -> FloatArray:
-        return np.asarray(np.sum(_residuals(fu, fy, order, theta, columns) ** 2, axis=1))
-
-    plain = gram_lstsq(
-        gram[:, :p, :p],
-        gram[:, :p, p],
-        gram[:, p, p],
-        rows=rows,
-        scale=scale,
-        ssr_of=lambda theta: ssr(theta, list(range(p))),
-    )
+    theta, inverse, outer = _solve(gram, everything, scale)
+    sigma2 = _ssr(fu_t, fy_t, order, theta, everything) / max(rows - p, 1)
     pick = (
         np.unique(np.linspace(0, n - 1, INFLATION_SAMPLE).astype(int))
         if n > INFLATION_SAMPLE
         else np.arange(n)
     )
-    residual = _residuals(fu[pick], fy[pick], order, plain.theta[pick], list(range(p)))
+    residual = _residuals(fu[pick], fy[pick], order, theta[pick], everything)
     inflation = inflation_of(residual, per_window=n <= INFLATION_SAMPLE)
     fit = BatchFit(
-        theta=plain.theta,
-        covariance=plain.covariance * np.reshape(inflation, (-1, 1, 1)),
-        r_squared=plain.r_squared,
-        residual_variance=plain.residual_variance,
+        theta=theta,
+        covariance=inverse * sigma2[:, None, None] / outer * np.reshape(inflation, (-1, 1, 1)),
+        r_squared=np.full(n, np.nan),
+        residual_variance=sigma2,
     )
-    reduced = gram_lstsq(
-        gram[:, own][:, :, own],
-        gram[:, own, p],
-        gram[:, p, p],
-        rows=rows,
-        scale=scale[own],
-        ssr_of=lambda theta: ssr(theta, own),
-    )
+    theta_own, _, _ = _solve(gram, own, scale)
+    sigma2_own = _ssr(fu_t, fy_t, order, theta_own, own) / max(rows - len(own), 1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        share = 1.0 - fit.residual_variance / reduced.residual_variance
+        share = 1.0 - sigma2 / sigma2_own
     return fit, share
+
+
+def _solve(
+    gram: FloatArray, columns: list[int], scale: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """θ, the scaled inverse and the scales' outer product of the regressors `columns`.
+
+    `gram_lstsq`'s arithmetic for the target (the last column of `gram`, laid parameters
+    first) on those regressors, bit for bit: scaled normal equations, inverted by
+    `invert_gram_stack`, solved by the same batched matrix-vector products.
+    """
+    idx = np.array(columns)
+    mine = scale[idx]
+    outer = np.outer(mine, mine)
+    rhs = np.ascontiguousarray(gram[idx, -1].T) / mine  # Φᵀy, shape (windows, parameters)
+    _, inverse = invert_gram_stack(gram[idx[:, None], idx[None, :]] / outer[:, :, None])
+    theta = (inverse @ rhs[:, :, None])[:, :, 0] / mine
+    return np.asarray(theta, dtype=np.float64), inverse, outer
+
+
+def _ssr(
+    fu: FloatArray, fy: FloatArray, order: int, theta: FloatArray, columns: list[int]
+) -> FloatArray:
+    """Σ of the squared `_residuals` per window, from the frames laid time first.
+
+    The residuals are built a lag at a time over contiguous rows of samples, then summed
+    per window as `_residuals`' rows are (the same values, the same order).
+    """
+    length = fu.shape[0]
+    out = fy[order:].copy()
+    term = np.empty_like(out)
+    for k, column in enumerate(columns):
+        weight = theta[:, k]
+        if column < order:  # -y(t - lag)
+            lag = column + 1
+            out += np.multiply(fy[order - lag : length - lag], weight, out=term)
+        elif column < 2 * order + 1:  # u(t - lag)
+            lag = column - order
+            out -= np.multiply(fu[order - lag : length - lag], weight, out=term)
+        else:  # the constant
+            out -= weight
+    residual = np.ascontiguousarray(out.T)
+    return np.asarray(np.sum(residual**2, axis=1), dtype=np.float64)
 
 
 def _residuals(
@@ -236,12 +270,13 @@ def _window_moments(fu: FloatArray, fy: FloatArray, order: int) -> FloatArray:
     """ΦᵀΦ, Φᵀy and yᵀy of `_regression` of the (mean-free) windows `fu`, `fy`.
 
     Columns in `_regression`'s order, [-y(t-1) .. -y(t-na), u(t) .. u(t-na), 1], then the
-    target y(t): shape (windows, 2 na + 3, 2 na + 3). An entry is a sum over the rows of
-    a product of two lagged signals, z_a(τ) z_b(τ + d) with d the lags' difference: there
-    are 4 na + 3 such products, and one matrix product of each with the masks of the rows
-    of every lag gives all the entries it makes.
+    target y(t): shape (2 na + 3, 2 na + 3, windows), parameters first. An entry is a sum
+    over the rows of a product of two lagged signals, z_a(τ) z_b(τ + d) with d the lags'
+    difference: there are 4 na + 3 such products, and one matrix product of each with the
+    masks of the rows of every lag gives all the entries it makes. (The products stay
+    windows first: BLAS sums a matrix product in an order that depends on its layout.)
     """
-    length = fu.shape[1]
+    n, length = fu.shape
     rows = length - order
     signals = (fy, fu)
     # (signal, lag, sign) per column; the target y(t) last
@@ -262,7 +297,7 @@ def _window_moments(fu: FloatArray, fy: FloatArray, order: int) -> FloatArray:
 
     firsts = [over_rows(x) for x in signals]
     products: dict[tuple[int, int, int], FloatArray] = {}
-    gram = np.empty((fu.shape[0], total, total))
+    gram = np.empty((total, total, n))
     for i, (a, la, sa) in enumerate(columns):
         for j in range(i, len(columns)):
             b, lb, sb = columns[j]
@@ -272,10 +307,10 @@ def _window_moments(fu: FloatArray, fy: FloatArray, order: int) -> FloatArray:
                 d = key[2]
                 products[key] = over_rows(signals[p][:, : length - d] * signals[q][:, d:])
             sums = sa * sb * products[key][:, lp]
-            gram[:, place[i], place[j]] = gram[:, place[j], place[i]] = sums
+            gram[place[i], place[j]] = gram[place[j], place[i]] = sums
         sums = sa * firsts[a][:, la]
-        gram[:, place[i], const] = gram[:, const, place[i]] = sums
-    gram[:, const, const] = rows
+        gram[place[i], const] = gram[const, place[i]] = sums
+    gram[const, const] = rows
     return gram
 
 
@@ -327,25 +362,26 @@ def _modes(
     with np.errstate(invalid="ignore", divide="ignore"):
         gain = np.abs((np.nan_to_num(b) @ powers) / (a @ powers))
     peak = grid[np.argmax(np.nan_to_num(gain), axis=1)]
-    freq, damping, which = _select(poles, rate, band, peak)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.log(poles) * rate  # the poles in continuous time [rad/s]
+    freq, damping, which = _select(s, rate, band, peak)
     sd = _frequency_std(
-        poles, which, a=a, cov_a=fit.covariance[:, :order, :order], rate=rate, freq=freq
+        poles, s, which, a=a, cov_a=fit.covariance[:, :order, :order], rate=rate, freq=freq
     )
     freq[~finite] = np.nan
     return freq, damping, sd
 
 
 def _select(
-    poles: ComplexArray, rate: float, band: tuple[float, float], peak: FloatArray
+    s: ComplexArray, rate: float, band: tuple[float, float], peak: FloatArray
 ) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
     """Vectorised `modes.dominant_discrete_mode`: f0, ζ and the poles used (i, j per window).
 
-    A complex pole p (upper half plane) stands for its pair, encoded (i, i); a pair of real
-    poles (i, j) is an over-damped mode with f0 = √(s_i s_j) / 2π.
+    `s`: the poles in continuous time, ln(z) · rate [rad/s]. A complex pole (upper half
+    plane) stands for its pair, encoded (i, i); a pair of real poles (i, j) is an
+    over-damped mode with f0 = √(s_i s_j) / 2π.
     """
-    n, order = poles.shape
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.log(poles) * rate
+    n, order = s.shape
     nyquist = np.pi * rate
     usable = (s.real < 0) & (np.abs(s.imag) < 0.999 * nyquist) & np.isfinite(s)
     tiny = 1e-9 * rate
@@ -377,6 +413,7 @@ def _select(
 
 def _frequency_std(
     poles: ComplexArray,
+    s: ComplexArray,
     which: NDArray[np.int64],
     *,
     a: FloatArray,
@@ -384,7 +421,7 @@ def _frequency_std(
     rate: float,
     freq: FloatArray,
 ) -> FloatArray:
-    """std(f0) from cov(a) through the root sensitivity of the chosen pole(s)."""
+    """std(f0) from cov(a) through the root sensitivity of the chosen pole(s) (`s`: ln(z) · rate)."""
     n, order = poles.shape
     rows = np.arange(n)
     k = np.arange(1, order + 1)
@@ -399,7 +436,7 @@ def _frequency_std(
 
     zi, zj = poles[rows, which[:, 0]], poles[rows, which[:, 1]]
     with np.errstate(divide="ignore", invalid="ignore"):
-        si, sj = np.log(zi) * rate, np.log(zj) * rate
+        si, sj = s[rows, which[:, 0]], s[rows, which[:, 1]]
         dsi = rate * dz_da(zi) / zi[:, None]
         dsj = rate * dz_da(zj) / zj[:, None]
         pair = which[:, 0] == which[:, 1]

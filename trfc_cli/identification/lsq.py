@@ -327,6 +327,50 @@ def invert_gram(gram: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
     return np.asarray(ok, dtype=bool), inverse
 
 
+GAUSS_JORDAN_BLOCK = 1024
+"""Windows whose matrices `invert_gram_stack` eliminates at once (their work fits the L2 cache)."""
+
+
+def invert_gram_stack(gram: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
+    """`invert_gram` of Gram matrices stored parameters first, shape (p, p, windows), bit for bit.
+
+    The same elimination, step for step and element for element, in the layout it steps
+    over (no transposing copy of the input), `GAUSS_JORDAN_BLOCK` windows at a time into
+    one reused buffer (no temporary of the whole stack per step). Returns the mask of
+    good matrices and the inverses as `invert_gram` does, shape (windows, p, p).
+    """
+    p, _, n = gram.shape
+    finite = np.asarray(np.isfinite(gram).all(axis=(0, 1)), dtype=bool)
+    safe = np.where(finite, gram, np.eye(p)[:, :, None])
+    work = np.empty((p, p, min(n, GAUSS_JORDAN_BLOCK)))
+    update = np.empty_like(work)
+    inverse = np.empty((p, p, n))
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        for lo in range(0, n, GAUSS_JORDAN_BLOCK):
+            m = min(n - lo, GAUSS_JORDAN_BLOCK)
+            block, rank_one = work[:, :, :m], update[:, :, :m]
+            block[...] = safe[:, :, lo : lo + m]
+            for k in range(p):
+                pivot = block[k, k].copy()
+                block[k, k] = 1.0
+                block[k] /= pivot
+                factor = block[:, k].copy()
+                factor[k] = 0.0
+                row = block[k].copy()
+                block[:, k] = 0.0
+                block[k] = row
+                np.multiply(factor[:, None, :], row[None, :, :], out=rank_one)
+                block -= rank_one
+            inverse[:, :, lo : lo + m] = block
+        # the 1-norms as `invert_gram` takes them: column sums (in row order), their maximum
+        norm = np.abs(safe).sum(axis=0).max(axis=0)
+        norm_inv = np.abs(inverse).sum(axis=0).max(axis=0)
+        ok = finite & np.isfinite(norm_inv) & (norm * norm_inv < MAX_CONDITION)
+    out = np.ascontiguousarray(inverse.transpose(2, 0, 1))
+    out[~ok] = np.nan
+    return np.asarray(ok, dtype=bool), out
+
+
 def residual_inflation(residuals: FloatArray) -> float:
     """Median variance inflation of a sample of windows' residuals (rows = windows)."""
     if residuals.size == 0:
