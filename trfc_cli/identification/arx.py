@@ -214,7 +214,9 @@ def _solve(
     mine = scale[idx]
     outer = np.outer(mine, mine)
     rhs = np.ascontiguousarray(gram[idx, -1].T) / mine  # Φᵀy, shape (windows, parameters)
-    _, inverse = invert_gram_stack(gram[idx[:, None], idx[None, :]] / outer[:, :, None])
+    first = columns == list(range(len(columns)))  # a leading block: a view, not a copy
+    normal = gram[: len(columns), : len(columns)] if first else gram[idx[:, None], idx[None, :]]
+    _, inverse = invert_gram_stack(normal / outer[:, :, None])
     theta = (inverse @ rhs[:, :, None])[:, :, 0] / mine
     return np.asarray(theta, dtype=np.float64), inverse, outer
 
@@ -296,6 +298,14 @@ def _window_moments(fu: FloatArray, fy: FloatArray, order: int) -> FloatArray:
         return np.asarray(series @ in_rows[: series.shape[1]], dtype=np.float64)
 
     firsts = [over_rows(x) for x in signals]
+    flat = [x.reshape(-1) for x in signals]
+    lagged = np.empty((n, length))  # row w: z_p(τ) z_q(τ + d) of window w for τ < length - d
+
+    def product(p: int, q: int, d: int) -> FloatArray:
+        # one pass over the frames end to end; the last d of each row straddle two windows
+        np.multiply(flat[p][: flat[p].size - d], flat[q][d:], out=lagged.reshape(-1)[: lagged.size - d])
+        return lagged[:, : length - d]
+
     products: dict[tuple[int, int, int], FloatArray] = {}
     gram = np.empty((total, total, n))
     for i, (a, la, sa) in enumerate(columns):
@@ -305,7 +315,7 @@ def _window_moments(fu: FloatArray, fy: FloatArray, order: int) -> FloatArray:
             key = (p, q, lp - lq)
             if key not in products:
                 d = key[2]
-                products[key] = over_rows(signals[p][:, : length - d] * signals[q][:, d:])
+                products[key] = over_rows(product(*key))
             sums = sa * sb * products[key][:, lp]
             gram[place[i], place[j]] = gram[place[j], place[i]] = sums
         sums = sa * firsts[a][:, la]

@@ -341,14 +341,17 @@ def invert_gram_stack(gram: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
     """
     p, _, n = gram.shape
     finite = np.asarray(np.isfinite(gram).all(axis=(0, 1)), dtype=bool)
-    safe = np.where(finite, gram, np.eye(p)[:, :, None])
+    safe = gram if finite.all() else np.where(finite, gram, np.eye(p)[:, :, None])
     work = np.empty((p, p, min(n, GAUSS_JORDAN_BLOCK)))
     update = np.empty_like(work)
     inverse = np.empty((p, p, n))
+    norm, norm_inv = np.empty(n), np.empty(n)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         for lo in range(0, n, GAUSS_JORDAN_BLOCK):
             m = min(n - lo, GAUSS_JORDAN_BLOCK)
             block, rank_one = work[:, :, :m], update[:, :, :m]
+            # the 1-norms as `invert_gram` takes them: column sums (in row order), their maximum
+            norm[lo : lo + m] = np.abs(safe[:, :, lo : lo + m], out=rank_one).sum(axis=0).max(axis=0)
             block[...] = safe[:, :, lo : lo + m]
             for k in range(p):
                 pivot = block[k, k].copy()
@@ -362,9 +365,7 @@ def invert_gram_stack(gram: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
                 np.multiply(factor[:, None, :], row[None, :, :], out=rank_one)
                 block -= rank_one
             inverse[:, :, lo : lo + m] = block
-        # the 1-norms as `invert_gram` takes them: column sums (in row order), their maximum
-        norm = np.abs(safe).sum(axis=0).max(axis=0)
-        norm_inv = np.abs(inverse).sum(axis=0).max(axis=0)
+            norm_inv[lo : lo + m] = np.abs(block, out=rank_one).sum(axis=0).max(axis=0)
         ok = finite & np.isfinite(norm_inv) & (norm * norm_inv < MAX_CONDITION)
     out = np.ascontiguousarray(inverse.transpose(2, 0, 1))
     out[~ok] = np.nan
