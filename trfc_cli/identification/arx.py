@@ -369,9 +369,10 @@ def _modes(
     poles = np.asarray(np.linalg.eigvals(companion), dtype=np.complex128)  # (n, order)
     zinv = np.exp(-2j * np.pi * grid / rate)
     powers = zinv[None, :] ** np.arange(order + 1)[:, None]  # (order+1, grid)
+    response = np.nan_to_num(b) @ powers
     with np.errstate(invalid="ignore", divide="ignore"):
-        gain = np.abs((np.nan_to_num(b) @ powers) / (a @ powers))
-    peak = grid[np.argmax(np.nan_to_num(gain), axis=1)]
+        gain = np.abs(np.divide(response, a @ powers, out=response))
+    peak = grid[np.argmax(np.nan_to_num(gain, copy=False), axis=1)]
     with np.errstate(divide="ignore", invalid="ignore"):
         s = np.log(poles) * rate  # the poles in continuous time [rad/s]
     freq, damping, which = _select(s, rate, band, peak)
@@ -436,24 +437,25 @@ def _frequency_std(
     rows = np.arange(n)
     k = np.arange(1, order + 1)
 
-    def dz_da(z: ComplexArray) -> ComplexArray:
+    def dz_da(z: ComplexArray, a: FloatArray) -> ComplexArray:
         # A(z) = z^na + a1 z^(na-1) + ... + a_na: dz/da_k = -z^(na-k) / A'(z)
-        deriv = np.zeros(n, dtype=complex)
+        deriv = np.zeros(z.size, dtype=complex)
         for m in range(order):  # A'(z) = Σ (na - m) a_m z^(na - m - 1)
             deriv += (order - m) * a[:, m] * z ** (order - m - 1)
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.asarray(-(z[:, None] ** (order - k[None, :])) / deriv[:, None])
 
-    zi, zj = poles[rows, which[:, 0]], poles[rows, which[:, 1]]
+    zi = poles[rows, which[:, 0]]
+    pair = which[:, 0] == which[:, 1]
+    real = np.flatnonzero(~pair)  # the windows whose mode is a pair of real poles
+    zj = poles[real, which[real, 1]]
     with np.errstate(divide="ignore", invalid="ignore"):
-        si, sj = s[rows, which[:, 0]], s[rows, which[:, 1]]
-        dsi = rate * dz_da(zi) / zi[:, None]
-        dsj = rate * dz_da(zj) / zj[:, None]
-        pair = which[:, 0] == which[:, 1]
+        si, sj = s[rows, which[:, 0]], s[real, which[real, 1]]
+        dsi = rate * dz_da(zi, a) / zi[:, None]
+        dsj = rate * dz_da(zj, a[real]) / zj[:, None]
         # complex: f = |s|/2π → df = Re(conj(s) ds) / (2π|s|);
         # real pair: df = f/2 (ds_i/s_i + ds_j/s_j)
-        g_complex = (np.conj(si)[:, None] * dsi).real / (2 * np.pi * np.abs(si)[:, None])
-        g_real = 0.5 * freq[:, None] * (dsi / si[:, None] + dsj / sj[:, None]).real
-        grad = np.where(pair[:, None], g_complex, g_real)
+        grad = (np.conj(si)[:, None] * dsi).real / (2 * np.pi * np.abs(si)[:, None])
+        grad[real] = 0.5 * freq[real, None] * (dsi[real] / si[real, None] + dsj / sj[:, None]).real
         var = np.einsum("wi,wij,wj->w", grad, cov_a, grad)
     return np.sqrt(np.where(var >= 0, var, np.nan))
