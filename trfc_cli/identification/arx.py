@@ -45,6 +45,8 @@ ORDER_SAMPLE = 200
 PEAK_GRID = 64
 """Log-spaced frequencies on which each model's FRF peak is searched."""
 CHUNK = 4096
+SSR_BLOCK = 512
+"""Windows whose residuals `_ssr` builds at once (their rows fit the L2 cache)."""
 
 
 def decimate(x: FloatArray, factor: int, *, rate_hz: float) -> FloatArray:
@@ -227,23 +229,29 @@ def _ssr(
     """Σ of the squared `_residuals` per window, from the frames laid time first.
 
     The residuals are built a lag at a time over contiguous rows of samples, then summed
-    per window as `_residuals`' rows are (the same values, the same order).
+    per window as `_residuals`' rows are (the same values, the same order), `SSR_BLOCK`
+    windows at a time.
     """
-    length = fu.shape[0]
-    out = fy[order:].copy()
+    length, n = fu.shape
+    ssr = np.empty(n)
+    out = np.empty((length - order, min(n, SSR_BLOCK)))
     term = np.empty_like(out)
-    for k, column in enumerate(columns):
-        weight = theta[:, k]
-        if column < order:  # -y(t - lag)
-            lag = column + 1
-            out += np.multiply(fy[order - lag : length - lag], weight, out=term)
-        elif column < 2 * order + 1:  # u(t - lag)
-            lag = column - order
-            out -= np.multiply(fu[order - lag : length - lag], weight, out=term)
-        else:  # the constant
-            out -= weight
-    residual = np.ascontiguousarray(out.T)
-    return np.asarray(np.sum(residual**2, axis=1), dtype=np.float64)
+    for lo in range(0, n, SSR_BLOCK):
+        hi = min(lo + SSR_BLOCK, n)
+        residual, product = out[:, : hi - lo], term[:, : hi - lo]
+        residual[...] = fy[order:, lo:hi]
+        for k, column in enumerate(columns):
+            weight = theta[lo:hi, k]
+            if column < order:  # -y(t - lag)
+                lag = column + 1
+                residual += np.multiply(fy[order - lag : length - lag, lo:hi], weight, out=product)
+            elif column < 2 * order + 1:  # u(t - lag)
+                lag = column - order
+                residual -= np.multiply(fu[order - lag : length - lag, lo:hi], weight, out=product)
+            else:  # the constant
+                residual -= weight
+        ssr[lo:hi] = np.sum(np.ascontiguousarray(residual.T) ** 2, axis=1)
+    return ssr
 
 
 def _residuals(

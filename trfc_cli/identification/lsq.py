@@ -327,7 +327,7 @@ def invert_gram(gram: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
     return np.asarray(ok, dtype=bool), inverse
 
 
-GAUSS_JORDAN_BLOCK = 1024
+GAUSS_JORDAN_BLOCK = 512
 """Windows whose matrices `invert_gram_stack` eliminates at once (their work fits the L2 cache)."""
 
 
