@@ -311,7 +311,9 @@ def _window_moments(fu: FloatArray, fy: FloatArray, order: int) -> FloatArray:
 
     def product(p: int, q: int, d: int) -> FloatArray:
         # one pass over the frames end to end; the last d of each row straddle two windows
-        np.multiply(flat[p][: flat[p].size - d], flat[q][d:], out=lagged.reshape(-1)[: lagged.size - d])
+        np.multiply(
+            flat[p][: flat[p].size - d], flat[q][d:], out=lagged.reshape(-1)[: lagged.size - d]
+        )
         return lagged[:, : length - d]
 
     products: dict[tuple[int, int, int], FloatArray] = {}
@@ -322,7 +324,6 @@ def _window_moments(fu: FloatArray, fy: FloatArray, order: int) -> FloatArray:
             (p, lp), (q, lq) = ((a, la), (b, lb)) if la >= lb else ((b, lb), (a, la))
             key = (p, q, lp - lq)
             if key not in products:
-                d = key[2]
                 products[key] = over_rows(product(*key))
             sums = sa * sb * products[key][:, lp]
             gram[place[i], place[j]] = gram[place[j], place[i]] = sums
@@ -382,7 +383,7 @@ def _modes(
         gain = np.abs(np.divide(response, a @ powers, out=response))
     peak = grid[np.argmax(np.nan_to_num(gain, copy=False), axis=1)]
     with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.log(poles) * rate  # the poles in continuous time [rad/s]
+        s = np.asarray(np.log(poles) * rate, dtype=np.complex128)  # continuous time [rad/s]
     freq, damping, which = _select(s, rate, band, peak)
     sd = _frequency_std(
         poles, s, which, a=a, cov_a=fit.covariance[:, :order, :order], rate=rate, freq=freq
@@ -440,7 +441,10 @@ def _frequency_std(
     rate: float,
     freq: FloatArray,
 ) -> FloatArray:
-    """std(f0) from cov(a) through the root sensitivity of the chosen pole(s) (`s`: ln(z) · rate)."""
+    """std(f0) from cov(a) through the root sensitivity of the chosen pole(s).
+
+    `s`: the poles in continuous time, ln(z) · rate [rad/s].
+    """
     n, order = poles.shape
     rows = np.arange(n)
     k = np.arange(1, order + 1)

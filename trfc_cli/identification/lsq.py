@@ -351,7 +351,9 @@ def invert_gram_stack(gram: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
             m = min(n - lo, GAUSS_JORDAN_BLOCK)
             block, rank_one = work[:, :, :m], update[:, :, :m]
             # the 1-norms as `invert_gram` takes them: column sums (in row order), their maximum
-            norm[lo : lo + m] = np.abs(safe[:, :, lo : lo + m], out=rank_one).sum(axis=0).max(axis=0)
+            norm[lo : lo + m] = (
+                np.abs(safe[:, :, lo : lo + m], out=rank_one).sum(axis=0).max(axis=0)
+            )
             block[...] = safe[:, :, lo : lo + m]
             for k in range(p):
                 pivot = block[k, k].copy()
