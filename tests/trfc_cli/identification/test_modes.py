@@ -63,7 +63,8 @@ def test_vectorised_choice_agrees_with_the_scalar_rule(pairs, reals, peak):
     poles += [np.exp(-r / RATE) + 0j for r in reals]
     poles = np.array(poles)
     expected = dominant_discrete_mode(poles, RATE, BAND, peak_hz=peak)
-    got_f, got_zeta, _ = _select(poles[None, :], RATE, BAND, np.array([peak]))
+    s = np.log(poles[None, :]) * RATE  # `_select` takes the poles in continuous time
+    got_f, got_zeta, _ = _select(s, RATE, BAND, np.array([peak]))
     if np.isnan(expected[0]):
         assert np.isnan(got_f[0])
     else:
