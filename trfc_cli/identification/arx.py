@@ -381,7 +381,10 @@ def _modes(
     response = np.nan_to_num(b) @ powers
     with np.errstate(invalid="ignore", divide="ignore"):
         gain = np.abs(np.divide(response, a @ powers, out=response))
-    peak = grid[np.argmax(np.nan_to_num(gain, copy=False), axis=1)]
+    # `np.nan_to_num` of a gain (≥ 0, NaN or +inf) in place, in fewer passes
+    np.copyto(gain, 0.0, where=np.isnan(gain))
+    np.copyto(gain, np.finfo(np.float64).max, where=np.isinf(gain))
+    peak = grid[np.argmax(gain, axis=1)]
     with np.errstate(divide="ignore", invalid="ignore"):
         s = np.asarray(np.log(poles) * rate, dtype=np.complex128)  # continuous time [rad/s]
     freq, damping, which = _select(s, rate, band, peak)
