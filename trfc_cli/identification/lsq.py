@@ -344,7 +344,7 @@ def invert_gram_stack(gram: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
     safe = gram if finite.all() else np.where(finite, gram, np.eye(p)[:, :, None])
     work = np.empty((p, p, min(n, GAUSS_JORDAN_BLOCK)))
     update = np.empty_like(work)
-    inverse = np.empty((p, p, n))
+    inverse = np.empty((n, p, p))
     norm, norm_inv = np.empty(n), np.empty(n)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         for lo in range(0, n, GAUSS_JORDAN_BLOCK):
@@ -366,12 +366,11 @@ def invert_gram_stack(gram: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
                 block[k] = row
                 np.multiply(factor[:, None, :], row[None, :, :], out=rank_one)
                 block -= rank_one
-            inverse[:, :, lo : lo + m] = block
+            inverse[lo : lo + m] = block.transpose(2, 0, 1)
             norm_inv[lo : lo + m] = np.abs(block, out=rank_one).sum(axis=0).max(axis=0)
         ok = finite & np.isfinite(norm_inv) & (norm * norm_inv < MAX_CONDITION)
-    out = np.ascontiguousarray(inverse.transpose(2, 0, 1))
-    out[~ok] = np.nan
-    return np.asarray(ok, dtype=bool), out
+    inverse[~ok] = np.nan
+    return np.asarray(ok, dtype=bool), inverse
 
 
 def residual_inflation(residuals: FloatArray) -> float:
