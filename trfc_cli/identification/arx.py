@@ -162,9 +162,10 @@ def _fit_windows(
     rows: the same fits to round-off, in a fraction of the time. The residuals (for their
     variance, and their colour as `batched_lstsq` measures it on up to
     `INFLATION_SAMPLE` evenly spread windows) are computed row by row, lag by lag.
-    Bit for bit `gram_lstsq`'s numbers for the moments' normal equations: the windows
-    are laid time first (rows of samples, windows along them), where every step is one
-    pass over contiguous memory, and each sum is taken in the order `gram_lstsq` takes it.
+    Bit for bit the numbers `gram_lstsq` gave from these normal equations: they are laid
+    parameters first and the frames time first for the residuals (windows along the last
+    axis), so that each step of the elimination and of the residual sums is one pass over
+    contiguous memory, and every sum is taken in the order `gram_lstsq` took it.
     """
     frames = start[:, None] + np.arange(length)
     fu, fy = ud[frames], yd[frames]
@@ -213,13 +214,13 @@ def _solve(
     `invert_gram_stack`, solved by the same batched matrix-vector products.
     """
     idx = np.array(columns)
-    mine = scale[idx]
-    outer = np.outer(mine, mine)
-    rhs = np.ascontiguousarray(gram[idx, -1].T) / mine  # Φᵀy, shape (windows, parameters)
+    column_scale = scale[idx]
+    outer = np.outer(column_scale, column_scale)
+    rhs = np.ascontiguousarray(gram[idx, -1].T) / column_scale  # Φᵀy, (windows, parameters)
     first = columns == list(range(len(columns)))  # a leading block: a view, not a copy
     normal = gram[: len(columns), : len(columns)] if first else gram[idx[:, None], idx[None, :]]
     _, inverse = invert_gram_stack(normal / outer[:, :, None])
-    theta = (inverse @ rhs[:, :, None])[:, :, 0] / mine
+    theta = (inverse @ rhs[:, :, None])[:, :, 0] / column_scale
     return np.asarray(theta, dtype=np.float64), inverse, outer
 
 
