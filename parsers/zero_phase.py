@@ -60,7 +60,7 @@ def filtered_on_clock(
         return points
 
     def smooth(a: int, b: int) -> FloatArray:
-        return np.asarray(np.interp(grid(a, b), t, v))
+        return around(grid(a, b), t, v)
 
     filtered = _filtfilt(sos, smooth, m, padlen=padlen, block=block)
     out = np.empty(clock.size)
@@ -71,6 +71,26 @@ def filtered_on_clock(
         last = min(math.ceil((part[-1] - start) * source_rate_hz) + 3 - offset, m)
         out[lo : lo + part.size] = np.interp(part, grid(first, last), filtered[first:last])
     return out
+
+
+def around(x: FloatArray, t: FloatArray, v: FloatArray) -> FloatArray:
+    """``np.interp(x, t, v)`` for increasing `x`, bit for bit, from the samples around `x`.
+
+    `np.interp` asks for writeable arrays and so copies a read-only `t` or `v` whole on
+    every call (the readers' timestamps are read-only: a log's signals share them):
+    interpolating a 1-hour 1 kHz run a block at a time copied its 29 MB of timestamps once
+    per block, 55 times, which made resampling quadratic in the log's length. The slice
+    holds every sample pair that brackets a point of `x` (from the last sample at or
+    before x[0] to the first after x[-1]), so each point is interpolated from the same two
+    samples with the same arithmetic, and the edges (`left` and `right` default to the
+    first and last value passed) are only used where they were before: before t[0] and
+    from t[-1] on.
+    """
+    if x.size == 0:
+        return np.empty(0)
+    lo = max(int(np.searchsorted(t, x[0], side="right")) - 1, 0)
+    hi = min(int(np.searchsorted(t, x[-1], side="right")) + 1, t.size)
+    return np.asarray(np.interp(x, t[lo:hi], v[lo:hi]))
 
 
 def filtfilt(sos: FloatArray, x: FloatArray, *, block: int = BLOCK) -> FloatArray:
