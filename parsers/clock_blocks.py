@@ -13,10 +13,10 @@ begins), the same interpolation, given each signal's median sample period (the c
 first pass over the timestamps; else the median of the first `HEAD_INTERVALS` intervals,
 which is the whole log's only for a log shorter than that: with jittered stamps another
 period moves the anti-alias grid and changes the values). One thing differs (docs/memory.md):
-a run longer than a block is filtered a block (plus `OVERLAP_S` either side) at a time: the
-zero-phase filter's transients from the block's cut ends decay over the overlap (about 130
-time constants of the slowest pole of the anti-alias filter) to below float resolution, so
-the values agree to about 1e-15 relative, often bit for bit.
+a run longer than a block is filtered a block (plus `OVERLAP_S` before, `TAIL_S` after) at
+a time: the zero-phase filter's transients from the block's cut ends decay over the overlap
+(about 130 time constants of the slowest pole of the anti-alias filter) to below float
+resolution, so the values agree to about 1e-15 relative, often bit for bit.
 
 What a stream cannot resample as `to_uniform_clock` would (samples out of order, too few
 finite ones, signals that do not overlap, stamps implausible for the sample count) raises
@@ -49,6 +49,14 @@ FloatArray = NDArray[np.float64]
 OVERLAP_S = 4.0
 """Raw samples kept beyond each side of a block [s]: about 130 time constants of the
 slowest pole of the anti-alias filter (Butterworth order 6 at 20 Hz: 31 ms)."""
+TAIL_S = 2 * OVERLAP_S
+"""Held samples beyond a block that its anti-alias filter runs over [s] (and the one after).
+A reader's piece (2^17 CSV rows: 131 s at 1 kHz) often holds minutes beyond the block, each
+filtered again for every block it outlasts: twice the filtering of the samples resampled.
+The backward pass starting `TAIL_S` beyond the block instead of at the last sample held
+gives the same numbers to a few ulps (its start-up transient and rounding decay over 260
+time constants of the slowest pole), on the benchmarks' 1-hour logs bit for bit; a tail of
+`OVERLAP_S` left 1e-14 differences in 0.2 % of the 50 Hz clock's samples."""
 BLOCK_S = 60.0
 """Clock time resampled at once [s]."""
 HEAD_INTERVALS = 1 << 18
@@ -309,6 +317,8 @@ class ClockStream:
         if source_rate > DECIMATION_MARGIN * self.rate_hz and t.size > 1:
             cutoff = ANTI_ALIAS_FRACTION * self.rate_hz / 2
             sos = anti_alias_sos(self.rate_hz, source_rate)
+            cut = int(np.searchsorted(t, float(clock[-1]) + TAIL_S, side="right")) + 1
+            t, v = t[:cut], v[:cut]
             m = math.floor((t[-1] - t[0]) * source_rate) + 1
             padlen = min(round(10 * source_rate / cutoff), m - 2)
             if padlen > 0:

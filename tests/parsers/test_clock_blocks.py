@@ -2,7 +2,8 @@
 
 import numpy as np
 import pytest
-from trfc.parsers.clock_blocks import HEAD_INTERVALS, ClockStream, NotStreamable
+from trfc.parsers import clock_blocks
+from trfc.parsers.clock_blocks import HEAD_INTERVALS, TAIL_S, ClockStream, NotStreamable
 from trfc.parsers.resample import to_uniform_clock
 from trfc.parsers.series import TimeSeries
 
@@ -53,7 +54,10 @@ def test_a_log_shorter_than_the_head_is_resampled_bit_for_bit():
         np.testing.assert_array_equal(clock.values[name], whole.values[name])
 
 
-@pytest.mark.parametrize(("rate", "piece_s", "block_s"), [(50.0, 7.0, 20.0), (250.0, 13.0, 60.0)])
+@pytest.mark.parametrize(
+    ("rate", "piece_s", "block_s"),
+    [(50.0, 7.0, 20.0), (250.0, 13.0, 60.0), (50.0, 90.0, 20.0)],  # the last: pieces > blocks
+)
 def test_the_stream_makes_the_one_pass_clock(rate, piece_s, block_s):
     # stamps without jitter, so that the median of the first 5000 intervals is the whole
     # log's: the blocks are resampled as they come, with the one pass's periods
@@ -72,6 +76,23 @@ def test_the_stream_makes_the_one_pass_clock(rate, piece_s, block_s):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-13, equal_nan=True)
     expected = np.interp(whole.time_s, gate.time_s, gate.values, left=np.nan, right=np.nan)
     np.testing.assert_array_equal(gating["g"], expected)  # plain interpolation: bit for bit
+
+
+def test_a_block_is_filtered_with_only_the_tail_beyond_it(monkeypatch):
+    # pieces of 90 s hold minutes beyond a 20 s block: its filter runs over TAIL_S of them
+    u, y, gate = _signals(seed=3, jitter_s=0.0)
+    beyond: list[float] = []
+    filtered = clock_blocks.filtered_on_clock
+
+    def recording(clock, t, v, **kwargs):
+        beyond.append(float(t[-1] - clock[-1]))
+        return filtered(clock, t, v, **kwargs)
+
+    monkeypatch.setattr(clock_blocks, "filtered_on_clock", recording)
+    _streamed((u, y), gate, 50.0, piece_s=90.0, block_s=20.0, head=5000)
+    assert len(beyond) > 10
+    assert max(beyond) <= TAIL_S + 2 / 1024  # the sample after the tail's end, and round-off
+    assert max(beyond) > TAIL_S - 2 / 1024  # the tail is there: the numbers stay the same
 
 
 def test_samples_out_of_order_are_left_to_the_one_pass_read():
