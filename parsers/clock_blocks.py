@@ -42,7 +42,7 @@ from trfc.parsers.resample import (
     fill_run,
 )
 from trfc.parsers.series import GAP_PERIODS
-from trfc.parsers.zero_phase import filtered_on_clock
+from trfc.parsers.zero_phase import around, filtered_on_clock
 
 FloatArray = NDArray[np.float64]
 
@@ -273,7 +273,7 @@ class ClockStream:
             out = np.full(clock.size, np.nan) if whole is None else whole[lo:hi]
             if s.gating:
                 if t.size:
-                    out[:] = np.interp(clock, t, v, left=np.nan, right=np.nan)
+                    out[:] = around(clock, t, v, left=np.nan, right=np.nan)
             else:
                 self._runs(s, t, v, clock, out)
             if whole is None:
@@ -332,7 +332,7 @@ class ClockStream:
                     anchor_s=anchor,
                 )
                 return
-        out[lo:hi] = np.interp(clock[lo:hi], t, v)
+        out[lo:hi] = around(clock[lo:hi], t, v)
 
     def result(self) -> tuple[UniformSignals, dict[str, FloatArray | None]]:
         """The clock after `flush(final=True)`: the resampled signals, and the gating ones.

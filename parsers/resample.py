@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from trfc.errors import LogFormatError, UsageError
 from trfc.parsers import dsp
 from trfc.parsers.series import GAP_PERIODS, TimeSeries
-from trfc.parsers.zero_phase import filtered_on_clock
+from trfc.parsers.zero_phase import around, filtered_on_clock
 
 FloatArray = NDArray[np.float64]
 
@@ -195,5 +195,5 @@ def fill_run(
             )
             return
         grid = t[0] + np.arange(m) / source_rate
-        t, v = grid, np.interp(grid, t, v)
-    out[lo:hi] = np.interp(clock[lo:hi], t, v)
+        t, v = grid, around(grid, t, v)
+    out[lo:hi] = around(clock[lo:hi], t, v)

@@ -11,6 +11,7 @@ that buffer from its end, in place. A 1-hour 1 kHz run held 144 MiB of such copi
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Callable
@@ -73,8 +74,15 @@ def filtered_on_clock(
     return out
 
 
-def around(x: FloatArray, t: FloatArray, v: FloatArray) -> FloatArray:
-    """``np.interp(x, t, v)`` for increasing `x`, bit for bit, from the samples around `x`.
+def around(
+    x: FloatArray,
+    t: FloatArray,
+    v: FloatArray,
+    *,
+    left: float | None = None,
+    right: float | None = None,
+) -> FloatArray:
+    """``np.interp(x, t, v, left, right)`` for increasing `x`, bit for bit, from less of `t`.
 
     `np.interp` asks for writeable arrays and so copies a read-only `t` or `v` whole on
     every call (the readers' timestamps are read-only: a log's signals share them):
@@ -82,15 +90,15 @@ def around(x: FloatArray, t: FloatArray, v: FloatArray) -> FloatArray:
     per block, 55 times, which made resampling quadratic in the log's length. The slice
     holds every sample pair that brackets a point of `x` (from the last sample at or
     before x[0] to the first after x[-1]), so each point is interpolated from the same two
-    samples with the same arithmetic, and the edges (`left` and `right` default to the
+    samples with the same arithmetic, and the edges (`left` and `right`, by default the
     first and last value passed) are only used where they were before: before t[0] and
-    from t[-1] on.
+    after t[-1].
     """
     if x.size == 0:
         return np.empty(0)
     lo = max(int(np.searchsorted(t, x[0], side="right")) - 1, 0)
     hi = min(int(np.searchsorted(t, x[-1], side="right")) + 1, t.size)
-    return np.asarray(np.interp(x, t[lo:hi], v[lo:hi]))
+    return np.asarray(np.interp(x, t[lo:hi], v[lo:hi], left=left, right=right))
 
 
 def filtfilt(sos: FloatArray, x: FloatArray, *, block: int = BLOCK) -> FloatArray:
@@ -103,7 +111,8 @@ def filtfilt(sos: FloatArray, x: FloatArray, *, block: int = BLOCK) -> FloatArra
     padlen = 3 * int(ntaps)
     if x.size <= padlen:
         return dsp.sosfiltfilt(sos, x)  # which raises its error
-    return _filtfilt(sos, lambda a, b: x[a:b], x.size, padlen=padlen, block=block)
+    # x's own slices: each copied before it is filtered in place
+    return _filtfilt(sos, lambda a, b: x[a:b].copy(), x.size, padlen=padlen, block=block)
 
 
 def _filtfilt(
@@ -116,10 +125,12 @@ def _filtfilt(
 ) -> FloatArray:
     """`scipy.signal.sosfiltfilt(sos, x, padlen=padlen)` of the `m` samples x, in blocks.
 
-    ``values(a, b)`` gives x[a:b]; one buffer of m + 2 padlen samples is held.
+    ``values(a, b)`` gives x[a:b] as a new array (it is overwritten); one buffer of
+    m + 2 padlen samples is held. The forward pass writes it from its end, so the backward
+    pass runs over it in place and in memory order; the result is a reversed view of it.
     """
     p = padlen
-    zi = dsp.sosfilt_zi(sos)
+    zi = _steady_state(sos)
     buffer = np.empty(m + 2 * p)
     x0 = values(0, 1)[0]
     head = values(1, p + 1)  # odd extension: 2 x[0] - x[p], ..., 2 x[0] - x[1]
@@ -128,22 +139,29 @@ def _filtfilt(
     right = 2 * tail[-1] - tail[-2::-1]
     # forward: the state carried across the pieces gives the one-pass numbers
     state = zi * (left[0] if p > 0 else x0)
-    position = 0
+    end = buffer.size
     middle = (values(a, min(a + block, m)) for a in range(0, m, block))  # made one at a time
     for piece in itertools.chain([left], middle, [right]):
         if piece.size == 0:
             continue
-        part = buffer[position : position + piece.size]
-        part[:] = piece
-        dsp.sosfilt_in_place(sos, part, state)
-        position += piece.size
-    # backward, from the end, in place: each block is read before it is overwritten
-    state = zi * buffer[-1]
-    end = buffer.size
-    while end > 0:
-        begin = max(end - block, 0)
-        reversed_part = buffer[begin:end][::-1].copy()
-        dsp.sosfilt_in_place(sos, reversed_part, state)
-        buffer[begin:end] = reversed_part[::-1]
-        end = begin
-    return buffer[p : p + m]
+        dsp.sosfilt_in_place(sos, piece, state)
+        buffer[end - piece.size : end] = piece[::-1]
+        end -= piece.size
+    # backward: the forward output from its end is the buffer in memory order
+    state = zi * buffer[0]
+    for begin in range(0, buffer.size, block):
+        dsp.sosfilt_in_place(sos, buffer[begin : begin + block], state)
+    return buffer[::-1][p : p + m]
+
+
+def _steady_state(sos: FloatArray) -> FloatArray:
+    """`dsp.sosfilt_zi(sos)`, worked out once per filter; each caller gets its own copy.
+
+    A long log resampled a block at a time asks for it once per block and signal.
+    """
+    return _zi(np.asarray(sos, dtype=np.float64).tobytes(), sos.shape[0]).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _zi(coefficients: bytes, sections: int) -> FloatArray:
+    return dsp.sosfilt_zi(np.frombuffer(coefficients, dtype=np.float64).reshape(sections, 6))

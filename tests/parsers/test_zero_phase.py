@@ -58,6 +58,10 @@ def test_around_is_interp_bit_for_bit():
     for a, b in ((0, x.size), (0, 1), (5, 6), (10, 300), (x.size - 3, x.size), (4, 4)):
         # the same bracketing pair and arithmetic: no tolerance
         assert_array_equal(around(x[a:b], t, v), np.interp(x[a:b], t, v))
+        assert_array_equal(
+            around(x[a:b], t, v, left=np.nan, right=-1.0),
+            np.interp(x[a:b], t, v, left=np.nan, right=-1.0),
+        )
 
 
 def test_around_reads_only_the_samples_around_the_points(monkeypatch):
@@ -66,11 +70,22 @@ def test_around_reads_only_the_samples_around_the_points(monkeypatch):
     passed: list[int] = []
     interp = np.interp
 
-    def recording(x, xp, fp):
+    def recording(x, xp, fp, **edges):
         passed.append(xp.size)
-        return interp(x, xp, fp)
+        return interp(x, xp, fp, **edges)
 
     monkeypatch.setattr(zero_phase.np, "interp", recording)
     around(np.linspace(10.0, 11.0, 50), t, v)
     # 1 s of samples and the two neighbours: not the 100 000 (interp copies a read-only xp)
     assert passed == [1002]
+
+
+@pytest.mark.parametrize("block", [1 << 16, 1000, 7])
+def test_filtfilt_is_sosfiltfilt_and_leaves_its_input(block):
+    rng = np.random.default_rng(block)
+    x = np.cumsum(rng.standard_normal(50_000))
+    x.flags.writeable = False  # it must not write to it (it would raise)
+    sos = signal.butter(6, 40.0, fs=1000.0, output="sos")
+    # the forward state carried over the pieces and the backward pass over the same
+    # samples in the same order: bit for bit
+    assert_array_equal(zero_phase.filtfilt(sos, x, block=block), signal.sosfiltfilt(sos, x))
