@@ -40,6 +40,7 @@ import argparse
 import contextlib
 import importlib.util
 import io
+import math
 import os
 import py_compile
 import resource
@@ -897,7 +898,6 @@ def _cpu_median(fn: Callable[[], object], repeats: int) -> float:
 
 def _stages(paths: dict[str, Path], repeats: int) -> None:
     """Each stage's CPU time against a floor of its own arithmetic, serial, in the same run."""
-    from scipy import signal
     from threadpoolctl import threadpool_limits
     from trfc.identification import ct, spectral
     from trfc.identification.settings import STEERING, WHEEL
@@ -932,23 +932,17 @@ def _stages(paths: dict[str, Path], repeats: int) -> None:
             clock = to_uniform_clock(series, settings.rate_hz)
             u, y = clock.values[settings.input_signal], clock.values[settings.output_signal]
 
-            def floor(series=series, settings=settings, clock=clock) -> None:
-                # the anti-alias filter at the source rate and one interpolation per signal
-                cutoff = 0.8 * settings.rate_hz / 2
-                for s in series:
-                    rate = 1.0 / float(np.median(np.diff(s.time_s)))
-                    sos = signal.butter(6, cutoff, fs=rate, output="sos")
-                    smooth = signal.sosfiltfilt(sos, s.values, padlen=round(10 * rate / cutoff))
-                    np.interp(clock.time_s, s.time_s, smooth)
-
             rows.append(
                 (
                     f"resample {settings.name}",
                     _cpu_median(
                         lambda s=series, st=settings: to_uniform_clock(s, st.rate_hz), repeats
                     ),
-                    _cpu_median(floor, repeats),
-                    "sosfiltfilt at the source rate + np.interp",
+                    _cpu_median(
+                        lambda s=series, c=clock: _resample_floor(s, c.time_s, c.rate_hz),
+                        repeats,
+                    ),
+                    RESAMPLE_FLOOR,
                 )
             )
             prepared = identify_module._prepare(log, settings, _times(log), None)  # noqa: SLF001
@@ -992,6 +986,19 @@ def _stages(paths: dict[str, Path], repeats: int) -> None:
                     "the Welch segment FFTs",
                 )
             )
+    for kind in ("CSV", "ROS 2 MCAP"):
+        spent, floor_s = _streamed_resampling(paths[kind], repeats)
+        rows.append(
+            (
+                f"resample streamed {kind} (ClockStream in read_clocked, as analyze runs it)",
+                spent,
+                floor_s,
+                (
+                    f"{RESAMPLE_FLOOR}, one pass over each signal of both clocks, + the gating "
+                    "signals' np.interp (the blocks' 4 s before and 8 s after are not in it)"
+                ),
+            )
+        )
     print("| stage | CPU [s] | floor [s] | / floor | floor is |")
     print("|---|---|---|---|---|")
     for name, spent, floor_s, what in rows:
@@ -1020,6 +1027,75 @@ def _segment_ffts(u: np.ndarray, y: np.ndarray, segment: int) -> None:
     finite = np.isfinite(u) & np.isfinite(y)
     for x in (u[finite], y[finite]):
         np.fft.rfft(sliding_window_view(x, segment)[:: segment - segment // 2], axis=1)
+
+
+RESAMPLE_FLOOR = (
+    "np.interp onto the source-rate grid, sosfiltfilt, np.interp onto the clock (the median "
+    "period is the reader's, ClockStats)"
+)
+
+
+def _resample_floor(series: list[TimeSeries], clock_s: np.ndarray, rate_hz: float) -> None:
+    """The arithmetic resampling cannot avoid, per signal: its jittered samples onto a uniform
+    grid at their own rate (the filter needs one), the zero-phase anti-alias filter there,
+    the interpolation at the clock. The median period comes with the series (the reader
+    computed it once for every stage), so it is not in the floor."""
+    from scipy import signal
+
+    cutoff = 0.8 * rate_hz / 2
+    for s in series:
+        rate = 1.0 / s.clock.median_step_s
+        grid = s.time_s[0] + np.arange(math.floor((s.time_s[-1] - s.time_s[0]) * rate) + 1) / rate
+        sos = signal.butter(6, cutoff, fs=rate, output="sos")
+        smooth = signal.sosfiltfilt(
+            sos, np.interp(grid, s.time_s, s.values), padlen=round(10 * rate / cutoff)
+        )
+        np.interp(clock_s, grid, smooth)
+
+
+def _streamed_resampling(path: Path, repeats: int) -> tuple[float, float]:
+    """CPU of the resampling inside read_clocked (`ClockStream._resample`, timed in its
+    thread) and the one-pass floor of the same signals, medians [s]."""
+    from trfc.identification.settings import STEERING, WHEEL
+    from trfc.parsers import clock_blocks
+    from trfc.parsers.registry import read_log
+    from trfc.pipeline.blocks import GATING
+
+    spent = [0.0]
+    resample = clock_blocks.ClockStream._resample  # noqa: SLF001
+
+    def timed(self, lo: int, hi: int) -> None:
+        start = time.thread_time()
+        try:
+            resample(self, lo, hi)
+        finally:
+            spent[0] += time.thread_time() - start
+
+    def streamed() -> float:
+        spent[0] = 0.0
+        read_clocked(path, subsystems=(STEERING, WHEEL), workers=1)
+        return spent[0]
+
+    clock_blocks.ClockStream._resample = timed  # noqa: SLF001
+    try:
+        ours = statistics.median(streamed() for _ in range(repeats))
+    finally:
+        clock_blocks.ClockStream._resample = resample  # noqa: SLF001
+    log = read_log(path)
+    _, clocked = read_clocked(path, subsystems=(STEERING, WHEEL), workers=1)
+
+    def floor() -> None:
+        for settings in (STEERING, WHEEL):
+            clock = clocked[settings.name].clock
+            names = (settings.input_signal, settings.output_signal, settings.torque_signal)
+            series = [log.signals[n] for n in names if n in log.signals]
+            _resample_floor(series, clock.time_s, clock.rate_hz)
+            for name in GATING:
+                if name in log.signals:
+                    g = log.signals[name]
+                    np.interp(clock.time_s, g.time_s, g.values, left=np.nan, right=np.nan)
+
+    return ours, _cpu_median(floor, repeats)
 
 
 def _ct_floor(p, ct) -> None:
