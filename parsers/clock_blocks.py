@@ -83,6 +83,15 @@ class Clocked:
     """Median sample rate of each signal as logged [Hz] (`sanity.logged_rate_hz`)."""
 
 
+_Where = tuple[int, int, tuple[int, ...]]
+"""An array's memory: data address, size and strides (two live arrays alike hold the same
+samples)."""
+
+
+def _where(a: FloatArray) -> _Where:
+    return (a.ctypes.data, a.size, a.strides)
+
+
 class NotStreamable(Exception):  # noqa: N818 - a signal to the caller, not an error
     """The log needs the one-pass read (which reports what is wrong with it)."""
 
@@ -111,10 +120,12 @@ class _Signal:
     ended: bool = False
     head_intervals: int = HEAD_INTERVALS
 
-    def add(self, t: FloatArray, v: FloatArray) -> None:
+    def add(self, t: FloatArray, v: FloatArray, *, ordered: bool = False) -> None:
+        """Hold (t, v); `ordered`: t is known finite and strictly increasing."""
         if self.shift_s != 0:
             t = t + self.shift_s
-        keep = np.isfinite(t) & np.isfinite(v)
+            ordered = False  # a sum can round two neighbours to one value
+        keep = np.isfinite(v) if ordered else np.isfinite(t) & np.isfinite(v)
         if not keep.all():
             if self.gating:  # identify interpolates them as they are
                 raise NotStreamable(f"{self.name}: a value is not finite")
@@ -122,7 +133,8 @@ class _Signal:
         if t.size == 0:
             return
         previous = self.last_s
-        if not bool(np.all(t[1:] > t[:-1])) or (self.count and not t[0] > previous):
+        increasing = ordered or bool(np.all(t[1:] > t[:-1]))
+        if not increasing or (self.count and not t[0] > previous):
             raise NotStreamable(f"{self.name}: samples out of order")
         if self.count == 0:
             self.first_s = self.run_start_s = float(t[0])
@@ -136,9 +148,17 @@ class _Signal:
         self.count += t.size
         self.last_s = float(t[-1])
 
-    def held(self) -> tuple[FloatArray, FloatArray]:
+    def held(self, joined: dict[tuple[_Where, ...], FloatArray]) -> tuple[FloatArray, FloatArray]:
+        """The held samples, one array each.
+
+        `joined` holds the timestamps already concatenated for the signals sharing them (a
+        CSV's columns, an MCAP channel's fields): concatenated once.
+        """
         if len(self.times) > 1:
-            self.times = [np.concatenate(self.times)]
+            key = tuple(_where(p) for p in self.times)
+            if key not in joined:
+                joined[key] = np.concatenate(self.times)
+            self.times = [joined[key]]
             self.values = [np.concatenate(self.values)]
         if not self.times:
             return np.empty(0), np.empty(0)
@@ -151,7 +171,7 @@ class _Signal:
 
     def drop_before(self, t_keep: float) -> None:
         """Forget the samples before `t_keep`, but one (the interpolation's left neighbour)."""
-        t, v = self.held()
+        t, v = self.held({})
         k = max(int(np.searchsorted(t, t_keep, side="left")) - 1, 0)
         if k == 0:
             return
@@ -206,17 +226,24 @@ class ClockStream:
         self.arrays = {n: np.full(capacity, np.nan) for n in self.signals} if capacity else {}
         self.done = 0
         """Clock samples resampled so far."""
+        self.ordered: dict[_Where, tuple[FloatArray, bool]] = {}
+        """Whether the stamps added since the last flush are finite and increasing."""
         self.start_s = math.nan
 
     def add(self, name: str, t: FloatArray, v: FloatArray) -> None:
         """Append samples of `name` (times [s] increasing, after those added before)."""
-        self.signals[name].add(t, v)
+        where = _where(t)
+        if where not in self.ordered:  # checked once for the signals sharing the stamps
+            ordered = bool(np.isfinite(t).all()) and bool(np.all(t[1:] > t[:-1]))
+            self.ordered[where] = (t, ordered)  # t held: its memory is not reused
+        self.signals[name].add(t, v, ordered=self.ordered[where][1])
 
     def flush(self, until_s: float = math.inf, *, final: bool = False) -> None:
         """Resample every whole block the samples allow (`final`: all that is left).
 
         Every sample before `until_s` [s] (before the shifts) has been added.
         """
+        self.ordered.clear()
         if final:
             for s in self.signals.values():
                 s.ended = True
@@ -265,8 +292,9 @@ class ClockStream:
 
     def _resample(self, lo: int, hi: int) -> None:
         clock = self.start_s + np.arange(lo, hi) / self.rate_hz
+        joined: dict[tuple[_Where, ...], FloatArray] = {}
         for s in self.signals.values():
-            t, v = s.held()
+            t, v = s.held(joined)
             whole = self.arrays.get(s.name)
             if whole is not None and hi > whole.size:
                 raise NotStreamable("a clock longer than the first pass allows")
