@@ -102,6 +102,30 @@ def test_samples_out_of_order_are_left_to_the_one_pass_read():
         stream.add("u", np.array([0.05]), np.zeros(1))
 
 
+def test_shared_stamps_are_checked_for_every_signal():
+    # the stamps of a CSV's columns are one array, checked once: refused for each signal
+    t = np.array([0.0, 0.2, 0.1])
+    stream = ClockStream(["u", "y"], 50.0)
+    for name in ("u", "y"):
+        with pytest.raises(NotStreamable, match="out of order"):
+            stream.add(name, t, np.zeros(3))
+    # and a non-finite stamp is dropped for each signal, as without sharing
+    t = np.array([0.0, np.nan, 0.3])
+    stream = ClockStream(["u", "y"], 50.0)
+    for name in ("u", "y"):
+        stream.add(name, t, np.zeros(3))
+        assert stream.signals[name].count == 2
+
+
+def test_the_shared_stamps_check_is_not_fooled_by_a_shift():
+    # the current's stamps shifted by the latency can round two neighbours to one value
+    t = np.array([1e16 + 2.0, 1e16 + 4.0])  # neighbours; plus 1 both round to 1e16 + 4
+    stream = ClockStream(["u", "y"], 50.0, shifts={"u": 1.0})
+    stream.add("y", t, np.zeros(2))
+    with pytest.raises(NotStreamable, match="out of order"):
+        stream.add("u", t, np.zeros(2))
+
+
 def test_signals_that_do_not_overlap_are_left_to_the_one_pass_read():
     stream = ClockStream(["u", "y"], 50.0)
     stream.add("u", np.arange(0.0, 1.0, 1e-3), np.zeros(1000))
