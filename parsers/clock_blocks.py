@@ -117,6 +117,10 @@ class _Signal:
     run_start_s: float = math.nan
     """First sample of the run holding the first held sample."""
     gaps: list[Gap] = field(default_factory=list)
+    scanned_s: float = -math.inf
+    """The last held stamp whose interval from the one before has been looked at."""
+    break_starts: NDArray[np.float64] = field(default_factory=lambda: np.empty(0))
+    """Held stamps followed by a gap (found among the intervals up to `scanned_s`)."""
     ended: bool = False
     head_intervals: int = HEAD_INTERVALS
 
@@ -176,11 +180,24 @@ class _Signal:
         if k == 0:
             return
         if not self.gating:  # the run of the new first sample starts after the last gap in it
-            steps = np.diff(t[: k + 1])
-            breaks = np.flatnonzero(steps > GAP_PERIODS * self.period)
+            breaks = self.breaks(t)
+            breaks = breaks[breaks < k]
             if breaks.size:
                 self.run_start_s = float(t[breaks[-1] + 1])
+            self.break_starts = self.break_starts[self.break_starts >= t[k]]
         self.times, self.values = [t[k:]], [v[k:]]
+
+    def breaks(self, t: FloatArray) -> NDArray[np.intp]:
+        """Indices k of the held stamps `t` with a gap from t[k] to t[k + 1].
+
+        Each interval is looked at once (a block's held samples reach a reader's piece
+        beyond it): the same comparisons of the same differences as over all of `t`.
+        """
+        new = int(np.searchsorted(t, self.scanned_s, side="left"))  # the first one not seen
+        found = np.flatnonzero(np.diff(t[new:]) > GAP_PERIODS * self.period) + new
+        self.break_starts = np.r_[self.break_starts, t[found]]
+        self.scanned_s = float(t[-1])
+        return np.searchsorted(t, self.break_starts, side="left")
 
 
 class ClockStream:
@@ -312,8 +329,7 @@ class ClockStream:
     def _runs(
         self, s: _Signal, t: FloatArray, v: FloatArray, clock: FloatArray, out: FloatArray
     ) -> None:
-        steps = np.diff(t)
-        breaks = np.flatnonzero(steps > GAP_PERIODS * s.period)
+        breaks = s.breaks(t)
         seen = s.gaps[-1].start_s if s.gaps else -math.inf
         s.gaps.extend(Gap(s.name, float(t[k]), float(t[k + 1])) for k in breaks if t[k] > seen)
         starts, stops = np.r_[0, breaks + 1], np.r_[breaks + 1, t.size]
