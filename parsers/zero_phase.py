@@ -5,8 +5,9 @@ padlen=padlen))`` with ``grid = t[0] + arange(m) / rate`` (what `resample` did i
 bit for bit, but holding one array of the run's length instead of five: the uniform grid
 and its interpolated values are made a block at a time, the forward pass of the filter runs
 over them with its state carried from block to block (a causal filter computes the same
-numbers whatever the blocks), its output is the one buffer, and the backward pass runs over
-that buffer from its end, in place. A 1-hour 1 kHz run held 144 MiB of such copies at once.
+numbers whatever the blocks), its output is the one buffer (written from its end, so that
+the backward pass runs over it in memory order, in place, without copies). A 1-hour 1 kHz
+run held 144 MiB of such copies at once.
 """
 
 from __future__ import annotations
