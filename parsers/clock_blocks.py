@@ -13,10 +13,10 @@ begins), the same interpolation, given each signal's median sample period (the c
 first pass over the timestamps; else the median of the first `HEAD_INTERVALS` intervals,
 which is the whole log's only for a log shorter than that: with jittered stamps another
 period moves the anti-alias grid and changes the values). One thing differs (docs/memory.md):
-a run longer than a block is filtered a block (plus `OVERLAP_S` either side) at a time: the
-zero-phase filter's transients from the block's cut ends decay over the overlap (about 130
-time constants of the slowest pole of the anti-alias filter) to below float resolution, so
-the values agree to about 1e-15 relative, often bit for bit.
+a run longer than a block is filtered a block (plus `OVERLAP_S` before, `TAIL_S` after) at
+a time: the zero-phase filter's transients from the block's cut ends decay over the overlap
+(about 130 time constants of the slowest pole of the anti-alias filter) to below float
+resolution, so the values agree to about 1e-15 relative, often bit for bit.
 
 What a stream cannot resample as `to_uniform_clock` would (samples out of order, too few
 finite ones, signals that do not overlap, stamps implausible for the sample count) raises
@@ -42,13 +42,21 @@ from trfc.parsers.resample import (
     fill_run,
 )
 from trfc.parsers.series import GAP_PERIODS
-from trfc.parsers.zero_phase import filtered_on_clock
+from trfc.parsers.zero_phase import around, filtered_on_clock
 
 FloatArray = NDArray[np.float64]
 
 OVERLAP_S = 4.0
 """Raw samples kept beyond each side of a block [s]: about 130 time constants of the
 slowest pole of the anti-alias filter (Butterworth order 6 at 20 Hz: 31 ms)."""
+TAIL_S = 2 * OVERLAP_S
+"""Held samples beyond a block that its anti-alias filter runs over [s] (and the one after).
+A reader's piece (2^17 CSV rows: 131 s at 1 kHz) often holds minutes beyond the block, each
+filtered again for every block it outlasts: twice the filtering of the samples resampled.
+The backward pass starting `TAIL_S` beyond the block instead of at the last sample held
+gives the same numbers to a few ulps (its start-up transient and rounding decay over 260
+time constants of the slowest pole), on the benchmarks' 1-hour logs bit for bit; a tail of
+`OVERLAP_S` left 1e-14 differences in 0.2 % of the 50 Hz clock's samples."""
 BLOCK_S = 60.0
 """Clock time resampled at once [s]."""
 HEAD_INTERVALS = 1 << 18
@@ -73,6 +81,15 @@ class Clocked:
     """First and last timestamp [s] and sample count of each signal as logged."""
     rates: dict[str, float]
     """Median sample rate of each signal as logged [Hz] (`sanity.logged_rate_hz`)."""
+
+
+_Where = tuple[int, int, tuple[int, ...]]
+"""An array's memory: data address, size and strides (two live arrays alike hold the same
+samples)."""
+
+
+def _where(a: FloatArray) -> _Where:
+    return (a.ctypes.data, a.size, a.strides)
 
 
 class NotStreamable(Exception):  # noqa: N818 - a signal to the caller, not an error
@@ -100,13 +117,19 @@ class _Signal:
     run_start_s: float = math.nan
     """First sample of the run holding the first held sample."""
     gaps: list[Gap] = field(default_factory=list)
+    scanned_s: float = -math.inf
+    """The last held stamp whose interval from the one before has been looked at."""
+    break_starts: NDArray[np.float64] = field(default_factory=lambda: np.empty(0))
+    """Held stamps followed by a gap (found among the intervals up to `scanned_s`)."""
     ended: bool = False
     head_intervals: int = HEAD_INTERVALS
 
-    def add(self, t: FloatArray, v: FloatArray) -> None:
+    def add(self, t: FloatArray, v: FloatArray, *, ordered: bool = False) -> None:
+        """Hold (t, v); `ordered`: t is known finite and strictly increasing."""
         if self.shift_s != 0:
             t = t + self.shift_s
-        keep = np.isfinite(t) & np.isfinite(v)
+            ordered = False  # a sum can round two neighbours to one value
+        keep = np.isfinite(v) if ordered else np.isfinite(t) & np.isfinite(v)
         if not keep.all():
             if self.gating:  # identify interpolates them as they are
                 raise NotStreamable(f"{self.name}: a value is not finite")
@@ -114,7 +137,8 @@ class _Signal:
         if t.size == 0:
             return
         previous = self.last_s
-        if not bool(np.all(t[1:] > t[:-1])) or (self.count and not t[0] > previous):
+        increasing = ordered or bool(np.all(t[1:] > t[:-1]))
+        if not increasing or (self.count and not t[0] > previous):
             raise NotStreamable(f"{self.name}: samples out of order")
         if self.count == 0:
             self.first_s = self.run_start_s = float(t[0])
@@ -128,9 +152,17 @@ class _Signal:
         self.count += t.size
         self.last_s = float(t[-1])
 
-    def held(self) -> tuple[FloatArray, FloatArray]:
+    def held(self, joined: dict[tuple[_Where, ...], FloatArray]) -> tuple[FloatArray, FloatArray]:
+        """The held samples, one array each.
+
+        `joined` holds the timestamps already concatenated for the signals sharing them (a
+        CSV's columns, an MCAP channel's fields): concatenated once.
+        """
         if len(self.times) > 1:
-            self.times = [np.concatenate(self.times)]
+            key = tuple(_where(p) for p in self.times)
+            if key not in joined:
+                joined[key] = np.concatenate(self.times)
+            self.times = [joined[key]]
             self.values = [np.concatenate(self.values)]
         if not self.times:
             return np.empty(0), np.empty(0)
@@ -143,16 +175,29 @@ class _Signal:
 
     def drop_before(self, t_keep: float) -> None:
         """Forget the samples before `t_keep`, but one (the interpolation's left neighbour)."""
-        t, v = self.held()
+        t, v = self.held({})
         k = max(int(np.searchsorted(t, t_keep, side="left")) - 1, 0)
         if k == 0:
             return
         if not self.gating:  # the run of the new first sample starts after the last gap in it
-            steps = np.diff(t[: k + 1])
-            breaks = np.flatnonzero(steps > GAP_PERIODS * self.period)
+            breaks = self.breaks(t)
+            breaks = breaks[breaks < k]
             if breaks.size:
                 self.run_start_s = float(t[breaks[-1] + 1])
+            self.break_starts = self.break_starts[self.break_starts >= t[k]]
         self.times, self.values = [t[k:]], [v[k:]]
+
+    def breaks(self, t: FloatArray) -> NDArray[np.intp]:
+        """Indices k of the held stamps `t` with a gap from t[k] to t[k + 1].
+
+        Each interval is looked at once (a block's held samples reach a reader's piece
+        beyond it): the same comparisons of the same differences as over all of `t`.
+        """
+        new = int(np.searchsorted(t, self.scanned_s, side="left"))  # the first one not seen
+        found = np.flatnonzero(np.diff(t[new:]) > GAP_PERIODS * self.period) + new
+        self.break_starts = np.r_[self.break_starts, t[found]]
+        self.scanned_s = float(t[-1])
+        return np.searchsorted(t, self.break_starts, side="left")
 
 
 class ClockStream:
@@ -198,17 +243,24 @@ class ClockStream:
         self.arrays = {n: np.full(capacity, np.nan) for n in self.signals} if capacity else {}
         self.done = 0
         """Clock samples resampled so far."""
+        self.ordered: dict[_Where, tuple[FloatArray, bool]] = {}
+        """Whether the stamps added since the last flush are finite and increasing."""
         self.start_s = math.nan
 
     def add(self, name: str, t: FloatArray, v: FloatArray) -> None:
         """Append samples of `name` (times [s] increasing, after those added before)."""
-        self.signals[name].add(t, v)
+        where = _where(t)
+        if where not in self.ordered:  # checked once for the signals sharing the stamps
+            ordered = bool(np.isfinite(t).all()) and bool(np.all(t[1:] > t[:-1]))
+            self.ordered[where] = (t, ordered)  # t held: its memory is not reused
+        self.signals[name].add(t, v, ordered=self.ordered[where][1])
 
     def flush(self, until_s: float = math.inf, *, final: bool = False) -> None:
         """Resample every whole block the samples allow (`final`: all that is left).
 
         Every sample before `until_s` [s] (before the shifts) has been added.
         """
+        self.ordered.clear()
         if final:
             for s in self.signals.values():
                 s.ended = True
@@ -257,15 +309,16 @@ class ClockStream:
 
     def _resample(self, lo: int, hi: int) -> None:
         clock = self.start_s + np.arange(lo, hi) / self.rate_hz
+        joined: dict[tuple[_Where, ...], FloatArray] = {}
         for s in self.signals.values():
-            t, v = s.held()
+            t, v = s.held(joined)
             whole = self.arrays.get(s.name)
             if whole is not None and hi > whole.size:
                 raise NotStreamable("a clock longer than the first pass allows")
             out = np.full(clock.size, np.nan) if whole is None else whole[lo:hi]
             if s.gating:
                 if t.size:
-                    out[:] = np.interp(clock, t, v, left=np.nan, right=np.nan)
+                    out[:] = around(clock, t, v, left=np.nan, right=np.nan)
             else:
                 self._runs(s, t, v, clock, out)
             if whole is None:
@@ -276,8 +329,7 @@ class ClockStream:
     def _runs(
         self, s: _Signal, t: FloatArray, v: FloatArray, clock: FloatArray, out: FloatArray
     ) -> None:
-        steps = np.diff(t)
-        breaks = np.flatnonzero(steps > GAP_PERIODS * s.period)
+        breaks = s.breaks(t)
         seen = s.gaps[-1].start_s if s.gaps else -math.inf
         s.gaps.extend(Gap(s.name, float(t[k]), float(t[k + 1])) for k in breaks if t[k] > seen)
         starts, stops = np.r_[0, breaks + 1], np.r_[breaks + 1, t.size]
@@ -309,6 +361,8 @@ class ClockStream:
         if source_rate > DECIMATION_MARGIN * self.rate_hz and t.size > 1:
             cutoff = ANTI_ALIAS_FRACTION * self.rate_hz / 2
             sos = anti_alias_sos(self.rate_hz, source_rate)
+            cut = int(np.searchsorted(t, float(clock[-1]) + TAIL_S, side="right")) + 1
+            t, v = t[:cut], v[:cut]
             m = math.floor((t[-1] - t[0]) * source_rate) + 1
             padlen = min(round(10 * source_rate / cutoff), m - 2)
             if padlen > 0:
@@ -322,7 +376,7 @@ class ClockStream:
                     anchor_s=anchor,
                 )
                 return
-        out[lo:hi] = np.interp(clock[lo:hi], t, v)
+        out[lo:hi] = around(clock[lo:hi], t, v)
 
     def result(self) -> tuple[UniformSignals, dict[str, FloatArray | None]]:
         """The clock after `flush(final=True)`: the resampled signals, and the gating ones.

@@ -2,7 +2,8 @@
 
 import numpy as np
 import pytest
-from trfc.parsers.clock_blocks import HEAD_INTERVALS, ClockStream, NotStreamable
+from trfc.parsers import clock_blocks
+from trfc.parsers.clock_blocks import HEAD_INTERVALS, TAIL_S, ClockStream, NotStreamable
 from trfc.parsers.resample import to_uniform_clock
 from trfc.parsers.series import TimeSeries
 
@@ -53,7 +54,10 @@ def test_a_log_shorter_than_the_head_is_resampled_bit_for_bit():
         np.testing.assert_array_equal(clock.values[name], whole.values[name])
 
 
-@pytest.mark.parametrize(("rate", "piece_s", "block_s"), [(50.0, 7.0, 20.0), (250.0, 13.0, 60.0)])
+@pytest.mark.parametrize(
+    ("rate", "piece_s", "block_s"),
+    [(50.0, 7.0, 20.0), (250.0, 13.0, 60.0), (50.0, 90.0, 20.0)],  # the last: pieces > blocks
+)
 def test_the_stream_makes_the_one_pass_clock(rate, piece_s, block_s):
     # stamps without jitter, so that the median of the first 5000 intervals is the whole
     # log's: the blocks are resampled as they come, with the one pass's periods
@@ -74,11 +78,52 @@ def test_the_stream_makes_the_one_pass_clock(rate, piece_s, block_s):
     np.testing.assert_array_equal(gating["g"], expected)  # plain interpolation: bit for bit
 
 
+def test_a_block_is_filtered_with_only_the_tail_beyond_it(monkeypatch):
+    # pieces of 90 s hold minutes beyond a 20 s block: its filter runs over TAIL_S of them
+    u, y, gate = _signals(seed=3, jitter_s=0.0)
+    beyond: list[float] = []
+    filtered = clock_blocks.filtered_on_clock
+
+    def recording(clock, t, v, **kwargs):
+        beyond.append(float(t[-1] - clock[-1]))
+        return filtered(clock, t, v, **kwargs)
+
+    monkeypatch.setattr(clock_blocks, "filtered_on_clock", recording)
+    _streamed((u, y), gate, 50.0, piece_s=90.0, block_s=20.0, head=5000)
+    assert len(beyond) > 10
+    assert max(beyond) <= TAIL_S + 2 / 1024  # the sample after the tail's end, and round-off
+    assert max(beyond) > TAIL_S - 2 / 1024  # the tail is there: the numbers stay the same
+
+
 def test_samples_out_of_order_are_left_to_the_one_pass_read():
     stream = ClockStream(["u"], 50.0)
     stream.add("u", np.array([0.0, 0.1]), np.zeros(2))
     with pytest.raises(NotStreamable, match="out of order"):
         stream.add("u", np.array([0.05]), np.zeros(1))
+
+
+def test_shared_stamps_are_checked_for_every_signal():
+    # the stamps of a CSV's columns are one array, checked once: refused for each signal
+    t = np.array([0.0, 0.2, 0.1])
+    stream = ClockStream(["u", "y"], 50.0)
+    for name in ("u", "y"):
+        with pytest.raises(NotStreamable, match="out of order"):
+            stream.add(name, t, np.zeros(3))
+    # and a non-finite stamp is dropped for each signal, as without sharing
+    t = np.array([0.0, np.nan, 0.3])
+    stream = ClockStream(["u", "y"], 50.0)
+    for name in ("u", "y"):
+        stream.add(name, t, np.zeros(3))
+        assert stream.signals[name].count == 2
+
+
+def test_the_shared_stamps_check_is_not_fooled_by_a_shift():
+    # the current's stamps shifted by the latency can round two neighbours to one value
+    t = np.array([1e16 + 2.0, 1e16 + 4.0])  # neighbours; plus 1 both round to 1e16 + 4
+    stream = ClockStream(["u", "y"], 50.0, shifts={"u": 1.0})
+    stream.add("y", t, np.zeros(2))
+    with pytest.raises(NotStreamable, match="out of order"):
+        stream.add("u", t, np.zeros(2))
 
 
 def test_signals_that_do_not_overlap_are_left_to_the_one_pass_read():
