@@ -13,11 +13,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
-from trfc.identification.lsq import gram_lstsq, gram_scale
+from trfc.identification.lsq import MAX_CONDITION
 from trfc.identification.modes import (
     Flag,
     FlagArray,
@@ -132,14 +133,17 @@ class SpectralSetup:
         positions whose spectra are kept.
         """
         length = self.length
-        spoiled = Windows(start_index.astype(np.float64), start_index, length).spoiled(u, y)
-        # the samples these windows span, gaps set to 0 (not a copy of the whole record)
+        # the samples these windows span (not the whole record: the chunks of a long log
+        # would each count the missing samples from its start)
         first = int(start_index[0])
         last = int(start_index[-1]) + length
+        local = start_index - first
+        within = Windows(local.astype(np.float64), local, length)
+        spoiled = within.spoiled(u[first:last], y[first:last])
         sxx, syy, sxy = _cross_spectra(
             np.nan_to_num(u[first:last]),
             np.nan_to_num(y[first:last]),
-            start_index - first,
+            local,
             n_segments=(length - self.nperseg) // self.step + 1,
             nperseg=self.nperseg,
             step=self.step,
@@ -293,6 +297,10 @@ def _cross_spectra(
     """
     starts = window_start[:, None] + step * np.arange(n_segments)[None, :]
     unique, which = np.unique(starts, return_inverse=True)
+    which = which.reshape(starts.shape)
+    bins = np.flatnonzero(band)
+    lo, hi = int(bins[0]), int(bins[-1]) + 1  # the band's bins are one run
+    spectra = np.empty((unique.size, nfft // 2 + 1), dtype=np.complex128)
 
     def transformed(x: FloatArray) -> ComplexArray:
         segments = sliding_window_view(x, nperseg)[unique]
@@ -301,14 +309,28 @@ def _cross_spectra(
         total = segments[:, 0].copy()
         for k in range(1, nperseg):
             total += segments[:, k]
-        segments = (segments - (total / nperseg)[:, None]) * taper
-        spectra = np.fft.rfft(segments, n=nfft, axis=1)[:, band]
-        return np.asarray(spectra[which.reshape(starts.shape)], dtype=np.complex128)
+        total /= nperseg
+        segments -= total[:, None]
+        segments *= taper
+        np.fft.rfft(segments, n=nfft, axis=1, out=spectra)
+        return spectra[:, lo:hi].copy()
 
-    xu, xy = transformed(u), transformed(y)  # (windows, segments, band bins)
-    sxx = np.mean(np.abs(xu) ** 2, axis=1)
-    syy = np.mean(np.abs(xy) ** 2, axis=1)
-    sxy = np.mean(np.conj(xu) * xy, axis=1)
+    # each unique segment's products once, then summed over each window's segments in
+    # order, then divided by their number: what numpy's mean over the segments axis does
+    xu = transformed(u)
+    xy = transformed(y)
+    puu = np.abs(xu) ** 2
+    pyy = np.abs(xy) ** 2
+    puy = np.conj(xu) * xy
+
+    def window_mean(x: NDArray[Any]) -> NDArray[Any]:
+        out: NDArray[Any] = x[which[:, 0]]
+        for k in range(1, n_segments):
+            out += x[which[:, k]]
+        out /= n_segments
+        return out
+
+    sxx, syy, sxy = window_mean(puu), window_mean(pyy), window_mean(puy)
     return sxx, syy, sxy
 
 
@@ -411,7 +433,7 @@ def _fit(
     # the bins with that pass's squared weights.
     powers = omega[:, None] ** np.arange(5)[None, :]  # (bins, ω⁰ .. ω⁴)
     rows = 2 * f.size
-    for iteration in range(SK_ITERATIONS + 1):
+    for _ in range(SK_ITERATIONS + 1):
         # 1 / (var(H) |A(jω)|²), A(s) = s² + a1 s + a0 of the previous pass
         with np.errstate(invalid="ignore", over="ignore"):
             magnitude2 = (a0[:, None] - omega**2) ** 2 + (a1[:, None] * omega) ** 2
@@ -419,41 +441,87 @@ def _fit(
         by_power = weight2 * power
         w_h, w_1 = by_power @ powers, weight2 @ powers
         w_r, w_i = (weight2 * hr) @ powers, (weight2 * hi) @ powers
-        gram = np.zeros((h.shape[0], 5, 5))
-        entries = {
+        # ΦᵀΦ of [a1, a0, b1, b0] (symmetric; the two pairs not listed are 0) and Φᵀy
+        gram = {
             (0, 0): w_h[:, 2],
             (0, 2): -w_r[:, 2],
             (0, 3): w_i[:, 1],
             (1, 1): w_h[:, 0],
             (1, 2): -w_i[:, 1],
             (1, 3): -w_r[:, 0],
-            (1, 4): w_h[:, 2],
             (2, 2): w_1[:, 2],
-            (2, 4): -w_i[:, 3],
             (3, 3): w_1[:, 0],
-            (3, 4): -w_r[:, 2],
-            (4, 4): w_h[:, 4],
         }
-        for (i, j), value in entries.items():
-            gram[:, i, j] = gram[:, j, i] = value
-        last = iteration == SK_ITERATIONS
-
-        def ssr_of(theta: FloatArray, weight2: FloatArray = weight2) -> FloatArray:
-            # the target s² H less the fitted columns, real and imaginary parts
-            t0, t1, t2, t3 = (theta[:, k, None] for k in range(4))
-            real = -(omega**2) * hr - (t0 * omega * hi - t1 * hr + t3)
-            imag = -(omega**2) * hi - (-t0 * omega * hr - t1 * hi + t2 * omega)
-            return np.asarray(np.sum(weight2 * (real**2 + imag**2), axis=1), dtype=np.float64)
-
-        fit = gram_lstsq(
-            gram[:, :4, :4],
-            gram[:, :4, 4],
-            gram[:, 4, 4],
-            rows=rows,
-            scale=gram_scale(gram[:, :4, :4], rows),
-            ssr_of=ssr_of if last else None,
-        )
-        a1, a0 = fit.theta[:, 0], fit.theta[:, 1]  # only the denominator is carried on
+        rhs = np.column_stack([np.zeros(h.shape[0]), w_h[:, 2], -w_i[:, 3], -w_r[:, 2]])
+        theta, inverse, scale = _solve_normal(gram, rhs, rows)
+        a1, a0 = theta[:, 0], theta[:, 1]  # only the denominator is carried on
+    # the last pass's residuals, from the bins (θ·Φᵀy would lose digits to cancellation)
+    t0, t1, t2, t3 = (theta[:, k, None] for k in range(4))
+    real = -(omega**2) * hr - (t0 * omega * hi - t1 * hr + t3)
+    imag = -(omega**2) * hi - (-t0 * omega * hr - t1 * hi + t2 * omega)
+    ssr = np.sum(weight2 * (real**2 + imag**2), axis=1)
+    sigma2 = ssr / max(rows - 4, 1)
+    outer = np.outer(scale[:2], scale[:2])
     # Zero-padded and Hann-tapered bins are correlated: widen by the bins per independent one.
-    cov_a = fit.covariance[:, :2, :2] * oversampling * HANN_BIN_CORRELATION
-    return fit.theta, cov_a
+    cov_a = inverse[:, :2, :2] * (sigma2 * 1.0)[:, None, None] / outer
+    cov_a = cov_a * oversampling * HANN_BIN_CORRELATION
+    return theta, cov_a
+
+
+def _solve_normal(
+    gram: dict[tuple[int, int], FloatArray], rhs: FloatArray, rows: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """θ of the 4x4 normal equations per window, with the scaled inverse and the scales.
+
+    What `lsq.gram_lstsq` with `lsq.gram_scale`'s scales gives, bit for bit (the same
+    operations on every element: `invert_gram`'s Gauss-Jordan elimination and conditioning
+    test, the same batched product for θ), in the (row, column, window) layout the
+    elimination works in, without the covariance of every parameter and the sums over
+    tiny axes that cost most of that general path here. `gram` holds the upper triangle's
+    entries that are not 0, each (windows,).
+
+    Returns:
+        θ (windows, 4), the inverse of the scaled Gram matrix (windows, 4, 4), NaN where
+        it is singular or conditioned worse than `lsq.MAX_CONDITION`, and the scales (4,).
+    """
+    n, p = rhs.shape
+    # the scales: RMS of each column over all windows and rows, from the diagonal sums
+    diagonal = np.einsum("wi->i", np.column_stack([gram[i, i] for i in range(p)]))
+    scale = np.sqrt(diagonal / max(n * rows, 1))
+    scale[scale == 0] = 1.0
+    outer = np.outer(scale, scale)
+    work = np.zeros((p, p, n))
+    for (i, j), value in gram.items():
+        work[i, j] = work[j, i] = value / outer[i, j]
+    finite = np.isfinite(work).all(axis=(0, 1))
+    work[:, :, ~finite] = np.eye(p)[:, :, None]
+    safe = work.copy()
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        for k in range(p):
+            pivot = work[k, k].copy()
+            work[k, k] = 1.0
+            work[k] /= pivot
+            factor = work[:, k].copy()
+            factor[k] = 0.0
+            row = work[k].copy()
+            work[:, k] = 0.0
+            work[k] = row
+            work -= factor[:, None, :] * row[None, :, :]
+        ok = finite & (_norm_1(safe) * _norm_1(work) < MAX_CONDITION)
+    work[:, :, ~ok] = np.nan
+    inverse = np.ascontiguousarray(work.transpose(2, 0, 1))
+    theta = (inverse @ (rhs / scale)[:, :, None])[:, :, 0] / scale
+    return theta, inverse, scale
+
+
+def _norm_1(matrices: FloatArray) -> FloatArray:
+    """‖M‖₁ (largest column sum of |M|) of matrices laid out (row, column, matrix).
+
+    The column sums add the rows in order, as numpy's sum over the rows of (matrix, row,
+    column) matrices does; NaN where a matrix holds one.
+    """
+    magnitude = np.abs(matrices)
+    sums = magnitude[0].copy()
+    for i in range(1, magnitude.shape[0]):
+        sums += magnitude[i]
+    return np.asarray(np.max(sums, axis=0), dtype=np.float64)
