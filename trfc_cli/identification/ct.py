@@ -35,7 +35,14 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from trfc.identification.ct_blocks import ColumnStream, MomentStream, column_scale, frames
+from trfc.identification.ct_blocks import (
+    MARK_ROWS,
+    ColumnStream,
+    MomentStream,
+    StreamState,
+    column_scale,
+    frames,
+)
 from trfc.identification.lsq import (
     WindowMoments,
     residual_inflation,
@@ -279,7 +286,8 @@ def _fit_record(
     def stream() -> ColumnStream:
         return ColumnStream(signals, bank, settle)
 
-    columns = stream()
+    # the moments' pass keeps its states, from which the inflation sample's frames start
+    columns = ColumnStream(signals, bank, settle, marks=MARK_ROWS)
     n_columns = columns.n_columns
     regressors = _model_columns(n_columns, zero_dc=settings.ct_zero_dc)
     trend = settings.ct_trend
@@ -302,15 +310,48 @@ def _fit_record(
         fits = moments.moments(kept, part_start, part_stop, int(following))
         solved.put(lo, _solve(fits, regressors, trend=trend))
 
+    # the inflation samples of the plain and the trend fits (mostly the same windows),
+    # framed in one pass
+    fitted = {False: solved.theta} | ({} if solved.trend is None else {True: solved.trend.theta})
+    picks = {
+        k: _inflation_pick(solved.spoiled, theta, INFLATION_SAMPLE) for k, theta in fitted.items()
+    }
+    framed = _sample_frames(stream, start, stop, picks, columns.states)
+
     def inflation(theta: FloatArray, *, with_trend: bool) -> float:
-        pick = _inflation_pick(solved.spoiled, theta, INFLATION_SAMPLE)
+        pick = picks[with_trend]
         if pick is None:
             return 1.0
-        length = int(np.min(stop[pick] - start[pick]))
-        framed = frames(stream(), start[pick], length)
-        return _inflation_of(framed, theta[pick], used=regressors, trend=with_trend)
+        return _inflation_of(framed[with_trend], theta[pick], used=regressors, trend=with_trend)
 
     return _combine(solved, regressors, n_columns, inflation)
+
+
+def _sample_frames(
+    stream: Callable[[], ColumnStream],
+    start: NDArray[np.int64],
+    stop: NDArray[np.int64],
+    picks: dict[bool, NDArray[np.int64] | None],
+    states: list[StreamState],
+) -> dict[bool, FloatArray]:
+    """The columns of the spans each of `picks` chose, as long as its shortest span.
+
+    One pass of a `stream()` over the spans of all picks where they are equally long
+    (windows are), from the latest of `states` before each: the same numbers as each
+    pick framed alone from the record's start.
+    """
+    chosen = {k: pick for k, pick in picks.items() if pick is not None}
+    if not chosen:
+        return {}
+    every = np.unique(np.concatenate(list(chosen.values())))
+    lengths = stop[every] - start[every]
+    if np.any(lengths != lengths[0]):  # spans of different lengths: one pass per pick
+        return {
+            k: frames(stream(), start[pick], int(np.min(stop[pick] - start[pick])), states=states)
+            for k, pick in chosen.items()
+        }
+    framed = frames(stream(), start[every], int(lengths[0]), states=states)
+    return {k: framed[np.searchsorted(every, pick)] for k, pick in chosen.items()}
 
 
 @dataclass(frozen=True)

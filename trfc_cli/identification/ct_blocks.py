@@ -14,6 +14,7 @@ as numpy's reduction over the rows of a (samples, columns) array sums them.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,6 +29,20 @@ STRETCH_ROWS = 1 << 16
 """Samples made at once where nothing else sets the stretch (the scales' pass, skipping)."""
 FRAME_ROWS = 4096
 """Samples `frames` makes at once at least (its working memory: 200 KiB of 6 columns)."""
+MARK_ROWS = 8192
+"""Samples between the states a stream keeps to resume from (`ColumnStream(marks=...)`)."""
+
+
+@dataclass(frozen=True)
+class StreamState:
+    """Where a `ColumnStream` stands: the filters' states and offsets at `position`."""
+
+    position: int
+    """The first sample not made yet."""
+    next_run: tuple[int, ...]
+    """The first run not finished, per signal."""
+    carried: tuple[tuple[float, tuple[FloatArray, ...]] | None, ...]
+    """Per signal, the run's offset and the filters' states, if a run goes on."""
 
 
 class ColumnStream:
@@ -39,8 +54,15 @@ class ColumnStream:
     first `settle` samples NaN, as `ct.filtered` does.
     """
 
-    def __init__(self, signals: Sequence[FloatArray], bank: Bank, settle: int) -> None:
-        """Columns of `signals` through the prefilter `bank`, `settle` samples NaN per run."""
+    def __init__(
+        self, signals: Sequence[FloatArray], bank: Bank, settle: int, *, marks: int | None = None
+    ) -> None:
+        """Columns of `signals` through the prefilter `bank`, `settle` samples NaN per run.
+
+        With `marks`, the stream keeps its state at every multiple of `marks` samples it
+        passes (`states`), so that another stream of the same signals can resume there
+        (`resume`) instead of filtering the record from its start.
+        """
         self._signals = signals
         self._means = [float(np.nanmean(x)) for x in signals]
         self._runs = [runs(np.isfinite(x)) for x in signals]
@@ -54,9 +76,49 @@ class ColumnStream:
         """Samples of the record."""
         self.n_columns = 6 + 2 * (len(signals) - 2)
         """Columns per sample."""
+        self._marks = marks
+        self.states: list[StreamState] = []
+        """The states kept at multiples of `marks` samples, in order."""
+
+    def state(self) -> StreamState:
+        """Where the stream stands now."""
+        carried = tuple(
+            None if c is None else (c[0], tuple(np.copy(x) for x in c[1])) for c in self._state
+        )
+        return StreamState(self.position, tuple(self._next), carried)
+
+    def resume(self, state: StreamState) -> None:
+        """Continue from `state`, taken by a stream of the same signals, bank and settle.
+
+        The columns made from there on are those of a stream that came all the way, bit
+        for bit (the filters continue from the same states, `dsp.lfilter_carried`).
+        """
+        self.position = state.position
+        self._next = list(state.next_run)
+        self._state = [
+            None if c is None else (c[0], [np.copy(x) for x in c[1]]) for c in state.carried
+        ]
 
     def advance(self, stop: int) -> FloatArray:
         """The columns of the samples [position, stop), shape (samples, columns)."""
+        stop = max(min(stop, self.n_samples), self.position)
+        if self._marks is None:
+            return self._advance(stop)
+        parts = []
+        while True:
+            if self.position % self._marks == 0 and (
+                not self.states or self.states[-1].position < self.position
+            ):
+                self.states.append(self.state())
+            if self.position >= stop:
+                break
+            parts.append(self._advance(min(stop, (self.position // self._marks + 1) * self._marks)))
+        if not parts:
+            return self._advance(stop)  # no samples
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+    def _advance(self, stop: int) -> FloatArray:
+        """`advance` in one piece."""
         lo = self.position
         stop = max(min(stop, self.n_samples), lo)
         fu, fy, *rest = (self._filtered(i, lo, stop) for i in range(len(self._signals)))
@@ -180,8 +242,17 @@ class MomentStream:
         return WindowMoments(sums=sums, scale=scale, spoiled=spoiled, rows=rows)
 
 
-def frames(stream: ColumnStream, start: NDArray[np.int64], length: int) -> FloatArray:
+def frames(
+    stream: ColumnStream,
+    start: NDArray[np.int64],
+    length: int,
+    *,
+    states: Sequence[StreamState] = (),
+) -> FloatArray:
     """The columns of the spans [start, start + length) (`start` ascending).
+
+    `states`: states another stream of the same signals kept (`ColumnStream(marks=...)`):
+    a span far ahead is reached from the latest of them before it.
 
     Shape (spans, length, columns); consumes `stream` up to the last span's end. The
     columns are made `FRAME_ROWS` at a time at least (never past the last span), not span
@@ -197,6 +268,9 @@ def frames(stream: ColumnStream, start: NDArray[np.int64], length: int) -> Float
     for row, first in enumerate(start.tolist()):
         if stream.position < first + length:
             if first >= stream.position:  # nothing kept is needed: skip to the span
+                known = [m for m in states if stream.position < m.position <= first]
+                if known:
+                    stream.resume(known[-1])
                 while stream.position < first:
                     stream.advance(min(first, stream.position + STRETCH_ROWS))
                 kept, kept_lo = np.empty((0, stream.n_columns)), first
