@@ -198,3 +198,27 @@ def test_spoiled_windows_in_stretches_are_the_framed_ones(monkeypatch, rows):
     assert framed.sum() > 10  # the gap and the missing sample spoil windows
     monkeypatch.setattr(windows_module, "SPOILED_ROWS", rows)
     np.testing.assert_array_equal(windows.spoiled(u, y), framed)
+
+
+@pytest.mark.parametrize("marks", [1, 97, 8192])
+def test_frames_resumed_from_kept_states_are_the_whole_record_columns(marks):
+    """A stream keeping its states every `marks` samples, then frames started from them."""
+    u, y, torque, windows = _record(WHEEL, 40.0, seed=6)
+    whole = ct.regression_columns(u, y, WHEEL, torque=torque)
+    bank = ct.prefilter_bank(WHEEL.rate_hz, WHEEL.ct_prefilter_hz)
+    settle = math.ceil(
+        ct.SETTLING_TIME_CONSTANTS * WHEEL.rate_hz / (2 * math.pi * WHEEL.ct_prefilter_hz)
+    )
+    marked = ColumnStream([u, y, torque], bank, settle, marks=marks)
+    parts = [marked.advance(stop) for stop in (1, 2, 500, 501, 930, 3001, u.size)]
+    np.testing.assert_array_equal(np.concatenate(parts), whole)  # keeping states changes nothing
+    assert [m.position for m in marked.states] == list(range(0, u.size + 1, marks))
+    dense = windows.start_index[windows.covered]
+    # inside a gap and its settling, just after it, sparse, repeated, the record's end
+    gap = u.size // 7
+    start = np.sort(np.r_[dense[::53], dense[[40, 40]], gap - 3, gap + 95, dense[-1]])
+    framed = ct_blocks.frames(
+        ColumnStream([u, y, torque], bank, settle), start, windows.length, states=marked.states
+    )
+    for row, first in enumerate(start):
+        np.testing.assert_array_equal(framed[row], whole[first : first + windows.length])
