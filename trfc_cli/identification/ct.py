@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from trfc.identification import ct_solve
 from trfc.identification.ct_blocks import (
     MARK_ROWS,
     ColumnStream,
@@ -406,13 +407,13 @@ def _solve(moments: WindowMoments, regressors: list[int], *, trend: bool) -> _So
     own = [0, 1, 4, *second]
 
     def solved(extra: list[int]) -> _Solved:
-        full = solve_moments(moments, [*regressors, *extra], TARGET)
-        alone = solve_moments(moments, [*own, *extra], TARGET)
-        return _Solved(  # copies: views would keep every window's full covariance alive
+        # lsq.solve_moments's numbers, only those kept (ct_solve)
+        full = ct_solve.fit(moments, [*regressors, *extra], TARGET)
+        return _Solved(
             theta=full.theta[:, :p].copy(),
-            cov_a=full.covariance[:, :2, :2].copy(),
+            cov_a=full.cov_a,
             residual=full.residual_variance,
-            residual_own=alone.residual_variance,
+            residual_own=ct_solve.residual_variance(moments, [*own, *extra], TARGET),
             spoiled=moments.spoiled,
             rows=moments.rows,
         )

@@ -13,8 +13,9 @@ as numpy's reduction over the rows of a (samples, columns) array sums them.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -206,38 +207,50 @@ class MomentStream:
         `next_first` is where the next stretch starts (at most this one's end).
         """
         offset = self.first
-        z = np.array(columns, dtype=np.float64)
-        bad = ~np.isfinite(z).all(axis=1)
+        # column by column (the same numbers in either layout; the products run faster)
+        z = np.array(columns, dtype=np.float64, order="F")
+        bad = np.asarray(~np.isfinite(z).all(axis=1), dtype=bool)
         z[bad] = 0.0
         z /= self._scale
         k = z.shape[1]
         lo, hi, keep = start - offset, stop - offset, next_first - offset
         carry = self._carry.copy()
         slot = iter(range(carry.size))
+        prefix = np.empty(z.shape[0] + 1)  # the whole record's prefix sums from `offset`
 
-        def span_sums(x: FloatArray) -> FloatArray:
+        def span_sums(fill: Callable[[FloatArray], object]) -> FloatArray:
+            # the series written after the carried total, then summed in place: what
+            # np.cumsum(np.r_[total, series]) gives
             at = next(slot)
-            prefix = np.cumsum(np.r_[carry[at], x])  # the whole record's prefix from `offset`
+            prefix[0] = carry[at]
+            fill(prefix[1:])
+            np.cumsum(prefix, out=prefix)
             self._carry[at] = prefix[keep]
             return np.asarray(prefix[hi] - prefix[lo], dtype=np.float64)
+
+        def product(a: FloatArray, b: FloatArray) -> Callable[[FloatArray], object]:
+            return lambda out: np.multiply(a, b, out=out)
+
+        def copy(a: NDArray[Any]) -> Callable[[FloatArray], object]:
+            return lambda out: np.copyto(out, a)
 
         total = k + 1 if self._trend else k
         sums = np.empty((start.size, total, total))
         for i, j in self._pairs:
-            sums[:, i, j] = sums[:, j, i] = span_sums(z[:, i] * z[:, j])
+            sums[:, i, j] = sums[:, j, i] = span_sums(product(z[:, i], z[:, j]))
         rows = (stop - start).astype(np.int64)
         scale = self._scale
         if self._trend:
             index = np.arange(offset, offset + z.shape[0], dtype=np.float64)
             centre = (start + stop - 1) / 2.0
             sigma = np.sqrt(np.maximum(rows**2 - 1, 1) / 12.0)
-            plains = [span_sums(z[:, j]) for j in range(k)]
+            plains = [span_sums(copy(z[:, j])) for j in range(k)]
             for j in range(k):
-                weighted = span_sums(index * z[:, j]) - centre * plains[j]
+                weighted = span_sums(product(index, z[:, j])) - centre * plains[j]
                 sums[:, k, j] = sums[:, j, k] = weighted / sigma
             sums[:, k, k] = rows * (rows**2 - 1) / 12.0 / sigma**2
             scale = np.r_[scale, 1.0]
-        spoiled = span_sums(np.asarray(bad, dtype=np.float64)) > 0
+        spoiled = span_sums(copy(bad)) > 0
         self.first = next_first
         return WindowMoments(sums=sums, scale=scale, spoiled=spoiled, rows=rows)
 
