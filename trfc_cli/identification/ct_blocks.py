@@ -30,7 +30,7 @@ STRETCH_ROWS = 1 << 16
 """Samples made at once where nothing else sets the stretch (the scales' pass, skipping)."""
 FRAME_ROWS = 4096
 """Samples `frames` makes at once at least (its working memory: 200 KiB of 6 columns)."""
-MARK_ROWS = 8192
+MARK_ROWS = 2048
 """Samples between the states a stream keeps to resume from (`ColumnStream(marks=...)`)."""
 
 
@@ -268,28 +268,32 @@ def frames(
     a span far ahead is reached from the latest of them before it.
 
     Shape (spans, length, columns); consumes `stream` up to the last span's end. The
-    columns are made `FRAME_ROWS` at a time at least (never past the last span), not span
-    by span: sliding windows advance by a hop of a few samples, and making each hop's
-    columns alone costs a dozen small filter calls (start-up, issue 16: 2/3 of writing a
-    60 s log's spectra files). The rows are the same to the last bit for any stretches.
+    columns are made `FRAME_ROWS` at a time at least (never past the end of the last span
+    starting in them), not span by span: sliding windows advance by a hop of a few
+    samples, and making each hop's columns alone costs a dozen small filter calls
+    (start-up, issue 16: 2/3 of writing a 60 s log's spectra files). The rows are the
+    same to the last bit for any stretches.
     """
     out = np.empty((start.size, length, stream.n_columns))
     if start.size == 0:
         return out
-    last = int(start[-1]) + length
     kept, kept_lo = np.empty((0, stream.n_columns)), stream.position
     for row, first in enumerate(start.tolist()):
         if stream.position < first + length:
-            if first >= stream.position:  # nothing kept is needed: skip to the span
+            if first >= stream.position:  # nothing kept is needed: on to the span
                 known = [m for m in states if stream.position < m.position <= first]
                 if known:
                     stream.resume(known[-1])
-                while stream.position < first:
-                    stream.advance(min(first, stream.position + STRETCH_ROWS))
-                kept, kept_lo = np.empty((0, stream.n_columns)), first
+                while stream.position < first - STRETCH_ROWS:
+                    stream.advance(stream.position + STRETCH_ROWS)
+                # the few samples before the span made with it (one call)
+                kept, kept_lo = np.empty((0, stream.n_columns)), stream.position
             else:
                 kept, kept_lo = kept[first - kept_lo :], first
-            ahead = max(first + length, min(stream.position + FRAME_ROWS, last))
+            # no further than the last span starting within FRAME_ROWS: sparse spans (a
+            # sample of windows) are each made alone
+            within = int(start[np.searchsorted(start, stream.position + FRAME_ROWS) - 1])
+            ahead = max(first + length, min(stream.position + FRAME_ROWS, within + length))
             kept = np.concatenate([kept, stream.advance(ahead)])
         out[row] = kept[first - kept_lo : first - kept_lo + length]
     return out
