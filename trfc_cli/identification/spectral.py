@@ -420,6 +420,11 @@ def _fit(
     """
     omega = 2 * np.pi * f
     gamma2 = np.clip(np.nan_to_num(coh), 1e-3, 0.999)
+    # A window without a finite H or γ² in some bin (no input or no output there: a gap
+    # set to 0, a constant signal) has weights some 1e30 times the others': it is left
+    # out of the column scales, which are shared by the chunk's windows, or every other
+    # window's scaled problem would fail the conditioning test.
+    measured = np.asarray(np.isfinite(h).all(axis=1) & np.isfinite(coh).all(axis=1), dtype=bool)
     h = np.nan_to_num(h)
     hr, hi = np.ascontiguousarray(h.real), np.ascontiguousarray(h.imag)
     power = hr**2 + hi**2
@@ -453,7 +458,7 @@ def _fit(
             (3, 3): w_1[:, 0],
         }
         rhs = np.column_stack([np.zeros(h.shape[0]), w_h[:, 2], -w_i[:, 3], -w_r[:, 2]])
-        theta, inverse, scale = _solve_normal(gram, rhs, rows)
+        theta, inverse, scale = _solve_normal(gram, rhs, rows, measured)
         a1, a0 = theta[:, 0], theta[:, 1]  # only the denominator is carried on
     # the last pass's residuals, from the bins (θ·Φᵀy would lose digits to cancellation)
     t0, t1, t2, t3 = (theta[:, k, None] for k in range(4))
@@ -469,7 +474,10 @@ def _fit(
 
 
 def _solve_normal(
-    gram: dict[tuple[int, int], FloatArray], rhs: FloatArray, rows: int
+    gram: dict[tuple[int, int], FloatArray],
+    rhs: FloatArray,
+    rows: int,
+    measured: NDArray[np.bool_],
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """θ of the 4x4 normal equations per window, with the scaled inverse and the scales.
 
@@ -478,16 +486,20 @@ def _solve_normal(
     test, the same batched product for θ), in the (row, column, window) layout the
     elimination works in, without the covariance of every parameter and the sums over
     tiny axes that cost most of that general path here. `gram` holds the upper triangle's
-    entries that are not 0, each (windows,).
+    entries that are not 0, each (windows,); the scales are those of the `measured`
+    windows (all: `gram_scale`'s).
 
     Returns:
         θ (windows, 4), the inverse of the scaled Gram matrix (windows, 4, 4), NaN where
         it is singular or conditioned worse than `lsq.MAX_CONDITION`, and the scales (4,).
     """
     n, p = rhs.shape
-    # the scales: RMS of each column over all windows and rows, from the diagonal sums
-    diagonal = np.einsum("wi->i", np.column_stack([gram[i, i] for i in range(p)]))
-    scale = np.sqrt(diagonal / max(n * rows, 1))
+    # the scales: RMS of each column over the `measured` windows and their rows, from the
+    # diagonal sums
+    diagonal = np.column_stack([gram[i, i] for i in range(p)])
+    if not measured.all():
+        diagonal = diagonal[measured]
+    scale = np.sqrt(np.einsum("wi->i", diagonal) / max(diagonal.shape[0] * rows, 1))
     scale[scale == 0] = 1.0
     outer = np.outer(scale, scale)
     work = np.zeros((p, p, n))
