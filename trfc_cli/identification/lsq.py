@@ -309,22 +309,39 @@ def invert_gram(gram: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
     safe = np.where(finite[:, None, None], gram, np.eye(p))
     work = np.ascontiguousarray(safe.transpose(1, 2, 0))  # (p, p, windows): steps over windows
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        for k in range(p):
-            pivot = work[k, k].copy()
-            work[k, k] = 1.0
-            work[k] /= pivot
-            factor = work[:, k].copy()
-            factor[k] = 0.0
-            row = work[k].copy()
-            work[:, k] = 0.0
-            work[k] = row
-            work -= factor[:, None, :] * row[None, :, :]
+        gauss_jordan(work)
         inverse = np.ascontiguousarray(work.transpose(2, 0, 1))
         norm = np.abs(safe).sum(axis=1).max(axis=1)
         norm_inv = np.abs(inverse).sum(axis=1).max(axis=1)
         ok = finite & np.isfinite(norm_inv) & (norm * norm_inv < MAX_CONDITION)
     inverse[~ok] = np.nan
     return np.asarray(ok, dtype=bool), inverse
+
+
+def gauss_jordan(work: FloatArray, scratch: FloatArray | None = None) -> None:
+    """Invert in place each matrix of `work`, shape (p, p, windows), by Gauss-Jordan steps.
+
+    No pivoting: meant for Gram matrices (symmetric, positive definite when they are any
+    good); a singular one gives inf or NaN, which the callers' conditioning tests refuse.
+    Each step works on all windows at once (the last axis, contiguous). `scratch`, of
+    `work`'s shape, takes each step's rank-one update instead of a new temporary (the same
+    numbers). Callers set numpy's error state (a zero pivot divides by zero).
+    """
+    p = work.shape[0]
+    for k in range(p):
+        pivot = work[k, k].copy()
+        work[k, k] = 1.0
+        work[k] /= pivot
+        factor = work[:, k].copy()
+        factor[k] = 0.0
+        row = work[k].copy()
+        work[:, k] = 0.0
+        work[k] = row
+        if scratch is None:
+            work -= factor[:, None, :] * row[None, :, :]
+        else:
+            np.multiply(factor[:, None, :], row[None, :, :], out=scratch)
+            work -= scratch
 
 
 GAUSS_JORDAN_BLOCK = 512
@@ -355,17 +372,7 @@ def invert_gram_stack(gram: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
                 np.abs(safe[:, :, lo : lo + m], out=rank_one).sum(axis=0).max(axis=0)
             )
             block[...] = safe[:, :, lo : lo + m]
-            for k in range(p):
-                pivot = block[k, k].copy()
-                block[k, k] = 1.0
-                block[k] /= pivot
-                factor = block[:, k].copy()
-                factor[k] = 0.0
-                row = block[k].copy()
-                block[:, k] = 0.0
-                block[k] = row
-                np.multiply(factor[:, None, :], row[None, :, :], out=rank_one)
-                block -= rank_one
+            gauss_jordan(block, rank_one)
             inverse[lo : lo + m] = block.transpose(2, 0, 1)
             norm_inv[lo : lo + m] = np.abs(block, out=rank_one).sum(axis=0).max(axis=0)
         ok = finite & np.isfinite(norm_inv) & (norm * norm_inv < MAX_CONDITION)

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
-from trfc.identification.lsq import MAX_CONDITION
+from trfc.identification.lsq import MAX_CONDITION, gauss_jordan
 from trfc.identification.modes import (
     Flag,
     FlagArray,
@@ -509,16 +509,7 @@ def _solve_normal(
     work[:, :, ~finite] = np.eye(p)[:, :, None]
     safe = work.copy()
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        for k in range(p):
-            pivot = work[k, k].copy()
-            work[k, k] = 1.0
-            work[k] /= pivot
-            factor = work[:, k].copy()
-            factor[k] = 0.0
-            row = work[k].copy()
-            work[:, k] = 0.0
-            work[k] = row
-            work -= factor[:, None, :] * row[None, :, :]
+        gauss_jordan(work)
         ok = finite & (_norm_1(safe) * _norm_1(work) < MAX_CONDITION)
     work[:, :, ~ok] = np.nan
     inverse = np.ascontiguousarray(work.transpose(2, 0, 1))
