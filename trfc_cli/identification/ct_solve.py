@@ -11,12 +11,11 @@ test_ct_solve.py`), the rest is left out.
 
 from __future__ import annotations
 
-import contextlib
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from trfc.identification.lsq import MAX_CONDITION, WindowMoments
+from trfc.identification.lsq import MAX_CONDITION, WindowMoments, inverses
 
 FloatArray = NDArray[np.float64]
 
@@ -78,13 +77,7 @@ def _inverse(gram: FloatArray) -> FloatArray:
         return np.empty((0, p, p))
     finite = np.asarray(np.isfinite(gram).reshape(n, -1).all(axis=1), dtype=bool)
     safe = np.where(finite[:, None, None], gram, np.eye(p))
-    try:
-        inverse = np.linalg.inv(safe)
-    except np.linalg.LinAlgError:  # an exactly singular window: invert one by one
-        inverse = np.full((n, p, p), np.nan)
-        for k in range(n):
-            with contextlib.suppress(np.linalg.LinAlgError):
-                inverse[k] = np.linalg.inv(safe[k])
+    inverse = inverses(safe)
     with np.errstate(invalid="ignore", over="ignore"):
         ok = finite & (_norm_1(safe) * _norm_1(inverse) < MAX_CONDITION)
     inverse[~ok] = np.nan

@@ -268,6 +268,23 @@ MAX_CONDITION = 1e12
 """Gram matrices conditioned worse than this are treated as singular."""
 
 
+def inverses(safe: FloatArray) -> FloatArray:
+    """`np.linalg.inv` of each finite matrix of (matrices, p, p); NaN for an exactly singular one.
+
+    One batched LAPACK call; only when a matrix is exactly singular (the batch raises) is
+    each inverted alone, so one bad window does not spoil the others.
+    """
+    try:
+        return np.asarray(np.linalg.inv(safe), dtype=np.float64)
+    except np.linalg.LinAlgError:  # an exactly singular window: invert one by one
+        n, p, _ = safe.shape
+        inverse = np.full((n, p, p), np.nan)
+        for k in range(n):
+            with contextlib.suppress(np.linalg.LinAlgError):
+                inverse[k] = np.linalg.inv(safe[k])
+        return inverse
+
+
 def _invert(gram: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
     """Inverses of the Gram matrices that are finite and conditioned below `MAX_CONDITION`.
 
@@ -280,13 +297,7 @@ def _invert(gram: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
         return np.zeros(0, dtype=bool), np.empty((0, p, p))
     finite = np.asarray(np.isfinite(gram).all(axis=(1, 2)), dtype=bool)
     safe = np.where(finite[:, None, None], gram, np.eye(p))
-    try:
-        inverse = np.linalg.inv(safe)
-    except np.linalg.LinAlgError:  # an exactly singular window: invert one by one
-        inverse = np.full((n, p, p), np.nan)
-        for k in range(n):
-            with contextlib.suppress(np.linalg.LinAlgError):
-                inverse[k] = np.linalg.inv(safe[k])
+    inverse = inverses(safe)
     norm = np.abs(safe).sum(axis=1).max(axis=1)
     norm_inv = np.abs(inverse).sum(axis=1).max(axis=1)
     with np.errstate(invalid="ignore", over="ignore"):
