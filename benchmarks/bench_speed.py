@@ -188,6 +188,20 @@ def _checked_chunks(f: BinaryIO) -> Iterator[tuple[ChunkIndex, bytes]]:
         yield index, data
 
 
+def _message_offsets(f: BinaryIO, index: ChunkIndex) -> list[tuple[int, np.ndarray]]:
+    """Per channel of a chunk, its messages' offsets in the decompressed chunk (message indexes)."""
+    first = min(index.message_index_offsets.values())
+    f.seek(first)
+    raw = f.read(index.message_index_length)
+    per_channel = []
+    for cid, at in index.message_index_offsets.items():
+        start = at - first  # record: opcode, length, channel_id u16, u32 bytes, pairs
+        pairs = int.from_bytes(raw[start + 11 : start + 15], "little") // 16
+        offsets = np.frombuffer(raw, "<u8", 2 * pairs, start + 15)[1::2].astype(np.int64)
+        per_channel.append((cid, offsets))
+    return per_channel
+
+
 def json_floor(path: Path) -> dict[int, np.ndarray]:
     """The least work a JSON reader can do: decompress, CRC, index offsets, one decode per batch."""
     field = msgspec.defstruct("Float64", [("data", float)])
@@ -195,13 +209,7 @@ def json_floor(path: Path) -> dict[int, np.ndarray]:
     out: dict[int, list[np.ndarray]] = {}
     with path.open("rb") as f:
         for index, data in _checked_chunks(f):
-            first = min(index.message_index_offsets.values())
-            f.seek(first)
-            raw = f.read(index.message_index_length)
-            for cid, at in index.message_index_offsets.items():
-                start = at - first  # record: opcode, length, channel_id u16, u32 bytes, pairs
-                pairs = int.from_bytes(raw[start + 11 : start + 15], "little") // 16
-                offsets = np.frombuffer(raw, "<u8", 2 * pairs, start + 15)[1::2].astype(np.int64)
+            for cid, offsets in _message_offsets(f, index):
                 buf = np.frombuffer(data, np.uint8)
                 lengths = mcap_records.gather(buf, offsets + 1, "<u8").astype(np.int64) - 22
                 starts = offsets + mcap_records.MESSAGE_DATA
@@ -234,15 +242,7 @@ def json_chunk_floor(path: Path) -> dict[int, np.ndarray]:
     out: dict[int, list[np.ndarray]] = {}
     with path.open("rb") as f:
         for index, data in _checked_chunks(f):
-            first = min(index.message_index_offsets.values())
-            f.seek(first)
-            raw = f.read(index.message_index_length)
-            per_channel = []
-            for cid, at in index.message_index_offsets.items():
-                start = at - first
-                pairs = int.from_bytes(raw[start + 11 : start + 15], "little") // 16
-                offsets = np.frombuffer(raw, "<u8", 2 * pairs, start + 15)[1::2].astype(np.int64)
-                per_channel.append((cid, offsets))
+            per_channel = _message_offsets(f, index)
             starts = np.sort(np.concatenate([o for _, o in per_channel]))
             work = np.empty(len(data) + 1, np.uint8)
             work[:-1] = np.frombuffer(data, np.uint8)

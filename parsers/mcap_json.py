@@ -23,7 +23,7 @@ import functools
 import math
 import operator
 import secrets
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -242,18 +242,10 @@ def _struct_columns(
 @functools.lru_cache(maxsize=256)
 def _chunk_layout(channels: tuple[tuple[FieldPath, ...], ...]) -> _ChunkLayout | None:
     """The chunk decoder for every channel's paths, or None when they cannot be one struct."""
-    tree: dict[str, Any] = {}
-    getters: dict[FieldPath, tuple[_Getter, FieldPath]] = {}
-    for path in dict.fromkeys(p for paths in channels for p in paths):
-        names = _names(path)
-        if names is None:
-            return None
-        rest = path[len(names) :]
-        if not _insert(tree, names, Any if rest else float):
-            return None
-        getters[path] = (operator.attrgetter(".".join(names)), rest)
-    if not getters:
+    parsed = _tree(p for paths in channels for p in paths)
+    if parsed is None or not parsed[1]:
         return None
+    tree, getters = parsed
     try:
         struct = _struct("Message", tree, optional=True)
     except (TypeError, ValueError):  # a name msgspec cannot take as a field
@@ -299,21 +291,35 @@ def _numbers(values: list[Any], rest: FieldPath) -> list[float] | None:
 @functools.lru_cache(maxsize=256)
 def _layout(paths: tuple[FieldPath, ...]) -> _Layout | None:
     """The decoder for `paths`, or None when they cannot be a struct (e.g. they conflict)."""
+    parsed = _tree(paths)
+    if parsed is None:
+        return None
+    tree, getters = parsed
+    try:
+        struct = _struct("Message", tree)
+    except (TypeError, ValueError):  # a name msgspec cannot take as a field
+        return None
+    return _Layout(msgspec.json.Decoder(struct).decode, [getters[p] for p in paths])
+
+
+def _tree(
+    paths: Iterable[FieldPath],
+) -> tuple[dict[str, Any], dict[FieldPath, tuple[_Getter, FieldPath]]] | None:
+    """The nested field names of `paths` (a struct's tree) and each path's getter and rest.
+
+    None when a path has no name to start with or conflicts with another (`_insert`).
+    """
     tree: dict[str, Any] = {}
-    getters: list[tuple[_Getter, FieldPath]] = []
-    for path in paths:
+    getters: dict[FieldPath, tuple[_Getter, FieldPath]] = {}
+    for path in dict.fromkeys(paths):
         names = _names(path)
         if names is None:
             return None
         rest = path[len(names) :]
         if not _insert(tree, names, Any if rest else float):
             return None
-        getters.append((operator.attrgetter(".".join(names)), rest))
-    try:
-        struct = _struct("Message", tree)
-    except (TypeError, ValueError):  # a name msgspec cannot take as a field
-        return None
-    return _Layout(msgspec.json.Decoder(struct).decode, getters)
+        getters[path] = (operator.attrgetter(".".join(names)), rest)
+    return tree, getters
 
 
 def _names(path: FieldPath) -> list[str] | None:
